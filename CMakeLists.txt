@@ -1,0 +1,43 @@
+cmake_minimum_required(VERSION 3.20)
+project(facerelay VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+option(FACERELAY_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(FACERELAY_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(tinyobjloader REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(Threads REQUIRED)
+
+# Warnings for the project's own targets, applied per target (never CMAKE_CXX_FLAGS).
+add_library(facerelay_warnings INTERFACE)
+add_library(facerelay::warnings ALIAS facerelay_warnings)
+target_compile_options(facerelay_warnings INTERFACE -Wall -Wextra -Wpedantic)
+
+# The directory that holds the data shipped with the project; tests and tools find the
+# ICT kit, the layouts and the takes through it unless told otherwise.
+set(FACERELAY_DATA_DIR "${PROJECT_SOURCE_DIR}/data")
+
+add_subdirectory(core)
+add_subdirectory(clients)
+
+if(FACERELAY_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+
+find_program(CLANG_FORMAT_EXE NAMES clang-format clang-format-14)
+if(CLANG_FORMAT_EXE)
+  add_custom_target(format
+    COMMAND git ls-files -- '*.cpp' '*.h' | xargs ${CLANG_FORMAT_EXE} -i
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+    COMMENT "clang-format on every tracked C++ file")
+endif()

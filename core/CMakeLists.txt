@@ -1,0 +1,23 @@
+# facerelay::core — geometry, the method's steps, the per-frame kernel, file formats.
+# Depends on Eigen and the standard library; tinyobjloader and nlohmann_json are used
+# privately by the OBJ and layout readers.
+add_library(facerelay_core
+  take.cpp
+  c3d.cpp
+  trc.cpp
+  live_link_csv.cpp
+  obj.cpp
+  ply.cpp
+  marker_layout.cpp
+  mesh_topology.cpp
+  face_model.cpp
+  face_kit.cpp
+  spherical_parameterization.cpp
+  spherical_barycentric.cpp
+  transition_band.cpp
+)
+add_library(facerelay::core ALIAS facerelay_core)
+target_include_directories(facerelay_core PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(facerelay_core
+  PUBLIC Eigen3::Eigen
+  PRIVATE tinyobjloader::tinyobjloader_double nlohmann_json::nlohmann_json facerelay::warnings)

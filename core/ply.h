@@ -1,0 +1,32 @@
+#pragma once
+// PLY writing for inspection pictures: positions, optional per-vertex colours, faces.
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <filesystem>
+
+#include "core/mesh.h"
+
+namespace facerelay {
+
+/// #V by 3 per-vertex colours, 8-bit RGB.
+using VertexColours = Eigen::Matrix<std::uint8_t, Eigen::Dynamic, 3, Eigen::RowMajor>;
+
+/// Writes `mesh` as binary little-endian PLY with float positions and, when `colours`
+/// has one row per vertex, uchar red/green/blue properties.
+/// \throw InvalidInputError when `colours` is non-empty and its row count differs from
+///        the vertex count.
+/// \throw IoError when the file cannot be written.
+void write_ply(const std::filesystem::path& path, const PolygonMesh& mesh,
+               const VertexColours& colours = VertexColours());
+
+/// Reads a PLY written by write_ply (binary little-endian or ASCII; vertex x, y, z and
+/// optional red, green, blue; faces as a list property). Used by tests and tools that
+/// check inspection output.
+PolygonMesh read_ply(const std::filesystem::path& path, VertexColours* colours = nullptr);
+
+/// Maps a scalar in [lo, hi] to a perceptual blue–yellow colour ramp (viridis-like);
+/// values outside are clamped.
+Eigen::Matrix<std::uint8_t, 1, 3> colour_ramp(double value, double lo = 0.0, double hi = 1.0);
+
+}  // namespace facerelay
