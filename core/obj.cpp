@@ -1,1 +1,232 @@
-// placeholder: implementation in progress
+#include "core/obj.h"
+
+#include <charconv>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <string_view>
+#include <system_error>
+#include <vector>
+
+#include <tiny_obj_loader.h>
+
+#include "core/errors.h"
+
+namespace facerelay {
+namespace {
+
+std::string file_text(const std::filesystem::path& path, const char* function) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IoError(std::string(function) + ": cannot open '" + path.string() + "'");
+  std::string text;
+  in.seekg(0, std::ios::end);
+  const std::streamoff size = in.tellg();
+  if (size < 0) throw IoError(std::string(function) + ": cannot read '" + path.string() + "'");
+  text.resize(static_cast<std::size_t>(size));
+  in.seekg(0, std::ios::beg);
+  in.read(text.data(), size);
+  if (!in) throw IoError(std::string(function) + ": cannot read '" + path.string() + "'");
+  return text;
+}
+
+[[noreturn]] void malformed(const char* function, const std::filesystem::path& path,
+                            std::size_t line, const std::string& what) {
+  std::string message = std::string(function) + ": '" + path.string() + "'";
+  if (line > 0) message += " line " + std::to_string(line);
+  throw InvalidInputError(message + ": " + what);
+}
+
+bool is_blank(char c) { return c == ' ' || c == '\t'; }
+
+/// One pass over the text: the positions of every `v` line and the line number of every
+/// `f` statement.
+///
+/// The positions are parsed here rather than taken from tinyobjloader because its number
+/// parser is not correctly rounded: on the ICT kit's 5-decimal values about 40% of the
+/// coordinates differ in the last bit from the nearest double, and %.17g output does not
+/// read back exactly. std::from_chars is correctly rounded, so write_obj → read_obj
+/// keeps every position bit for bit, and read_obj and read_obj_vertices give identical
+/// values for identical text (expression deltas against the neutral are exactly zero
+/// where the files agree). It is also the fast path: one linear scan, no allocation per
+/// line.
+struct Scan {
+  std::vector<double> xyz;             ///< 3 per vertex, file order
+  std::vector<std::size_t> face_lines;  ///< 1-based line of each `f` statement
+  std::vector<std::size_t> face_starts;  ///< offset of each `f` statement in the text
+};
+
+Scan scan(std::string_view text, const std::filesystem::path& path, const char* function,
+          bool want_faces) {
+  Scan result;
+  result.xyz.reserve(text.size() / 12);
+  const char* p = text.data();
+  const char* const end = p + text.size();
+  std::size_t line = 0;
+  while (p < end) {
+    ++line;
+    const char* eol = static_cast<const char*>(std::memchr(p, '\n', static_cast<std::size_t>(end - p)));
+    if (eol == nullptr) eol = end;
+    const char* q = p;
+    while (q < eol && is_blank(*q)) ++q;
+    if (q + 1 < eol && q[0] == 'v' && is_blank(q[1])) {
+      q += 2;
+      for (int k = 0; k < 3; ++k) {
+        while (q < eol && is_blank(*q)) ++q;
+        if (q < eol && *q == '+') ++q;  // from_chars does not take a leading '+'
+        double value = 0.0;
+        const auto [next, ec] = std::from_chars(q, eol, value);
+        if (ec != std::errc() || (next < eol && !is_blank(*next) && *next != '\r')) {
+          malformed(function, path, line, "vertex line needs three numbers");
+        }
+        result.xyz.push_back(value);
+        q = next;
+      }
+      // Anything after x y z (a w, or a vertex colour extension) is not kept.
+    } else if (want_faces && q < eol && q[0] == 'f' && (q + 1 == eol || is_blank(q[1]) || q[1] == '\r')) {
+      result.face_lines.push_back(line);
+      result.face_starts.push_back(static_cast<std::size_t>(q - text.data()));
+    }
+    p = eol + 1;
+  }
+  if (result.xyz.empty()) malformed(function, path, 0, "no vertices");
+  return result;
+}
+
+Vertices to_vertices(const std::vector<double>& xyz) {
+  const auto n = static_cast<Eigen::Index>(xyz.size() / 3);
+  return Eigen::Map<const Vertices>(xyz.data(), n, 3);
+}
+
+/// The number of corners written on the `f` line that starts at `begin` (tokens after
+/// the `f`, up to a comment).
+std::size_t corners_on_line(std::string_view text, std::size_t begin) {
+  std::size_t stop = text.find('\n', begin);
+  if (stop == std::string_view::npos) stop = text.size();
+  std::istringstream tokens{std::string(text.substr(begin, stop - begin))};
+  std::string token;
+  tokens >> token;  // the 'f'
+  std::size_t count = 0;
+  while (tokens >> token && token[0] != '#') ++count;
+  return count;
+}
+
+}  // namespace
+
+PolygonMesh read_obj(const std::filesystem::path& path) {
+  constexpr const char* function = "read_obj";
+  const std::string text = file_text(path, function);
+  Scan positions = scan(text, path, function, true);
+
+  // Faces from tinyobjloader, not triangulated, no materials (a null material reader
+  // skips `mtllib`), no vertex colours.
+  tinyobj::attrib_t attrib;
+  std::vector<tinyobj::shape_t> shapes;
+  std::vector<tinyobj::material_t> materials;
+  std::string warning;
+  std::string error;
+  std::istringstream stream(text);
+  if (!tinyobj::LoadObj(&attrib, &shapes, &materials, &warning, &error, &stream, nullptr,
+                        /*triangulate=*/false, /*default_vcols_fallback=*/false)) {
+    malformed(function, path, 0, "tinyobjloader: " + error + warning);
+  }
+
+  PolygonMesh mesh;
+  mesh.V = to_vertices(positions.xyz);
+  const auto vertex_count = static_cast<long long>(mesh.vertex_count());
+  if (static_cast<std::size_t>(attrib.vertices.size()) != positions.xyz.size()) {
+    malformed(function, path, 0,
+              "tinyobjloader read " + std::to_string(attrib.vertices.size() / 3) +
+                  " vertices, the line scan " + std::to_string(vertex_count));
+  }
+
+  std::size_t face_count = 0;
+  std::size_t corner_count = 0;
+  for (const auto& shape : shapes) {
+    face_count += shape.mesh.num_face_vertices.size();
+    corner_count += shape.mesh.indices.size();
+  }
+  // tinyobjloader drops a face with fewer than three corners (with a warning that names
+  // no line): find the first such `f` line ourselves.
+  if (face_count != positions.face_lines.size()) {
+    for (std::size_t i = 0; i < positions.face_lines.size(); ++i) {
+      const std::size_t n = corners_on_line(text, positions.face_starts[i]);
+      if (n < 3) {
+        malformed(function, path, positions.face_lines[i],
+                  "face with " + std::to_string(n) + " corners");
+      }
+    }
+    malformed(function, path, 0,
+              "tinyobjloader read " + std::to_string(face_count) + " faces of " +
+                  std::to_string(positions.face_lines.size()) + " `f` lines: " + warning);
+  }
+
+  mesh.corners.reserve(corner_count);
+  mesh.offsets.reserve(face_count + 1);
+  std::size_t f = 0;
+  for (const auto& shape : shapes) {
+    std::size_t next = 0;
+    for (const unsigned char n : shape.mesh.num_face_vertices) {
+      // tinyobjloader counts corners in an unsigned char: a longer face wraps around.
+      if (n < 3 || next + n > shape.mesh.indices.size()) {
+        malformed(function, path, positions.face_lines[f], "face with more than 255 corners");
+      }
+      for (std::size_t c = next; c < next + n; ++c) {
+        // tinyobjloader only warns about an out-of-range index (and resolves a negative
+        // one past the start to a negative number): guard here.
+        const int v = shape.mesh.indices[c].vertex_index;
+        if (v < 0 || v >= vertex_count) {
+          malformed(function, path, positions.face_lines[f],
+                    "face index " + std::to_string(static_cast<long long>(v) + 1) +
+                        " out of range 1.." + std::to_string(vertex_count));
+        }
+        mesh.corners.push_back(v);
+      }
+      mesh.offsets.push_back(static_cast<int>(mesh.corners.size()));
+      next += n;
+      ++f;
+    }
+    if (next != shape.mesh.indices.size()) {
+      malformed(function, path, 0, "face with more than 255 corners");
+    }
+  }
+  return mesh;
+}
+
+Vertices read_obj_vertices(const std::filesystem::path& path) {
+  constexpr const char* function = "read_obj_vertices";
+  return to_vertices(scan(file_text(path, function), path, function, false).xyz);
+}
+
+void write_obj(const std::filesystem::path& path, const PolygonMesh& mesh) {
+  std::string out;
+  out.reserve(mesh.vertex_count() * 60 + mesh.corners.size() * 8 + 64);
+  out += "# facerelay write_obj\n";
+  char buffer[64];
+  for (Eigen::Index i = 0; i < mesh.V.rows(); ++i) {
+    out += 'v';
+    for (int k = 0; k < 3; ++k) {
+      buffer[0] = ' ';
+      // Shortest representation that reads back to the same double.
+      const auto result = std::to_chars(buffer + 1, buffer + sizeof buffer, mesh.V(i, k));
+      out.append(buffer, result.ptr);
+    }
+    out += '\n';
+  }
+  for (std::size_t f = 0; f < mesh.face_count(); ++f) {
+    out += 'f';
+    for (const int v : mesh.face(f)) {
+      buffer[0] = ' ';
+      const auto result = std::to_chars(buffer + 1, buffer + sizeof buffer, v + 1);
+      out.append(buffer, result.ptr);
+    }
+    out += '\n';
+  }
+  std::ofstream file(path, std::ios::binary);
+  if (!file) throw IoError("write_obj: cannot open '" + path.string() + "' for writing");
+  file.write(out.data(), static_cast<std::streamsize>(out.size()));
+  file.close();
+  if (!file) throw IoError("write_obj: cannot write '" + path.string() + "'");
+}
+
+}  // namespace facerelay
