@@ -16,6 +16,7 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(tinyobjloader REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
+find_package(Protobuf REQUIRED)
 
 # Warnings for the project's own targets, applied per target (never CMAKE_CXX_FLAGS).
 add_library(facerelay_warnings INTERFACE)
@@ -27,6 +28,7 @@ target_compile_options(facerelay_warnings INTERFACE -Wall -Wextra -Wpedantic)
 set(FACERELAY_DATA_DIR "${PROJECT_SOURCE_DIR}/data")
 
 add_subdirectory(core)
+add_subdirectory(proto)
 add_subdirectory(clients)
 
 if(FACERELAY_BUILD_TESTS)
