@@ -10,6 +10,7 @@ add_library(facerelay_core
   ply.cpp
   marker_layout.cpp
   mesh_topology.cpp
+  surface_preparation.cpp
   face_model.cpp
   face_kit.cpp
   spherical_parameterization.cpp
