@@ -30,23 +30,35 @@ struct MarkerLayout {
 
   /// Index into `markers` of the named marker, or -1.
   int marker_index(const std::string& name) const;
-  /// The key triangles as marker indices (into `markers`).
+  /// The key triangles as marker indices (into `markers`), #key_triangles by 3.
+  /// \throw InvalidInputError when a triangle names an unknown marker.
   std::vector<std::array<int, 3>> key_triangle_indices() const;
-  /// Marker indices of a role list.
+  /// Marker indices of a role list, in the list's order.
+  /// \throw InvalidInputError when a name is not a marker.
   std::vector<int> indices(const std::vector<std::string>& names) const;
-  /// Throws InvalidInputError when a marker's vertex is negative or not below
-  /// `vertex_count`, or a role names an unknown marker.
+  /// Checks the layout against a mesh of `vertex_count` vertices, and everything
+  /// read_marker_layout checks (for layouts built in code).
+  /// \throw InvalidInputError when a marker's vertex is negative or not below
+  ///        `vertex_count`, two markers share a name or a vertex, or a key triangle or
+  ///        role names an unknown marker or repeats one.
   void check(std::size_t vertex_count) const;
 };
 
-/// Reads a layout file.
+/// Reads a layout file. Required: `units` ("cm", "mm" or "m"), a non-empty `markers`
+/// array of {name, vertex}, and the roles `rigid`, `mouth_corners`, `upper_lip`,
+/// `lower_lip`; optional: `layout`, `topology`, `key_triangles`. Unknown keys (a
+/// marker's `fit_distance_cm`, a `note`) are ignored. Vertices are not range-checked
+/// here (the file does not carry the mesh): call check() with the mesh's vertex count.
 /// \throw IoError when it cannot be read.
-/// \throw InvalidInputError naming the file and the field: bad JSON, a marker without
-///        name or vertex, duplicate marker names, a key triangle or role naming an
-///        unknown marker, mouth_corners not of size two.
+/// \throw InvalidInputError naming the file and the field: bad JSON (with the parser's
+///        message), a marker without name or vertex, a vertex that is not a
+///        non-negative integer, duplicate marker names, two markers on one vertex, a key
+///        triangle or role naming an unknown marker or repeating one, mouth_corners not
+///        of size two.
 MarkerLayout read_marker_layout(const std::filesystem::path& path);
 
 /// Writes a layout file (same schema; key_triangles omitted when empty).
+/// \throw IoError when the file cannot be written.
 void write_marker_layout(const std::filesystem::path& path, const MarkerLayout& layout);
 
 }  // namespace facerelay
