@@ -1,1 +1,358 @@
-int main() { return 0; }  // placeholder: facerelay-kit in progress
+// facerelay-kit: takes with ground truth. Synthesises the marker take an optical system
+// would have recorded from a Live Link Face take on the ICT model, converts takes
+// between C3D, TRC and Live Link CSV, and prints a take's summary.
+//
+// Exit status: 0 on success, 1 when a file or the model fails, 2 on a usage error.
+
+#include <algorithm>
+#include <cctype>
+#include <charconv>
+#include <chrono>
+#include <cstdint>
+#include <cstdio>
+#include <exception>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/c3d.h"
+#include "core/errors.h"
+#include "core/face_kit.h"
+#include "core/face_model.h"
+#include "core/live_link_csv.h"
+#include "core/marker_layout.h"
+#include "core/obj.h"
+#include "core/take.h"
+#include "core/trc.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace facerelay;
+
+constexpr const char* kUsage = R"(usage:
+  facerelay-kit synth --layout FILE.json --actor FILE.obj --take FILE.csv --out FILE.{c3d,trc}
+                      [--kit DIR] [--noise-mm S] [--head-motion none|take|synthetic]
+                      [--head-translation-mm T] [--head-rotation-deg R]
+                      [--dropout-rate R] [--dropout-burst N] [--rate HZ] [--seed N]
+  facerelay-kit convert IN OUT     between C3D and TRC marker takes; Live Link CSV to CSV
+  facerelay-kit summary FILE       frames, markers or channels, rate, duration, units, gaps
+
+synth options (defaults in brackets):
+  --kit DIR                 the ICT face kit folder [the shipped data/ict-facekit]
+  --layout FILE.json        marker layout on the kit's topology (e.g. markers/ict39.json)
+  --actor FILE.obj          the actor's identity (#V vertices of the kit's topology)
+  --take FILE.csv           Live Link Face take (ARKit blendshape weights)
+  --out FILE                the marker take to write, .c3d or .trc (units cm)
+  --noise-mm S              Gaussian noise per coordinate, standard deviation in mm [0]
+  --head-motion M           none, take (HeadYaw/Pitch/Roll, radians) or synthetic [none]
+  --head-translation-mm T   synthetic motion: bound on each axis of the head's travel [10]
+  --head-rotation-deg R     synthetic motion: bound on each of yaw, pitch, roll [10]
+  --dropout-rate R          long-run fraction of marker samples dropped, in [0, 1) [0]
+  --dropout-burst N         mean dropout burst length in frames, at least 1 [5]
+  --rate HZ                 output frame rate; the take's own frames when not given
+  --seed N                  seed of noise, dropouts and synthetic motion [1]
+)";
+
+/// A command line that cannot be run: printed with the usage, exit status 2.
+class UsageError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+enum class Format { C3d, Trc, Csv };
+
+const char* format_name(Format f) {
+  switch (f) {
+    case Format::C3d: return "C3D";
+    case Format::Trc: return "TRC";
+    case Format::Csv: return "Live Link Face CSV";
+  }
+  return "?";
+}
+
+/// The take format of a path, by its extension (any case).
+Format format_of(const fs::path& path) {
+  std::string ext = path.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  if (ext == ".c3d") return Format::C3d;
+  if (ext == ".trc") return Format::Trc;
+  if (ext == ".csv") return Format::Csv;
+  throw InvalidInputError("unknown take format '" + ext + "' of '" + path.string() +
+                          "' (expected .c3d, .trc or .csv)");
+}
+
+Take read_take(const fs::path& path, Format format) {
+  switch (format) {
+    case Format::C3d: return read_c3d(path);
+    case Format::Trc: return read_trc(path);
+    case Format::Csv: return read_live_link_csv(path);
+  }
+  return {};
+}
+
+/// Writes a marker take as C3D or TRC.
+void write_marker_take(const fs::path& path, Format format, const Take& take) {
+  if (format == Format::C3d) {
+    write_c3d(path, take);
+  } else if (format == Format::Trc) {
+    write_trc(path, take);
+  } else {
+    throw InvalidInputError("'" + path.string() +
+                            "': CSV holds Live Link Face channels; write a marker take as "
+                            ".c3d or .trc");
+  }
+}
+
+const char* units_name(Units u) {
+  switch (u) {
+    case Units::Millimetres: return "mm";
+    case Units::Centimetres: return "cm";
+    case Units::Metres: return "m";
+  }
+  return "?";
+}
+
+double parse_number(const std::string& option, const std::string& text) {
+  double value = 0.0;
+  const char* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
+  if (ec != std::errc() || ptr != end) {
+    throw UsageError("option " + option + " needs a number, got '" + text + "'");
+  }
+  return value;
+}
+
+std::uint64_t parse_seed(const std::string& text) {
+  std::uint64_t value = 0;
+  const char* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
+  if (ec != std::errc() || ptr != end) {
+    throw UsageError("option --seed needs a non-negative integer, got '" + text + "'");
+  }
+  return value;
+}
+
+/// `--name value` and `--name=value` pairs; every name must be in `known`.
+std::map<std::string, std::string> parse_options(const std::vector<std::string>& args,
+                                                 const std::vector<std::string>& known) {
+  std::map<std::string, std::string> options;
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    std::string name = args[i];
+    std::optional<std::string> value;
+    if (name.rfind("--", 0) != 0) throw UsageError("unexpected argument '" + name + "'");
+    if (const auto eq = name.find('='); eq != std::string::npos) {
+      value = name.substr(eq + 1);
+      name = name.substr(0, eq);
+    }
+    if (std::find(known.begin(), known.end(), name) == known.end()) {
+      throw UsageError("unknown option '" + name + "'");
+    }
+    if (!value) {
+      if (i + 1 >= args.size()) throw UsageError("option " + name + " needs a value");
+      value = args[++i];
+    }
+    if (options.count(name)) throw UsageError("option " + name + " given twice");
+    options[name] = *value;
+  }
+  return options;
+}
+
+std::string required(const std::map<std::string, std::string>& options, const std::string& name) {
+  const auto it = options.find(name);
+  if (it == options.end()) throw UsageError("synth needs " + name);
+  return it->second;
+}
+
+double seconds_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+int run_synth(const std::vector<std::string>& args) {
+  const auto options = parse_options(
+      args, {"--kit", "--layout", "--actor", "--take", "--out", "--noise-mm", "--head-motion",
+             "--head-translation-mm", "--head-rotation-deg", "--dropout-rate", "--dropout-burst",
+             "--rate", "--seed"});
+  const fs::path layout_path = required(options, "--layout");
+  const fs::path actor_path = required(options, "--actor");
+  const fs::path take_path = required(options, "--take");
+  const fs::path out_path = required(options, "--out");
+  const fs::path kit = options.count("--kit") ? fs::path(options.at("--kit"))
+                                              : fs::path(FACERELAY_DATA_DIR "/ict-facekit");
+  SynthOptions synth_options;
+  if (options.count("--noise-mm")) synth_options.noise_mm = parse_number("--noise-mm", options.at("--noise-mm"));
+  if (options.count("--head-translation-mm")) {
+    synth_options.head_translation_mm = parse_number("--head-translation-mm", options.at("--head-translation-mm"));
+  }
+  if (options.count("--head-rotation-deg")) {
+    synth_options.head_rotation_deg = parse_number("--head-rotation-deg", options.at("--head-rotation-deg"));
+  }
+  if (options.count("--dropout-rate")) {
+    synth_options.dropout_rate = parse_number("--dropout-rate", options.at("--dropout-rate"));
+  }
+  if (options.count("--dropout-burst")) {
+    synth_options.dropout_burst_frames = parse_number("--dropout-burst", options.at("--dropout-burst"));
+  }
+  if (options.count("--rate")) {
+    synth_options.rate_hz = parse_number("--rate", options.at("--rate"));
+    if (!(synth_options.rate_hz > 0.0)) throw UsageError("option --rate needs a positive rate");
+  }
+  if (options.count("--seed")) synth_options.seed = parse_seed(options.at("--seed"));
+  std::string motion = "none";
+  if (options.count("--head-motion")) {
+    motion = options.at("--head-motion");
+    if (motion == "none") {
+      synth_options.head_motion = HeadMotion::None;
+    } else if (motion == "take") {
+      synth_options.head_motion = HeadMotion::Take;
+    } else if (motion == "synthetic") {
+      synth_options.head_motion = HeadMotion::Synthetic;
+    } else {
+      throw UsageError("option --head-motion takes none, take or synthetic, got '" + motion + "'");
+    }
+  }
+  const Format out_format = format_of(out_path);
+  if (out_format == Format::Csv) {
+    throw InvalidInputError("synth writes a marker take: give --out a .c3d or .trc path, not '" +
+                            out_path.string() + "'");
+  }
+  if (format_of(take_path) != Format::Csv) {
+    throw InvalidInputError("synth needs a Live Link Face CSV take (ARKit weights), got '" +
+                            take_path.string() + "'");
+  }
+
+  auto start = std::chrono::steady_clock::now();
+  const FaceModel model(kit);
+  const double load_s = seconds_since(start);
+  const MarkerLayout layout = read_marker_layout(layout_path);
+  const Vertices actor = read_obj_vertices(actor_path);
+  const Take take = read_live_link_csv(take_path);
+  start = std::chrono::steady_clock::now();
+  const SynthResult result = synth(model, layout, actor, take, synth_options);
+  const double synth_s = seconds_since(start);
+  start = std::chrono::steady_clock::now();
+  if (out_path.has_parent_path()) fs::create_directories(out_path.parent_path());
+  write_marker_take(out_path, out_format, result.markers);
+  const double write_s = seconds_since(start);
+
+  const Take& m = result.markers;
+  const std::size_t samples = m.frame_count() * m.marker_count();
+  std::printf("synth %s -> %s\n", take_path.filename().string().c_str(), out_path.string().c_str());
+  std::printf("  frames       %zu at %g Hz (%.2f s)\n", m.frame_count(), m.rate_hz,
+              static_cast<double>(m.frame_count()) / m.rate_hz);
+  std::printf("  markers      %zu (%s, actor %s), %s\n", m.marker_count(), layout.name.c_str(),
+              actor_path.filename().string().c_str(), units_name(m.units));
+  std::printf("  lost frames  %zu (tracking lost in the take: every marker invalid)\n", result.lost_frames);
+  std::printf("  dropouts     %zu marker samples (%.2f %%) in %zu bursts; rate %g, mean burst %g frames\n",
+              result.dropouts, samples ? 100.0 * static_cast<double>(result.dropouts) / static_cast<double>(samples) : 0.0,
+              result.dropout_bursts, synth_options.dropout_rate, synth_options.dropout_burst_frames);
+  std::printf("  noise        %g mm per axis\n", synth_options.noise_mm);
+  if (synth_options.head_motion == HeadMotion::Synthetic) {
+    std::printf("  head motion  synthetic (within %g mm per axis, %g deg per angle)\n",
+                synth_options.head_translation_mm, synth_options.head_rotation_deg);
+  } else {
+    std::printf("  head motion  %s\n", motion.c_str());
+  }
+  std::printf("  seed         %llu\n", static_cast<unsigned long long>(synth_options.seed));
+  std::printf("  timing       kit load %.2f s (%zu vertices, %zu expressions, %.1f MB of deltas), "
+              "synth %.3f s, write %.3f s\n",
+              load_s, model.vertex_count(), model.expression_count(),
+              static_cast<double>(model.delta_bytes()) / 1e6, synth_s, write_s);
+  std::printf("  output       %s\n", out_path.string().c_str());
+  return 0;
+}
+
+int run_convert(const std::vector<std::string>& args) {
+  if (args.size() != 2) throw UsageError("convert needs IN and OUT");
+  const fs::path in = args[0];
+  const fs::path out = args[1];
+  const Format in_format = format_of(in);
+  const Format out_format = format_of(out);
+  if (in_format == Format::Csv && out_format != Format::Csv) {
+    throw InvalidInputError("'" + in.string() +
+                            "' is a Live Link Face take (ARKit weights, no markers); make a marker "
+                            "take from it with `facerelay-kit synth`");
+  }
+  if (in_format != Format::Csv && out_format == Format::Csv) {
+    throw InvalidInputError("'" + out.string() +
+                            "': CSV holds Live Link Face channels; convert a marker take to .c3d "
+                            "or .trc");
+  }
+  const Take take = read_take(in, in_format);
+  if (out.has_parent_path()) fs::create_directories(out.parent_path());
+  if (out_format == Format::Csv) {
+    write_live_link_csv(out, take);
+  } else {
+    write_marker_take(out, out_format, take);
+  }
+  std::printf("convert %s (%s) -> %s (%s): %zu frames, %zu %s\n", in.string().c_str(),
+              format_name(in_format), out.string().c_str(), format_name(out_format),
+              take.frame_count(), out_format == Format::Csv ? take.channel_count() : take.marker_count(),
+              out_format == Format::Csv ? "channels" : "markers");
+  return 0;
+}
+
+int run_summary(const std::vector<std::string>& args) {
+  if (args.size() != 1) throw UsageError("summary needs one FILE");
+  const fs::path path = args[0];
+  const Format format = format_of(path);
+  const Take take = read_take(path, format);
+  const std::size_t frames = take.frame_count();
+  const std::size_t lost = static_cast<std::size_t>(
+      std::count(take.frame_valid.begin(), take.frame_valid.end(), std::uint8_t{0}));
+  std::printf("file       %s\n", path.string().c_str());
+  std::printf("format     %s\n", format_name(format));
+  std::printf("frames     %zu\n", frames);
+  if (take.marker_count() > 0 || format != Format::Csv) std::printf("markers    %zu\n", take.marker_count());
+  if (take.channel_count() > 0 || format == Format::Csv) std::printf("channels   %zu\n", take.channel_count());
+  std::printf("rate       %g Hz\n", take.rate_hz);
+  std::printf("duration   %.3f s\n", take.rate_hz > 0.0 ? static_cast<double>(frames) / take.rate_hz : 0.0);
+  if (take.marker_count() > 0) {
+    std::printf("units      %s\n", units_name(take.units));
+    std::size_t invalid = 0, empty_frames = 0;
+    for (std::size_t f = 0; f < frames; ++f) {
+      std::size_t invalid_here = 0;
+      for (std::size_t m = 0; m < take.marker_count(); ++m) invalid_here += take.is_valid(f, m) ? 0 : 1;
+      invalid += invalid_here;
+      empty_frames += invalid_here == take.marker_count() ? 1 : 0;
+    }
+    const std::size_t samples = frames * take.marker_count();
+    std::printf("invalid    %zu of %zu marker samples (%.2f %%)\n", invalid, samples,
+                samples ? 100.0 * static_cast<double>(invalid) / static_cast<double>(samples) : 0.0);
+    std::printf("empty      %zu frames with no valid marker\n", empty_frames);
+  } else {
+    std::printf("lost       %zu frames (tracking lost)\n", lost);
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::vector<std::string> all(argv + 1, argv + argc);
+  try {
+    if (all.empty()) throw UsageError("no command");
+    const std::string& command = all[0];
+    const std::vector<std::string> args(all.begin() + 1, all.end());
+    if (command == "-h" || command == "--help" || command == "help") {
+      std::cout << kUsage;
+      return 0;
+    }
+    if (command == "synth") return run_synth(args);
+    if (command == "convert") return run_convert(args);
+    if (command == "summary") return run_summary(args);
+    throw UsageError("unknown command '" + command + "'");
+  } catch (const UsageError& e) {
+    std::cerr << "facerelay-kit: " << e.what() << "\n" << kUsage;
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "facerelay-kit: " << e.what() << "\n";
+    return 1;
+  }
+}
