@@ -209,23 +209,18 @@ class ParameterSection {
     return it == parameters_.end() ? nullptr : &it->second;
   }
 
-  /// The first element of an integer (int16 read as unsigned, byte) or float parameter.
-  std::optional<double> number(const std::string& key, bool is_unsigned = true) const {
+  /// The first element of a byte, int16 or float parameter. Counts such as POINT:USED
+  /// and POINT:FRAMES are int16 read as unsigned, as writers store counts past 32767.
+  std::optional<double> number(const std::string& key) const {
     const Parameter* p = find(key);
     if (p == nullptr || p->element_count() == 0) return std::nullopt;
-    return element(*p, key, 0, is_unsigned);
-  }
-
-  double element(const Parameter& p, const std::string& key, std::size_t i,
-                 bool is_unsigned) const {
-    switch (p.type) {
+    switch (p->type) {
       case kParameterTypeByte:
-        return p.data[i];
+        return p->data[0];
       case kParameterTypeInt16:
-        return is_unsigned ? static_cast<double>(load_u16(&p.data[2 * i], proc_))
-                           : static_cast<double>(load_i16(&p.data[2 * i], proc_));
+        return load_u16(p->data.data(), proc_);
       case kParameterTypeFloat:
-        return load_f32(&p.data[4 * i], proc_);
+        return load_f32(p->data.data(), proc_);
       default:
         file_.fail("parameter " + key + " holds characters, expected a number");
     }
@@ -416,12 +411,14 @@ class ParameterWriter {
   std::vector<std::uint8_t> blocks(std::size_t* block_count) {
     // The last item's offset is zero: readers stop there.
     if (last_next_at_ != 0) store_i16(&bytes_[last_next_at_], 0, proc_);
-    std::vector<std::uint8_t> out = {1, kKey, 0, static_cast<std::uint8_t>(proc_)};
-    out.insert(out.end(), bytes_.begin(), bytes_.end());
-    out.resize(out.size() + 2, 0);  // a zero name length also ends the section
-    *block_count = (out.size() + kBlockSize - 1) / kBlockSize;
-    out.resize(*block_count * kBlockSize, 0);
+    // Two zero bytes after the items: a zero name length also ends the section.
+    *block_count = (kPreambleBytes + bytes_.size() + 2 + kBlockSize - 1) / kBlockSize;
+    std::vector<std::uint8_t> out(*block_count * kBlockSize, 0);
+    out[0] = 1;
+    out[1] = kKey;
     out[2] = static_cast<std::uint8_t>(*block_count);
+    out[3] = static_cast<std::uint8_t>(proc_);
+    std::copy(bytes_.begin(), bytes_.end(), out.begin() + kPreambleBytes);
     return out;
   }
 
@@ -534,6 +531,11 @@ Take read_c3d(const std::filesystem::path& path) {
   if (!is_float && !(scale > 0.0 && std::isfinite(scale))) {
     file.fail("POINT:SCALE must be non-zero, got " + std::to_string(scale));
   }
+  if (header_scale != 0.0 && (header_scale < 0.0) != is_float) {
+    // The sign decides the data's word size: a disagreement leaves the layout unknown.
+    file.fail("header scale factor " + std::to_string(header_scale) + " and POINT:SCALE " +
+              std::to_string(scale) + " disagree on integer or float data");
+  }
   std::size_t data_block = header_data_start;
   if (const auto start = params.number("POINT:DATA_START"); start && *start != 0.0) {
     data_block = static_cast<std::size_t>(*start);
@@ -580,9 +582,8 @@ Take read_c3d(const std::filesystem::path& path) {
 
   Take take;
   take.rate_hz = *rate;
-  take.units =
-      units_of(file, params.strings("POINT:UNITS").empty() ? std::string()
-                                                           : params.strings("POINT:UNITS").front());
+  const std::vector<std::string> units = params.strings("POINT:UNITS");
+  take.units = units_of(file, units.empty() ? std::string() : units.front());
   take.marker_names = marker_names(point_labels(params), point_count);
   take.timestamps_s.resize(frame_count);
   for (std::size_t f = 0; f < frame_count; ++f) {

@@ -279,6 +279,27 @@ TEST(C3dWrite, UnitsAndLabelsSurvive) {
   }
 }
 
+TEST(C3dWrite, ManyMarkersContinueInLabels2) {
+  Take take;
+  take.rate_hz = 30.0;
+  for (int m = 0; m < 300; ++m) take.marker_names.push_back("marker_" + std::to_string(m));
+  for (std::size_t f = 0; f < 2; ++f) {
+    take.timestamps_s.push_back(static_cast<double>(f) / take.rate_hz);
+    take.timecodes.push_back(std::nullopt);
+    take.frame_valid.push_back(1);
+    for (int m = 0; m < 300; ++m) {
+      take.positions.emplace_back(m, -m, 0.5 * static_cast<double>(f));
+      take.valid.push_back(1);
+    }
+  }
+  const fs::path path = temp_file("many");
+  write_c3d(path, take, {.processor = C3dProcessor::Dec});
+  const Take back = read_c3d(path);
+  fs::remove(path);
+  EXPECT_EQ(back.marker_names, take.marker_names);
+  EXPECT_EQ(back.positions, take.positions);
+}
+
 TEST(C3dWrite, RejectsWhatCannotBeWritten) {
   Take take = synthetic_take(2);
   const fs::path path = temp_file("reject");
@@ -355,6 +376,11 @@ TEST_F(C3dBroken, ParameterSectionPastEndOfFile) {
 TEST_F(C3dBroken, PointCountDisagreesWithHeader) {
   bytes_[2] = 27;  // header word 2, Intel order: 27 points, POINT:USED says 26
   EXPECT_NE(error().find("POINT:USED says 26"), std::string::npos);
+}
+
+TEST_F(C3dBroken, ScaleSignDisagreesWithHeader) {
+  bytes_[15] |= 0x80;  // header scale factor (Intel float, words 7-8) made negative
+  EXPECT_NE(error().find("disagree on integer or float data"), std::string::npos);
 }
 
 TEST_F(C3dBroken, UnknownUnitsAreNamed) {
