@@ -655,7 +655,7 @@ void write_c3d(const std::filesystem::path& path, const Take& take,
       const bool is_valid = take.is_valid(f, m);
       const Eigen::Vector3d p = is_valid ? take.position(f, m) : Eigen::Vector3d::Zero();
       const double residual = is_valid ? 0.0 : -1.0;
-      const auto bad_value = [&](double v, const char* why) {
+      const auto bad_value = [&](double v, const std::string& why) {
         write_fail(path, "marker " + take.marker_names[m] + " frame " + std::to_string(f) +
                              ": value " + std::to_string(v) + " " + why);
       };
@@ -670,7 +670,7 @@ void write_c3d(const std::filesystem::path& path, const Take& take,
         for (int k = 0; k < 3; ++k) {
           const double steps = std::round(p[k] / scale);
           if (!(steps >= -32768.0 && steps <= 32767.0)) {
-            bad_value(p[k], ("does not fit 16 bits at scale " + std::to_string(scale)).c_str());
+            bad_value(p[k], "does not fit 16 bits at scale " + std::to_string(scale));
           }
           store_i16(sample + 2 * k, static_cast<std::int16_t>(steps), proc);
         }
