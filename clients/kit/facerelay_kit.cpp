@@ -242,14 +242,16 @@ int run_synth(const std::vector<std::string>& args) {
   const double write_s = seconds_since(start);
 
   const Take& m = result.markers;
-  const std::size_t samples = m.frame_count() * m.marker_count();
+  // Dropouts are drawn on the frames the take tracked; lost frames are counted apart.
+  const std::size_t samples = (m.frame_count() - result.lost_frames) * m.marker_count();
   std::printf("synth %s -> %s\n", take_path.filename().string().c_str(), out_path.string().c_str());
   std::printf("  frames       %zu at %g Hz (%.2f s)\n", m.frame_count(), m.rate_hz,
               static_cast<double>(m.frame_count()) / m.rate_hz);
   std::printf("  markers      %zu (%s, actor %s), %s\n", m.marker_count(), layout.name.c_str(),
               actor_path.filename().string().c_str(), units_name(m.units));
   std::printf("  lost frames  %zu (tracking lost in the take: every marker invalid)\n", result.lost_frames);
-  std::printf("  dropouts     %zu marker samples (%.2f %%) in %zu bursts; rate %g, mean burst %g frames\n",
+  std::printf("  dropouts     %zu marker samples (%.2f %% of tracked frames' samples) in %zu bursts; "
+              "rate %g, mean burst %g frames\n",
               result.dropouts, samples ? 100.0 * static_cast<double>(result.dropouts) / static_cast<double>(samples) : 0.0,
               result.dropout_bursts, synth_options.dropout_rate, synth_options.dropout_burst_frames);
   std::printf("  noise        %g mm per axis\n", synth_options.noise_mm);
