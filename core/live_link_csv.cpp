@@ -25,8 +25,8 @@ constexpr double kSnapTolerance = 0.02;  // relative
 
 [[noreturn]] void fail(const std::filesystem::path& path, std::size_t line_index,
                        const std::string& what) {
-  throw InvalidInputError(std::string(kRead) + ": " + text::where(path, line_index + 1) +
-                          ": " + what);
+  throw InvalidInputError(std::string(kRead) + ": " + text::where(path, line_index + 1) + ": " +
+                          what);
 }
 
 bool is_digits(std::string_view s) {
@@ -58,8 +58,7 @@ bool parse_timecode(std::string_view s, Timecode& tc) {
   tc.seconds = digits_value(parts[2]);
   tc.frames = digits_value(frames);
   tc.base_rate = kTimecodeBase;
-  tc.subframe = fraction.empty() ? 0.0
-                                 : digits_value(fraction) / std::pow(10.0, fraction.size());
+  tc.subframe = fraction.empty() ? 0.0 : digits_value(fraction) / std::pow(10.0, fraction.size());
   return tc.hours < 24 && tc.minutes < 60 && tc.seconds < 60 && tc.frames < kTimecodeBase;
 }
 
@@ -185,8 +184,9 @@ Take read_live_link_csv(const std::filesystem::path& path) {
     double time = static_cast<double>(whole + day_offset - first_whole) + (part - first_part);
     if (i > 1 && time < previous) {
       if (previous - time <= 0.5 * kSecondsPerDay) {
-        fail(path, i, "timecode '" + std::string(text::trim(fields[0])) +
-                          "' is earlier than the row before");
+        fail(
+            path, i,
+            "timecode '" + std::string(text::trim(fields[0])) + "' is earlier than the row before");
       }
       day_offset += kSecondsPerDay;  // passed midnight
       time += kSecondsPerDay;

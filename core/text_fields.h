@@ -37,8 +37,7 @@ inline void write_file(const std::filesystem::path& path, const std::string& con
                        const char* function) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   if (!out) {
-    throw IoError(std::string(function) + ": cannot open '" + path.string() +
-                  "' for writing");
+    throw IoError(std::string(function) + ": cannot open '" + path.string() + "' for writing");
   }
   out.write(content.data(), static_cast<std::streamsize>(content.size()));
   out.flush();

@@ -25,8 +25,8 @@ constexpr std::size_t kLabelsLine = 4;
 
 [[noreturn]] void fail(const std::filesystem::path& path, std::size_t line_index,
                        const std::string& what) {
-  throw InvalidInputError(std::string(kRead) + ": " + text::where(path, line_index + 1) +
-                          ": " + what);
+  throw InvalidInputError(std::string(kRead) + ": " + text::where(path, line_index + 1) + ": " +
+                          what);
 }
 
 bool is_blank(std::string_view line) { return text::trim(line).empty(); }
@@ -42,9 +42,12 @@ Units parse_units(const std::filesystem::path& path, std::string_view field) {
 
 const char* units_name(Units u) {
   switch (u) {
-    case Units::Millimetres: return "mm";
-    case Units::Centimetres: return "cm";
-    case Units::Metres: return "m";
+    case Units::Millimetres:
+      return "mm";
+    case Units::Centimetres:
+      return "cm";
+    case Units::Metres:
+      return "m";
   }
   return "mm";
 }
@@ -80,15 +83,14 @@ long long header_count(const std::map<std::string, std::string, std::less<>>& he
   const std::string& value = required(header, path, key);
   long long n = 0;
   if (!text::parse_int(value, n) || n < 0) {
-    fail(path, kValuesLine,
-         std::string(key) + " '" + value + "' is not a non-negative integer");
+    fail(path, kValuesLine, std::string(key) + " '" + value + "' is not a non-negative integer");
   }
   return n;
 }
 
 // Parses one data row into the take (frame `frame`).
-void read_row(const std::filesystem::path& path, std::size_t line_index,
-              std::string_view line, Take& take, double& time) {
+void read_row(const std::filesystem::path& path, std::size_t line_index, std::string_view line,
+              Take& take, double& time) {
   const std::size_t markers = take.marker_count();
   const std::size_t expected = 2 + 3 * markers;
   const auto fields = text::split_fields(line, '\t');
@@ -128,16 +130,15 @@ void read_row(const std::filesystem::path& path, std::size_t line_index,
       if (!text::parse_double(field, xyz[a]) || std::isinf(xyz[a])) {
         fail(path, line_index,
              "field " + std::string(kAxes[a]) + std::to_string(m + 1) + " of marker '" +
-                 take.marker_names[m] + "' is '" + std::string(field) +
-                 "', not a number");
+                 take.marker_names[m] + "' is '" + std::string(field) + "', not a number");
       }
       if (std::isnan(xyz[a])) ++nan;
     }
     const bool missing = empty == 3 || nan == 3;
     if (!missing && (empty > 0 || nan > 0)) {
-      fail(path, line_index,
-           "marker '" + take.marker_names[m] +
-               "' has some coordinates empty or NaN and others not");
+      fail(
+          path, line_index,
+          "marker '" + take.marker_names[m] + "' has some coordinates empty or NaN and others not");
     }
     const double q = std::numeric_limits<double>::quiet_NaN();
     take.positions.emplace_back(missing ? Eigen::Vector3d(q, q, q)
@@ -183,8 +184,7 @@ Take read_trc(const std::filesystem::path& path) {
   if (static_cast<long long>(take.marker_count()) != markers) {
     fail(path, kNamesLine,
          "the name line holds " + std::to_string(take.marker_count()) +
-             " marker names but NumMarkers is " +
-             std::to_string(markers));
+             " marker names but NumMarkers is " + std::to_string(markers));
   }
 
   // Data: from the first non-blank line after the coordinate labels to the last
@@ -195,12 +195,12 @@ Take read_trc(const std::filesystem::path& path) {
   while (end > first && is_blank(lines[end - 1])) --end;
   const std::size_t rows = end - first;
   if (static_cast<long long>(rows) != frames) {
-    const std::string span = rows == 0 ? std::string("none")
-                                       : "lines " + std::to_string(first + 1) + " to " +
-                                             std::to_string(end);
+    const std::string span =
+        rows == 0 ? std::string("none")
+                  : "lines " + std::to_string(first + 1) + " to " + std::to_string(end);
     fail(path, kValuesLine,
-         "NumFrames is " + std::to_string(frames) + " but the file has " +
-             std::to_string(rows) + " data rows (" + span + ")");
+         "NumFrames is " + std::to_string(frames) + " but the file has " + std::to_string(rows) +
+             " data rows (" + span + ")");
   }
 
   take.timestamps_s.reserve(rows);
@@ -233,8 +233,9 @@ void write_trc(const std::filesystem::path& path, const Take& take) {
   const std::string rate = text::format_exact(take.rate_hz);
   const std::string n = std::to_string(frames);
   out += "PathFileType\t4\t(X/Y/Z)\t" + path.filename().string() + "\n";
-  out += "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\t"
-         "OrigDataStartFrame\tOrigNumFrames\n";
+  out +=
+      "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\t"
+      "OrigDataStartFrame\tOrigNumFrames\n";
   out += rate + "\t" + rate + "\t" + n + "\t" + std::to_string(markers) + "\t" +
          units_name(take.units) + "\t" + rate + "\t1\t" + n + "\n";
   out += "Frame#\tTime";
@@ -257,8 +258,8 @@ void write_trc(const std::filesystem::path& path, const Take& take) {
     out += std::to_string(f + 1);
     out += '\t';
     if (!std::isfinite(take.timestamps_s[f])) {
-      throw InvalidInputError(std::string(kWrite) + ": timestamp of frame " +
-                              std::to_string(f) + " is not finite");
+      throw InvalidInputError(std::string(kWrite) + ": timestamp of frame " + std::to_string(f) +
+                              " is not finite");
     }
     append_number(out, take.timestamps_s[f]);
     for (std::size_t m = 0; m < markers; ++m) {
@@ -268,9 +269,8 @@ void write_trc(const std::filesystem::path& path, const Take& take) {
       }
       const Eigen::Vector3d& p = take.position(f, m);
       if (!p.allFinite()) {
-        throw InvalidInputError(std::string(kWrite) + ": valid marker '" +
-                                take.marker_names[m] + "' of frame " + std::to_string(f) +
-                                " has a non-finite position");
+        throw InvalidInputError(std::string(kWrite) + ": valid marker '" + take.marker_names[m] +
+                                "' of frame " + std::to_string(f) + " has a non-finite position");
       }
       for (int a = 0; a < 3; ++a) {
         out += '\t';

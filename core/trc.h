@@ -2,13 +2,13 @@
 // TRC files (Motion Analysis / OpenSim tab-separated marker text), read and written.
 //
 // Layout (tab-separated; the optical takes in data/takes/optical/ are examples):
-//   PathFileType  4  (X/Y/Z)  <file name>
-//   DataRate  CameraRate  NumFrames  NumMarkers  Units  OrigDataRate  OrigDataStartFrame  OrigNumFrames
-//   60  60  1590  41  cm  60  1  1590
-//   Frame#  Time  <name 1> <tab><tab><tab> <name 2> ...
-//   <tab><tab> X1  Y1  Z1  X2  Y2  Z2 ...
-//   <blank line>
-//   1  0.00000  x y z of every marker ...
+//   line 1: PathFileType  4  (X/Y/Z)  <file name>
+//   line 2: DataRate  CameraRate  NumFrames  NumMarkers  Units  OrigDataRate  ...
+//   line 3: 60  60  1590  41  cm  60  1  1590
+//   line 4: Frame#  Time  <name 1>  ""  ""  <name 2>  ""  ""  ...
+//   line 5: ""  ""  X1  Y1  Z1  X2  Y2  Z2  ...
+//   line 6: blank
+//   then one row a frame: 1  0.00000  <x y z of every marker>
 
 #include <filesystem>
 

@@ -212,7 +212,8 @@ TEST(LiveLinkCsv, WritesTheLiveLinkLayout) {
 }
 
 TEST(LiveLinkCsv, ReadsSmallTakesAndTheBlendshapeCountSpelling) {
-  const Take take = read_live_link_csv(write_text("lower_s.csv", small_csv(kGoodRows, "BlendshapeCount")));
+  const Take take =
+      read_live_link_csv(write_text("lower_s.csv", small_csv(kGoodRows, "BlendshapeCount")));
   ASSERT_EQ(take.frame_count(), 4u);
   EXPECT_EQ(take.channel_names, (std::vector<std::string>{"JawOpen", "EyeBlinkLeft", "HeadYaw"}));
   EXPECT_EQ(take.rate_hz, 30.0);
@@ -222,15 +223,15 @@ TEST(LiveLinkCsv, ReadsSmallTakesAndTheBlendshapeCountSpelling) {
   EXPECT_TRUE(std::isnan(take.channel(2, 1)));
   EXPECT_NEAR(take.timestamps_s[3], 6.0 / 60.0, 1e-12);
 
-  const Take crlf = read_live_link_csv(
-      write_text("crlf.csv", "\xEF\xBB\xBF" + small_csv(kGoodRows, "BlendShapeCount", "\r\n") + "\r\n"));
+  const Take crlf = read_live_link_csv(write_text(
+      "crlf.csv", "\xEF\xBB\xBF" + small_csv(kGoodRows, "BlendShapeCount", "\r\n") + "\r\n"));
   expect_same_takes(take, crlf);
 }
 
 TEST(LiveLinkCsv, TimestampsPassMidnight) {
-  const Take take = read_live_link_csv(write_text(
-      "midnight.csv", small_csv({"23:59:59:58.000,3,0,0,0", "00:00:00:00.000,3,0,0,0",
-                                 "00:00:00:02.000,3,0,0,0"})));
+  const Take take = read_live_link_csv(
+      write_text("midnight.csv", small_csv({"23:59:59:58.000,3,0,0,0", "00:00:00:00.000,3,0,0,0",
+                                            "00:00:00:02.000,3,0,0,0"})));
   EXPECT_NEAR(take.timestamps_s[1], 2.0 / 60.0, 1e-9);
   EXPECT_NEAR(take.timestamps_s[2], 4.0 / 60.0, 1e-9);
   EXPECT_EQ(take.rate_hz, 30.0);
@@ -238,25 +239,25 @@ TEST(LiveLinkCsv, TimestampsPassMidnight) {
 
 TEST(LiveLinkCsv, RateIsTheMedianStepSnappedToCommonRates) {
   // Steps of 2.4 frames of 60 fps: 25 Hz; one long gap does not move the median.
-  const Take pal = read_live_link_csv(write_text(
-      "pal.csv", small_csv({"00:00:00:00.000,3,0,0,0", "00:00:00:02.400,3,0,0,0",
-                            "00:00:00:04.800,3,0,0,0", "00:00:00:30.000,3,0,0,0"})));
+  const Take pal = read_live_link_csv(
+      write_text("pal.csv", small_csv({"00:00:00:00.000,3,0,0,0", "00:00:00:02.400,3,0,0,0",
+                                       "00:00:00:04.800,3,0,0,0", "00:00:00:30.000,3,0,0,0"})));
   EXPECT_EQ(pal.rate_hz, 25.0);
   // 29.97 Hz timecodes (steps of 2.002 frames) snap to 30.
-  const Take ntsc = read_live_link_csv(write_text(
-      "ntsc.csv", small_csv({"00:00:00:00.000,3,0,0,0", "00:00:00:02.002,3,0,0,0",
-                             "00:00:00:04.004,3,0,0,0"})));
+  const Take ntsc = read_live_link_csv(
+      write_text("ntsc.csv", small_csv({"00:00:00:00.000,3,0,0,0", "00:00:00:02.002,3,0,0,0",
+                                        "00:00:00:04.004,3,0,0,0"})));
   EXPECT_EQ(ntsc.rate_hz, 30.0);
   // Steps of 3 frames: 20 Hz is no common rate and stays as measured.
-  const Take odd = read_live_link_csv(write_text(
-      "odd.csv", small_csv({"00:00:00:00.000,3,0,0,0", "00:00:00:03.000,3,0,0,0",
-                            "00:00:00:06.000,3,0,0,0"})));
+  const Take odd = read_live_link_csv(
+      write_text("odd.csv", small_csv({"00:00:00:00.000,3,0,0,0", "00:00:00:03.000,3,0,0,0",
+                                       "00:00:00:06.000,3,0,0,0"})));
   EXPECT_NEAR(odd.rate_hz, 20.0, 1e-9);
 }
 
 TEST(LiveLinkCsv, RejectsABadTimecode) {
-  for (const std::string tc : {"01:02:03", "01:02:03:xx.500", "01:61:03:04.500",
-                               "01:02:03:60.000", "01-02-03-04.500", "01:02:03:04.", ""}) {
+  for (const std::string tc : {"01:02:03", "01:02:03:xx.500", "01:61:03:04.500", "01:02:03:60.000",
+                               "01-02-03-04.500", "01:02:03:04.", ""}) {
     SCOPED_TRACE(tc);
     std::vector<std::string> rows = kGoodRows;
     rows[1] = tc + ",3,0.4,0.5,-0.6";
@@ -354,12 +355,13 @@ TEST(ArkitToIct, EveryArkitShapeOfARealHeaderIsMapped) {
     EXPECT_GE(take.channel_index(d.arkit), 0) << d.arkit << " is not a Live Link channel";
     ++mapped[d.arkit];
   }
-  const std::set<std::string> unmapped = {"TongueOut",   "HeadYaw",      "HeadPitch",
-                                          "HeadRoll",    "LeftEyeYaw",   "LeftEyePitch",
-                                          "LeftEyeRoll", "RightEyeYaw",  "RightEyePitch",
-                                          "RightEyeRoll"};
+  const std::set<std::string> unmapped = {
+      "TongueOut",    "HeadYaw",     "HeadPitch",   "HeadRoll",      "LeftEyeYaw",
+      "LeftEyePitch", "LeftEyeRoll", "RightEyeYaw", "RightEyePitch", "RightEyeRoll"};
   for (const auto& name : take.channel_names) {
-    const int expected = unmapped.count(name) ? 0 : (name == "BrowInnerUp" || name == "CheekPuff") ? 2 : 1;
+    const int expected = unmapped.count(name)                             ? 0
+                         : (name == "BrowInnerUp" || name == "CheekPuff") ? 2
+                                                                          : 1;
     EXPECT_EQ(mapped[name], expected) << name;
   }
   EXPECT_EQ(take.channel_count() - unmapped.size(), 51u);

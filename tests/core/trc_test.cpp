@@ -41,8 +41,8 @@ std::string small_trc(const std::string& units, int num_frames,
                       const std::vector<std::string>& rows, const std::string& eol = "\n") {
   std::string s = "PathFileType\t4\t(X/Y/Z)\tsmall.trc" + eol +
                   "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\t"
-                  "OrigDataStartFrame\tOrigNumFrames" + eol +
-                  "100\t100\t" + std::to_string(num_frames) + "\t2\t" + units + "\t100\t1\t" +
+                  "OrigDataStartFrame\tOrigNumFrames" +
+                  eol + "100\t100\t" + std::to_string(num_frames) + "\t2\t" + units + "\t100\t1\t" +
                   std::to_string(num_frames) + eol + "Frame#\tTime\tA\t\t\tB\t\t" + eol +
                   "\t\tX1\tY1\tZ1\tX2\tY2\tZ2" + eol + eol;
   for (const auto& r : rows) s += r + eol;
@@ -235,8 +235,9 @@ TEST(Trc, AcceptsCrlfTrailingTabsAndTrailingBlankLines) {
 }
 
 TEST(Trc, TimesCountFromTheFirstRow) {
-  const Take take = read_trc(write_text(
-      "offset.trc", small_trc("cm", 2, {"10\t2.5\t1\t2\t3\t4\t5\t6", "11\t2.75\t1\t2\t3\t4\t5\t6"})));
+  const Take take = read_trc(
+      write_text("offset.trc",
+                 small_trc("cm", 2, {"10\t2.5\t1\t2\t3\t4\t5\t6", "11\t2.75\t1\t2\t3\t4\t5\t6"})));
   EXPECT_EQ(take.timestamps_s, (std::vector<double>{0.0, 0.25}));
   EXPECT_EQ(take.units, Units::Centimetres);
 }
@@ -277,6 +278,12 @@ TEST(Trc, RejectsANonNumericField) {
   const std::string t = read_error(write_text("time.trc", small_trc("mm", 3, rows)));
   EXPECT_TRUE(contains(t, "time.trc' line 7")) << t;
   EXPECT_TRUE(contains(t, "'zero'")) << t;
+
+  rows = kGoodRows;
+  rows[1] = "2\t0.01\t1.6\tinf\t3.6\t4\t5\t6";
+  const std::string inf = read_error(write_text("inf.trc", small_trc("mm", 3, rows)));
+  EXPECT_TRUE(contains(inf, "inf.trc' line 8")) << inf;
+  EXPECT_TRUE(contains(inf, "Y1")) << inf;
 }
 
 TEST(Trc, RejectsAPartlyEmptyMarker) {
