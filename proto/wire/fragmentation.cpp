@@ -20,8 +20,8 @@ std::vector<std::string> split_datagram(std::string_view serialized, std::uint32
   if (options.max_datagram_size <= kMaxFragmentOverhead ||
       options.max_datagram_size > kMaxSplitDatagramSize) {
     throw std::invalid_argument("split_datagram: max_datagram_size " +
-                                std::to_string(options.max_datagram_size) +
-                                " outside (" + std::to_string(kMaxFragmentOverhead) + ", " +
+                                std::to_string(options.max_datagram_size) + " outside (" +
+                                std::to_string(kMaxFragmentOverhead) + ", " +
                                 std::to_string(kMaxSplitDatagramSize) + "]");
   }
   if (serialized.size() <= options.max_datagram_size) {
@@ -30,9 +30,8 @@ std::vector<std::string> split_datagram(std::string_view serialized, std::uint32
   const std::size_t chunk = options.max_datagram_size - kMaxFragmentOverhead;
   const std::size_t count = (serialized.size() + chunk - 1) / chunk;
   if (count > kMaxSplitFragments) {
-    throw std::invalid_argument("split_datagram: message of " +
-                                std::to_string(serialized.size()) + " bytes needs " +
-                                std::to_string(count) + " fragments, more than " +
+    throw std::invalid_argument("split_datagram: message of " + std::to_string(serialized.size()) +
+                                " bytes needs " + std::to_string(count) + " fragments, more than " +
                                 std::to_string(kMaxSplitFragments));
   }
 
@@ -107,8 +106,7 @@ FragmentStatus Reassembler::add(const v1::Fragment& fragment, std::chrono::nanos
   };
   // Checks of the fragment by itself; `offset + length <= size` without overflow.
   if (count == 0 || count > options_.max_fragment_count || index >= count || size == 0 ||
-      size > options_.max_message_size || length == 0 || offset > size ||
-      length > size - offset) {
+      size > options_.max_message_size || length == 0 || offset > size || length > size - offset) {
     return malformed();
   }
   if (partial == partials_.end()) {
@@ -135,8 +133,13 @@ FragmentStatus Reassembler::add(const v1::Fragment& fragment, std::chrono::nanos
       partials_.erase(oldest);
       ++counters_.evicted_incomplete;
     }
-    Partial fresh{key, now, count, 0, std::vector<std::uint32_t>(count, 0),
-                  std::vector<std::uint32_t>(count, 0), std::string()};
+    Partial fresh{key,
+                  now,
+                  count,
+                  0,
+                  std::vector<std::uint32_t>(count, 0),
+                  std::vector<std::uint32_t>(count, 0),
+                  std::string()};
     fresh.data.resize(size);
     partials_.push_back(std::move(fresh));
     partial = partials_.end() - 1;

@@ -40,8 +40,7 @@ struct SplitOptions {
 /// \throw std::invalid_argument when `serialized` is empty, when the options break their
 ///        precondition, or when the message needs more than 65,535 fragments.
 std::vector<std::string> split_datagram(std::string_view serialized, std::uint32_t source_id,
-                                        std::uint32_t message_id,
-                                        const SplitOptions& options = {});
+                                        std::uint32_t message_id, const SplitOptions& options = {});
 
 /// Options of a `Reassembler`; they bound its memory to
 /// max_partial_messages × max_message_size bytes.

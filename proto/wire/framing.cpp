@@ -76,8 +76,8 @@ DecodeResult DelimitedDecoder::next() {
 
   // The varint length, checked against the limit byte by byte, so that an oversize
   // length is rejected as soon as its bits say so, even before its last byte arrived.
-  const std::uint64_t limit = std::min<std::uint64_t>(
-      options_.max_message_size, std::numeric_limits<std::uint32_t>::max());
+  const std::uint64_t limit =
+      std::min<std::uint64_t>(options_.max_message_size, std::numeric_limits<std::uint32_t>::max());
   std::uint64_t length = 0;
   std::size_t prefix = 0;
   bool is_complete = false;
@@ -87,10 +87,8 @@ DecodeResult DelimitedDecoder::next() {
     ++prefix;
     if (length > limit) {
       error_ = "DelimitedDecoder: message length " +
-               (byte & 0x80u ? "of at least " + std::to_string(length)
-                             : std::to_string(length)) +
-                " bytes exceeds the limit of " + std::to_string(limit) +
-               " bytes";
+               (byte & 0x80u ? "of at least " + std::to_string(length) : std::to_string(length)) +
+               " bytes exceeds the limit of " + std::to_string(limit) + " bytes";
       return {DecodeStatus::kFailed, {}};
     }
     if ((byte & 0x80u) == 0) {
@@ -98,8 +96,8 @@ DecodeResult DelimitedDecoder::next() {
       break;
     }
     if (prefix == kMaxVarint32Size) {
-      error_ = "DelimitedDecoder: length varint longer than " +
-               std::to_string(kMaxVarint32Size) + " bytes";
+      error_ = "DelimitedDecoder: length varint longer than " + std::to_string(kMaxVarint32Size) +
+               " bytes";
       return {DecodeStatus::kFailed, {}};
     }
   }

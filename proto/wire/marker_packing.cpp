@@ -48,7 +48,8 @@ void pack_markers(std::span<const float> positions, std::span<const std::uint8_t
                                 " coordinates for " + std::to_string(is_valid.size()) +
                                 " validity flags");
   }
-  pack(positions, [&](std::size_t i) { return is_valid[i] != 0; }, frame);
+  pack(
+      positions, [&](std::size_t i) { return is_valid[i] != 0; }, frame);
 }
 
 void pack_markers(std::span<const float> positions, v1::MarkerFrame& frame) {
@@ -56,7 +57,8 @@ void pack_markers(std::span<const float> positions, v1::MarkerFrame& frame) {
     throw std::invalid_argument("pack_markers: " + std::to_string(positions.size()) +
                                 " coordinates is not a multiple of 3");
   }
-  pack(positions, [](std::size_t) { return true; }, frame);
+  pack(
+      positions, [](std::size_t) { return true; }, frame);
 }
 
 UnpackStatus unpack_markers(const v1::MarkerFrame& frame, std::span<float> positions,
@@ -73,10 +75,10 @@ UnpackStatus unpack_markers(const v1::MarkerFrame& frame, std::span<float> posit
   }
   if (frame.validity().size() != validity_size(count)) return UnpackStatus::kMalformedValidity;
 
-  decode_float32(std::span<const std::byte>(
-                     reinterpret_cast<const std::byte*>(frame.positions().data()),
-                     frame.positions().size()),
-                 positions);
+  decode_float32(
+      std::span<const std::byte>(reinterpret_cast<const std::byte*>(frame.positions().data()),
+                                 frame.positions().size()),
+      positions);
   constexpr float kNan = std::numeric_limits<float>::quiet_NaN();
   for (std::size_t i = 0; i < count; ++i) {
     is_valid[i] = is_marker_valid(frame.validity(), i) ? 1 : 0;

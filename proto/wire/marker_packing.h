@@ -12,9 +12,7 @@
 namespace facerelay::wire {
 
 /// Bytes of a validity bit set for `marker_count` markers: ceil(M / 8).
-constexpr std::size_t validity_size(std::size_t marker_count) {
-  return (marker_count + 7) / 8;
-}
+constexpr std::size_t validity_size(std::size_t marker_count) { return (marker_count + 7) / 8; }
 
 /// Whether marker `index` is set in a validity bit set; false past its end.
 bool is_marker_valid(const std::string& validity, std::size_t index);

@@ -21,10 +21,9 @@ void check_sizes(const char* function, std::size_t coordinates, std::size_t payl
                                 " coordinates is not a multiple of 3");
   }
   if (payload != expected_payload) {
-    throw std::invalid_argument(std::string(function) + ": payload of " +
-                                std::to_string(payload) + " bytes for " +
-                                std::to_string(coordinates / 3) + " vertices, expected " +
-                                std::to_string(expected_payload));
+    throw std::invalid_argument(std::string(function) + ": payload of " + std::to_string(payload) +
+                                " bytes for " + std::to_string(coordinates / 3) +
+                                " vertices, expected " + std::to_string(expected_payload));
   }
 }
 
@@ -85,8 +84,7 @@ void decode_float32(std::span<const std::byte> payload, std::span<float> positio
   }
 }
 
-DeltaInt16Encoding encode_delta_int16(std::span<const float> positions,
-                                      std::span<const float> rest,
+DeltaInt16Encoding encode_delta_int16(std::span<const float> positions, std::span<const float> rest,
                                       std::span<std::byte> payload) {
   check_rest("encode_delta_int16", positions.size(), rest.size());
   check_sizes("encode_delta_int16", positions.size(), payload.size(),
@@ -98,8 +96,10 @@ DeltaInt16Encoding encode_delta_int16(std::span<const float> positions,
   double max_delta = 0.0;
   for (std::size_t i = 0; i < positions.size(); ++i) {
     const double delta = static_cast<double>(positions[i]) - static_cast<double>(rest[i]);
-    if (!std::isfinite(delta)) result.is_finite = false;
-    else max_delta = std::max(max_delta, std::abs(delta));
+    if (!std::isfinite(delta))
+      result.is_finite = false;
+    else
+      max_delta = std::max(max_delta, std::abs(delta));
   }
   result.max_delta = static_cast<float>(max_delta);
   if (!result.is_finite) {

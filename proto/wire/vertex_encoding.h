@@ -68,8 +68,7 @@ inline constexpr float kIctMaxDeltaInt16Error = 0.001f;
 /// \pre positions.size() == rest.size(), positions.size() % 3 == 0,
 ///      payload.size() == delta_int16_payload_size(#V)
 /// \throw std::invalid_argument when a size breaks the precondition.
-DeltaInt16Encoding encode_delta_int16(std::span<const float> positions,
-                                      std::span<const float> rest,
+DeltaInt16Encoding encode_delta_int16(std::span<const float> positions, std::span<const float> rest,
                                       std::span<std::byte> payload);
 
 /// Decodes a delta-int16 payload: positions = rest + scale q (#V by 3).

@@ -51,8 +51,7 @@ std::vector<float> random_floats(std::size_t n, float half_range, std::mt19937& 
 }
 
 // A marker frame of `marker_count` markers with every third one invalid.
-v1::MarkerFrame marker_frame(std::size_t marker_count, std::uint64_t sequence,
-                             std::mt19937& rng) {
+v1::MarkerFrame marker_frame(std::size_t marker_count, std::uint64_t sequence, std::mt19937& rng) {
   std::vector<float> positions = random_floats(3 * marker_count, 20.0f, rng);
   std::vector<std::uint8_t> is_valid(marker_count);
   for (std::size_t i = 0; i < marker_count; ++i) is_valid[i] = i % 3 != 0;
@@ -143,8 +142,8 @@ TEST(Framing, RandomChunkingRecoversEveryMessage) {
     for (const v1::Envelope& expected : sent) {
       v1::Envelope parsed;
       bool clean_eof = false;
-      ASSERT_TRUE(google::protobuf::util::ParseDelimitedFromZeroCopyStream(&parsed, &input,
-                                                                          &clean_eof));
+      ASSERT_TRUE(
+          google::protobuf::util::ParseDelimitedFromZeroCopyStream(&parsed, &input, &clean_eof));
       EXPECT_TRUE(MessageDifferencer::Equals(parsed, expected));
     }
   }
@@ -349,7 +348,8 @@ TEST(Fragmentation, IncompleteMessageExpires) {
   EXPECT_EQ(reassembler.add(fragments.back(), milliseconds(200), out),
             wire::FragmentStatus::kIncomplete);
   std::string other = ten_kb_datagram(2, rng);
-  for (const v1::Fragment& f : fragments_of(other, 7, 2)) reassembler.add(f, milliseconds(400), out);
+  for (const v1::Fragment& f : fragments_of(other, 7, 2))
+    reassembler.add(f, milliseconds(400), out);
   EXPECT_EQ(out, other);
   EXPECT_EQ(reassembler.counters().expired_incomplete, 2u);
   EXPECT_EQ(reassembler.counters().completed, 1u);
@@ -357,9 +357,8 @@ TEST(Fragmentation, IncompleteMessageExpires) {
 
 TEST(Fragmentation, MemoryStaysBoundedUnderLoss) {
   std::mt19937 rng(6);
-  const wire::ReassemblerOptions options{.max_message_size = 16384,
-                                         .max_partial_messages = 8,
-                                         .max_age = std::chrono::seconds(1000)};
+  const wire::ReassemblerOptions options{
+      .max_message_size = 16384, .max_partial_messages = 8, .max_age = std::chrono::seconds(1000)};
   wire::Reassembler reassembler(options);
   const std::string message = ten_kb_datagram(1, rng);
   std::vector<v1::Fragment> fragments = fragments_of(message, 1, 0);
@@ -502,8 +501,7 @@ TEST(VertexEncoding, Float32RoundTripIsBitExact) {
     ASSERT_EQ(std::bit_cast<std::uint32_t>(decoded[i]), std::bit_cast<std::uint32_t>(positions[i]))
         << "coordinate " << i;
   }
-  EXPECT_THROW(wire::encode_float32(positions, as_bytes(payload).first(12)),
-               std::invalid_argument);
+  EXPECT_THROW(wire::encode_float32(positions, as_bytes(payload).first(12)), std::invalid_argument);
 }
 
 TEST(VertexEncoding, DeltaInt16ErrorWithinBoundAndHalfTheSize) {
@@ -537,10 +535,11 @@ TEST(VertexEncoding, DeltaInt16ErrorWithinBoundAndHalfTheSize) {
     max_error = std::max(max_error, error);
   }
   EXPECT_LE(max_error, wire::kIctMaxDeltaInt16Error);
-  std::printf("delta-int16, 26,719 vertices, max |delta| %.4f cm: scale %.3g cm, bound %.3g mm, "
-              "max error %.3g mm, %zu bytes (float32 %zu)\n",
-              encoding.max_delta, encoding.scale, 10.0 * encoding.error_bound, 10.0 * max_error,
-              payload.size(), wire::float32_payload_size(kIctVertexCount));
+  std::printf(
+      "delta-int16, 26,719 vertices, max |delta| %.4f cm: scale %.3g cm, bound %.3g mm, "
+      "max error %.3g mm, %zu bytes (float32 %zu)\n",
+      encoding.max_delta, encoding.scale, 10.0 * encoding.error_bound, 10.0 * max_error,
+      payload.size(), wire::float32_payload_size(kIctVertexCount));
 }
 
 TEST(VertexEncoding, DeltaInt16ReportsBoundTooLargeForHugeMotion) {
@@ -628,8 +627,10 @@ TEST(MarkerPacking, RoundTripWithValidityBits) {
     const bool expected = is_valid[i] != 0 && i != 5;
     EXPECT_EQ(out_valid[i] != 0, expected) << "marker " << i;
     for (int k = 0; k < 3; ++k) {
-      if (expected) EXPECT_EQ(out[3 * i + k], positions[3 * i + k]);
-      else EXPECT_TRUE(std::isnan(out[3 * i + k]));
+      if (expected)
+        EXPECT_EQ(out[3 * i + k], positions[3 * i + k]);
+      else
+        EXPECT_TRUE(std::isnan(out[3 * i + k]));
     }
   }
 
