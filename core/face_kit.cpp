@@ -96,10 +96,14 @@ void check_options(const SynthOptions& o) {
     throw InvalidInputError("synth: " + what + ", got " + std::to_string(value));
   };
   if (!(o.noise_mm >= 0.0)) fail("noise σ must be non-negative", o.noise_mm);
-  if (!(o.head_translation_mm >= 0.0)) fail("head translation bound must be non-negative", o.head_translation_mm);
-  if (!(o.head_rotation_deg >= 0.0)) fail("head rotation bound must be non-negative", o.head_rotation_deg);
-  if (!(o.dropout_rate >= 0.0 && o.dropout_rate < 1.0)) fail("dropout rate must be in [0, 1)", o.dropout_rate);
-  if (!(o.dropout_burst_frames >= 1.0)) fail("dropout burst must be at least 1 frame", o.dropout_burst_frames);
+  if (!(o.head_translation_mm >= 0.0))
+    fail("head translation bound must be non-negative", o.head_translation_mm);
+  if (!(o.head_rotation_deg >= 0.0))
+    fail("head rotation bound must be non-negative", o.head_rotation_deg);
+  if (!(o.dropout_rate >= 0.0 && o.dropout_rate < 1.0))
+    fail("dropout rate must be in [0, 1)", o.dropout_rate);
+  if (!(o.dropout_burst_frames >= 1.0))
+    fail("dropout burst must be at least 1 frame", o.dropout_burst_frames);
   // A chain whose bursts last b frames on average can drop at most b / (b + 1) of the
   // samples (a new burst starting the frame after every burst).
   const double most = o.dropout_burst_frames / (o.dropout_burst_frames + 1.0);
@@ -108,7 +112,8 @@ void check_options(const SynthOptions& o) {
              std::to_string(o.dropout_burst_frames) + " frames",
          o.dropout_rate);
   }
-  if (!(o.rate_hz >= 0.0) || !std::isfinite(o.rate_hz)) fail("output rate must be non-negative", o.rate_hz);
+  if (!(o.rate_hz >= 0.0) || !std::isfinite(o.rate_hz))
+    fail("output rate must be non-negative", o.rate_hz);
 }
 
 /// Head poses of the take's HeadYaw, HeadPitch, HeadRoll channels (identity at lost frames).
@@ -119,14 +124,18 @@ std::vector<Eigen::Isometry3d> take_head_path(const Take& take, const Eigen::Vec
   if (yaw < 0 || pitch < 0 || roll < 0) {
     throw InvalidInputError(
         "synth: head motion 'take' needs the HeadYaw, HeadPitch and HeadRoll channels, the "
-        "take lacks " + std::string(yaw < 0 ? "HeadYaw" : pitch < 0 ? "HeadPitch" : "HeadRoll"));
+        "take lacks " +
+        std::string(yaw < 0     ? "HeadYaw"
+                    : pitch < 0 ? "HeadPitch"
+                                : "HeadRoll"));
   }
   std::vector<Eigen::Isometry3d> poses(take.frame_count(), Eigen::Isometry3d::Identity());
   for (std::size_t f = 0; f < take.frame_count(); ++f) {
     const double a = take.channel(f, static_cast<std::size_t>(yaw));
     const double b = take.channel(f, static_cast<std::size_t>(pitch));
     const double c = take.channel(f, static_cast<std::size_t>(roll));
-    if (take.frame_valid[f] == 0 || !std::isfinite(a) || !std::isfinite(b) || !std::isfinite(c)) continue;
+    if (take.frame_valid[f] == 0 || !std::isfinite(a) || !std::isfinite(b) || !std::isfinite(c))
+      continue;
     poses[f] = pose_about(head_rotation(a, b, c), pivot, Eigen::Vector3d::Zero());
   }
   return poses;
@@ -224,7 +233,8 @@ ExpressionTrack expression_track(const Take& live_link, const FaceModel& model) 
 Take resample_channels(const Take& take, double rate_hz) {
   take.check();
   if (!(rate_hz > 0.0) || !std::isfinite(rate_hz)) {
-    throw InvalidInputError("resample_channels: rate must be positive, got " + std::to_string(rate_hz));
+    throw InvalidInputError("resample_channels: rate must be positive, got " +
+                            std::to_string(rate_hz));
   }
   const std::size_t n = take.frame_count();
   if (n == 0) throw InvalidInputError("resample_channels: the take has no frames");
@@ -258,16 +268,19 @@ Take resample_channels(const Take& take, double rate_hz) {
     const double alpha = j + 1 < n ? std::max(0.0, (t - ts[j]) / (ts[j + 1] - ts[j])) : 0.0;
     out.timestamps_s[k] = t;
     if (first_timecode) {
-      out.timecodes[k] = timecode_at(first_timecode->seconds_of_day() + (t - t0), first_timecode->base_rate);
+      out.timecodes[k] =
+          timecode_at(first_timecode->seconds_of_day() + (t - t0), first_timecode->base_rate);
     }
-    const bool is_valid = take.frame_valid[j] != 0 && (alpha == 0.0 || take.frame_valid[j + 1] != 0);
+    const bool is_valid =
+        take.frame_valid[j] != 0 && (alpha == 0.0 || take.frame_valid[j + 1] != 0);
     if (!is_valid) {
       out.frame_valid[k] = 0;
       continue;
     }
     for (std::size_t c = 0; c < C; ++c) {
       const double a = take.channel(j, c);
-      out.channels[k * C + c] = alpha == 0.0 ? a : (1.0 - alpha) * a + alpha * take.channel(j + 1, c);
+      out.channels[k * C + c] =
+          alpha == 0.0 ? a : (1.0 - alpha) * a + alpha * take.channel(j + 1, c);
     }
   }
   return out;
@@ -279,15 +292,16 @@ std::vector<Eigen::Isometry3d> synthetic_head_path(std::span<const double> times
   std::mt19937_64 rng = random_stream(options.seed, Stream::HeadPath);
   std::vector<SinePath> dof;  // x, y, z, yaw, pitch, roll
   for (int i = 0; i < 6; ++i) dof.emplace_back(rng);
-  const double translation_cm = options.head_translation_mm / millimetres_per_unit(Units::Centimetres);
+  const double translation_cm =
+      options.head_translation_mm / millimetres_per_unit(Units::Centimetres);
   const double rotation_rad = options.head_rotation_deg * std::numbers::pi / 180.0;
   std::vector<Eigen::Isometry3d> poses;
   poses.reserve(times_s.size());
   for (const double t : times_s) {
     const Eigen::Vector3d d(translation_cm * dof[0](t), translation_cm * dof[1](t),
                             translation_cm * dof[2](t));
-    const Eigen::Matrix3d R = head_rotation(rotation_rad * dof[3](t), rotation_rad * dof[4](t),
-                                            rotation_rad * dof[5](t));
+    const Eigen::Matrix3d R =
+        head_rotation(rotation_rad * dof[3](t), rotation_rad * dof[4](t), rotation_rad * dof[5](t));
     poses.push_back(pose_about(R, pivot, d));
   }
   return poses;
@@ -357,7 +371,8 @@ SynthResult synth(const FaceModel& model, const MarkerLayout& layout, const Vert
       // Every stream advances on every sample, so each is independent of the others
       // and of the lost frames.
       Eigen::Vector3d jitter = Eigen::Vector3d::Zero();
-      if (sigma_cm > 0.0) jitter = Eigen::Vector3d(noise(noise_rng), noise(noise_rng), noise(noise_rng));
+      if (sigma_cm > 0.0)
+        jitter = Eigen::Vector3d(noise(noise_rng), noise(noise_rng), noise(noise_rng));
       bool is_dropped = false;
       if (chains.is_active()) {
         const auto [dropped, started] = chains.step(m, f == 0);
@@ -385,9 +400,9 @@ GroundTruth::GroundTruth(const FaceModel& model, Vertices target, ExpressionTrac
                             " vertices, the model " + std::to_string(model.vertex_count()));
   }
   if (track_.expression_names != model.expression_names()) {
-    throw InvalidInputError("GroundTruth: the track's " + std::to_string(track_.expression_count()) +
-                            " expressions are not the model's " +
-                            std::to_string(model.expression_count()));
+    throw InvalidInputError(
+        "GroundTruth: the track's " + std::to_string(track_.expression_count()) +
+        " expressions are not the model's " + std::to_string(model.expression_count()));
   }
   if (track_.weights.size() != track_.frame_count() * track_.expression_count() ||
       track_.frame_valid.size() != track_.frame_count()) {
@@ -409,7 +424,8 @@ bool GroundTruth::frame(std::size_t f, Vertices& out) const {
   return is_valid(f);
 }
 
-bool GroundTruth::frame_at(std::size_t f, std::span<const int> vertex_indices, Vertices& out) const {
+bool GroundTruth::frame_at(std::size_t f, std::span<const int> vertex_indices,
+                           Vertices& out) const {
   model_->evaluate_at(target_, weights(f, "GroundTruth::frame_at"), vertex_indices, out);
   return is_valid(f);
 }

@@ -106,8 +106,8 @@ struct SynthResult {
   /// #frames head poses, cm: a valid marker before noise is pose · (actor + Σ w_e Δ_e).
   std::vector<Eigen::Isometry3d> head_poses;
   Eigen::Vector3d pivot = Eigen::Vector3d::Zero();  ///< the point rotations turn about, cm
-  std::size_t lost_frames = 0;  ///< frames with every marker invalid (tracking lost)
-  std::size_t dropouts = 0;     ///< marker samples dropped on frames that were not lost
+  std::size_t lost_frames = 0;     ///< frames with every marker invalid (tracking lost)
+  std::size_t dropouts = 0;        ///< marker samples dropped on frames that were not lost
   std::size_t dropout_bursts = 0;  ///< bursts that dropped at least one such sample
 };
 

@@ -23,7 +23,8 @@ std::vector<std::filesystem::path> expression_files(const std::filesystem::path&
   }
   std::vector<std::filesystem::path> files;
   for (const auto& entry : std::filesystem::directory_iterator(folder)) {
-    if (entry.is_regular_file() && entry.path().extension() == ".obj") files.push_back(entry.path());
+    if (entry.is_regular_file() && entry.path().extension() == ".obj")
+      files.push_back(entry.path());
   }
   if (files.empty()) {
     throw InvalidInputError("FaceModel: no expression OBJ in '" + folder.string() + "'");
@@ -116,8 +117,7 @@ void FaceModel::check_arguments(const Vertices& identity, std::span<const double
   }
   if (weights.size() != expression_count()) {
     throw InvalidInputError(std::string(function) + ": " + std::to_string(weights.size()) +
-                            " weights for " + std::to_string(expression_count()) +
-                            " expressions");
+                            " weights for " + std::to_string(expression_count()) + " expressions");
   }
 }
 

@@ -61,7 +61,9 @@ class FaceModel {
   /// Δ_e as #V by 3 (allocates; for inspection and tests).
   Vertices delta(std::size_t e) const;
   /// Bytes held by the deltas.
-  std::size_t delta_bytes() const { return static_cast<std::size_t>(deltas_.size()) * sizeof(float); }
+  std::size_t delta_bytes() const {
+    return static_cast<std::size_t>(deltas_.size()) * sizeof(float);
+  }
 
   /// out = identity + Σ_e weights[e] Δ_e for every vertex. Expressions of weight zero
   /// cost nothing.

@@ -69,9 +69,12 @@ enum class Format { C3d, Trc, Csv };
 
 const char* format_name(Format f) {
   switch (f) {
-    case Format::C3d: return "C3D";
-    case Format::Trc: return "TRC";
-    case Format::Csv: return "Live Link Face CSV";
+    case Format::C3d:
+      return "C3D";
+    case Format::Trc:
+      return "TRC";
+    case Format::Csv:
+      return "Live Link Face CSV";
   }
   return "?";
 }
@@ -90,9 +93,12 @@ Format format_of(const fs::path& path) {
 
 Take read_take(const fs::path& path, Format format) {
   switch (format) {
-    case Format::C3d: return read_c3d(path);
-    case Format::Trc: return read_trc(path);
-    case Format::Csv: return read_live_link_csv(path);
+    case Format::C3d:
+      return read_c3d(path);
+    case Format::Trc:
+      return read_trc(path);
+    case Format::Csv:
+      return read_live_link_csv(path);
   }
   return {};
 }
@@ -112,9 +118,12 @@ void write_marker_take(const fs::path& path, Format format, const Take& take) {
 
 const char* units_name(Units u) {
   switch (u) {
-    case Units::Millimetres: return "mm";
-    case Units::Centimetres: return "cm";
-    case Units::Metres: return "m";
+    case Units::Millimetres:
+      return "mm";
+    case Units::Centimetres:
+      return "cm";
+    case Units::Metres:
+      return "m";
   }
   return "?";
 }
@@ -175,10 +184,10 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
 }
 
 int run_synth(const std::vector<std::string>& args) {
-  const auto options = parse_options(
-      args, {"--kit", "--layout", "--actor", "--take", "--out", "--noise-mm", "--head-motion",
-             "--head-translation-mm", "--head-rotation-deg", "--dropout-rate", "--dropout-burst",
-             "--rate", "--seed"});
+  const auto options =
+      parse_options(args, {"--kit", "--layout", "--actor", "--take", "--out", "--noise-mm",
+                           "--head-motion", "--head-translation-mm", "--head-rotation-deg",
+                           "--dropout-rate", "--dropout-burst", "--rate", "--seed"});
   const fs::path layout_path = required(options, "--layout");
   const fs::path actor_path = required(options, "--actor");
   const fs::path take_path = required(options, "--take");
@@ -186,18 +195,22 @@ int run_synth(const std::vector<std::string>& args) {
   const fs::path kit = options.count("--kit") ? fs::path(options.at("--kit"))
                                               : fs::path(FACERELAY_DATA_DIR "/ict-facekit");
   SynthOptions synth_options;
-  if (options.count("--noise-mm")) synth_options.noise_mm = parse_number("--noise-mm", options.at("--noise-mm"));
+  if (options.count("--noise-mm"))
+    synth_options.noise_mm = parse_number("--noise-mm", options.at("--noise-mm"));
   if (options.count("--head-translation-mm")) {
-    synth_options.head_translation_mm = parse_number("--head-translation-mm", options.at("--head-translation-mm"));
+    synth_options.head_translation_mm =
+        parse_number("--head-translation-mm", options.at("--head-translation-mm"));
   }
   if (options.count("--head-rotation-deg")) {
-    synth_options.head_rotation_deg = parse_number("--head-rotation-deg", options.at("--head-rotation-deg"));
+    synth_options.head_rotation_deg =
+        parse_number("--head-rotation-deg", options.at("--head-rotation-deg"));
   }
   if (options.count("--dropout-rate")) {
     synth_options.dropout_rate = parse_number("--dropout-rate", options.at("--dropout-rate"));
   }
   if (options.count("--dropout-burst")) {
-    synth_options.dropout_burst_frames = parse_number("--dropout-burst", options.at("--dropout-burst"));
+    synth_options.dropout_burst_frames =
+        parse_number("--dropout-burst", options.at("--dropout-burst"));
   }
   if (options.count("--rate")) {
     synth_options.rate_hz = parse_number("--rate", options.at("--rate"));
@@ -249,11 +262,14 @@ int run_synth(const std::vector<std::string>& args) {
               static_cast<double>(m.frame_count()) / m.rate_hz);
   std::printf("  markers      %zu (%s, actor %s), %s\n", m.marker_count(), layout.name.c_str(),
               actor_path.filename().string().c_str(), units_name(m.units));
-  std::printf("  lost frames  %zu (tracking lost in the take: every marker invalid)\n", result.lost_frames);
-  std::printf("  dropouts     %zu marker samples (%.2f %% of tracked frames' samples) in %zu bursts; "
-              "rate %g, mean burst %g frames\n",
-              result.dropouts, samples ? 100.0 * static_cast<double>(result.dropouts) / static_cast<double>(samples) : 0.0,
-              result.dropout_bursts, synth_options.dropout_rate, synth_options.dropout_burst_frames);
+  std::printf("  lost frames  %zu (tracking lost in the take: every marker invalid)\n",
+              result.lost_frames);
+  std::printf(
+      "  dropouts     %zu marker samples (%.2f %% of tracked frames' samples) in %zu bursts; "
+      "rate %g, mean burst %g frames\n",
+      result.dropouts,
+      samples ? 100.0 * static_cast<double>(result.dropouts) / static_cast<double>(samples) : 0.0,
+      result.dropout_bursts, synth_options.dropout_rate, synth_options.dropout_burst_frames);
   std::printf("  noise        %g mm per axis\n", synth_options.noise_mm);
   if (synth_options.head_motion == HeadMotion::Synthetic) {
     std::printf("  head motion  synthetic (within %g mm per axis, %g deg per angle)\n",
@@ -262,10 +278,11 @@ int run_synth(const std::vector<std::string>& args) {
     std::printf("  head motion  %s\n", motion.c_str());
   }
   std::printf("  seed         %llu\n", static_cast<unsigned long long>(synth_options.seed));
-  std::printf("  timing       kit load %.2f s (%zu vertices, %zu expressions, %.1f MB of deltas), "
-              "synth %.3f s, write %.3f s\n",
-              load_s, model.vertex_count(), model.expression_count(),
-              static_cast<double>(model.delta_bytes()) / 1e6, synth_s, write_s);
+  std::printf(
+      "  timing       kit load %.2f s (%zu vertices, %zu expressions, %.1f MB of deltas), "
+      "synth %.3f s, write %.3f s\n",
+      load_s, model.vertex_count(), model.expression_count(),
+      static_cast<double>(model.delta_bytes()) / 1e6, synth_s, write_s);
   std::printf("  output       %s\n", out_path.string().c_str());
   return 0;
 }
@@ -295,7 +312,8 @@ int run_convert(const std::vector<std::string>& args) {
   }
   std::printf("convert %s (%s) -> %s (%s): %zu frames, %zu %s\n", in.string().c_str(),
               format_name(in_format), out.string().c_str(), format_name(out_format),
-              take.frame_count(), out_format == Format::Csv ? take.channel_count() : take.marker_count(),
+              take.frame_count(),
+              out_format == Format::Csv ? take.channel_count() : take.marker_count(),
               out_format == Format::Csv ? "channels" : "markers");
   return 0;
 }
@@ -311,22 +329,27 @@ int run_summary(const std::vector<std::string>& args) {
   std::printf("file       %s\n", path.string().c_str());
   std::printf("format     %s\n", format_name(format));
   std::printf("frames     %zu\n", frames);
-  if (take.marker_count() > 0 || format != Format::Csv) std::printf("markers    %zu\n", take.marker_count());
-  if (take.channel_count() > 0 || format == Format::Csv) std::printf("channels   %zu\n", take.channel_count());
+  if (take.marker_count() > 0 || format != Format::Csv)
+    std::printf("markers    %zu\n", take.marker_count());
+  if (take.channel_count() > 0 || format == Format::Csv)
+    std::printf("channels   %zu\n", take.channel_count());
   std::printf("rate       %g Hz\n", take.rate_hz);
-  std::printf("duration   %.3f s\n", take.rate_hz > 0.0 ? static_cast<double>(frames) / take.rate_hz : 0.0);
+  std::printf("duration   %.3f s\n",
+              take.rate_hz > 0.0 ? static_cast<double>(frames) / take.rate_hz : 0.0);
   if (take.marker_count() > 0) {
     std::printf("units      %s\n", units_name(take.units));
     std::size_t invalid = 0, empty_frames = 0;
     for (std::size_t f = 0; f < frames; ++f) {
       std::size_t invalid_here = 0;
-      for (std::size_t m = 0; m < take.marker_count(); ++m) invalid_here += take.is_valid(f, m) ? 0 : 1;
+      for (std::size_t m = 0; m < take.marker_count(); ++m)
+        invalid_here += take.is_valid(f, m) ? 0 : 1;
       invalid += invalid_here;
       empty_frames += invalid_here == take.marker_count() ? 1 : 0;
     }
     const std::size_t samples = frames * take.marker_count();
-    std::printf("invalid    %zu of %zu marker samples (%.2f %%)\n", invalid, samples,
-                samples ? 100.0 * static_cast<double>(invalid) / static_cast<double>(samples) : 0.0);
+    std::printf(
+        "invalid    %zu of %zu marker samples (%.2f %%)\n", invalid, samples,
+        samples ? 100.0 * static_cast<double>(invalid) / static_cast<double>(samples) : 0.0);
     std::printf("empty      %zu frames with no valid marker\n", empty_frames);
   } else {
     std::printf("lost       %zu frames (tracking lost)\n", lost);

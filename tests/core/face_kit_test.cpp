@@ -39,7 +39,8 @@ Take live_link_take(std::size_t frames) {
   for (const char* extra : {"TongueOut", "HeadYaw", "HeadPitch", "HeadRoll"}) {
     take.channel_names.emplace_back(extra);
   }
-  for (std::size_t f = 0; f < frames; ++f) take.timestamps_s.push_back(static_cast<double>(f) / 30.0);
+  for (std::size_t f = 0; f < frames; ++f)
+    take.timestamps_s.push_back(static_cast<double>(f) / 30.0);
   take.timecodes.assign(frames, std::nullopt);
   take.frame_valid.assign(frames, 1);
   take.channels.assign(frames * take.channel_count(), 0.0);
@@ -68,9 +69,12 @@ class FaceKit : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     model_ = std::make_unique<FaceModel>(test::ict_kit());
-    layout_ = std::make_unique<MarkerLayout>(read_marker_layout(test::ict_kit() / "markers/ict39.json"));
-    actor_ = std::make_unique<Vertices>(read_obj_vertices(test::ict_kit() / "identities/actor.obj"));
-    jaw_open_ = std::make_unique<Vertices>(read_obj_vertices(test::ict_kit() / "expressions/jawOpen.obj"));
+    layout_ =
+        std::make_unique<MarkerLayout>(read_marker_layout(test::ict_kit() / "markers/ict39.json"));
+    actor_ =
+        std::make_unique<Vertices>(read_obj_vertices(test::ict_kit() / "identities/actor.obj"));
+    jaw_open_ =
+        std::make_unique<Vertices>(read_obj_vertices(test::ict_kit() / "expressions/jawOpen.obj"));
   }
   static void TearDownTestSuite() {
     model_.reset();
@@ -252,7 +256,8 @@ TEST_F(FaceKit, DropoutsComeNearTheRequestedRateInBursts) {
   options.seed = 7;
   const SynthResult r = synth(model(), layout(), actor(), take, options);
   const std::size_t samples = r.markers.valid.size();
-  const auto invalid = static_cast<std::size_t>(std::count(r.markers.valid.begin(), r.markers.valid.end(), 0));
+  const auto invalid =
+      static_cast<std::size_t>(std::count(r.markers.valid.begin(), r.markers.valid.end(), 0));
   EXPECT_EQ(invalid, r.dropouts);
   const double rate = static_cast<double>(r.dropouts) / static_cast<double>(samples);
   EXPECT_NEAR(rate, 0.08, 0.015);
@@ -300,14 +305,16 @@ TEST_F(FaceKit, SyntheticHeadMotionStaysInBoundsAndMovesMarkersRigidly) {
     EXPECT_LE(d_mm.cwiseAbs().maxCoeff(), 15.0 + 1e-9);
     most_d = std::max(most_d, d_mm.cwiseAbs().maxCoeff());
     for (std::size_t m = 0; m < moving.markers.marker_count(); ++m) {
-      const Eigen::Vector3d expected = pose.linear() * still.markers.position(f, m) + pose.translation();
+      const Eigen::Vector3d expected =
+          pose.linear() * still.markers.position(f, m) + pose.translation();
       worst_marker = std::max(worst_marker, (moving.markers.position(f, m) - expected).norm());
     }
   }
   EXPECT_LT(worst_marker, 1e-9);
   EXPECT_GT(most_d, 0.3 * 15.0);  // the path does move
   EXPECT_GT(most_angle, 0.3 * bound_rad);
-  for (const auto& pose : still.head_poses) EXPECT_TRUE(pose.isApprox(Eigen::Isometry3d::Identity()));
+  for (const auto& pose : still.head_poses)
+    EXPECT_TRUE(pose.isApprox(Eigen::Isometry3d::Identity()));
 }
 
 TEST_F(FaceKit, TakeHeadMotionTurnsAboutThePivot) {
@@ -317,7 +324,8 @@ TEST_F(FaceKit, TakeHeadMotionTurnsAboutThePivot) {
   options.head_motion = HeadMotion::Take;
   const SynthResult r = synth(model(), layout(), actor(), take, options);
   EXPECT_TRUE(r.head_poses[0].isApprox(Eigen::Isometry3d::Identity()));
-  const Eigen::Matrix3d expected = Eigen::AngleAxisd(0.2, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  const Eigen::Matrix3d expected =
+      Eigen::AngleAxisd(0.2, Eigen::Vector3d::UnitY()).toRotationMatrix();
   EXPECT_LT((r.head_poses[1].linear() - expected).norm(), 1e-12);
   EXPECT_LT((r.head_poses[1] * r.pivot - r.pivot).norm(), 1e-12);
 }
@@ -375,7 +383,8 @@ TEST_F(FaceKit, AlexRom3WritesC3dAndTrcThatReadBack) {
   EXPECT_EQ(r.markers.frame_count(), take.frame_count());
   EXPECT_EQ(r.markers.marker_count(), 39u);
 
-  const auto dir = std::filesystem::temp_directory_path() / ("facerelay_kit_test_" + std::to_string(::getpid()));
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("facerelay_kit_test_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   write_c3d(dir / "alex_rom_3.c3d", r.markers);
   write_trc(dir / "alex_rom_3.trc", r.markers);
