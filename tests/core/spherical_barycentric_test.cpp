@@ -84,16 +84,33 @@ TEST(SphericalTriangleArea, TinyTriangleMatchesAnalyticAndPlanarArea) {
   EXPECT_NEAR(area, analytic, 1e-10 * analytic);
   EXPECT_NEAR(area, planar, 1e-8 * planar);
 
-  // Rotated anywhere (inputs rounded again), still the planar area to 1e-8.
+  // Rotated anywhere (inputs rounded again): still the planar area to 1e-8, and the stored
+  // inputs' area in long double to ~1e-15, where the plain triple product loses digits.
   std::mt19937_64 rng(11);
+  double worst_difference_form = 0.0, worst_plain = 0.0;
   for (int k = 0; k < 50; ++k) {
     const Eigen::Matrix3d R =
         Eigen::Quaterniond(Eigen::Vector4d(test::random_unit_vector(rng).homogeneous().normalized()))
             .toRotationMatrix();
     const Vector3d ra = (R * a).normalized(), rb = (R * b).normalized(), rc = (R * c).normalized();
     const double rotated_planar = 0.5 * (rb - ra).cross(rc - ra).norm();
-    EXPECT_NEAR(spherical_triangle_area(ra, rb, rc), rotated_planar, 1e-8 * rotated_planar);
+    const double rotated = spherical_triangle_area(ra, rb, rc);
+    EXPECT_NEAR(rotated, rotated_planar, 1e-8 * rotated_planar);
+    const Eigen::Matrix<long double, 3, 1> la = ra.cast<long double>(),
+                                           lb = rb.cast<long double>(),
+                                           lc = rc.cast<long double>();
+    const long double reference =
+        2 * std::atan2(la.dot((lb - la).cross(lc - la)), 1 + la.dot(lb) + lb.dot(lc) + lc.dot(la));
+    const double rotated_plain =
+        2.0 * std::atan2(ra.dot(rb.cross(rc)), 1.0 + ra.dot(rb) + rb.dot(rc) + rc.dot(ra));
+    worst_difference_form = std::max(
+        worst_difference_form, static_cast<double>(std::abs(rotated - reference) / reference));
+    worst_plain = std::max(worst_plain,
+                           static_cast<double>(std::abs(rotated_plain - reference) / reference));
   }
+  std::cout << "tiny triangles rotated: worst relative error difference form "
+            << worst_difference_form << ", plain triple product " << worst_plain << "\n";
+  EXPECT_LT(worst_difference_form, 1e-13);
 }
 
 // An isosceles needle: base L on the equator, apex at latitude w over its midpoint. Two right
