@@ -1,0 +1,95 @@
+#pragma once
+// The mouth (SPEC.md step 6). The lip line separates the upper lip from the lower one:
+// on an open mouth it is the mouth's boundary between the two corners, on a mouth
+// stitched shut it is the Dijkstra shortest path between the corners, along which the
+// surface is cut (path vertices duplicated, each copy attached to one lip). Each vertex
+// is then on the upper or the lower lip by whether its shortest path to the upper-lip
+// key point crosses the lip line; only key points of its own lip may move it.
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "core/mesh.h"
+#include "core/mesh_topology.h"
+
+namespace facerelay {
+
+/// Dijkstra shortest path along mesh edges, edge length the Euclidean distance of `V`.
+/// Returns the vertices from `from` to `to`, both included; empty when `to` cannot be
+/// reached (an expected "no result", not an error). Vertices with a non-zero entry in
+/// `blocked` (#V or empty) are never entered; the endpoints may be blocked.
+/// \throw InvalidInputError when `from` or `to` is not a vertex of `adjacency`.
+std::vector<int> shortest_path(const Vertices& V, const VertexAdjacency& adjacency, int from,
+                               int to, std::span<const std::uint8_t> blocked = {});
+
+/// The two edges of the mouth, both from the right corner (index 0 of the layout's
+/// mouth_corners) to the left one, corners included. On a cut mouth the two arcs have
+/// the same length and `lower[i]` is the copy of `upper[i]`; on an open mouth they are
+/// the two halves of the boundary loop.
+struct LipLine {
+  std::vector<int> upper;
+  std::vector<int> lower;
+  /// The line continued outwards beyond each corner (shortest paths from the corner
+  /// away from the mouth centre, `extension_ratio` of the mouth width long): a wall that
+  /// the crossing test's paths may not pass, so that a path from a lower-lip vertex to
+  /// the upper lip cannot go round a corner without crossing the line.
+  std::vector<int> extension;
+};
+
+/// Length of each of the lip line's extensions beyond the corners, as a fraction of the
+/// distance between the corners.
+inline constexpr double kLipLineExtensionRatio = 0.6;
+
+/// Open mouth: of the boundary loops of the faces that use no blocked vertex, the one
+/// that comes nearest to both corners (in sum of Euclidean distances) is the mouth; it
+/// is split at its vertices nearest each corner, and the half nearer the upper-lip key
+/// vertex (mean distance) is the upper lip.
+/// \param V  #V by 3 positions.  \param F  #F by 3 triangles, consistently oriented.
+/// \param corners  the right and left mouth-corner vertices (markers near the mouth).
+/// \param blocked  #V or empty: vertices inside the head (a mouth socket) whose faces
+///        close the mouth from inside and must be left out.
+/// \throw InvalidInputError when no boundary loop is left, or the loop's corner
+///        vertices coincide.
+LipLine open_mouth_lip_line(const Vertices& V, const Triangles& F,
+                            const std::array<int, 2>& corners, int upper_key_vertex,
+                            std::span<const std::uint8_t> blocked = {});
+
+/// A stitched mouth cut open along the lip line.
+struct MouthCut {
+  Vertices V;                      ///< the input's vertices, then one copy per cut vertex
+  Triangles F;                     ///< lower-lip faces re-pointed to the copies
+  std::vector<int> source_vertex;  ///< #V_cut: the input vertex each vertex comes from
+  LipLine line;                    ///< upper = path vertices, lower = their copies
+};
+
+/// Stitched mouth: the Dijkstra shortest path between the corners (avoiding `blocked`)
+/// is the lip line. Every path vertex but the two corners is duplicated; the faces on
+/// the lower side of the path (the side farther from the upper-lip key vertex) take the
+/// copy. The result has an open mouth whose boundary is the lip line.
+/// \pre F is an edge-manifold, consistently oriented triangle mesh; the path's interior
+///      vertices are interior vertices of the mesh.
+/// \throw InvalidInputError when the corners are not connected, the path has no
+///        interior vertex, or it runs along the mesh boundary.
+MouthCut cut_stitched_mouth(const Vertices& V, const Triangles& F,
+                            const std::array<int, 2>& corners, int upper_key_vertex,
+                            std::span<const std::uint8_t> blocked = {});
+
+enum class LipSide : std::uint8_t { Upper = 0, Lower = 1 };
+
+/// The crossing test: Dijkstra from the upper-lip key vertices (several sources: a
+/// vertex takes the path to its nearest upper-lip key point) over the mesh edges plus
+/// bridges joining the two arcs of the lip line (on a cut mouth each vertex to its copy;
+/// on an open mouth each arc vertex to the nearest vertex of the other arc). A vertex
+/// whose shortest path uses a bridge crosses the lip line: it is on the lower lip. The
+/// vertices of the line itself are on their own arc's lip; the corners are Upper.
+/// Vertices that cannot be reached (blocked, or another part) are Upper and flagged in
+/// `reached` when given.
+/// \param V #V by 3, \param adjacency over the same #V, \param blocked #V or empty.
+std::vector<LipSide> lip_sides(const Vertices& V, const VertexAdjacency& adjacency,
+                               const LipLine& line, std::span<const int> upper_key_vertices,
+                               std::span<const std::uint8_t> blocked = {},
+                               std::vector<std::uint8_t>* reached = nullptr);
+
+}  // namespace facerelay
