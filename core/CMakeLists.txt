@@ -16,6 +16,9 @@ add_library(facerelay_core
   spherical_parameterization.cpp
   spherical_barycentric.cpp
   transition_band.cpp
+  head_stabilization.cpp
+  gap_fill.cpp
+  local_frame_retarget.cpp
 )
 add_library(facerelay::core ALIAS facerelay_core)
 target_include_directories(facerelay_core PUBLIC ${PROJECT_SOURCE_DIR})

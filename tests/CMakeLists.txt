@@ -33,3 +33,6 @@ facerelay_add_test(spherical_parameterization_test core/spherical_parameterizati
 facerelay_add_test(spherical_barycentric_test core/spherical_barycentric_test.cpp)
 facerelay_add_test(transition_band_test core/transition_band_test.cpp)
 facerelay_add_test(wire_test proto/wire_test.cpp facerelay::proto)
+facerelay_add_test(head_stabilization_test core/head_stabilization_test.cpp)
+facerelay_add_test(gap_fill_test core/gap_fill_test.cpp)
+facerelay_add_test(local_frame_retarget_test core/local_frame_retarget_test.cpp)
