@@ -82,8 +82,12 @@ TEST(LipLine, CutOpensAStitchedMouthAndClassifiesBothLips) {
     for (int k = 0; k < 3; ++k) {
       const int v = cut.F(f, k);
       const bool is_copy = v >= g.V.rows();
-      if (cy < 0 && std::abs(cut.V(v, 1)) < 1e-12 && std::abs(cut.V(v, 0)) < 3) EXPECT_TRUE(is_copy) << f;
-      if (cy > 0) EXPECT_FALSE(is_copy) << f;
+      if (cy < 0 && std::abs(cut.V(v, 1)) < 1e-12 && std::abs(cut.V(v, 0)) < 3) {
+        EXPECT_TRUE(is_copy) << f;
+      }
+      if (cy > 0) {
+        EXPECT_FALSE(is_copy) << f;
+      }
     }
   }
   const auto adj = vertex_adjacency(cut.F, static_cast<std::size_t>(cut.V.rows()));
@@ -163,10 +167,14 @@ TEST_F(IctMouth, OpenMouthClassificationPutsEveryLipVertexOnItsLip) {
   const auto sides = lip_sides(s.V, adj, line, s.upper_keys, s.blocked);
   const auto side_of = [&](int v) { return sides[static_cast<std::size_t>(v)]; };
   for (const int v : line.upper) {
-    if (v != line.upper.front() && v != line.upper.back()) EXPECT_EQ(side_of(v), LipSide::Upper) << v;
+    if (v != line.upper.front() && v != line.upper.back()) {
+      EXPECT_EQ(side_of(v), LipSide::Upper) << v;
+    }
   }
   for (const int v : line.lower) {
-    if (v != line.lower.front() && v != line.lower.back()) EXPECT_EQ(side_of(v), LipSide::Lower) << v;
+    if (v != line.lower.front() && v != line.lower.back()) {
+      EXPECT_EQ(side_of(v), LipSide::Lower) << v;
+    }
   }
   for (const char* n : {"UL_R", "UL_C", "UL_L", "NOSE_TIP", "NASOLAB_R", "NASOLAB_L", "FH_C"})
     EXPECT_EQ(side_of(s.marker_vertex.at(n)), LipSide::Upper) << n;
