@@ -48,8 +48,33 @@ bool PreparedSurface::is_closed() const {
   return std::none_of(caps.begin(), caps.end(), [](HoleCap c) { return c == HoleCap::open; });
 }
 
-PreparedSurface prepare_surface(const PolygonMesh& mesh, std::span<const int> marker_vertices,
+PreparedSurface prepare_surface(const PolygonMesh& input, std::span<const int> marker_vertices,
                                 const SurfacePreparationOptions& options) {
+  // Without the excluded vertices' faces; `kept_face` maps the faces back to the input.
+  PolygonMesh filtered;
+  std::vector<int> kept_face;
+  const bool has_exclusions = !options.excluded_vertices.empty();
+  if (has_exclusions) {
+    std::vector<char> excluded(input.vertex_count(), 0);
+    for (int v : options.excluded_vertices) {
+      if (v < 0 || static_cast<std::size_t>(v) >= input.vertex_count())
+        throw InvalidInputError("prepare_surface: excluded vertex " + std::to_string(v) + " outside 0.." +
+                                std::to_string(input.vertex_count() - 1));
+      excluded[v] = 1;
+    }
+    for (int v : marker_vertices)
+      if (v >= 0 && static_cast<std::size_t>(v) < input.vertex_count() && excluded[v])
+        throw InvalidInputError("prepare_surface: marker vertex " + std::to_string(v) + " is excluded");
+    filtered.V = input.V;
+    for (std::size_t f = 0; f < input.face_count(); ++f) {
+      auto corners = input.face(f);
+      if (std::none_of(corners.begin(), corners.end(), [&](int v) { return v >= 0 && static_cast<std::size_t>(v) < input.vertex_count() && excluded[v]; })) {
+        filtered.add_face(corners);
+        kept_face.push_back(static_cast<int>(f));
+      }
+    }
+  }
+  const PolygonMesh& mesh = has_exclusions ? filtered : input;
   const ConnectedComponents parts = connected_components(mesh);
   const SubMesh skin = extract_part(mesh, parts, skin_part(mesh, parts, marker_vertices));
   const Triangulation triangulation = triangulate(skin.mesh);
@@ -67,7 +92,8 @@ PreparedSurface prepare_surface(const PolygonMesh& mesh, std::span<const int> ma
   result.input_vertex = skin.old_vertex;
   result.surface_vertex = skin.new_vertex;
   result.source_face.reserve(triangulation.source_face.size());
-  for (int f : triangulation.source_face) result.source_face.push_back(skin.old_face[f]);
+  for (int f : triangulation.source_face)
+    result.source_face.push_back(has_exclusions ? kept_face[skin.old_face[f]] : skin.old_face[f]);
   result.holes = boundary_loops(triangulation.F);
   result.caps.assign(result.holes.size(), options.default_cap);
   result.cap_centre.assign(result.holes.size(), -1);

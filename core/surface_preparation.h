@@ -30,6 +30,12 @@ struct SurfacePreparationOptions {
   /// Per-loop exceptions, e.g. `{mouth_corner_vertex, HoleCap::open}` to leave an open
   /// mouth for the lip-line step. A request naming a vertex that is on no loop throws.
   std::vector<HoleRequest> requests;
+  /// Input vertices left out of the surface, e.g. the mouth and eye sockets that close
+  /// the ICT head's mouth and eyes from inside (11248–14061). Faces using any of them
+  /// are dropped before the skin part is chosen, so the rims they leave become holes
+  /// and are capped like the others; the excluded vertices get surface_vertex −1 (they
+  /// follow the skin in a later step, as the separate parts do). Default: none.
+  std::vector<int> excluded_vertices;
 };
 
 /// The skin made ready for the parameterization. Vertices `0 … skin_vertex_count − 1`
@@ -62,13 +68,16 @@ struct PreparedSurface {
 /// vertices and one triangle per loop edge; a loop fan adds loop size − 2 triangles and
 /// no vertex. Cap triangles continue the skin's orientation.
 ///
+/// `options.excluded_vertices` are removed first (see there).
+///
 /// Checked: the result is manifold and has Euler characteristic 2 − (open holes), i.e.
 /// it is a sphere with the open holes punched. For the ICT head the skin is vertices
 /// 0–14061 with one hole, the neck.
 /// \pre Each marker vertex is below mesh.vertex_count().
 /// \throw InvalidInputError naming the function and the value: a marker vertex out of
 ///        range or used by no face, markers on different parts, a request naming a
-///        vertex on no hole, a non-manifold skin (the first bad edge or vertex, in the
+///        vertex on no hole, an excluded vertex out of range, a marker on an excluded
+///        vertex, a non-manifold skin (the first bad edge or vertex, in the
 ///        input's numbering), or a skin that is not genus 0 (its Euler characteristic and
 ///        genus after capping).
 PreparedSurface prepare_surface(const PolygonMesh& mesh, std::span<const int> marker_vertices,

@@ -177,6 +177,26 @@ TEST(SurfacePreparation, IctSkinCappedAtTheNeckIsASphere) {
   EXPECT_EQ(face_surface.holes.size(), 4u);
   EXPECT_EQ(face_surface.V.rows(), 11248 + 4);
   EXPECT_EQ(euler_characteristic(face_surface.F, 11252), 2);
+
+  // The same surface by excluding the mouth and eye sockets from the whole head.
+  SurfacePreparationOptions without_sockets;
+  for (int v = 11248; v <= 14061; ++v) without_sockets.excluded_vertices.push_back(v);
+  PreparedSurface excluded = prepare_surface(head, markers, without_sockets);
+  EXPECT_EQ(excluded.V, face_surface.V);
+  EXPECT_EQ(excluded.F, face_surface.F);
+  EXPECT_EQ(excluded.surface_vertex[11248], -1);
+  EXPECT_EQ(excluded.surface_vertex[11247], 11247);
+  std::vector<std::size_t> sizes;
+  for (const auto& hole : excluded.holes) sizes.push_back(hole.size());
+  EXPECT_NE(std::find(sizes.begin(), sizes.end(), 74u), sizes.end()) << "no 74-vertex mouth hole";
+  // Source faces name the input's faces: every corner of the face is in the triangle's set.
+  for (Eigen::Index t = 0; t < excluded.skin_triangle_count; t += 997) {
+    auto corners = head.face(static_cast<std::size_t>(excluded.source_face[t]));
+    for (int k = 0; k < 3; ++k)
+      EXPECT_NE(std::find(corners.begin(), corners.end(), excluded.input_vertex[excluded.F(t, k)]), corners.end());
+  }
+  without_sockets.excluded_vertices.push_back(348);
+  EXPECT_THROW(prepare_surface(head, markers, without_sockets), InvalidInputError);
 }
 
 }  // namespace
