@@ -128,7 +128,9 @@ PolygonMesh read_obj(const std::filesystem::path& path) {
   std::istringstream stream(text);
   if (!tinyobj::LoadObj(&attrib, &shapes, &materials, &warning, &error, &stream, nullptr,
                         /*triangulate=*/false, /*default_vcols_fallback=*/false)) {
-    malformed(function, path, 0, "tinyobjloader: " + error + warning);
+    std::string message = error + warning;
+    while (!message.empty() && (message.back() == '\n' || message.back() == ' ')) message.pop_back();
+    malformed(function, path, 0, "tinyobjloader: " + message);
   }
 
   PolygonMesh mesh;
@@ -165,12 +167,15 @@ PolygonMesh read_obj(const std::filesystem::path& path) {
   mesh.offsets.reserve(face_count + 1);
   std::size_t f = 0;
   for (const auto& shape : shapes) {
+    // tinyobjloader counts corners in an unsigned char: a longer face wraps around and
+    // the counts no longer add up to the indices.
+    std::size_t counted = 0;
+    for (const unsigned char n : shape.mesh.num_face_vertices) counted += n;
+    if (counted != shape.mesh.indices.size()) {
+      malformed(function, path, 0, "a face with more than 255 corners (not supported)");
+    }
     std::size_t next = 0;
     for (const unsigned char n : shape.mesh.num_face_vertices) {
-      // tinyobjloader counts corners in an unsigned char: a longer face wraps around.
-      if (n < 3 || next + n > shape.mesh.indices.size()) {
-        malformed(function, path, positions.face_lines[f], "face with more than 255 corners");
-      }
       for (std::size_t c = next; c < next + n; ++c) {
         // tinyobjloader only warns about an out-of-range index (and resolves a negative
         // one past the start to a negative number): guard here.
@@ -185,9 +190,6 @@ PolygonMesh read_obj(const std::filesystem::path& path) {
       mesh.offsets.push_back(static_cast<int>(mesh.corners.size()));
       next += n;
       ++f;
-    }
-    if (next != shape.mesh.indices.size()) {
-      malformed(function, path, 0, "face with more than 255 corners");
     }
   }
   return mesh;

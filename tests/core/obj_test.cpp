@@ -139,6 +139,27 @@ TEST_F(ObjFiles, FaceWithTwoCornersIsRejectedWithLine) {
                                   {"degenerate.obj", "line 5", "2 corners"});
 }
 
+TEST_F(ObjFiles, LargeNgonsReadUpTo255Corners) {
+  // tinyobjloader keeps a face's corner count in an unsigned char.
+  for (const int n : {255, 300}) {
+    std::string text;
+    for (int i = 0; i < n; ++i) text += "v " + std::to_string(i) + " " + std::to_string(i % 7) + " 0\n";
+    text += "f";
+    for (int i = 1; i <= n; ++i) text += " " + std::to_string(i);
+    text += "\nf 1 2 3\n";
+    const auto path = write("ngon" + std::to_string(n) + ".obj", text);
+    if (n <= 255) {
+      const PolygonMesh m = read_obj(path);
+      ASSERT_EQ(m.face_count(), 2u);
+      EXPECT_EQ(m.face(0).size(), static_cast<std::size_t>(n));
+      EXPECT_EQ(m.face(0).back(), n - 1);
+      EXPECT_EQ(face_vector(m, 1), (std::vector<int>{0, 1, 2}));
+    } else {
+      expect_throw<InvalidInputError>([&] { read_obj(path); }, {"more than 255 corners"});
+    }
+  }
+}
+
 TEST_F(ObjFiles, FileWithoutVerticesIsRejected) {
   const auto path = write("empty.obj", "# nothing here\nvt 0 0\n");
   expect_throw<InvalidInputError>([&] { read_obj(path); }, {"empty.obj", "no vertices"});
