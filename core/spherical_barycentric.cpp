@@ -149,15 +149,15 @@ KeyMeshLocator::KeyMeshLocator(const Vertices& K, const Triangles& T,
     }
     const int a = T_(t, 0), b = T_(t, 1), c = T_(t, 2);
     if (a == b || b == c || c == a) {
-      throw InvalidInputError(who + triangle + " repeats a corner (" + std::to_string(a) +
-                              ", " + std::to_string(b) + ", " + std::to_string(c) + ")");
+      throw InvalidInputError(who + triangle + " repeats a corner (" + std::to_string(a) + ", " +
+                              std::to_string(b) + ", " + std::to_string(c) + ")");
     }
     // det(a, b, c) > 0 means counter-clockwise and inside an open hemisphere, the
     // precondition of spherical_triangle_contains.
     const double det = orientation_determinant(row(K_, a), row(K_, b), row(K_, c));
     if (!(det > 0.0)) {
-      throw InvalidInputError(who + triangle + " (" + std::to_string(a) + ", " +
-                              std::to_string(b) + ", " + std::to_string(c) +
+      throw InvalidInputError(who + triangle + " (" + std::to_string(a) + ", " + std::to_string(b) +
+                              ", " + std::to_string(c) +
                               ") is clockwise, degenerate or not inside a hemisphere (det " +
                               std::to_string(det) + ")");
     }
@@ -185,8 +185,8 @@ KeyMeshLocator::KeyMeshLocator(const Vertices& K, const Triangles& T,
 
   n_ = options.grid_resolution > 0
            ? options.grid_resolution
-           : std::clamp(static_cast<int>(std::lround(std::sqrt(static_cast<double>(T_.rows())))),
-                        2, 32);
+           : std::clamp(static_cast<int>(std::lround(std::sqrt(static_cast<double>(T_.rows())))), 2,
+                        32);
 
   std::vector<Cap> triangle_caps(static_cast<std::size_t>(T_.rows()));
   for (Eigen::Index t = 0; t < T_.rows(); ++t) {
@@ -209,8 +209,8 @@ KeyMeshLocator::KeyMeshLocator(const Vertices& K, const Triangles& T,
     // so the cap through the corners around its centre holds all of it.
     Cap cell_cap{face_point(face, 0.5 * (u0 + u1), 0.5 * (v0 + v1)), 0.0};
     for (const auto& [u, v] : {std::pair{u0, v0}, {u0, v1}, {u1, v0}, {u1, v1}}) {
-      cell_cap.radius = std::max(cell_cap.radius, angular_distance(cell_cap.centre,
-                                                                   face_point(face, u, v)));
+      cell_cap.radius =
+          std::max(cell_cap.radius, angular_distance(cell_cap.centre, face_point(face, u, v)));
     }
     for (Eigen::Index t = 0; t < T_.rows(); ++t) {
       if (caps_meet(cell_cap, triangle_caps[static_cast<std::size_t>(t)])) {
@@ -268,7 +268,11 @@ std::optional<BoundaryFeature> KeyMeshLocator::nearest_feature(const Vector3d& p
     const double in_plane_norm = in_plane.norm();
     // The nearest point of the great circle is p's projection q; it is the nearest point of
     // the arc when it lies strictly between a and b, else the nearer endpoint is. (At the
-    // circle's poles every point of it is as near; the endpoints will do.)
+    // circle's poles every point of it is as near; the endpoints will do.) The corners go
+    // first and the edge must be strictly nearer, so that a point on a corner gets the
+    // corner even when rounding puts its projection a hair inside the arc.
+    consider_corner(ia, t);
+    consider_corner(ib, t);
     if (in_plane_norm > 0.0) {
       const Vector3d q = in_plane / in_plane_norm;
       if (a.cross(q).dot(normal) > 0.0 && q.cross(b).dot(normal) > 0.0) {
@@ -288,11 +292,8 @@ std::optional<BoundaryFeature> KeyMeshLocator::nearest_feature(const Vector3d& p
             best = BoundaryFeature{{ia, ib}, {wa / sum, wb / sum}, t, distance, q};
           }
         }
-        continue;
       }
     }
-    consider_corner(ia, t);
-    consider_corner(ib, t);
   }
   return best;
 }

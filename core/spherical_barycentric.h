@@ -72,9 +72,9 @@ double angular_distance(const Eigen::Vector3d& p, const Eigen::Vector3d& q);
 
 /// Where a point lies in the key mesh.
 struct KeyMeshLocation {
-  int triangle = -1;             ///< index into the key mesh's triangles
-  Eigen::Vector3d barycentric;   ///< eq. (4) coordinates for the triangle's corners, in
-                                 ///< corner order, each >= 0, summing to one
+  int triangle = -1;            ///< index into the key mesh's triangles
+  Eigen::Vector3d barycentric;  ///< eq. (4) coordinates for the triangle's corners, in
+                                ///< corner order, each >= 0, summing to one
 };
 
 /// The feature of the key mesh's boundary nearest to a point: an edge arc (two corners) or a

@@ -66,9 +66,8 @@ BandWeights transition_band_weights(const Eigen::Vector3d& P, const KeyMeshLocat
   if (edge_weights == BandEdgeWeights::dropped_negative) {
     const Vertices& K = locator.key_points();
     const int t = feature->triangle;
-    const Eigen::Vector3d coordinates =
-        spherical_barycentric(P, K.row(T(t, 0)).transpose(), K.row(T(t, 1)).transpose(),
-                              K.row(T(t, 2)).transpose());
+    const Eigen::Vector3d coordinates = spherical_barycentric(
+        P, K.row(T(t, 0)).transpose(), K.row(T(t, 1)).transpose(), K.row(T(t, 2)).transpose());
     for (std::size_t e = 0; e < 2; ++e) {
       for (int k = 0; k < 3; ++k) {
         if (T(t, k) == feature->corners[e]) weights[e] = std::max(coordinates[k], 0.0);

@@ -51,16 +51,16 @@ struct TransitionBandOptions {
 
 /// One key point's share in a vertex's motion.
 struct KeyWeight {
-  int key = -1;        ///< index of the key point (row of the key mesh's K)
+  int key = -1;  ///< index of the key point (row of the key mesh's K)
   double weight = 0.0;
 };
 
 /// How one target vertex follows the key points.
 struct BandWeights {
   VertexClass vertex_class = VertexClass::unmoved;
-  int count = 0;                     ///< how many of `keys` are used: 3, 2, 1 or 0
-  std::array<KeyWeight, 3> keys{};   ///< the first `count` entries hold the weights
-  double distance = 0.0;  ///< d: angular distance to the key mesh (0 inside), radians
+  int count = 0;                    ///< how many of `keys` are used: 3, 2, 1 or 0
+  std::array<KeyWeight, 3> keys{};  ///< the first `count` entries hold the weights
+  double distance = 0.0;            ///< d: angular distance to the key mesh (0 inside), radians
 
   /// Sum of the weights: 1 inside, (d_ext − d) / d_ext in the band, 0 when unmoved.
   double total_weight() const;

@@ -48,13 +48,13 @@ inline SphereMesh icosahedron() {
   const double phi = (1.0 + std::sqrt(5.0)) / 2.0;
   SphereMesh mesh;
   mesh.V.resize(12, 3);
-  mesh.V << -1, phi, 0, 1, phi, 0, -1, -phi, 0, 1, -phi, 0, 0, -1, phi, 0, 1, phi, 0, -1, -phi,
-      0, 1, -phi, phi, 0, -1, phi, 0, 1, -phi, 0, -1, -phi, 0, 1;
+  mesh.V << -1, phi, 0, 1, phi, 0, -1, -phi, 0, 1, -phi, 0, 0, -1, phi, 0, 1, phi, 0, -1, -phi, 0,
+      1, -phi, phi, 0, -1, phi, 0, 1, -phi, 0, -1, -phi, 0, 1;
   mesh.V.rowwise().normalize();
   mesh.F.resize(20, 3);
-  mesh.F << 0, 11, 5, 0, 5, 1, 0, 1, 7, 0, 7, 10, 0, 10, 11, 1, 5, 9, 5, 11, 4, 11, 10, 2, 10, 7,
-      6, 7, 1, 8, 3, 9, 4, 3, 4, 2, 3, 2, 6, 3, 6, 8, 3, 8, 9, 4, 9, 5, 2, 4, 11, 6, 2, 10, 8, 6,
-      7, 9, 8, 1;
+  mesh.F << 0, 11, 5, 0, 5, 1, 0, 1, 7, 0, 7, 10, 0, 10, 11, 1, 5, 9, 5, 11, 4, 11, 10, 2, 10, 7, 6,
+      7, 1, 8, 3, 9, 4, 3, 4, 2, 3, 2, 6, 3, 6, 8, 3, 8, 9, 4, 9, 5, 2, 4, 11, 6, 2, 10, 8, 6, 7, 9,
+      8, 1;
   orient_outward(mesh);
   return mesh;
 }
@@ -68,8 +68,8 @@ inline SphereMesh subdivided(SphereMesh mesh, int levels) {
     const auto middle = [&](int a, int b) {
       const std::pair<int, int> key{std::min(a, b), std::max(a, b)};
       if (auto it = midpoint.find(key); it != midpoint.end()) return it->second;
-      points.push_back((points[static_cast<std::size_t>(a)] + points[static_cast<std::size_t>(b)])
-                           .normalized());
+      points.push_back(
+          (points[static_cast<std::size_t>(a)] + points[static_cast<std::size_t>(b)]).normalized());
       return midpoint[key] = static_cast<int>(points.size()) - 1;
     };
     Triangles F(mesh.F.rows() * 4, 3);

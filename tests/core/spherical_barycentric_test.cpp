@@ -90,14 +90,14 @@ TEST(SphericalTriangleArea, TinyTriangleMatchesAnalyticAndPlanarArea) {
   double worst_difference_form = 0.0, worst_plain = 0.0;
   for (int k = 0; k < 50; ++k) {
     const Eigen::Matrix3d R =
-        Eigen::Quaterniond(Eigen::Vector4d(test::random_unit_vector(rng).homogeneous().normalized()))
+        Eigen::Quaterniond(
+            Eigen::Vector4d(test::random_unit_vector(rng).homogeneous().normalized()))
             .toRotationMatrix();
     const Vector3d ra = (R * a).normalized(), rb = (R * b).normalized(), rc = (R * c).normalized();
     const double rotated_planar = 0.5 * (rb - ra).cross(rc - ra).norm();
     const double rotated = spherical_triangle_area(ra, rb, rc);
     EXPECT_NEAR(rotated, rotated_planar, 1e-8 * rotated_planar);
-    const Eigen::Matrix<long double, 3, 1> la = ra.cast<long double>(),
-                                           lb = rb.cast<long double>(),
+    const Eigen::Matrix<long double, 3, 1> la = ra.cast<long double>(), lb = rb.cast<long double>(),
                                            lc = rc.cast<long double>();
     const long double reference =
         2 * std::atan2(la.dot((lb - la).cross(lc - la)), 1 + la.dot(lb) + lb.dot(lc) + lc.dot(la));
@@ -105,8 +105,8 @@ TEST(SphericalTriangleArea, TinyTriangleMatchesAnalyticAndPlanarArea) {
         2.0 * std::atan2(ra.dot(rb.cross(rc)), 1.0 + ra.dot(rb) + rb.dot(rc) + rc.dot(ra));
     worst_difference_form = std::max(
         worst_difference_form, static_cast<double>(std::abs(rotated - reference) / reference));
-    worst_plain = std::max(worst_plain,
-                           static_cast<double>(std::abs(rotated_plain - reference) / reference));
+    worst_plain =
+        std::max(worst_plain, static_cast<double>(std::abs(rotated_plain - reference) / reference));
   }
   std::cout << "tiny triangles rotated: worst relative error difference form "
             << worst_difference_form << ", plain triple product " << worst_plain << "\n";
@@ -263,8 +263,8 @@ TEST_F(KeyMeshLocatorTest, AgreesWithBruteForceOnAPartialMesh) {
     EXPECT_EQ(location->triangle, expected);
     EXPECT_GE(location->barycentric.minCoeff(), 0.0);
     EXPECT_NEAR(location->barycentric.sum(), 1.0, 1e-12);
-    const Vector3d direct = spherical_barycentric(p, corner(key, expected, 0),
-                                                  corner(key, expected, 1), corner(key, expected, 2));
+    const Vector3d direct = spherical_barycentric(
+        p, corner(key, expected, 0), corner(key, expected, 1), corner(key, expected, 2));
     EXPECT_LT((location->barycentric - direct).cwiseAbs().maxCoeff(), 1e-12);
   }
   std::cout << inside << " of 10000 points inside the 60-triangle cap\n";
@@ -353,7 +353,7 @@ TEST_F(KeyMeshLocatorTest, EdgeFeatureWeightsContinueTheInsideCoordinates) {
     for (int k = 0; k < 3; ++k) {
       const int key_index = key.F(t, k);
       const double inside = location->barycentric[k];
-      const double outside = key_index == ia ? feature->weights[0]
+      const double outside = key_index == ia   ? feature->weights[0]
                              : key_index == ib ? feature->weights[1]
                                                : 0.0;
       EXPECT_NEAR(inside, outside, 1e-7);

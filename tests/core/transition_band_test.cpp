@@ -3,15 +3,18 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <iostream>
-#include <algorithm>
 #include <map>
 #include <numbers>
 #include <random>
 
 #include "core/errors.h"
+#include "core/marker_layout.h"
+#include "core/obj.h"
 #include "spherical_meshes.h"
+#include "test_data.h"
 
 namespace facerelay {
 namespace {
@@ -167,9 +170,9 @@ TEST_F(TransitionBandOnCap, ClassesOfAFinerSphere) {
     for (int k = 0; k < w.count; ++k) EXPECT_GE(w.keys[static_cast<std::size_t>(k)].weight, 0.0);
   }
   std::cout << "2562 vertices: " << counts[VertexClass::inside] << " inside, "
-            << counts[VertexClass::band_edge] << " band edge, "
-            << counts[VertexClass::band_corner] << " band corner, "
-            << counts[VertexClass::unmoved] << " unmoved (d_ext " << width << " rad)\n";
+            << counts[VertexClass::band_edge] << " band edge, " << counts[VertexClass::band_corner]
+            << " band corner, " << counts[VertexClass::unmoved] << " unmoved (d_ext " << width
+            << " rad)\n";
   for (VertexClass c : {VertexClass::inside, VertexClass::band_edge, VertexClass::band_corner,
                         VertexClass::unmoved}) {
     EXPECT_GT(counts[c], 0);
@@ -252,11 +255,56 @@ TEST_F(TransitionBandOnCap, WeightsAreContinuousAlongTheBandExceptBetweenSeparat
   std::cout << "largest weight step between neighbouring band samples (same or adjacent "
                "features, features that do not meet): arc_projection "
             << largest_step[0][0] << ", " << largest_step[0][1] << "; dropped_negative "
-            << largest_step[1][0] << ", " << largest_step[1][1] << "; "
-            << class_changes << " class changes\n";
+            << largest_step[1][0] << ", " << largest_step[1][1] << "; " << class_changes
+            << " class changes\n";
   EXPECT_GT(class_changes, 0);
   EXPECT_LT(largest_step[0][0], 0.02);
   EXPECT_GT(largest_step[1][0], 0.05);
+}
+
+// The shipped ICT head and its 39-marker, 60-triangle key mesh, every vertex projected from
+// the centroid of the skin (face, head and neck: vertices 0-11247) onto the unit sphere, the
+// starting point of the spherical parameterization. The key mesh must come out a valid,
+// counter-clockwise key mesh, and the narrow face area must be covered by it and its band.
+TEST(TransitionBand, IctHeadRadiallyProjected) {
+  const Vertices head = read_obj_vertices(test::ict_kit() / "generic_neutral_mesh.obj");
+  const MarkerLayout layout = read_marker_layout(test::ict_kit() / "markers/ict39.json");
+  ASSERT_EQ(layout.key_triangles.size(), 60u);
+  const Eigen::RowVector3d centre = head.topRows(11248).colwise().mean();
+  Vertices P = head.rowwise() - centre;
+  P.rowwise().normalize();
+  Vertices K(static_cast<Eigen::Index>(layout.markers.size()), 3);
+  for (std::size_t m = 0; m < layout.markers.size(); ++m) {
+    K.row(static_cast<Eigen::Index>(m)) = P.row(layout.markers[m].vertex);
+  }
+  const auto triangles = layout.key_triangle_indices();
+  Triangles T(static_cast<Eigen::Index>(triangles.size()), 3);
+  for (std::size_t t = 0; t < triangles.size(); ++t) {
+    T.row(static_cast<Eigen::Index>(t)) << triangles[t][0], triangles[t][1], triangles[t][2];
+  }
+  const KeyMeshLocator locator(K, T);  // throws on a clockwise or overlapping key triangle
+  const std::vector<BandWeights> all = transition_band(P.topRows(9409), locator);
+  std::map<VertexClass, int> counts;
+  int narrow_unmoved = 0;
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    ++counts[all[i].vertex_class];
+    if (i <= 6705 && all[i].vertex_class == VertexClass::unmoved) ++narrow_unmoved;
+  }
+  std::cout << "ICT face (9409 vertices), key mesh mean edge " << locator.mean_edge_angle()
+            << " rad, " << locator.boundary_edges().size()
+            << " boundary edges: " << counts[VertexClass::inside] << " inside, "
+            << counts[VertexClass::band_edge] << " band edge, " << counts[VertexClass::band_corner]
+            << " band corner, " << counts[VertexClass::unmoved] << " unmoved (" << narrow_unmoved
+            << " of them in the narrow face area)\n";
+  // Each marker's own vertex follows that key point alone, with weight exactly one: inside,
+  // or (a corner of the boundary that the tie-break puts outside) band_corner at distance 0.
+  for (std::size_t m = 0; m < layout.markers.size(); ++m) {
+    const BandWeights& w = all[static_cast<std::size_t>(layout.markers[m].vertex)];
+    EXPECT_NE(w.vertex_class, VertexClass::unmoved) << layout.markers[m].name;
+    EXPECT_EQ(weight_by_key(w)[static_cast<int>(m)], 1.0) << layout.markers[m].name;
+    EXPECT_EQ(w.total_weight(), 1.0) << layout.markers[m].name;
+  }
+  EXPECT_GT(counts[VertexClass::inside], 3000);
 }
 
 TEST(TransitionBand, RejectsBadOptionsAndPoints) {
