@@ -1,5 +1,6 @@
 #include "core/gap_fill.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -10,6 +11,10 @@
 
 #include "allocation_counter.h"
 #include "core/errors.h"
+#include "core/head_stabilization.h"
+#include "core/marker_layout.h"
+#include "core/trc.h"
+#include "test_data.h"
 
 namespace facerelay {
 namespace {
@@ -224,6 +229,45 @@ TEST(GapFiller, RejectsBrokenInput) {
   EXPECT_THROW(GapFiller(neutral, GapFillOptions{.neighbours_per_ring = 0}), InvalidInputError);
   neutral[0].x() = kNaN;
   EXPECT_THROW(GapFiller{neutral}, InvalidInputError);
+}
+
+// A real optical take (AnimFace jaw, in the head frame): every non-rigid marker of every
+// 4th frame dropped in turn and filled from its neighbours, against holding it at the
+// neutral (frame 0). Measured: fill error 1.7 mm mean, 4.5 mm p95; holding 2.7 mm mean,
+// 9.1 mm p95.
+TEST(GapFiller, OpticalTakeBeatsHoldingNeutral) {
+  const Take take = read_trc(test::data_path("takes/optical/animface_jaw.trc"));
+  const MarkerLayout layout = read_marker_layout(test::ict_kit() / "markers/animface41.json");
+  std::vector<int> rigid;
+  for (const auto& name : layout.rigid) rigid.push_back(take.marker_index(name));
+  const std::size_t M = take.marker_count();
+  const std::vector<Eigen::Vector3d> neutral(take.positions.begin(),
+                                             take.positions.begin() + static_cast<long>(M));
+  HeadStabilizer stabilizer(neutral, rigid);
+  GapFiller filler(neutral);
+  std::vector<Eigen::Vector3d> head(M), work(M);
+  std::vector<std::uint8_t> validity(M);
+  double fill_error = 0.0, hold_error = 0.0;
+  for (std::size_t f = 0; f < take.frame_count(); f += 4) {
+    const std::span<const Eigen::Vector3d> x(take.positions.data() + f * M, M);
+    const std::span<const std::uint8_t> valid(take.valid.data() + f * M, M);
+    stabilizer.stabilize(x, valid);
+    stabilizer.to_head_frame(x, head);
+    for (std::size_t m = 0; m < M; ++m) {
+      if (valid[m] == 0 ||
+          std::find(rigid.begin(), rigid.end(), static_cast<int>(m)) != rigid.end()) {
+        continue;
+      }
+      work = head;
+      std::copy(valid.begin(), valid.end(), validity.begin());
+      validity[m] = 0;
+      ASSERT_EQ(filler.fill(work, validity), 1u);
+      fill_error += (work[m] - head[m]).norm();
+      hold_error += (neutral[m] - head[m]).norm();
+    }
+  }
+  EXPECT_GT(hold_error, 0.0);
+  EXPECT_LT(fill_error, 0.75 * hold_error);
 }
 
 }  // namespace

@@ -1,8 +1,10 @@
 #include "core/head_stabilization.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <numbers>
 #include <random>
 #include <vector>
 
@@ -11,6 +13,9 @@
 
 #include "allocation_counter.h"
 #include "core/errors.h"
+#include "core/marker_layout.h"
+#include "core/trc.h"
+#include "test_data.h"
 
 namespace facerelay {
 namespace {
@@ -224,6 +229,46 @@ TEST_F(HeadStabilizerTest, RejectsBadConstruction) {
   EXPECT_THROW(HeadStabilizer(neutral_, repeated), InvalidInputError);
   const std::vector<int> two{0, 1};
   EXPECT_THROW(HeadStabilizer(neutral_, two), InvalidInputError);
+}
+
+// A real optical take with head motion (AnimFace jaw, 41 markers, 1,590 frames, cm),
+// stabilized on the layout's four rigid markers, frame 0 as the neutral.
+TEST(HeadStabilizer, OpticalTakeWithHeadMotion) {
+  const Take take = read_trc(test::data_path("takes/optical/animface_jaw.trc"));
+  const MarkerLayout layout = read_marker_layout(test::ict_kit() / "markers/animface41.json");
+  std::vector<int> rigid;
+  for (const auto& name : layout.rigid) rigid.push_back(take.marker_index(name));
+  ASSERT_EQ(rigid.size(), 4u);
+  const std::size_t M = take.marker_count();
+  const std::vector<Eigen::Vector3d> neutral(take.positions.begin(),
+                                             take.positions.begin() + static_cast<long>(M));
+  HeadStabilizer stabilizer(neutral, rigid);
+  std::vector<Eigen::Vector3d> head(M);
+  std::vector<double> residuals;
+  double max_angle = 0.0, world_motion = 0.0, head_motion = 0.0;
+  for (std::size_t f = 0; f < take.frame_count(); ++f) {
+    const std::span<const Eigen::Vector3d> x(take.positions.data() + f * M, M);
+    const std::span<const std::uint8_t> valid(take.valid.data() + f * M, M);
+    const RigidTransform& pose = stabilizer.stabilize(x, valid);
+    ASSERT_TRUE(stabilizer.last_fit_succeeded()) << "frame " << f;
+    max_angle = std::max(max_angle, Eigen::AngleAxisd(pose.R).angle());
+    stabilizer.to_head_frame(x, head);
+    double sum = 0.0;
+    for (const int m : rigid) {
+      sum += (pose.apply(neutral[m]) - x[m]).squaredNorm();
+      world_motion += (x[m] - neutral[m]).norm();
+      head_motion += (head[m] - neutral[m]).norm();
+    }
+    residuals.push_back(std::sqrt(sum / 4.0));
+  }
+  std::sort(residuals.begin(), residuals.end());
+  const double p95 = residuals[residuals.size() * 95 / 100];
+  // Measured: the head turns up to 4.5°; the rigid markers' RMS residual is 0.27 mm at
+  // the median and 0.45 mm at the 95th percentile (forehead skin slides a little).
+  EXPECT_GT(max_angle, 2.0 * std::numbers::pi / 180.0);
+  EXPECT_LT(p95, 0.1);  // cm
+  // In the head frame the rigid markers barely move; in the world frame they do.
+  EXPECT_LT(head_motion, 0.2 * world_motion);
 }
 
 }  // namespace

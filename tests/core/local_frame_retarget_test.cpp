@@ -11,6 +11,9 @@
 #include <Eigen/SVD>
 
 #include "core/errors.h"
+#include "core/marker_layout.h"
+#include "core/obj.h"
+#include "test_data.h"
 
 namespace facerelay {
 namespace {
@@ -276,6 +279,50 @@ TEST(LocalFrameRetarget, RejectsBrokenInput) {
                InvalidInputError);
   const std::vector<int> short_neighbours(3, 0);
   EXPECT_THROW(local_frames(key, grid_triangles(), short_neighbours), InvalidInputError);
+}
+
+// The ICT actor and targets on the ict39 key mesh (60 triangles over 39 key points).
+TEST(LocalFrameRetarget, IctKeyMeshes) {
+  const MarkerLayout layout = read_marker_layout(test::ict_kit() / "markers/ict39.json");
+  const auto corners = layout.key_triangle_indices();
+  Triangles F(static_cast<Eigen::Index>(corners.size()), 3);
+  for (std::size_t t = 0; t < corners.size(); ++t) {
+    F.row(static_cast<Eigen::Index>(t)) << corners[t][0], corners[t][1], corners[t][2];
+  }
+  const auto key_points = [&](const char* identity) {
+    const Vertices V = read_obj_vertices(test::ict_kit() / "identities" / identity);
+    Vertices K(static_cast<Eigen::Index>(layout.markers.size()), 3);
+    for (std::size_t m = 0; m < layout.markers.size(); ++m) {
+      K.row(static_cast<Eigen::Index>(m)) = V.row(layout.markers[m].vertex);
+    }
+    return K;
+  };
+  const Vertices actor = key_points("actor.obj");
+  ASSERT_EQ(actor.rows(), 39);
+  ASSERT_EQ(F.rows(), 60);
+
+  const auto self = local_frame_retarget(actor, actor, F);
+  for (const auto& m : self) EXPECT_LT((m - Eigen::Matrix3d::Identity()).norm(), 1e-13);
+
+  for (const char* target_name : {"target_a.obj", "target_b.obj"}) {
+    const Vertices target = key_points(target_name);
+    const auto neighbours = local_frame_neighbours(actor, target, F);
+    const auto frames = local_frames(actor, F, neighbours);
+    const auto R = local_frame_retarget(actor, target, F);
+    ASSERT_TRUE(all_finite(R));
+    for (std::size_t i = 0; i < frames.size(); ++i) {
+      EXPECT_TRUE(frames[i].is_valid) << layout.markers[i].name;
+      // The layout winds its key triangles counter-clockwise seen from outside, and the
+      // ICT face looks along +z: every normal points forward.
+      EXPECT_GT(frames[i].y.z(), 0.3) << layout.markers[i].name;
+      // The identities differ by tens of percent at most; measured singular values lie
+      // in [0.43, 1.52] over both targets.
+      const Eigen::Vector3d sigma = Eigen::JacobiSVD<Eigen::Matrix3d>(R[i]).singularValues();
+      EXPECT_GT(sigma.minCoeff(), 0.3) << target_name << " " << layout.markers[i].name;
+      EXPECT_LT(sigma.maxCoeff(), 2.0) << target_name << " " << layout.markers[i].name;
+      EXPECT_GT(R[i].determinant(), 0.0) << target_name << " " << layout.markers[i].name;
+    }
+  }
 }
 
 }  // namespace
