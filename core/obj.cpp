@@ -183,7 +183,8 @@ PolygonMesh read_obj(const std::filesystem::path& path) {
         if (v < 0 || v >= vertex_count) {
           malformed(function, path, positions.face_lines[f],
                     "face index " + std::to_string(static_cast<long long>(v) + 1) +
-                        " out of range 1.." + std::to_string(vertex_count));
+                        " (negative indices resolved) out of range 1.." +
+                        std::to_string(vertex_count));
         }
         mesh.corners.push_back(v);
       }
