@@ -36,3 +36,10 @@ facerelay_add_test(wire_test proto/wire_test.cpp facerelay::proto)
 facerelay_add_test(head_stabilization_test core/head_stabilization_test.cpp)
 facerelay_add_test(gap_fill_test core/gap_fill_test.cpp)
 facerelay_add_test(local_frame_retarget_test core/local_frame_retarget_test.cpp)
+
+# Google Benchmark programs (tests/bench/), run by hand: not part of the test suite.
+if(FACERELAY_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_executable(sphere_bench bench/sphere_bench.cpp)
+  target_link_libraries(sphere_bench PRIVATE facerelay::core facerelay::test_support benchmark::benchmark facerelay::warnings)
+endif()
