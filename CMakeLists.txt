@@ -29,6 +29,7 @@ set(FACERELAY_DATA_DIR "${PROJECT_SOURCE_DIR}/data")
 
 add_subdirectory(core)
 add_subdirectory(proto)
+add_subdirectory(server)
 add_subdirectory(clients)
 
 if(FACERELAY_BUILD_TESTS)

@@ -36,6 +36,8 @@ facerelay_add_test(wire_test proto/wire_test.cpp facerelay::proto)
 facerelay_add_test(head_stabilization_test core/head_stabilization_test.cpp)
 facerelay_add_test(gap_fill_test core/gap_fill_test.cpp)
 facerelay_add_test(local_frame_retarget_test core/local_frame_retarget_test.cpp)
+facerelay_add_test(server_options_test server/options_test.cpp facerelay::server)
+facerelay_add_test(server_daemon_test server/daemon_test.cpp facerelay::server)
 
 # Google Benchmark programs (tests/bench/), run by hand: not part of the test suite.
 if(FACERELAY_BUILD_BENCHMARKS)

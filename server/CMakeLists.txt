@@ -1,0 +1,20 @@
+# facerelay::server — the daemon facerelayd: Asio sockets, spdlog, the rig registry,
+# ingest and fan-out. Everything but main() is in the library, so tests run the real
+# server in-process on loopback.
+find_package(Boost REQUIRED COMPONENTS program_options)
+find_package(spdlog REQUIRED)
+
+add_library(facerelay_server
+  daemon.cpp
+  options.cpp
+  rate_limiter.cpp
+  remap_stage.cpp
+)
+add_library(facerelay::server ALIAS facerelay_server)
+target_include_directories(facerelay_server PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(facerelay_server
+  PUBLIC facerelay::proto Boost::headers Boost::program_options spdlog::spdlog Threads::Threads
+  PRIVATE facerelay::warnings)
+
+add_executable(facerelayd main.cpp)
+target_link_libraries(facerelayd PRIVATE facerelay::server facerelay::warnings)

@@ -1,0 +1,173 @@
+#pragma once
+// facerelayd's server object, after Asio's http/server and Beast's chat-multi examples:
+// it owns the io_context, the signal set, the UDP ingest socket, the TCP acceptor, the
+// sessions and the rig registry.
+//
+// Data path. A `MarkerFrame` arrives over UDP (a `Datagram`, possibly in fragments) or
+// over TCP (an `Envelope`); it is checked against its source's `StreamDescription`
+// under the ingest lock and posted, in arrival order, to the strand of every rig bound
+// to its source: one rig's frames are applied in order, different rigs concurrently on
+// the worker threads. After `RemapStage::apply` the rig serializes the frame once per
+// encoding its subscribers asked for into an immutable shared buffer, snapshots its
+// subscriber list under a lock and, after releasing it, posts the buffer to each
+// subscriber's strand. Each subscriber keeps a bounded queue that drops its oldest frame
+// when full, so a stalled subscriber never holds up the others.
+//
+// Errors. Construction (binding the sockets) throws; afterwards nothing a peer sends
+// throws: bad input is counted per `BadInput` reason and logged at a rate limit, and a
+// request that cannot be served is answered with a status and a message.
+
+#include <array>
+#include <atomic>
+#include <chrono>
+#include <cstddef>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/ip/udp.hpp>
+#include <boost/asio/signal_set.hpp>
+#include <boost/asio/strand.hpp>
+
+#include "proto/facerelay.pb.h"
+#include "proto/wire/fragmentation.h"
+#include "proto/wire/sequence_tracker.h"
+#include "server/options.h"
+#include "server/rate_limiter.h"
+#include "server/remap_stage.h"
+
+namespace facerelay::server {
+
+/// Why a piece of input was dropped (or, for kNanPositions, partly ignored).
+enum class BadInput : std::size_t {
+  kMalformedDatagram,   ///< a UDP datagram that is not a `Datagram` (or a bad fragment)
+  kMalformedEnvelope,   ///< a TCP message that is not an `Envelope`, or a broken stream
+  kUndescribedSource,   ///< a frame from a source whose description was never received
+  kUnknownRevision,     ///< a frame naming a description revision not (yet) received
+  kWrongMarkerCount,    ///< marker_count differs from the description's marker names
+  kMalformedMarkers,    ///< positions or validity of the wrong size
+  kNanPositions,        ///< a marker marked valid with a NaN or infinite coordinate;
+                        ///< the marker is used as invalid, the frame goes on
+  kStaleFrame,          ///< a duplicate or late frame (older than one already applied)
+  kApplyFailed,         ///< the rig's `RemapStage` threw on a frame
+  kCount
+};
+
+/// A short name of `reason` for logs ("wrong_marker_count").
+std::string_view bad_input_name(BadInput reason);
+
+/// The daemon. Construct it (binds every socket), call `run()` on one thread (it runs
+/// the io_context on `worker_threads` threads and returns once stopped), call `stop()`
+/// from anywhere, or send SIGINT/SIGTERM.
+class Server {
+ public:
+  /// Binds the UDP and TCP sockets of `options` (port 0: ephemeral).
+  /// \throw boost::system::system_error when an address does not parse or a port cannot
+  ///        be bound.
+  Server(ServerOptions options, RemapStageFactory factory);
+  ~Server();
+  Server(const Server&) = delete;
+  Server& operator=(const Server&) = delete;
+
+  /// Runs the daemon until `stop()` (or a signal) and every pending operation has ended.
+  /// Call once.
+  void run();
+
+  /// Graceful stop, from any thread, idempotent: closes the acceptor, the UDP socket and
+  /// every session; `run()` returns when their pending operations have been cancelled.
+  void stop();
+
+  /// The ports actually bound (the ephemeral ones when 0 was asked for).
+  std::uint16_t udp_port() const { return udp_port_; }
+  std::uint16_t tcp_port() const { return tcp_port_; }
+
+  /// How many inputs were dropped for `reason` since the start.
+  std::uint64_t bad_input_count(BadInput reason) const;
+
+  /// The counters a `GetStats` request returns. Thread-safe.
+  v1::GetStatsResult stats() const;
+
+ private:
+  class Session;
+  struct Rig;
+  struct Description;
+  struct MarkerSample;
+  struct Source;
+  struct CalibrationJoin;
+
+  void do_accept();
+  void do_receive();
+  void do_await_signal();
+
+  // Ingest; every function takes the ingest lock.
+  void ingest_datagram(std::string_view bytes);
+  void ingest_description(const v1::StreamDescription& description);
+  void ingest_frame(const v1::MarkerFrame& frame);
+  // Under the ingest lock: the frame checked against its source, or null (counted).
+  std::shared_ptr<const MarkerSample> checked_sample(const v1::MarkerFrame& frame);
+
+  // On the rig's strand.
+  void process(Rig& rig, const MarkerSample& sample);
+  void gather_markers(Rig& rig, const MarkerSample& sample);
+  std::shared_ptr<const std::string> encode(Rig& rig, const MarkerSample& sample,
+                                            const FrameOutput& output, v1::VertexEncoding encoding);
+
+  // Control requests, on the requesting session's strand; `reply` is pre-filled with the
+  // request id. calibrate_actor answers later (through the session), the others at once.
+  void register_rig(const v1::RegisterRigRequest& request, v1::Reply& reply);
+  void unregister_rig(const v1::UnregisterRigRequest& request, v1::Reply& reply);
+  void list_rigs(v1::Reply& reply) const;
+  void bind_source(const v1::BindSourceRequest& request, v1::Reply& reply);
+  void subscribe(const std::shared_ptr<Session>& session, const v1::SubscribeRequest& request,
+                 v1::Reply& reply);
+  void unsubscribe(const Session& session, const std::vector<std::uint32_t>& rig_ids);
+  bool calibrate_actor(const std::shared_ptr<Session>& session,
+                       const v1::CalibrateActorRequest& request, v1::Reply& reply);
+
+  std::shared_ptr<Rig> find_rig(std::uint32_t rig_id) const;
+
+  // Counts `reason` and logs `detail` unless the reason's rate limit holds it back.
+  void report(BadInput reason, const std::string& detail);
+
+  ServerOptions options_;
+  RemapStageFactory factory_;
+  std::chrono::steady_clock::time_point start_time_;
+
+  boost::asio::io_context io_;
+  // Serializes the acceptor, the UDP socket, the signal set and `stop()`.
+  boost::asio::strand<boost::asio::io_context::executor_type> strand_;
+  boost::asio::signal_set signals_;
+  boost::asio::ip::tcp::acceptor acceptor_;
+  boost::asio::ip::udp::socket udp_socket_;
+  boost::asio::ip::udp::endpoint udp_sender_;
+  std::vector<char> udp_buffer_;
+  std::uint16_t udp_port_ = 0;
+  std::uint16_t tcp_port_ = 0;
+  bool is_stopping_ = false;  // on strand_
+
+  mutable std::mutex sessions_mutex_;
+  std::vector<std::weak_ptr<Session>> sessions_;
+
+  // The ingest lock guards the sources and the reassembler. Lock order: ingest, then
+  // registry; never the other way round.
+  mutable std::mutex ingest_mutex_;
+  std::map<std::uint32_t, Source> sources_;
+  wire::Reassembler reassembler_;
+  std::string reassembled_;
+
+  mutable std::mutex registry_mutex_;
+  std::map<std::uint32_t, std::shared_ptr<Rig>> rigs_;
+  std::uint32_t next_rig_id_ = 1;
+
+  std::array<std::atomic<std::uint64_t>, static_cast<std::size_t>(BadInput::kCount)> bad_inputs_{};
+  std::mutex log_mutex_;
+  std::vector<RateLimiter> log_limiters_;
+};
+
+}  // namespace facerelay::server

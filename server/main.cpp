@@ -1,0 +1,48 @@
+// facerelayd: the daemon. Parses its options, starts the server and runs it until
+// SIGINT or SIGTERM. Startup errors are caught here, once.
+
+#include <cstdio>
+#include <exception>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <spdlog/spdlog.h>
+
+#include "server/daemon.h"
+#include "server/options.h"
+#include "server/remap_stage.h"
+
+namespace {
+
+// Core's rig runtime is not wired in yet: every register_rig request is refused with
+// this message (status INTERNAL), and the daemon otherwise runs normally.
+std::unique_ptr<facerelay::server::RemapStage> unavailable_rig_loader(
+    const std::filesystem::path& path) {
+  throw std::runtime_error("cannot load '" + path.string() +
+                           "': this facerelayd build has no rig runtime");
+}
+
+}  // namespace
+
+int main(int argc, char* argv[]) {
+  try {
+    const facerelay::server::CommandLine command_line =
+        facerelay::server::parse_command_line(std::vector<std::string>(argv + 1, argv + argc));
+    if (command_line.wants_help) {
+      std::printf("usage: facerelayd [options]\n%s", command_line.usage.c_str());
+      return 0;
+    }
+    const facerelay::server::ServerOptions& options = command_line.options;
+    spdlog::set_level(spdlog::level::from_str(options.log_level));
+    facerelay::server::Server server(options, unavailable_rig_loader);
+    server.run();
+    return 0;
+  } catch (const facerelay::server::OptionsError& e) {
+    std::fprintf(stderr, "facerelayd: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "facerelayd: %s\n", e.what());
+    return 1;
+  }
+}

@@ -1,0 +1,168 @@
+#include "server/options.h"
+
+#include <algorithm>
+#include <charconv>
+#include <fstream>
+#include <functional>
+#include <sstream>
+#include <thread>
+
+#include <boost/program_options.hpp>
+
+namespace facerelay::server {
+namespace {
+
+namespace po = boost::program_options;
+
+// One configurable field: its config key (the flag is the key with '-' for '_'), its
+// help line and how a textual value is stored into the options.
+struct Field {
+  const char* key;
+  const char* help;
+  std::function<void(const std::string& value, const std::string& where, ServerOptions&)> set;
+};
+
+std::string flag_of(const char* key) {
+  std::string flag = key;
+  for (char& c : flag) {
+    if (c == '_') c = '-';
+  }
+  return flag;
+}
+
+std::uint64_t parse_unsigned(const std::string& value, std::uint64_t min, std::uint64_t max,
+                             const std::string& where) {
+  std::uint64_t parsed = 0;
+  const char* const end = value.data() + value.size();
+  const auto [ptr, ec] = std::from_chars(value.data(), end, parsed);
+  if (value.empty() || ec != std::errc() || ptr != end || parsed < min || parsed > max) {
+    throw OptionsError(where + ": '" + value + "' is not an integer in [" + std::to_string(min) +
+                       ", " + std::to_string(max) + "]");
+  }
+  return parsed;
+}
+
+std::uint16_t parse_port(const std::string& value, const std::string& where) {
+  return static_cast<std::uint16_t>(parse_unsigned(value, 0, 65535, where));
+}
+
+const std::vector<Field>& fields() {
+  static const std::vector<Field> table = {
+      {"bind_address", "address every socket binds to (default 127.0.0.1)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         if (v.empty()) throw OptionsError(where + ": empty address");
+         o.bind_address = v;
+       }},
+      {"udp_port", "UDP ingest port, 0 = ephemeral (default 7400)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.udp_port = parse_port(v, where);
+       }},
+      {"tcp_port", "TCP port: control, ingest, subscribers; 0 = ephemeral (default 7401)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.tcp_port = parse_port(v, where);
+       }},
+      {"metrics_port", "metrics HTTP port, 0 = ephemeral (default 7402)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.metrics_port = parse_port(v, where);
+       }},
+      {"state_directory", "directory relative rig paths are resolved against",
+       [](const std::string& v, const std::string&, ServerOptions& o) { o.state_directory = v; }},
+      {"worker_threads", "I/O and rig threads (default: hardware concurrency)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.worker_threads = parse_unsigned(v, 1, 1024, where);
+       }},
+      {"subscriber_queue_depth", "frames queued per subscriber before the oldest drops (8)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.subscriber_queue_depth = parse_unsigned(v, 1, 4096, where);
+       }},
+      {"log_level", "trace, debug, info, warning, error, critical or off (default info)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         static const char* const levels[] = {"trace", "debug",    "info", "warning",
+                                              "error", "critical", "off"};
+         for (const char* level : levels) {
+           if (v == level) {
+             o.log_level = v;
+             return;
+           }
+         }
+         throw OptionsError(where + ": unknown log level '" + v + "'");
+       }},
+  };
+  return table;
+}
+
+}  // namespace
+
+ServerOptions ServerOptions::defaults() {
+  ServerOptions options;
+  options.worker_threads = std::max(1u, std::thread::hardware_concurrency());
+  return options;
+}
+
+void apply_config_file(const std::filesystem::path& path, ServerOptions& options) {
+  std::ifstream in(path);
+  if (!in) throw OptionsError("config file '" + path.string() + "': cannot be read");
+  std::string line;
+  for (std::size_t line_number = 1; std::getline(in, line); ++line_number) {
+    const std::string where_line = "config file '" + path.string() + "' line " +
+                                   std::to_string(line_number);
+    if (const std::size_t hash = line.find('#'); hash != std::string::npos) line.erase(hash);
+    const auto trim = [](std::string s) {
+      const auto first = s.find_first_not_of(" \t\r");
+      if (first == std::string::npos) return std::string();
+      return s.substr(first, s.find_last_not_of(" \t\r") - first + 1);
+    };
+    line = trim(line);
+    if (line.empty()) continue;
+    const std::size_t equals = line.find('=');
+    if (equals == std::string::npos) {
+      throw OptionsError(where_line + ": expected 'key = value', got '" + line + "'");
+    }
+    const std::string key = trim(line.substr(0, equals));
+    const std::string value = trim(line.substr(equals + 1));
+    const std::string where = where_line + " key '" + key + "'";
+    bool is_known = false;
+    for (const Field& field : fields()) {
+      if (key == field.key) {
+        field.set(value, where, options);
+        is_known = true;
+      }
+    }
+    if (!is_known) throw OptionsError(where_line + ": unknown key '" + key + "'");
+  }
+}
+
+CommandLine parse_command_line(const std::vector<std::string>& args) {
+  po::options_description description("facerelayd options");
+  description.add_options()("help", "print this help and exit")(
+      "config", po::value<std::string>(), "read 'key = value' options from this file first");
+  for (const Field& field : fields()) {
+    description.add_options()(flag_of(field.key).c_str(), po::value<std::string>(), field.help);
+  }
+
+  po::variables_map values;
+  try {
+    po::store(po::command_line_parser(args).options(description).run(), values);
+  } catch (const po::error& e) {
+    throw OptionsError(std::string("command line: ") + e.what());
+  }
+
+  CommandLine result;
+  result.options = ServerOptions::defaults();
+  std::ostringstream usage;
+  usage << description;
+  result.usage = usage.str();
+  result.wants_help = values.count("help") != 0;
+  if (values.count("config") != 0) {
+    apply_config_file(values["config"].as<std::string>(), result.options);
+  }
+  for (const Field& field : fields()) {
+    const std::string flag = flag_of(field.key);
+    if (values.count(flag) != 0) {
+      field.set(values[flag].as<std::string>(), "flag --" + flag, result.options);
+    }
+  }
+  return result;
+}
+
+}  // namespace facerelay::server

@@ -1,0 +1,69 @@
+#pragma once
+// The daemon's view of a compiled rig: what the server needs from core's rig runtime to
+// turn marker frames into vertex frames. The runtime itself lives in core and is plugged
+// in through a `RemapStageFactory`; the server never depends on how a rig is built.
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <span>
+#include <string>
+
+namespace facerelay::server {
+
+/// The head pose of one frame: p' = R p + t with R the unit quaternion (w, x, y, z).
+struct HeadPose {
+  std::array<float, 4> rotation = {1.0f, 0.0f, 0.0f, 0.0f};
+  std::array<float, 3> translation = {0.0f, 0.0f, 0.0f};
+};
+
+/// What `RemapStage::apply` reports besides the vertices.
+struct FrameOutput {
+  HeadPose head_pose;
+  /// Markers that were invalid in the frame and filled in (gap fill) by the stage.
+  std::size_t filled_marker_count = 0;
+};
+
+/// A compiled rig that remaps a frame of its markers onto its V vertices.
+///
+/// Markers are passed in the rig's order (`marker_names()`): `markers` is #M by 3,
+/// row-major x y z, `validity` is #M with 1 for a valid marker, 0 for a missing one whose
+/// coordinates are meaningless. The server calls one stage from one thread at a time
+/// (the rig's strand), so an implementation needs no locks; `apply` should not allocate.
+class RemapStage {
+ public:
+  virtual ~RemapStage();
+
+  /// V, the number of vertices `apply` writes.
+  virtual std::size_t vertex_count() const = 0;
+
+  /// The rest (neutral) positions, #V by 3 row-major: the reference of the
+  /// VERTEX_ENCODING_DELTA_INT16 encoding.
+  virtual std::span<const float> rest_positions() const = 0;
+
+  /// The labels of the markers the rig is driven by, in the order of `markers`.
+  virtual std::span<const std::string> marker_names() const = 0;
+
+  /// Takes the actor's neutral face from one frame.
+  /// \pre markers.size() == 3 × marker_names().size(), validity.size() == marker_names().size()
+  /// \throw std::invalid_argument when the frame cannot serve as a neutral (for example
+  ///        too few valid markers); the earlier calibration then stays.
+  virtual void calibrate(std::span<const float> markers, std::span<const std::uint8_t> validity) = 0;
+
+  /// Remaps one frame, writing the V vertex positions (#V by 3, row-major) to
+  /// `out_vertices`.
+  /// \pre the sizes of `calibrate`, and out_vertices.size() == 3 × vertex_count()
+  virtual FrameOutput apply(std::span<const float> markers, std::span<const std::uint8_t> validity,
+                            std::span<float> out_vertices) = 0;
+};
+
+/// Loads and compiles the rig file at `path` (already resolved by the caller).
+/// \throw std::exception (typically facerelay::IoError or InvalidInputError) with a
+///        message naming the file when it cannot be loaded.
+using RemapStageFactory =
+    std::function<std::unique_ptr<RemapStage>(const std::filesystem::path& path)>;
+
+}  // namespace facerelay::server

@@ -1,0 +1,537 @@
+// End-to-end tests of facerelayd's server: the real Server in-process on 127.0.0.1 with
+// ephemeral ports, plain blocking Boost.Asio clients, the TestRemapStage double as rig.
+// Every wait is bounded (poll with a timeout, loops of a few hundred frames at most).
+
+#include <poll.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <future>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <boost/asio/connect.hpp>
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/ip/udp.hpp>
+#include <boost/asio/write.hpp>
+#include <gtest/gtest.h>
+#include <spdlog/spdlog.h>
+
+#include "proto/facerelay.pb.h"
+#include "proto/wire/framing.h"
+#include "proto/wire/marker_packing.h"
+#include "proto/wire/vertex_encoding.h"
+#include "server/daemon.h"
+#include "server/options.h"
+#include "tests/server/test_remap_stage.h"
+
+namespace {
+
+namespace asio = boost::asio;
+namespace v1 = facerelay::v1;
+namespace wire = facerelay::wire;
+using boost::asio::ip::tcp;
+using boost::asio::ip::udp;
+using facerelay::server::BadInput;
+using facerelay::server::Server;
+using namespace std::chrono_literals;
+
+constexpr std::uint32_t kSourceId = 7;
+constexpr std::size_t kVertexCount = 20000;
+// The rig's markers, and the source's: another order, one extra marker.
+const std::vector<std::string> kRigMarkers = {"a", "b", "c", "d"};
+const std::vector<std::string> kSourceMarkers = {"d", "c", "b", "a", "e"};
+constexpr auto kTimeout = 5s;
+
+// A blocking client of the Envelope stream; reads wait at most a timeout (poll).
+class Client {
+ public:
+  Client(asio::io_context& io, std::uint16_t port, int receive_buffer = 0) : socket_(io) {
+    socket_.open(tcp::v4());
+    if (receive_buffer > 0) socket_.set_option(asio::socket_base::receive_buffer_size(receive_buffer));
+    socket_.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port));
+  }
+
+  void send(const v1::Envelope& envelope) {
+    std::string bytes;
+    wire::append_delimited(envelope, bytes);
+    asio::write(socket_, asio::buffer(bytes));
+  }
+
+  // The next envelope, or nothing when none arrived within `timeout`.
+  std::optional<v1::Envelope> receive(std::chrono::milliseconds timeout = kTimeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    for (;;) {
+      const wire::DecodeResult result = decoder_.next();
+      if (result.status == wire::DecodeStatus::kMessage) {
+        v1::Envelope envelope;
+        if (!envelope.ParseFromArray(result.message.data(), static_cast<int>(result.message.size()))) {
+          ADD_FAILURE() << "the server sent a message that is not an Envelope";
+          return std::nullopt;
+        }
+        return envelope;
+      }
+      if (result.status == wire::DecodeStatus::kFailed) {
+        ADD_FAILURE() << decoder_.error();
+        return std::nullopt;
+      }
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+          deadline - std::chrono::steady_clock::now());
+      if (left <= 0ms) return std::nullopt;
+      pollfd fd{socket_.native_handle(), POLLIN, 0};
+      if (::poll(&fd, 1, static_cast<int>(left.count())) <= 0) return std::nullopt;
+      boost::system::error_code ec;
+      const std::size_t n = socket_.read_some(asio::buffer(buffer_), ec);
+      if (ec) return std::nullopt;
+      decoder_.append(std::string_view(buffer_.data(), n));
+    }
+  }
+
+  v1::Welcome hello(const std::string& name) {
+    v1::Envelope envelope;
+    envelope.mutable_hello()->set_protocol_version(wire::kProtocolVersion);
+    envelope.mutable_hello()->set_client_name(name);
+    send(envelope);
+    const std::optional<v1::Envelope> welcome = receive();
+    EXPECT_TRUE(welcome && welcome->has_welcome());
+    return welcome && welcome->has_welcome() ? welcome->welcome() : v1::Welcome();
+  }
+
+  // Sends `request` and returns its reply (skipping any vertex frames before it).
+  v1::Reply request(v1::Request request) {
+    request.set_request_id(++next_request_id_);
+    v1::Envelope envelope;
+    *envelope.mutable_request() = request;
+    send(envelope);
+    for (int skipped = 0; skipped < 1000; ++skipped) {
+      const std::optional<v1::Envelope> answer = receive();
+      if (!answer) break;
+      if (answer->has_reply()) {
+        EXPECT_EQ(answer->reply().request_id(), request.request_id());
+        return answer->reply();
+      }
+    }
+    ADD_FAILURE() << "no reply to request " << request.request_id();
+    return v1::Reply();
+  }
+
+ private:
+  tcp::socket socket_;
+  wire::DelimitedDecoder decoder_;
+  std::vector<char> buffer_ = std::vector<char>(256 * 1024);
+  std::uint64_t next_request_id_ = 0;
+};
+
+v1::StreamDescription description(std::uint32_t revision = 1) {
+  v1::StreamDescription d;
+  d.set_source_id(kSourceId);
+  d.set_revision(revision);
+  d.set_source_name("test-source");
+  for (const std::string& name : kSourceMarkers) d.add_marker_names(name);
+  d.set_unit(v1::LENGTH_UNIT_CENTIMETER);
+  d.set_frame_rate_hz(60.0);
+  return d;
+}
+
+// The neutral position of source marker j: small integers, exact in float.
+float neutral_coordinate(std::size_t marker, std::size_t axis) {
+  return static_cast<float>(3 * marker + axis) - 4.0f;
+}
+
+// The motion of frame k: every marker moves by the same exact vector.
+std::array<float, 3> motion(std::uint64_t k) {
+  return {static_cast<float>(k), -static_cast<float>(k), 0.5f * static_cast<float>(k)};
+}
+
+// A frame with every marker at neutral + motion(k), sequence `sequence`.
+v1::MarkerFrame frame(std::uint64_t sequence, std::uint64_t k) {
+  const std::array<float, 3> d = motion(k);
+  std::vector<float> positions(3 * kSourceMarkers.size());
+  for (std::size_t m = 0; m < kSourceMarkers.size(); ++m) {
+    for (std::size_t a = 0; a < 3; ++a) positions[3 * m + a] = neutral_coordinate(m, a) + d[a];
+  }
+  v1::MarkerFrame f;
+  f.set_source_id(kSourceId);
+  f.set_description_revision(1);
+  f.set_sequence(sequence);
+  f.set_capture_time_ns(1000 + sequence);
+  wire::pack_markers(positions, f);
+  return f;
+}
+
+// What the double gives for frame k after calibration on frame k = 0, bit for bit.
+std::vector<float> expected_vertices(std::uint64_t k) {
+  const std::array<float, 3> d = motion(k);
+  std::vector<float> v(3 * kVertexCount);
+  for (std::size_t i = 0; i < kVertexCount; ++i) {
+    for (std::size_t a = 0; a < 3; ++a) v[3 * i + a] = facerelay::test::rest_coordinate(i, a) + d[a];
+  }
+  return v;
+}
+
+std::vector<float> decoded_vertices(const v1::VertexFrame& f) {
+  std::vector<float> v(3 * f.vertex_count());
+  wire::decode_float32({reinterpret_cast<const std::byte*>(f.payload().data()), f.payload().size()}, v);
+  return v;
+}
+
+bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
+}
+
+// Waits, bounded, until `condition` holds.
+template <class Condition>
+bool eventually(Condition condition) {
+  for (int i = 0; i < 500; ++i) {
+    if (condition()) return true;
+    std::this_thread::sleep_for(10ms);
+  }
+  return condition();
+}
+
+class ServerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    spdlog::set_level(spdlog::level::warn);
+    rig_path_ = std::filesystem::path(::testing::TempDir()) / "facerelay_server_test_rig.txt";
+    std::ofstream rig(rig_path_);
+    rig << "vertices " << kVertexCount << "\nmarkers";
+    for (const std::string& m : kRigMarkers) rig << ' ' << m;
+    rig << '\n';
+    rig.close();
+
+    facerelay::server::ServerOptions options = facerelay::server::ServerOptions::defaults();
+    options.bind_address = "127.0.0.1";
+    options.udp_port = 0;
+    options.tcp_port = 0;
+    options.worker_threads = 2;
+    options.subscriber_queue_depth = 8;
+    server_ = std::make_unique<Server>(options, facerelay::test::load_test_rig);
+    ASSERT_NE(server_->tcp_port(), 0);
+    ASSERT_NE(server_->udp_port(), 0);
+    stopped_ = std::async(std::launch::async, [s = server_.get()] { s->run(); });
+    udp_.open(udp::v4());
+    udp_target_ = udp::endpoint(asio::ip::make_address("127.0.0.1"), server_->udp_port());
+  }
+
+  void TearDown() override {
+    server_->stop();
+    if (stopped_.wait_for(10s) != std::future_status::ready) {
+      ADD_FAILURE() << "the server did not stop within 10 s";
+      (void)server_.release();  // still running: leak it rather than destroy it under its threads
+      std::abort();
+    }
+    stopped_.get();
+    server_.reset();
+    std::filesystem::remove(rig_path_);
+  }
+
+  void send_udp(const std::string& bytes) { udp_.send_to(asio::buffer(bytes), udp_target_); }
+
+  void send_udp(const v1::MarkerFrame& f) {
+    v1::Datagram d;
+    *d.mutable_marker_frame() = f;
+    send_udp(d.SerializeAsString());
+  }
+
+  void send_udp(const v1::StreamDescription& description) {
+    v1::Datagram d;
+    *d.mutable_stream_description() = description;
+    send_udp(d.SerializeAsString());
+  }
+
+  std::uint64_t frames_received() {
+    const v1::GetStatsResult stats = server_->stats();
+    for (const v1::SourceStats& s : stats.sources()) {
+      if (s.source_id() == kSourceId) return s.frames_received();
+    }
+    return 0;
+  }
+
+  // Registers the test rig, binds the source, describes it and calibrates on frame 0.
+  std::uint32_t set_up_rig(Client& control) {
+    v1::Request request;
+    request.mutable_register_rig()->set_name("target_a");
+    request.mutable_register_rig()->set_rig_path(rig_path_.string());
+    const v1::Reply registered = control.request(request);
+    EXPECT_EQ(registered.status(), v1::STATUS_CODE_OK) << registered.message();
+    EXPECT_EQ(registered.register_rig().vertex_count(), kVertexCount);
+    const std::uint32_t rig_id = registered.register_rig().rig_id();
+
+    request.Clear();
+    request.mutable_bind_source()->set_source_id(kSourceId);
+    request.mutable_bind_source()->add_rig_ids(rig_id);
+    const v1::Reply bound = control.request(request);
+    EXPECT_EQ(bound.status(), v1::STATUS_CODE_OK) << bound.message();
+
+    send_udp(description());
+    send_udp(frame(1, 0));
+    EXPECT_TRUE(eventually([&] { return frames_received() >= 1; }));
+
+    request.Clear();
+    request.mutable_calibrate_actor()->set_source_id(kSourceId);
+    request.mutable_calibrate_actor()->mutable_current_frame();
+    const v1::Reply calibrated = control.request(request);
+    EXPECT_EQ(calibrated.status(), v1::STATUS_CODE_OK) << calibrated.message();
+    EXPECT_EQ(calibrated.calibrate_actor().source_sequence(), 1u);
+    EXPECT_EQ(calibrated.calibrate_actor().valid_marker_count(), kSourceMarkers.size());
+    return rig_id;
+  }
+
+  v1::Reply subscribe(Client& client, std::uint32_t rig_id, v1::VertexEncoding encoding) {
+    v1::Request request;
+    request.mutable_subscribe()->add_rig_ids(rig_id);
+    request.mutable_subscribe()->set_encoding(encoding);
+    return client.request(request);
+  }
+
+  std::filesystem::path rig_path_;
+  std::unique_ptr<Server> server_;
+  std::future<void> stopped_;
+  asio::io_context io_;
+  udp::socket udp_{io_};
+  udp::endpoint udp_target_;
+};
+
+TEST_F(ServerTest, HelloIsWelcomedAndPortsAreEphemeral) {
+  Client client(io_, server_->tcp_port());
+  const v1::Welcome welcome = client.hello("test-client");
+  EXPECT_EQ(welcome.protocol_version(), wire::kProtocolVersion);
+  EXPECT_EQ(welcome.server_name(), "facerelayd");
+  EXPECT_GT(welcome.max_message_size(), 0u);
+}
+
+TEST_F(ServerTest, RequestBeforeHelloIsRefusedAndTheStreamGoesOn) {
+  Client client(io_, server_->tcp_port());
+  v1::Request request;
+  request.mutable_list_rigs();
+  EXPECT_EQ(client.request(request).status(), v1::STATUS_CODE_FAILED_PRECONDITION);
+  client.hello("late-hello");
+  const v1::Reply listed = client.request(request);
+  EXPECT_EQ(listed.status(), v1::STATUS_CODE_OK);
+  EXPECT_EQ(listed.list_rigs().rigs_size(), 0);
+}
+
+TEST_F(ServerTest, FramesReachEverySubscriberInOrderAndAStalledOneOnlyLosesItsOwn) {
+  Client control(io_, server_->tcp_port());
+  control.hello("control");
+  const std::uint32_t rig_id = set_up_rig(control);
+
+  Client reader(io_, server_->tcp_port());
+  reader.hello("reader");
+  const v1::Reply subscribed = subscribe(reader, rig_id, v1::VERTEX_ENCODING_FLOAT32);
+  ASSERT_EQ(subscribed.status(), v1::STATUS_CODE_OK) << subscribed.message();
+
+  // Never reads after its reply, with a small receive window: its queue must overflow.
+  Client stalled(io_, server_->tcp_port(), 4096);
+  stalled.hello("stalled");
+  const v1::Reply stalled_subscribed = subscribe(stalled, rig_id, v1::VERTEX_ENCODING_DELTA_INT16);
+  ASSERT_EQ(stalled_subscribed.status(), v1::STATUS_CODE_OK) << stalled_subscribed.message();
+  ASSERT_EQ(stalled_subscribed.subscribe().rest_poses_size(), 1);
+  EXPECT_EQ(stalled_subscribed.subscribe().rest_poses(0).vertex_count(), kVertexCount);
+
+  // Frames k = 1 .. N alternate between UDP and TCP ingest; each is awaited by the reader
+  // before the next is sent, so the reader never falls behind.
+  constexpr std::uint64_t kFrames = 150;
+  std::uint64_t first_sequence = 0;
+  for (std::uint64_t k = 1; k <= kFrames; ++k) {
+    const v1::MarkerFrame f = frame(k + 1, k);
+    if (k % 2 == 0) {
+      send_udp(f);
+    } else {
+      v1::Envelope envelope;
+      *envelope.mutable_marker_frame() = f;
+      control.send(envelope);
+    }
+    const std::optional<v1::Envelope> received = reader.receive();
+    ASSERT_TRUE(received && received->has_vertex_frame()) << "frame " << k << " did not arrive";
+    const v1::VertexFrame& vf = received->vertex_frame();
+    EXPECT_EQ(vf.rig_id(), rig_id);
+    EXPECT_EQ(vf.source_sequence(), k + 1);
+    EXPECT_EQ(vf.capture_time_ns(), 1000 + k + 1);
+    if (k == 1) first_sequence = vf.sequence();
+    EXPECT_EQ(vf.sequence(), first_sequence + k - 1) << "a gap before frame " << k;
+    EXPECT_EQ(vf.encoding(), v1::VERTEX_ENCODING_FLOAT32);
+    ASSERT_EQ(vf.vertex_count(), kVertexCount);
+    EXPECT_TRUE(same_bits(decoded_vertices(vf), expected_vertices(k))) << "frame " << k;
+  }
+
+  const v1::GetStatsResult stats = server_->stats();
+  ASSERT_EQ(stats.subscribers_size(), 2);
+  for (const v1::SubscriberStats& s : stats.subscribers()) {
+    if (s.client_name() == "reader") {
+      EXPECT_EQ(s.frames_dropped(), 0u);
+      EXPECT_EQ(s.frames_sent(), kFrames);
+    } else {
+      EXPECT_EQ(s.client_name(), "stalled");
+      EXPECT_GT(s.frames_dropped(), 0u);
+      EXPECT_LT(s.frames_sent(), kFrames);
+    }
+    EXPECT_EQ(s.queue_depth(), 8u);
+  }
+  ASSERT_EQ(stats.rigs_size(), 1);
+  EXPECT_EQ(stats.rigs(0).frames_applied(), kFrames + 1);  // with the calibration frame
+}
+
+TEST_F(ServerTest, DeltaInt16SubscriberDecodesWithinTheScale) {
+  Client control(io_, server_->tcp_port());
+  control.hello("control");
+  const std::uint32_t rig_id = set_up_rig(control);
+  Client reader(io_, server_->tcp_port());
+  reader.hello("delta-reader");
+  const v1::Reply subscribed = subscribe(reader, rig_id, v1::VERTEX_ENCODING_DELTA_INT16);
+  ASSERT_EQ(subscribed.status(), v1::STATUS_CODE_OK) << subscribed.message();
+  const std::string& rest_bytes = subscribed.subscribe().rest_poses(0).positions();
+  std::vector<float> rest(3 * kVertexCount);
+  wire::decode_float32({reinterpret_cast<const std::byte*>(rest_bytes.data()), rest_bytes.size()}, rest);
+  EXPECT_TRUE(same_bits(rest, expected_vertices(0)));
+
+  send_udp(frame(2, 3));
+  const std::optional<v1::Envelope> received = reader.receive();
+  ASSERT_TRUE(received && received->has_vertex_frame());
+  const v1::VertexFrame& vf = received->vertex_frame();
+  ASSERT_EQ(vf.encoding(), v1::VERTEX_ENCODING_DELTA_INT16);
+  std::vector<float> decoded(3 * kVertexCount);
+  wire::decode_delta_int16({reinterpret_cast<const std::byte*>(vf.payload().data()), vf.payload().size()},
+                           vf.scale(), rest, decoded);
+  const std::vector<float> expected = expected_vertices(3);
+  float worst = 0.0f;
+  for (std::size_t i = 0; i < decoded.size(); ++i) worst = std::max(worst, std::abs(decoded[i] - expected[i]));
+  // Half a step plus the float32 rounding of a sum below 2^14.
+  EXPECT_LE(worst, vf.scale() / 2 + 0.001f);
+  EXPECT_GT(vf.scale(), 0.0f);
+}
+
+TEST_F(ServerTest, BadInputIsCountedAnsweredAndTheStreamGoesOn) {
+  Client control(io_, server_->tcp_port());
+  control.hello("control");
+  const std::uint32_t rig_id = set_up_rig(control);
+  Client reader(io_, server_->tcp_port());
+  reader.hello("reader");
+  ASSERT_EQ(subscribe(reader, rig_id, v1::VERTEX_ENCODING_FLOAT32).status(), v1::STATUS_CODE_OK);
+
+  // Not a Datagram (a field 1 length running past the end).
+  send_udp(std::string("\x0a\x7f garbage", 10));
+  EXPECT_TRUE(eventually([&] { return server_->bad_input_count(BadInput::kMalformedDatagram) == 1; }));
+
+  v1::MarkerFrame wrong_count = frame(2, 1);
+  wrong_count.set_marker_count(4);
+  send_udp(wrong_count);
+  EXPECT_TRUE(eventually([&] { return server_->bad_input_count(BadInput::kWrongMarkerCount) == 1; }));
+
+  v1::MarkerFrame undescribed = frame(2, 1);
+  undescribed.set_source_id(99);
+  send_udp(undescribed);
+  EXPECT_TRUE(eventually([&] { return server_->bad_input_count(BadInput::kUndescribedSource) == 1; }));
+
+  v1::MarkerFrame old_revision = frame(2, 1);
+  old_revision.set_description_revision(5);
+  send_udp(old_revision);
+  EXPECT_TRUE(eventually([&] { return server_->bad_input_count(BadInput::kUnknownRevision) == 1; }));
+
+  // Unknown rigs: every request is answered, the connection stays usable.
+  v1::Request request;
+  request.mutable_subscribe()->add_rig_ids(999);
+  const v1::Reply unknown_subscribe = reader.request(request);
+  EXPECT_EQ(unknown_subscribe.status(), v1::STATUS_CODE_NOT_FOUND);
+  EXPECT_NE(unknown_subscribe.message().find("999"), std::string::npos) << unknown_subscribe.message();
+  request.Clear();
+  request.mutable_unregister_rig()->set_rig_id(999);
+  EXPECT_EQ(control.request(request).status(), v1::STATUS_CODE_NOT_FOUND);
+  request.Clear();
+  request.mutable_bind_source()->set_source_id(kSourceId);
+  request.mutable_bind_source()->add_rig_ids(999);
+  EXPECT_EQ(control.request(request).status(), v1::STATUS_CODE_NOT_FOUND);
+  request.Clear();
+  request.mutable_register_rig()->set_name("missing");
+  request.mutable_register_rig()->set_rig_path("no/such/rig.txt");
+  const v1::Reply missing = control.request(request);
+  EXPECT_EQ(missing.status(), v1::STATUS_CODE_NOT_FOUND);
+  EXPECT_NE(missing.message().find("no/such/rig.txt"), std::string::npos) << missing.message();
+  request.Clear();
+  request.mutable_register_rig()->set_name("target_a");
+  request.mutable_register_rig()->set_rig_path(rig_path_.string());
+  EXPECT_EQ(control.request(request).status(), v1::STATUS_CODE_ALREADY_EXISTS);
+
+  // A NaN on rig marker "a" (source marker 3): counted, the marker is left out, and since
+  // every marker moves alike the frame is still exact.
+  v1::MarkerFrame with_nan = frame(2, 4);
+  std::string& positions = *with_nan.mutable_positions();
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::memcpy(positions.data() + (3 * 3 + 1) * sizeof(float), &nan, sizeof(float));
+  send_udp(with_nan);
+  std::optional<v1::Envelope> received = reader.receive();
+  ASSERT_TRUE(received && received->has_vertex_frame());
+  EXPECT_EQ(received->vertex_frame().source_sequence(), 2u);
+  EXPECT_TRUE(same_bits(decoded_vertices(received->vertex_frame()), expected_vertices(4)));
+  EXPECT_EQ(server_->bad_input_count(BadInput::kNanPositions), 1u);
+
+  // The stream goes on, and a stale frame (sequence 2 again) is dropped.
+  send_udp(frame(2, 5));
+  send_udp(frame(3, 6));
+  received = reader.receive();
+  ASSERT_TRUE(received && received->has_vertex_frame());
+  EXPECT_EQ(received->vertex_frame().source_sequence(), 3u);
+  EXPECT_TRUE(same_bits(decoded_vertices(received->vertex_frame()), expected_vertices(6)));
+  EXPECT_EQ(server_->bad_input_count(BadInput::kStaleFrame), 1u);
+  EXPECT_EQ(server_->bad_input_count(BadInput::kMalformedDatagram), 1u);
+
+  request.Clear();
+  request.mutable_get_stats();
+  const v1::Reply stats = control.request(request);
+  ASSERT_EQ(stats.status(), v1::STATUS_CODE_OK);
+  bool has_unattributed = false;
+  for (const v1::SourceStats& s : stats.get_stats().sources()) {
+    if (s.source_id() == 0) {
+      has_unattributed = true;
+      EXPECT_EQ(s.datagrams_malformed(), 1u);
+    }
+    if (s.source_id() == kSourceId) {
+      EXPECT_EQ(s.frames_duplicate(), 1u);
+    }
+  }
+  EXPECT_TRUE(has_unattributed);
+}
+
+TEST_F(ServerTest, UnregisteredRigStopsItsFramesAndListingFollows) {
+  Client control(io_, server_->tcp_port());
+  control.hello("control");
+  const std::uint32_t rig_id = set_up_rig(control);
+  v1::Request request;
+  request.mutable_list_rigs();
+  v1::Reply listed = control.request(request);
+  ASSERT_EQ(listed.list_rigs().rigs_size(), 1);
+  EXPECT_EQ(listed.list_rigs().rigs(0).name(), "target_a");
+  EXPECT_EQ(listed.list_rigs().rigs(0).source_id(), kSourceId);
+  EXPECT_TRUE(listed.list_rigs().rigs(0).is_calibrated());
+
+  request.Clear();
+  request.mutable_unregister_rig()->set_rig_id(rig_id);
+  EXPECT_EQ(control.request(request).status(), v1::STATUS_CODE_OK);
+  request.Clear();
+  request.mutable_list_rigs();
+  listed = control.request(request);
+  EXPECT_EQ(listed.list_rigs().rigs_size(), 0);
+}
+
+TEST_F(ServerTest, StopsWithAClientStillConnected) {
+  Client client(io_, server_->tcp_port());
+  client.hello("lingering");
+  server_->stop();
+  ASSERT_EQ(stopped_.wait_for(10s), std::future_status::ready);
+  // The server closed the connection: the client reads end-of-stream, not a timeout.
+  EXPECT_FALSE(client.receive(2s).has_value());
+}
+
+}  // namespace
