@@ -19,6 +19,7 @@ add_library(facerelay_core
   head_stabilization.cpp
   gap_fill.cpp
   local_frame_retarget.cpp
+  evaluation.cpp
   accuracy.cpp
   baseline_weights.cpp
 )
