@@ -22,8 +22,7 @@ std::size_t bin_count(const AccuracyOptions& options) {
                             std::to_string(options.histogram_range_mm) +
                             " mm must be positive and finite");
   }
-  return static_cast<std::size_t>(
-      std::ceil(options.histogram_range_mm / options.histogram_bin_mm));
+  return static_cast<std::size_t>(std::ceil(options.histogram_range_mm / options.histogram_bin_mm));
 }
 
 void check_range(const VertexRange& range, Eigen::Index vertex_count, const char* what) {
@@ -60,8 +59,7 @@ ErrorHistogram::ErrorHistogram(double bin_width, std::size_t bin_count)
     : bin_width_(bin_width), min_(kNaN), max_(kNaN) {
   if (!(bin_width > 0.0) || !std::isfinite(bin_width) || bin_count == 0) {
     throw InvalidInputError("ErrorHistogram: bin width " + std::to_string(bin_width) +
-                            " and bin count " + std::to_string(bin_count) +
-                            " must be positive");
+                            " and bin count " + std::to_string(bin_count) + " must be positive");
   }
   bins_.assign(bin_count, 0);
 }

@@ -30,10 +30,10 @@ class ErrorHistogram {
   /// left out of the percentiles.
   void add(double value);
 
-  std::size_t count() const { return count_; }          ///< values binned (not NaN)
+  std::size_t count() const { return count_; }                    ///< values binned (not NaN)
   std::size_t rejected_count() const { return rejected_count_; }  ///< NaN or negative values
-  double min() const { return min_; }                   ///< NaN when empty
-  double max() const { return max_; }                   ///< NaN when empty
+  double min() const { return min_; }                             ///< NaN when empty
+  double max() const { return max_; }                             ///< NaN when empty
 
   /// The nearest-rank p-th percentile: the value of rank ⌈p · count⌉ (at least 1) in
   /// ascending order, to the precision above. NaN when empty.

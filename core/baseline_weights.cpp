@@ -54,7 +54,8 @@ Eigen::SparseMatrix<double> nearest_marker_weights(const Vertices& V,
     Eigen::Index nearest = 0;
     double nearest_squared = std::numeric_limits<double>::infinity();
     for (Eigen::Index k = 0; k < K; ++k) {
-      const double d = (V.row(v) - V.row(marker_vertices[static_cast<std::size_t>(k)])).squaredNorm();
+      const double d =
+          (V.row(v) - V.row(marker_vertices[static_cast<std::size_t>(k)])).squaredNorm();
       if (d < nearest_squared) {
         nearest_squared = d;
         nearest = k;
@@ -75,7 +76,8 @@ Eigen::MatrixXd rbf_weights(const Vertices& V, std::span<const int> marker_verti
                             " markers, the linear term needs at least 4");
   }
   Eigen::MatrixX3d markers(K, 3);
-  for (Eigen::Index k = 0; k < K; ++k) markers.row(k) = V.row(marker_vertices[static_cast<std::size_t>(k)]);
+  for (Eigen::Index k = 0; k < K; ++k)
+    markers.row(k) = V.row(marker_vertices[static_cast<std::size_t>(k)]);
 
   Eigen::MatrixXd A = Eigen::MatrixXd::Zero(K + 4, K + 4);
   for (Eigen::Index i = 0; i < K; ++i) {
@@ -252,7 +254,8 @@ Eigen::MatrixXd biharmonic_weights(const Triangles& F, const Vertices& V,
     throw SolverError(std::string(kFunction) + ": the solve for " + std::to_string(K) +
                       " markers failed");
   }
-  for (Eigen::Index r = 0; r < free_count; ++r) W.row(free_vertex[static_cast<std::size_t>(r)]) = x.row(r);
+  for (Eigen::Index r = 0; r < free_count; ++r)
+    W.row(free_vertex[static_cast<std::size_t>(r)]) = x.row(r);
   return W;
 }
 

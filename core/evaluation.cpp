@@ -19,9 +19,8 @@ std::vector<Accuracy> evaluate_linear_maps(const FaceModel& model, const MarkerL
   for (const LinearMap& map : maps) {
     if (map.W.rows() != V || map.W.cols() != K) {
       throw InvalidInputError("evaluate_linear_maps: map \"" + map.method + "\" is " +
-                              std::to_string(map.W.rows()) + " by " +
-                              std::to_string(map.W.cols()) + ", expected " + std::to_string(V) +
-                              " by " + std::to_string(K));
+                              std::to_string(map.W.rows()) + " by " + std::to_string(map.W.cols()) +
+                              ", expected " + std::to_string(V) + " by " + std::to_string(K));
     }
   }
   const SynthResult synthesised = synth(model, layout, actor, live_link);
@@ -65,7 +64,8 @@ std::vector<Accuracy> evaluate_linear_maps(const FaceModel& model, const MarkerL
 
   std::vector<Accuracy> results;
   results.reserve(maps.size());
-  for (std::size_t i = 0; i < maps.size(); ++i) results.push_back(accumulators[i].result(maps[i].method));
+  for (std::size_t i = 0; i < maps.size(); ++i)
+    results.push_back(accumulators[i].result(maps[i].method));
   return results;
 }
 
@@ -118,10 +118,12 @@ std::vector<LinearMap> baseline_maps(const PolygonMesh& target, const MarkerLayo
   for (const auto& marker : layout.markers) marker_vertices.push_back(marker.vertex);
 
   std::vector<LinearMap> maps;
-  maps.push_back({"nearest_marker", Eigen::MatrixXd(nearest_marker_weights(target.V, marker_vertices))});
+  maps.push_back(
+      {"nearest_marker", Eigen::MatrixXd(nearest_marker_weights(target.V, marker_vertices))});
   maps.push_back({"rbf", rbf_weights(target.V, marker_vertices)});
   const Triangles F = skin_triangles(target, last_skin_vertex);
-  maps.push_back({"biharmonic", biharmonic_weights(F, target.V, marker_vertices, outer_boundary(F, target.V))});
+  maps.push_back({"biharmonic",
+                  biharmonic_weights(F, target.V, marker_vertices, outer_boundary(F, target.V))});
   return maps;
 }
 

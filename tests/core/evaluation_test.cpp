@@ -31,12 +31,15 @@ class Evaluation : public ::testing::Test {
     model_ = std::make_unique<FaceModel>(test::ict_kit());
     layout_ =
         std::make_unique<MarkerLayout>(read_marker_layout(test::ict_kit() / "markers/ict39.json"));
-    actor_ = std::make_unique<Vertices>(read_obj_vertices(test::ict_kit() / "identities/actor.obj"));
+    actor_ =
+        std::make_unique<Vertices>(read_obj_vertices(test::ict_kit() / "identities/actor.obj"));
     target_ = std::make_unique<PolygonMesh>(read_obj(test::ict_kit() / "identities/target_a.obj"));
     maps_ = std::make_unique<std::vector<LinearMap>>(baseline_maps(*target_, *layout_));
-    maps_->push_back({"nothing", Eigen::MatrixXd::Zero(target_->V.rows(),
-                                                       static_cast<Eigen::Index>(layout_->markers.size()))});
-    take_ = std::make_unique<Take>(read_live_link_csv(test::data_path("takes/arkit/alex_rom_3.csv")));
+    maps_->push_back(
+        {"nothing", Eigen::MatrixXd::Zero(target_->V.rows(),
+                                          static_cast<Eigen::Index>(layout_->markers.size()))});
+    take_ =
+        std::make_unique<Take>(read_live_link_csv(test::data_path("takes/arkit/alex_rom_3.csv")));
   }
   static void TearDownTestSuite() {
     model_.reset();
@@ -126,8 +129,11 @@ TEST_F(Evaluation, BaselinesOnTheFirst300FramesOfAlexRom3) {
   EXPECT_DOUBLE_EQ(find(results, "nothing").rel_rms_skin, 1.0);
 }
 
-// The figures on whole takes, for the report: slow, so run only when asked,
+// The figures on whole takes, for the report: slow (about 80 s), so run only when asked,
 // FACERELAY_FULL_EVALUATION=1 evaluation_test --gtest_filter='*Full*'.
+// Measured (rel_rms_narrow, lip_gap_p95_mm): alex_rom_3, 4,030 frames: nearest marker
+// 0.564, 5.3; RBF 0.475, 31.8; biharmonic 0.371, 2.5. 200 random frames: nearest marker
+// 0.490, RBF 0.404, biharmonic 0.282.
 TEST_F(Evaluation, FullAlexRom3AndRandomFourExpressionFrames) {
   if (std::getenv("FACERELAY_FULL_EVALUATION") == nullptr)
     GTEST_SKIP() << "set FACERELAY_FULL_EVALUATION=1 to run";
