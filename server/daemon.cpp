@@ -9,11 +9,11 @@
 #include <thread>
 #include <utility>
 
+#include <spdlog/spdlog.h>
 #include <boost/asio/bind_executor.hpp>
 #include <boost/asio/buffer.hpp>
 #include <boost/asio/post.hpp>
 #include <boost/asio/write.hpp>
-#include <spdlog/spdlog.h>
 
 #include "proto/wire/framing.h"
 #include "proto/wire/marker_packing.h"
@@ -62,16 +62,26 @@ std::shared_ptr<const std::string> serialized(const v1::Envelope& envelope) {
 
 std::string_view bad_input_name(BadInput reason) {
   switch (reason) {
-    case BadInput::kMalformedDatagram: return "malformed_datagram";
-    case BadInput::kMalformedEnvelope: return "malformed_envelope";
-    case BadInput::kUndescribedSource: return "undescribed_source";
-    case BadInput::kUnknownRevision: return "unknown_revision";
-    case BadInput::kWrongMarkerCount: return "wrong_marker_count";
-    case BadInput::kMalformedMarkers: return "malformed_markers";
-    case BadInput::kNanPositions: return "nan_positions";
-    case BadInput::kStaleFrame: return "stale_frame";
-    case BadInput::kApplyFailed: return "apply_failed";
-    case BadInput::kCount: break;
+    case BadInput::kMalformedDatagram:
+      return "malformed_datagram";
+    case BadInput::kMalformedEnvelope:
+      return "malformed_envelope";
+    case BadInput::kUndescribedSource:
+      return "undescribed_source";
+    case BadInput::kUnknownRevision:
+      return "unknown_revision";
+    case BadInput::kWrongMarkerCount:
+      return "wrong_marker_count";
+    case BadInput::kMalformedMarkers:
+      return "malformed_markers";
+    case BadInput::kNanPositions:
+      return "nan_positions";
+    case BadInput::kStaleFrame:
+      return "stale_frame";
+    case BadInput::kApplyFailed:
+      return "apply_failed";
+    case BadInput::kCount:
+      break;
   }
   return "unknown";
 }
@@ -92,7 +102,7 @@ struct Server::MarkerSample {
   std::uint64_t sequence = 0;
   std::uint64_t capture_time_ns = 0;
   v1::Timecode timecode;
-  std::vector<float> positions;       // #M by 3
+  std::vector<float> positions;        // #M by 3
   std::vector<std::uint8_t> validity;  // #M
 };
 
@@ -114,7 +124,8 @@ struct Subscription {
 };
 
 struct Server::Rig {
-  Rig(asio::io_context& io, std::uint32_t id_, std::string name_, std::unique_ptr<RemapStage> stage_)
+  Rig(asio::io_context& io, std::uint32_t id_, std::string name_,
+      std::unique_ptr<RemapStage> stage_)
       : id(id_), name(std::move(name_)), stage(std::move(stage_)), strand(asio::make_strand(io)) {
     markers.resize(3 * stage->marker_names().size());
     validity.resize(stage->marker_names().size());
@@ -222,10 +233,9 @@ class Server::Session : public std::enable_shared_from_this<Session> {
 
  private:
   void do_read() {
-    socket_.async_read_some(asio::buffer(read_buffer_),
-                            [self = shared_from_this()](error_code ec, std::size_t n) {
-                              self->on_read(ec, n);
-                            });
+    socket_.async_read_some(
+        asio::buffer(read_buffer_),
+        [self = shared_from_this()](error_code ec, std::size_t n) { self->on_read(ec, n); });
   }
 
   void on_read(error_code ec, std::size_t n) {
@@ -240,10 +250,11 @@ class Server::Session : public std::enable_shared_from_this<Session> {
         return close();
       }
       v1::Envelope envelope;
-      if (!envelope.ParseFromArray(result.message.data(), static_cast<int>(result.message.size()))) {
-        server_.report(BadInput::kMalformedEnvelope,
-                       "session " + peer_ + ": a " + std::to_string(result.message.size()) +
-                           "-byte message is not an Envelope");
+      if (!envelope.ParseFromArray(result.message.data(),
+                                   static_cast<int>(result.message.size()))) {
+        server_.report(BadInput::kMalformedEnvelope, "session " + peer_ + ": a " +
+                                                         std::to_string(result.message.size()) +
+                                                         "-byte message is not an Envelope");
         continue;
       }
       handle(envelope);
@@ -272,14 +283,16 @@ class Server::Session : public std::enable_shared_from_this<Session> {
         queue_control(serialized(welcome));
         return;
       }
-      case v1::Envelope::kRequest: return handle_request(envelope.request());
+      case v1::Envelope::kRequest:
+        return handle_request(envelope.request());
       case v1::Envelope::kStreamDescription:
         return server_.ingest_description(envelope.stream_description());
-      case v1::Envelope::kMarkerFrame: return server_.ingest_frame(envelope.marker_frame());
+      case v1::Envelope::kMarkerFrame:
+        return server_.ingest_frame(envelope.marker_frame());
       default:
-        server_.report(BadInput::kMalformedEnvelope,
-                       "session " + peer_ + ": unexpected envelope content " +
-                           std::to_string(envelope.content_case()));
+        server_.report(BadInput::kMalformedEnvelope, "session " + peer_ +
+                                                         ": unexpected envelope content " +
+                                                         std::to_string(envelope.content_case()));
         return;
     }
   }
@@ -293,12 +306,18 @@ class Server::Session : public std::enable_shared_from_this<Session> {
       return send_reply(std::move(reply));
     }
     switch (request.command_case()) {
-      case v1::Request::kRegisterRig: server_.register_rig(request.register_rig(), reply); break;
+      case v1::Request::kRegisterRig:
+        server_.register_rig(request.register_rig(), reply);
+        break;
       case v1::Request::kUnregisterRig:
         server_.unregister_rig(request.unregister_rig(), reply);
         break;
-      case v1::Request::kListRigs: server_.list_rigs(reply); break;
-      case v1::Request::kBindSource: server_.bind_source(request.bind_source(), reply); break;
+      case v1::Request::kListRigs:
+        server_.list_rigs(reply);
+        break;
+      case v1::Request::kBindSource:
+        server_.bind_source(request.bind_source(), reply);
+        break;
       case v1::Request::kSubscribe: {
         server_.subscribe(shared_from_this(), request.subscribe(), reply);
         if (reply.status() == v1::STATUS_CODE_OK) {
@@ -358,13 +377,13 @@ class Server::Session : public std::enable_shared_from_this<Session> {
     }
     is_writing_ = true;
     const asio::const_buffer buffer = asio::buffer(*next);
-    asio::async_write(socket_, buffer,
-                      [self = shared_from_this(), next = std::move(next), is_frame](
-                          error_code ec, std::size_t) {
-                        if (ec) return self->fail(ec, "write");
-                        if (is_frame) self->frames_sent_.fetch_add(1, std::memory_order_relaxed);
-                        self->do_write();
-                      });
+    asio::async_write(
+        socket_, buffer,
+        [self = shared_from_this(), next = std::move(next), is_frame](error_code ec, std::size_t) {
+          if (ec) return self->fail(ec, "write");
+          if (is_frame) self->frames_sent_.fetch_add(1, std::memory_order_relaxed);
+          self->do_write();
+        });
   }
 
   void fail(error_code ec, const char* what) {
@@ -441,16 +460,16 @@ Server::Server(ServerOptions options, RemapStageFactory factory)
   for (std::size_t i = 0; i < static_cast<std::size_t>(BadInput::kCount); ++i) {
     log_limiters_.emplace_back(5, std::chrono::seconds(1));
   }
-  spdlog::info("{}: TCP {}:{}, UDP {}:{}, {} worker thread(s)", kServerName,
-               options_.bind_address, tcp_port_, options_.bind_address, udp_port_,
-               options_.worker_threads);
+  spdlog::info("{}: TCP {}:{}, UDP {}:{}, {} worker thread(s)", kServerName, options_.bind_address,
+               tcp_port_, options_.bind_address, udp_port_, options_.worker_threads);
 }
 
 Server::~Server() = default;
 
 void Server::run() {
-  do_await_signal();
   asio::post(strand_, [this] {
+    if (is_stopping_) return;  // stop() came first: start nothing
+    do_await_signal();
     do_accept();
     do_receive();
   });
@@ -494,7 +513,8 @@ void Server::do_await_signal() {
 
 void Server::do_accept() {
   acceptor_.async_accept(
-      asio::make_strand(io_), asio::bind_executor(strand_, [this](error_code ec, tcp::socket socket) {
+      asio::make_strand(io_),
+      asio::bind_executor(strand_, [this](error_code ec, tcp::socket socket) {
         if (ec == asio::error::operation_aborted || is_stopping_) return;
         if (ec) {
           spdlog::warn("{}: accept: {}", kServerName, ec.message());
@@ -512,17 +532,16 @@ void Server::do_accept() {
 }
 
 void Server::do_receive() {
-  udp_socket_.async_receive_from(
-      asio::buffer(udp_buffer_), udp_sender_,
-      asio::bind_executor(strand_, [this](error_code ec, std::size_t n) {
-        if (ec == asio::error::operation_aborted || is_stopping_) return;
-        if (ec) {
-          spdlog::warn("{}: UDP receive: {}", kServerName, ec.message());
-        } else {
-          ingest_datagram(std::string_view(udp_buffer_.data(), n));
-        }
-        do_receive();
-      }));
+  udp_socket_.async_receive_from(asio::buffer(udp_buffer_), udp_sender_,
+                                 asio::bind_executor(strand_, [this](error_code ec, std::size_t n) {
+                                   if (ec == asio::error::operation_aborted || is_stopping_) return;
+                                   if (ec) {
+                                     spdlog::warn("{}: UDP receive: {}", kServerName, ec.message());
+                                   } else {
+                                     ingest_datagram(std::string_view(udp_buffer_.data(), n));
+                                   }
+                                   do_receive();
+                                 }));
 }
 
 std::uint64_t Server::bad_input_count(BadInput reason) const {
@@ -561,21 +580,24 @@ void Server::ingest_datagram(std::string_view bytes) {
       if (status == wire::FragmentStatus::kCompleted) message.swap(reassembled_);
     }
     if (status == wire::FragmentStatus::kMalformed) {
-      return report(BadInput::kMalformedDatagram,
-                    "malformed fragment of source " + std::to_string(datagram.fragment().source_id()));
+      return report(
+          BadInput::kMalformedDatagram,
+          "malformed fragment of source " + std::to_string(datagram.fragment().source_id()));
     }
     if (status != wire::FragmentStatus::kCompleted) return;
-    if (!datagram.ParseFromString(message) ||
-        datagram.content_case() == v1::Datagram::kFragment) {
-      return report(BadInput::kMalformedDatagram,
-                    "a reassembled " + std::to_string(message.size()) +
-                        "-byte message is not a Datagram");
+    if (!datagram.ParseFromString(message) || datagram.content_case() == v1::Datagram::kFragment) {
+      return report(
+          BadInput::kMalformedDatagram,
+          "a reassembled " + std::to_string(message.size()) + "-byte message is not a Datagram");
     }
   }
   switch (datagram.content_case()) {
-    case v1::Datagram::kStreamDescription: return ingest_description(datagram.stream_description());
-    case v1::Datagram::kMarkerFrame: return ingest_frame(datagram.marker_frame());
-    default: return report(BadInput::kMalformedDatagram, "an empty Datagram");
+    case v1::Datagram::kStreamDescription:
+      return ingest_description(datagram.stream_description());
+    case v1::Datagram::kMarkerFrame:
+      return ingest_frame(datagram.marker_frame());
+    default:
+      return report(BadInput::kMalformedDatagram, "an empty Datagram");
   }
 }
 
@@ -592,8 +614,7 @@ void Server::ingest_description(const v1::StreamDescription& description) {
     return;  // the periodic repeat
   }
   spdlog::info("source {} '{}': revision {}, {} markers", description.source_id(),
-               description.source_name(), description.revision(),
-               description.marker_names_size());
+               description.source_name(), description.revision(), description.marker_names_size());
   source.description = std::move(published);
 }
 
@@ -719,8 +740,8 @@ void Server::process(Rig& rig, const MarkerSample& sample) {
     output = rig.stage->apply(rig.markers, rig.validity, rig.vertices);
   } catch (const std::exception& e) {
     return report(BadInput::kApplyFailed, "rig " + std::to_string(rig.id) + " '" + rig.name +
-                                              "': frame " + std::to_string(sample.sequence) +
-                                              ": " + e.what());
+                                              "': frame " + std::to_string(sample.sequence) + ": " +
+                                              e.what());
   }
   const auto elapsed = std::chrono::duration_cast<std::chrono::nanoseconds>(
       std::chrono::steady_clock::now() - started);
@@ -777,8 +798,8 @@ std::shared_ptr<const std::string> Server::encode(Rig& rig, const MarkerSample& 
   bool is_encoded = false;
   if (encoding == v1::VERTEX_ENCODING_DELTA_INT16) {
     payload.resize(wire::delta_int16_payload_size(vertex_count));
-    const wire::DeltaInt16Encoding result =
-        wire::encode_delta_int16(rig.vertices, rig.stage->rest_positions(), as_writable_bytes(payload));
+    const wire::DeltaInt16Encoding result = wire::encode_delta_int16(
+        rig.vertices, rig.stage->rest_positions(), as_writable_bytes(payload));
     if (result.is_finite) {
       frame.set_encoding(v1::VERTEX_ENCODING_DELTA_INT16);
       frame.set_scale(result.scale);
@@ -809,8 +830,9 @@ void Server::register_rig(const v1::RegisterRigRequest& request, v1::Reply& repl
     return set_status(reply, v1::STATUS_CODE_INVALID_ARGUMENT, "register_rig: empty rig name");
   }
   if (request.source_case() != v1::RegisterRigRequest::kRigPath) {
-    return set_status(reply, v1::STATUS_CODE_UNIMPLEMENTED,
-                      "register_rig '" + request.name() + "': only rig_path is supported, not uploads");
+    return set_status(
+        reply, v1::STATUS_CODE_UNIMPLEMENTED,
+        "register_rig '" + request.name() + "': only rig_path is supported, not uploads");
   }
   {
     std::lock_guard lock(registry_mutex_);
@@ -823,7 +845,8 @@ void Server::register_rig(const v1::RegisterRigRequest& request, v1::Reply& repl
     }
   }
   std::filesystem::path path = request.rig_path();
-  if (path.is_relative() && !options_.state_directory.empty()) path = options_.state_directory / path;
+  if (path.is_relative() && !options_.state_directory.empty())
+    path = options_.state_directory / path;
   std::error_code file_error;
   if (!std::filesystem::is_regular_file(path, file_error)) {
     return set_status(reply, v1::STATUS_CODE_NOT_FOUND,
@@ -855,8 +878,8 @@ void Server::register_rig(const v1::RegisterRigRequest& request, v1::Reply& repl
     id = next_rig_id_++;
     rigs_.emplace(id, std::make_shared<Rig>(io_, id, request.name(), std::move(stage)));
   }
-  spdlog::info("rig {} '{}': registered from '{}', {} vertices", id, request.name(),
-               path.string(), vertex_count);
+  spdlog::info("rig {} '{}': registered from '{}', {} vertices", id, request.name(), path.string(),
+               vertex_count);
   reply.mutable_register_rig()->set_rig_id(id);
   reply.mutable_register_rig()->set_vertex_count(static_cast<std::uint32_t>(vertex_count));
   set_status(reply, v1::STATUS_CODE_OK,
@@ -917,8 +940,8 @@ void Server::bind_source(const v1::BindSourceRequest& request, v1::Reply& reply)
                  std::to_string(request.rig_ids_size()) + " rig(s)");
 }
 
-void Server::subscribe(const std::shared_ptr<Session>& session,
-                       const v1::SubscribeRequest& request, v1::Reply& reply) {
+void Server::subscribe(const std::shared_ptr<Session>& session, const v1::SubscribeRequest& request,
+                       v1::Reply& reply) {
   v1::VertexEncoding encoding = request.encoding();
   if (encoding == v1::VERTEX_ENCODING_UNSPECIFIED) encoding = v1::VERTEX_ENCODING_FLOAT32;
   if (encoding != v1::VERTEX_ENCODING_FLOAT32 && encoding != v1::VERTEX_ENCODING_DELTA_INT16) {
@@ -932,7 +955,8 @@ void Server::subscribe(const std::shared_ptr<Session>& session,
   for (std::uint32_t id : request.rig_ids()) {
     std::shared_ptr<Rig> rig = find_rig(id);
     if (!rig) {
-      return set_status(reply, v1::STATUS_CODE_NOT_FOUND, "subscribe: no rig " + std::to_string(id));
+      return set_status(reply, v1::STATUS_CODE_NOT_FOUND,
+                        "subscribe: no rig " + std::to_string(id));
     }
     rigs.push_back(std::move(rig));
   }
@@ -962,8 +986,7 @@ void Server::subscribe(const std::shared_ptr<Session>& session,
       wire::encode_float32(rig->stage->rest_positions(), as_writable_bytes(positions));
     }
   }
-  set_status(reply, v1::STATUS_CODE_OK,
-             "subscribe: " + std::to_string(rigs.size()) + " rig(s)");
+  set_status(reply, v1::STATUS_CODE_OK, "subscribe: " + std::to_string(rigs.size()) + " rig(s)");
 }
 
 void Server::unsubscribe(const Session& session, const std::vector<std::uint32_t>& rig_ids) {
@@ -1049,10 +1072,10 @@ bool Server::calibrate_actor(const std::shared_ptr<Session>& session,
 
 v1::GetStatsResult Server::stats() const {
   v1::GetStatsResult result;
-  result.set_uptime_ns(static_cast<std::uint64_t>(
-      std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() -
-                                                           start_time_)
-          .count()));
+  result.set_uptime_ns(
+      static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
+                                     std::chrono::steady_clock::now() - start_time_)
+                                     .count()));
   {
     std::lock_guard lock(ingest_mutex_);
     for (const auto& [id, source] : sources_) {
@@ -1076,7 +1099,8 @@ v1::GetStatsResult Server::stats() const {
     const wire::ReassemblerCounters& fragments = reassembler_.counters();
     unattributed.set_fragmented_completed(fragments.completed);
     unattributed.set_fragments_duplicate(fragments.duplicate_fragments);
-    unattributed.set_fragmented_expired(fragments.expired_incomplete + fragments.evicted_incomplete);
+    unattributed.set_fragmented_expired(fragments.expired_incomplete +
+                                        fragments.evicted_incomplete);
     unattributed.set_fragments_malformed(fragments.malformed);
   }
   {

@@ -46,16 +46,16 @@ namespace facerelay::server {
 
 /// Why a piece of input was dropped (or, for kNanPositions, partly ignored).
 enum class BadInput : std::size_t {
-  kMalformedDatagram,   ///< a UDP datagram that is not a `Datagram` (or a bad fragment)
-  kMalformedEnvelope,   ///< a TCP message that is not an `Envelope`, or a broken stream
-  kUndescribedSource,   ///< a frame from a source whose description was never received
-  kUnknownRevision,     ///< a frame naming a description revision not (yet) received
-  kWrongMarkerCount,    ///< marker_count differs from the description's marker names
-  kMalformedMarkers,    ///< positions or validity of the wrong size
-  kNanPositions,        ///< a marker marked valid with a NaN or infinite coordinate;
-                        ///< the marker is used as invalid, the frame goes on
-  kStaleFrame,          ///< a duplicate or late frame (older than one already applied)
-  kApplyFailed,         ///< the rig's `RemapStage` threw on a frame
+  kMalformedDatagram,  ///< a UDP datagram that is not a `Datagram` (or a bad fragment)
+  kMalformedEnvelope,  ///< a TCP message that is not an `Envelope`, or a broken stream
+  kUndescribedSource,  ///< a frame from a source whose description was never received
+  kUnknownRevision,    ///< a frame naming a description revision not (yet) received
+  kWrongMarkerCount,   ///< marker_count differs from the description's marker names
+  kMalformedMarkers,   ///< positions or validity of the wrong size
+  kNanPositions,       ///< a marker marked valid with a NaN or infinite coordinate;
+                       ///< the marker is used as invalid, the frame goes on
+  kStaleFrame,         ///< a duplicate or late frame (older than one already applied)
+  kApplyFailed,        ///< the rig's `RemapStage` threw on a frame
   kCount
 };
 

@@ -104,8 +104,8 @@ void apply_config_file(const std::filesystem::path& path, ServerOptions& options
   if (!in) throw OptionsError("config file '" + path.string() + "': cannot be read");
   std::string line;
   for (std::size_t line_number = 1; std::getline(in, line); ++line_number) {
-    const std::string where_line = "config file '" + path.string() + "' line " +
-                                   std::to_string(line_number);
+    const std::string where_line =
+        "config file '" + path.string() + "' line " + std::to_string(line_number);
     if (const std::size_t hash = line.find('#'); hash != std::string::npos) line.erase(hash);
     const auto trim = [](std::string s) {
       const auto first = s.find_first_not_of(" \t\r");

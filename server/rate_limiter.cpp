@@ -12,8 +12,8 @@ RateLimiter::RateLimiter(std::uint32_t burst, std::chrono::nanoseconds interval)
 
 bool RateLimiter::allow(std::chrono::nanoseconds now) {
   if (last_ != std::chrono::nanoseconds::min() && now > last_) {
-    const double refill = static_cast<double>((now - last_).count()) /
-                          static_cast<double>(interval_.count());
+    const double refill =
+        static_cast<double>((now - last_).count()) / static_cast<double>(interval_.count());
     tokens_ = std::min<double>(burst_, tokens_ + refill);
   }
   if (last_ == std::chrono::nanoseconds::min() || now > last_) last_ = now;

@@ -51,7 +51,8 @@ class RemapStage {
   /// \pre markers.size() == 3 × marker_names().size(), validity.size() == marker_names().size()
   /// \throw std::invalid_argument when the frame cannot serve as a neutral (for example
   ///        too few valid markers); the earlier calibration then stays.
-  virtual void calibrate(std::span<const float> markers, std::span<const std::uint8_t> validity) = 0;
+  virtual void calibrate(std::span<const float> markers,
+                         std::span<const std::uint8_t> validity) = 0;
 
   /// Remaps one frame, writing the V vertex positions (#V by 3, row-major) to
   /// `out_vertices`.

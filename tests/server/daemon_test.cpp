@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <future>
+#include <iostream>
 #include <limits>
 #include <memory>
 #include <optional>
@@ -20,15 +21,16 @@
 #include <thread>
 #include <vector>
 
+#include <gtest/gtest.h>
+#include <spdlog/spdlog.h>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/ip/udp.hpp>
 #include <boost/asio/write.hpp>
-#include <gtest/gtest.h>
-#include <spdlog/spdlog.h>
 
 #include "proto/facerelay.pb.h"
+#include "proto/wire/fragmentation.h"
 #include "proto/wire/framing.h"
 #include "proto/wire/marker_packing.h"
 #include "proto/wire/vertex_encoding.h"
@@ -59,7 +61,8 @@ class Client {
  public:
   Client(asio::io_context& io, std::uint16_t port, int receive_buffer = 0) : socket_(io) {
     socket_.open(tcp::v4());
-    if (receive_buffer > 0) socket_.set_option(asio::socket_base::receive_buffer_size(receive_buffer));
+    if (receive_buffer > 0)
+      socket_.set_option(asio::socket_base::receive_buffer_size(receive_buffer));
     socket_.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port));
   }
 
@@ -76,7 +79,8 @@ class Client {
       const wire::DecodeResult result = decoder_.next();
       if (result.status == wire::DecodeStatus::kMessage) {
         v1::Envelope envelope;
-        if (!envelope.ParseFromArray(result.message.data(), static_cast<int>(result.message.size()))) {
+        if (!envelope.ParseFromArray(result.message.data(),
+                                     static_cast<int>(result.message.size()))) {
           ADD_FAILURE() << "the server sent a message that is not an Envelope";
           return std::nullopt;
         }
@@ -175,14 +179,16 @@ std::vector<float> expected_vertices(std::uint64_t k) {
   const std::array<float, 3> d = motion(k);
   std::vector<float> v(3 * kVertexCount);
   for (std::size_t i = 0; i < kVertexCount; ++i) {
-    for (std::size_t a = 0; a < 3; ++a) v[3 * i + a] = facerelay::test::rest_coordinate(i, a) + d[a];
+    for (std::size_t a = 0; a < 3; ++a)
+      v[3 * i + a] = facerelay::test::rest_coordinate(i, a) + d[a];
   }
   return v;
 }
 
 std::vector<float> decoded_vertices(const v1::VertexFrame& f) {
   std::vector<float> v(3 * f.vertex_count());
-  wire::decode_float32({reinterpret_cast<const std::byte*>(f.payload().data()), f.payload().size()}, v);
+  wire::decode_float32({reinterpret_cast<const std::byte*>(f.payload().data()), f.payload().size()},
+                       v);
   return v;
 }
 
@@ -375,6 +381,8 @@ TEST_F(ServerTest, FramesReachEverySubscriberInOrderAndAStalledOneOnlyLosesItsOw
       EXPECT_EQ(s.frames_sent(), kFrames);
     } else {
       EXPECT_EQ(s.client_name(), "stalled");
+      std::cout << "stalled subscriber: " << s.frames_sent() << " frames sent, "
+                << s.frames_dropped() << " dropped of " << kFrames << "\n";
       EXPECT_GT(s.frames_dropped(), 0u);
       EXPECT_LT(s.frames_sent(), kFrames);
     }
@@ -394,7 +402,8 @@ TEST_F(ServerTest, DeltaInt16SubscriberDecodesWithinTheScale) {
   ASSERT_EQ(subscribed.status(), v1::STATUS_CODE_OK) << subscribed.message();
   const std::string& rest_bytes = subscribed.subscribe().rest_poses(0).positions();
   std::vector<float> rest(3 * kVertexCount);
-  wire::decode_float32({reinterpret_cast<const std::byte*>(rest_bytes.data()), rest_bytes.size()}, rest);
+  wire::decode_float32({reinterpret_cast<const std::byte*>(rest_bytes.data()), rest_bytes.size()},
+                       rest);
   EXPECT_TRUE(same_bits(rest, expected_vertices(0)));
 
   send_udp(frame(2, 3));
@@ -403,11 +412,13 @@ TEST_F(ServerTest, DeltaInt16SubscriberDecodesWithinTheScale) {
   const v1::VertexFrame& vf = received->vertex_frame();
   ASSERT_EQ(vf.encoding(), v1::VERTEX_ENCODING_DELTA_INT16);
   std::vector<float> decoded(3 * kVertexCount);
-  wire::decode_delta_int16({reinterpret_cast<const std::byte*>(vf.payload().data()), vf.payload().size()},
-                           vf.scale(), rest, decoded);
+  wire::decode_delta_int16(
+      {reinterpret_cast<const std::byte*>(vf.payload().data()), vf.payload().size()}, vf.scale(),
+      rest, decoded);
   const std::vector<float> expected = expected_vertices(3);
   float worst = 0.0f;
-  for (std::size_t i = 0; i < decoded.size(); ++i) worst = std::max(worst, std::abs(decoded[i] - expected[i]));
+  for (std::size_t i = 0; i < decoded.size(); ++i)
+    worst = std::max(worst, std::abs(decoded[i] - expected[i]));
   // Half a step plus the float32 rounding of a sum below 2^14.
   EXPECT_LE(worst, vf.scale() / 2 + 0.001f);
   EXPECT_GT(vf.scale(), 0.0f);
@@ -423,29 +434,34 @@ TEST_F(ServerTest, BadInputIsCountedAnsweredAndTheStreamGoesOn) {
 
   // Not a Datagram (a field 1 length running past the end).
   send_udp(std::string("\x0a\x7f garbage", 10));
-  EXPECT_TRUE(eventually([&] { return server_->bad_input_count(BadInput::kMalformedDatagram) == 1; }));
+  EXPECT_TRUE(
+      eventually([&] { return server_->bad_input_count(BadInput::kMalformedDatagram) == 1; }));
 
   v1::MarkerFrame wrong_count = frame(2, 1);
   wrong_count.set_marker_count(4);
   send_udp(wrong_count);
-  EXPECT_TRUE(eventually([&] { return server_->bad_input_count(BadInput::kWrongMarkerCount) == 1; }));
+  EXPECT_TRUE(
+      eventually([&] { return server_->bad_input_count(BadInput::kWrongMarkerCount) == 1; }));
 
   v1::MarkerFrame undescribed = frame(2, 1);
   undescribed.set_source_id(99);
   send_udp(undescribed);
-  EXPECT_TRUE(eventually([&] { return server_->bad_input_count(BadInput::kUndescribedSource) == 1; }));
+  EXPECT_TRUE(
+      eventually([&] { return server_->bad_input_count(BadInput::kUndescribedSource) == 1; }));
 
   v1::MarkerFrame old_revision = frame(2, 1);
   old_revision.set_description_revision(5);
   send_udp(old_revision);
-  EXPECT_TRUE(eventually([&] { return server_->bad_input_count(BadInput::kUnknownRevision) == 1; }));
+  EXPECT_TRUE(
+      eventually([&] { return server_->bad_input_count(BadInput::kUnknownRevision) == 1; }));
 
   // Unknown rigs: every request is answered, the connection stays usable.
   v1::Request request;
   request.mutable_subscribe()->add_rig_ids(999);
   const v1::Reply unknown_subscribe = reader.request(request);
   EXPECT_EQ(unknown_subscribe.status(), v1::STATUS_CODE_NOT_FOUND);
-  EXPECT_NE(unknown_subscribe.message().find("999"), std::string::npos) << unknown_subscribe.message();
+  EXPECT_NE(unknown_subscribe.message().find("999"), std::string::npos)
+      << unknown_subscribe.message();
   request.Clear();
   request.mutable_unregister_rig()->set_rig_id(999);
   EXPECT_EQ(control.request(request).status(), v1::STATUS_CODE_NOT_FOUND);
@@ -525,6 +541,48 @@ TEST_F(ServerTest, UnregisteredRigStopsItsFramesAndListingFollows) {
   EXPECT_EQ(listed.list_rigs().rigs_size(), 0);
 }
 
+TEST_F(ServerTest, FragmentedFramesAreReassembledAndDecimationSkipsFrames) {
+  Client control(io_, server_->tcp_port());
+  control.hello("control");
+  const std::uint32_t rig_id = set_up_rig(control);
+  Client every(io_, server_->tcp_port());
+  every.hello("every");
+  ASSERT_EQ(subscribe(every, rig_id, v1::VERTEX_ENCODING_FLOAT32).status(), v1::STATUS_CODE_OK);
+  Client second(io_, server_->tcp_port());
+  second.hello("every-second");
+  v1::Request request;
+  request.mutable_subscribe()->add_rig_ids(rig_id);
+  request.mutable_subscribe()->set_encoding(v1::VERTEX_ENCODING_FLOAT32);
+  request.mutable_subscribe()->set_decimation(2);
+  ASSERT_EQ(second.request(request).status(), v1::STATUS_CODE_OK);
+
+  constexpr std::uint64_t kFrames = 6;
+  std::vector<std::uint64_t> every_sequences;
+  for (std::uint64_t k = 1; k <= kFrames; ++k) {
+    v1::Datagram datagram;
+    *datagram.mutable_marker_frame() = frame(k + 1, k);
+    wire::SplitOptions split;
+    split.max_datagram_size = 64;
+    std::vector<std::string> pieces = wire::split_datagram(datagram.SerializeAsString(), kSourceId,
+                                                           static_cast<std::uint32_t>(k), split);
+    ASSERT_GT(pieces.size(), 2u);
+    for (auto it = pieces.rbegin(); it != pieces.rend(); ++it) send_udp(*it);  // last first
+    const std::optional<v1::Envelope> received = every.receive();
+    ASSERT_TRUE(received && received->has_vertex_frame()) << "frame " << k;
+    EXPECT_EQ(received->vertex_frame().source_sequence(), k + 1);
+    EXPECT_TRUE(same_bits(decoded_vertices(received->vertex_frame()), expected_vertices(k)));
+    every_sequences.push_back(received->vertex_frame().sequence());
+  }
+  // The decimated subscriber gets the frames whose rig sequence is a multiple of 2.
+  for (std::uint64_t sequence : every_sequences) {
+    if (sequence % 2 != 0) continue;
+    const std::optional<v1::Envelope> received = second.receive();
+    ASSERT_TRUE(received && received->has_vertex_frame());
+    EXPECT_EQ(received->vertex_frame().sequence(), sequence);
+  }
+  EXPECT_FALSE(second.receive(std::chrono::milliseconds(200)).has_value());
+}
+
 TEST_F(ServerTest, StopsWithAClientStillConnected) {
   Client client(io_, server_->tcp_port());
   client.hello("lingering");
@@ -532,6 +590,22 @@ TEST_F(ServerTest, StopsWithAClientStillConnected) {
   ASSERT_EQ(stopped_.wait_for(10s), std::future_status::ready);
   // The server closed the connection: the client reads end-of-stream, not a timeout.
   EXPECT_FALSE(client.receive(2s).has_value());
+}
+
+}  // namespace
+
+namespace {
+
+TEST(Server, StopBeforeRunReturnsAtOnce) {
+  facerelay::server::ServerOptions options = facerelay::server::ServerOptions::defaults();
+  options.udp_port = 0;
+  options.tcp_port = 0;
+  options.worker_threads = 2;
+  Server server(options, facerelay::test::load_test_rig);
+  server.stop();
+  std::future<void> stopped = std::async(std::launch::async, [&] { server.run(); });
+  ASSERT_EQ(stopped.wait_for(10s), std::future_status::ready);
+  stopped.get();
 }
 
 }  // namespace

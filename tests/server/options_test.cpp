@@ -82,7 +82,9 @@ TEST(ServerOptions, ConfigFileThenFlagsWhichWin) {
 
 TEST(ServerOptions, UnknownKeysFlagsAndBadValuesAreClearErrors) {
   const auto unknown_key = write_config("facerelayd_unknown.conf", "udp_port = 1\nudp_prot = 2\n");
-  std::string message = options_error([&] { parse_command_line({"--config", unknown_key.string()}); });
+  std::string message = options_error([&] {
+    parse_command_line({"--config", unknown_key.string()});
+  });
   EXPECT_NE(message.find("line 2"), std::string::npos) << message;
   EXPECT_NE(message.find("udp_prot"), std::string::npos) << message;
 
@@ -107,9 +109,7 @@ TEST(ServerOptions, UnknownKeysFlagsAndBadValuesAreClearErrors) {
   std::filesystem::remove(no_equals);
 }
 
-TEST(ServerOptions, HelpIsReported) {
-  EXPECT_TRUE(parse_command_line({"--help"}).wants_help);
-}
+TEST(ServerOptions, HelpIsReported) { EXPECT_TRUE(parse_command_line({"--help"}).wants_help); }
 
 TEST(RateLimiter, BurstThenOnePerInterval) {
   RateLimiter limiter(3, 1s);

@@ -56,7 +56,8 @@ class TestRemapStage final : public server::RemapStage {
     for (std::size_t m = 0; m < validity.size(); ++m) {
       if (validity[m] == 0) continue;
       ++valid;
-      for (std::size_t a = 0; a < 3; ++a) sum[a] += double(markers[3 * m + a]) - neutral_[3 * m + a];
+      for (std::size_t a = 0; a < 3; ++a)
+        sum[a] += double(markers[3 * m + a]) - neutral_[3 * m + a];
     }
     float mean[3] = {0.0f, 0.0f, 0.0f};
     for (std::size_t a = 0; a < 3; ++a) {
