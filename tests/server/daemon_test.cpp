@@ -15,6 +15,7 @@
 #include <future>
 #include <iostream>
 #include <limits>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
@@ -581,6 +582,54 @@ TEST_F(ServerTest, FragmentedFramesAreReassembledAndDecimationSkipsFrames) {
     EXPECT_EQ(received->vertex_frame().sequence(), sequence);
   }
   EXPECT_FALSE(second.receive(std::chrono::milliseconds(200)).has_value());
+}
+
+TEST_F(ServerTest, TwoRigsOnOneSourceEachKeepTheirOrder) {
+  Client control(io_, server_->tcp_port());
+  control.hello("control");
+  const std::uint32_t rig_a = set_up_rig(control);
+  v1::Request request;
+  request.mutable_register_rig()->set_name("target_b");
+  request.mutable_register_rig()->set_rig_path(rig_path_.string());
+  const v1::Reply registered = control.request(request);
+  ASSERT_EQ(registered.status(), v1::STATUS_CODE_OK) << registered.message();
+  const std::uint32_t rig_b = registered.register_rig().rig_id();
+  EXPECT_NE(rig_a, rig_b);
+  request.Clear();
+  request.mutable_bind_source()->set_source_id(kSourceId);
+  request.mutable_bind_source()->add_rig_ids(rig_a);
+  request.mutable_bind_source()->add_rig_ids(rig_b);
+  ASSERT_EQ(control.request(request).status(), v1::STATUS_CODE_OK);
+  request.Clear();
+  request.mutable_calibrate_actor()->set_source_id(kSourceId);
+  request.mutable_calibrate_actor()->mutable_current_frame();
+  const v1::Reply calibrated = control.request(request);
+  ASSERT_EQ(calibrated.status(), v1::STATUS_CODE_OK) << calibrated.message();
+
+  Client reader(io_, server_->tcp_port());
+  reader.hello("reader");
+  request.Clear();
+  request.mutable_subscribe()->add_rig_ids(rig_a);
+  request.mutable_subscribe()->add_rig_ids(rig_b);
+  ASSERT_EQ(reader.request(request).status(), v1::STATUS_CODE_OK);
+
+  // Frames of the two rigs interleave in any order; each rig's come in order.
+  constexpr std::uint64_t kFrames = 40;
+  std::map<std::uint32_t, std::uint64_t> next_k = {{rig_a, 1}, {rig_b, 1}};
+  for (std::uint64_t k = 1; k <= kFrames; ++k) {
+    send_udp(frame(k + 1, k));
+    for (int rig = 0; rig < 2; ++rig) {
+      const std::optional<v1::Envelope> received = reader.receive();
+      ASSERT_TRUE(received && received->has_vertex_frame()) << "frame " << k;
+      const v1::VertexFrame& vf = received->vertex_frame();
+      ASSERT_EQ(next_k.count(vf.rig_id()), 1u);
+      const std::uint64_t expected_k = next_k[vf.rig_id()]++;
+      EXPECT_EQ(vf.source_sequence(), expected_k + 1) << "rig " << vf.rig_id();
+      EXPECT_TRUE(same_bits(decoded_vertices(vf), expected_vertices(expected_k)));
+    }
+  }
+  EXPECT_EQ(next_k[rig_a], kFrames + 1);
+  EXPECT_EQ(next_k[rig_b], kFrames + 1);
 }
 
 TEST_F(ServerTest, StopsWithAClientStillConnected) {
