@@ -19,9 +19,11 @@ add_library(facerelay_core
   head_stabilization.cpp
   gap_fill.cpp
   local_frame_retarget.cpp
-  evaluation.cpp
-  accuracy.cpp
+  lip_line.cpp
+  weight_matrix.cpp
   baseline_weights.cpp
+  accuracy.cpp
+  evaluation.cpp
 )
 add_library(facerelay::core ALIAS facerelay_core)
 target_include_directories(facerelay_core PUBLIC ${PROJECT_SOURCE_DIR})
