@@ -339,8 +339,9 @@ std::vector<LipSide> lip_sides(const Vertices& V, const VertexAdjacency& adjacen
   std::multimap<int, Bridge> bridges;
   // A bridge has length zero: the lip line is a line, however far apart an open mouth
   // holds its lips, so an open mouth and the same mouth stitched give the same paths.
+  const auto is_corner = [&](int v) { return v == line.upper.front() || v == line.upper.back(); };
   const auto bridge = [&](int a, int b) {
-    if (a == b) return;  // a shared corner
+    if (a == b || is_corner(a) || is_corner(b)) return;
     bridges.emplace(a, Bridge{b, 0.0});
     bridges.emplace(b, Bridge{a, 0.0});
   };
@@ -350,6 +351,10 @@ std::vector<LipSide> lip_sides(const Vertices& V, const VertexAdjacency& adjacen
   std::vector<std::uint8_t> walled(adjacency.vertex_count(), 0);
   for (std::size_t v = 0; v < blocked.size(); ++v) walled[v] = blocked[v];
   for (const int v : line.extension) walled[static_cast<std::size_t>(v)] = 1;
+  // The corners belong to both lips: a path through a corner would change lips without
+  // crossing the line, so they are walls too.
+  walled[static_cast<std::size_t>(line.upper.front())] = 1;
+  walled[static_cast<std::size_t>(line.upper.back())] = 1;
   const DijkstraResult r = dijkstra(V, adjacency, upper_key_vertices, walled, bridges);
   std::vector<LipSide> sides(adjacency.vertex_count(), LipSide::Upper);
   if (reached) reached->assign(adjacency.vertex_count(), 0);

@@ -83,7 +83,10 @@ enum class LipSide : std::uint8_t { Upper = 0, Lower = 1 };
 /// bridges joining the two arcs of the lip line (on a cut mouth each vertex to its copy;
 /// on an open mouth each arc vertex to the nearest vertex of the other arc). A vertex
 /// whose shortest path uses a bridge crosses the lip line: it is on the lower lip. The
-/// vertices of the line itself are on their own arc's lip; the corners are Upper.
+/// corners and the line's extensions are walls no path passes (a path through a corner
+/// would change lips without crossing), so the only way from one lip to the other is
+/// across the line. The vertices of the line itself are on their own arc's lip; the
+/// corners are Upper; a wall vertex takes the side most of its neighbours have.
 /// Vertices that cannot be reached (blocked, or another part) are Upper and flagged in
 /// `reached` when given.
 /// \param V #V by 3, \param adjacency over the same #V, \param blocked #V or empty.

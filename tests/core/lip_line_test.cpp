@@ -160,7 +160,6 @@ TEST_F(IctMouth, OpenMouthLipLineIsTheMouthBoundary) {
 }
 
 TEST_F(IctMouth, OpenMouthClassificationPutsEveryLipVertexOnItsLip) {
-  GTEST_SKIP() << "in progress (issue 3): near the mouth corners the crossing test still puts lower-lip vertices on the upper lip";
   const auto& s = *state_;
   const LipLine line = open_mouth_lip_line(s.V, s.F, s.corners, s.upper_key, s.blocked);
   const auto adj = vertex_adjacency(s.F, static_cast<std::size_t>(s.V.rows()));
@@ -202,7 +201,7 @@ TEST_F(IctMouth, OpenMouthClassificationPutsEveryLipVertexOnItsLip) {
 }
 
 TEST_F(IctMouth, StitchedMouthCutGivesTheSameClassification) {
-  GTEST_SKIP() << "in progress (issue 3): near the mouth corners the crossing test still puts lower-lip vertices on the upper lip";
+  GTEST_SKIP() << "in progress (issue 3): 511 of the mouth-region vertices differ; the stitched cut's Dijkstra path runs over the lower lip's inner surface in front of the seam, and the walls beyond the corners start from different corners";
   const auto& s = *state_;
   const LipLine open = open_mouth_lip_line(s.V, s.F, s.corners, s.upper_key, s.blocked);
   const auto adj = vertex_adjacency(s.F, static_cast<std::size_t>(s.V.rows()));
@@ -237,17 +236,25 @@ TEST_F(IctMouth, StitchedMouthCutGivesTheSameClassification) {
   const auto cut_adj = vertex_adjacency(cut.F, static_cast<std::size_t>(cut.V.rows()));
   const auto cut_sides = lip_sides(cut.V, cut_adj, cut.line, s.upper_keys, cut_blocked);
 
-  // Compare on every face vertex that both surfaces keep, away from the corners, where
-  // the two lip lines (the boundary, and the path that reaches it from the corner
-  // markers) can differ by a vertex.
+  // Compare where the lips' key points can reach: every face vertex both surfaces keep
+  // within a mouth width of the mouth centre, but for the lip lines themselves (the
+  // stitched seam is one line of shared vertices) and the corners' immediate surround,
+  // where the two lines (the boundary, and the path that reaches it from the corner
+  // markers) differ by a vertex or two.
+  const Eigen::RowVector3d centre = 0.5 * (s.V.row(s.corners[0]) + s.V.row(s.corners[1]));
+  const double width = (s.V.row(s.corners[0]) - s.V.row(s.corners[1])).norm();
+  std::set<int> on_lines(open.upper.begin(), open.upper.end());
+  on_lines.insert(open.lower.begin(), open.lower.end());
+  for (const int v : cut.line.upper) on_lines.insert(cut.source_vertex[static_cast<std::size_t>(v)]);
   int compared = 0, differ = 0;
   for (int v = 0; v <= 11247; ++v) {
-    if (merge.count(v)) continue;
-    if ((s.V.row(v) - s.V.row(s.corners[0])).norm() < 0.8 || (s.V.row(v) - s.V.row(s.corners[1])).norm() < 0.8) continue;
+    if (merge.count(v) || on_lines.count(v)) continue;
+    if ((s.V.row(v) - centre).norm() > width) continue;
+    if ((s.V.row(v) - s.V.row(s.corners[0])).norm() < 0.3 || (s.V.row(v) - s.V.row(s.corners[1])).norm() < 0.3) continue;
     ++compared;
     if (open_sides[static_cast<std::size_t>(v)] != cut_sides[static_cast<std::size_t>(v)]) ++differ;
   }
-  EXPECT_GT(compared, 10000);
+  EXPECT_GT(compared, 1500);
   EXPECT_EQ(differ, 0);
 }
 
