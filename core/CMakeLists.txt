@@ -24,6 +24,7 @@ add_library(facerelay_core
   baseline_weights.cpp
   accuracy.cpp
   evaluation.cpp
+  rig_builder.cpp
 )
 add_library(facerelay::core ALIAS facerelay_core)
 target_include_directories(facerelay_core PUBLIC ${PROJECT_SOURCE_DIR})

@@ -43,6 +43,7 @@ facerelay_add_test(server_daemon_test server/daemon_test.cpp facerelay::server)
 facerelay_add_test(baseline_weights_test core/baseline_weights_test.cpp)
 facerelay_add_test(accuracy_test core/accuracy_test.cpp)
 facerelay_add_test(evaluation_test core/evaluation_test.cpp)
+facerelay_add_test(rig_builder_test core/rig_builder_test.cpp)
 
 # Google Benchmark programs (tests/bench/), run by hand: not part of the test suite.
 if(FACERELAY_BUILD_BENCHMARKS)

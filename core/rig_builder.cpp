@@ -1,0 +1,294 @@
+#include "core/rig_builder.h"
+
+#include <Eigen/Core>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <utility>
+
+#include "core/errors.h"
+#include "core/mesh_topology.h"
+#include "core/spherical_barycentric.h"
+
+namespace facerelay {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+double seconds_since(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+/// Which key points a vertex may not use: 0 none, else the lip it is on.
+enum class Mask : std::uint8_t { none, upper, lower };
+
+/// The lip masks of every skin vertex, and the columns each forbids.
+struct LipMasks {
+  std::vector<Mask> mask;                  ///< #S
+  std::vector<std::uint8_t> is_upper_key;  ///< #K
+  std::vector<std::uint8_t> is_lower_key;  ///< #K
+  std::vector<int> upper_keys;             ///< marker indices
+  std::vector<int> lower_keys;
+};
+
+/// Zeroes the forbidden columns of row i and rescales it to `total`; a row left empty
+/// takes the own lip's nearest key point (Euclidean on X). Returns whether it fell back.
+bool apply_mask(RowMatrix& R, Eigen::Index i, double total, const LipMasks& masks,
+                const Vertices& X, const std::vector<int>& key_vertex) {
+  const Mask m = masks.mask[static_cast<std::size_t>(i)];
+  if (m == Mask::none || total <= 0.0) return false;
+  const std::vector<std::uint8_t>& forbidden =
+      m == Mask::lower ? masks.is_upper_key : masks.is_lower_key;
+  double kept = 0.0;
+  bool changed = false;
+  for (Eigen::Index k = 0; k < R.cols(); ++k) {
+    if (forbidden[static_cast<std::size_t>(k)] && R(i, k) != 0.0) {
+      R(i, k) = 0.0;
+      changed = true;
+    }
+    kept += R(i, k);
+  }
+  if (!changed) return false;
+  if (kept > 1e-12) {
+    R.row(i) *= total / kept;
+    return false;
+  }
+  const std::vector<int>& own = m == Mask::lower ? masks.lower_keys : masks.upper_keys;
+  int best = -1;
+  double best_d = std::numeric_limits<double>::infinity();
+  for (const int k : own) {
+    const double d = (X.row(i) - X.row(key_vertex[static_cast<std::size_t>(k)])).squaredNorm();
+    if (d < best_d) best_d = d, best = k;
+  }
+  R.row(i).setZero();
+  if (best >= 0) R(i, best) = total;
+  return true;
+}
+
+}  // namespace
+
+RigBuildOptions ict_rig_build_options(const std::string& chin_marker) {
+  RigBuildOptions options;
+  for (int v = 11248; v <= 14061; ++v) options.surface.excluded_vertices.push_back(v);
+  options.parts = {
+      {11248, 14061, PartFollow::nearest_skin, {}},      // mouth and eye sockets
+      {14062, 17038, PartFollow::marker, chin_marker},   // gums and tongue
+      {17039, 19246, PartFollow::still, {}},             // upper teeth
+      {19247, 21450, PartFollow::marker, chin_marker},   // lower teeth
+      {21451, 24590, PartFollow::still, {}},             // eyeballs
+      {24591, 26718, PartFollow::nearest_skin, {}},      // lacrimal fluid, eye blend, lashes
+  };
+  return options;
+}
+
+BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
+                          const RigBuildOptions& options) {
+  const std::string who = "build_weights: ";
+  const Clock::time_point start = Clock::now();
+  layout.check(target.vertex_count());
+  if (layout.key_triangles.empty()) {
+    throw InvalidInputError(who + "layout '" + layout.name + "' has no key_triangles");
+  }
+  if (options.smoothing_iterations < 0) {
+    throw InvalidInputError(who + "smoothing_iterations " +
+                            std::to_string(options.smoothing_iterations) + " must be >= 0");
+  }
+  for (const PartRule& rule : options.parts) {
+    if (rule.follow == PartFollow::marker && layout.marker_index(rule.marker) < 0) {
+      throw InvalidInputError(who + "part rule " + std::to_string(rule.first) + "-" +
+                              std::to_string(rule.last) + " names unknown marker '" +
+                              rule.marker + "'");
+    }
+  }
+  const int key_count = static_cast<int>(layout.markers.size());
+  std::vector<int> marker_vertices;
+  for (const LayoutMarker& m : layout.markers) marker_vertices.push_back(m.vertex);
+
+  BuildResult result;
+  const auto input_count = static_cast<Eigen::Index>(target.vertex_count());
+
+  // Step 1: the skin on the sphere.
+  Clock::time_point step = Clock::now();
+  const PreparedSurface surface = prepare_surface(target, marker_vertices, options.surface);
+  result.timings.prepare = seconds_since(step);
+  step = Clock::now();
+  const SphericalParameterization sphere =
+      spherical_parameterization(surface.V, surface.F, options.sphere);
+  result.folded = folded_triangle_count(sphere.sphere, surface.F);
+  result.sphere_iterations = sphere.sweeps;
+  result.timings.parameterize = seconds_since(step);
+
+  // Steps 2–3: key mesh, eq. (4) and (5) for every surface vertex.
+  step = Clock::now();
+  std::vector<int> key_vertex(static_cast<std::size_t>(key_count));  // surface numbering
+  Vertices K(key_count, 3);
+  for (int k = 0; k < key_count; ++k) {
+    key_vertex[static_cast<std::size_t>(k)] =
+        surface.surface_vertex[static_cast<std::size_t>(marker_vertices[static_cast<std::size_t>(k)])];
+    K.row(k) = sphere.sphere.row(key_vertex[static_cast<std::size_t>(k)]);
+  }
+  const auto key_triangles = layout.key_triangle_indices();
+  Triangles T(static_cast<Eigen::Index>(key_triangles.size()), 3);
+  for (std::size_t t = 0; t < key_triangles.size(); ++t) {
+    for (int c = 0; c < 3; ++c) T(static_cast<Eigen::Index>(t), c) = key_triangles[t][static_cast<std::size_t>(c)];
+  }
+  const KeyMeshLocator locator(K, T);
+  const std::vector<BandWeights> band = transition_band(sphere.sphere, locator, options.band);
+  const Eigen::Index surface_count = surface.V.rows();
+  RowMatrix R = RowMatrix::Zero(surface_count, key_count);
+  Eigen::VectorXd total(surface_count);
+  for (Eigen::Index i = 0; i < surface_count; ++i) {
+    const BandWeights& b = band[static_cast<std::size_t>(i)];
+    for (int c = 0; c < b.count; ++c) {
+      R(i, b.keys[static_cast<std::size_t>(c)].key) += b.keys[static_cast<std::size_t>(c)].weight;
+    }
+    total(i) = R.row(i).sum();
+  }
+  std::vector<std::uint8_t> is_key(static_cast<std::size_t>(surface_count), 0);
+  for (int k = 0; k < key_count; ++k) {
+    const int s = key_vertex[static_cast<std::size_t>(k)];
+    is_key[static_cast<std::size_t>(s)] = 1;
+    R.row(s).setZero();
+    R(s, k) = 1.0;
+    total(s) = 1.0;
+  }
+  result.timings.locate = seconds_since(step);
+
+  // Step 6: the lips, on the skin triangles only (the mouth stays open).
+  step = Clock::now();
+  const Triangles skin_F = surface.F.topRows(surface.skin_triangle_count);
+  const VertexAdjacency adjacency =
+      vertex_adjacency(skin_F, static_cast<std::size_t>(surface_count));
+  std::vector<LipSide> surface_side(static_cast<std::size_t>(surface_count), LipSide::Upper);
+  std::vector<std::uint8_t> surface_reached(static_cast<std::size_t>(surface_count), 0);
+  LipMasks masks;
+  masks.mask.assign(static_cast<std::size_t>(surface_count), Mask::none);
+  if (options.apply_lip_masks) {
+    masks.upper_keys = layout.indices(layout.upper_lip);
+    masks.lower_keys = layout.indices(layout.lower_lip);
+    const int right = layout.marker_index(layout.mouth_corners[0]);
+    const int left = layout.marker_index(layout.mouth_corners[1]);
+    if (masks.upper_keys.empty() || masks.lower_keys.empty() || right < 0 || left < 0) {
+      throw InvalidInputError(who + "apply_lip_masks needs mouth_corners, upper_lip and lower_lip in layout '" +
+                              layout.name + "'");
+    }
+    masks.is_upper_key.assign(static_cast<std::size_t>(key_count), 0);
+    masks.is_lower_key.assign(static_cast<std::size_t>(key_count), 0);
+    std::vector<int> upper_vertices;
+    for (const int k : masks.upper_keys) {
+      masks.is_upper_key[static_cast<std::size_t>(k)] = 1;
+      upper_vertices.push_back(key_vertex[static_cast<std::size_t>(k)]);
+    }
+    for (const int k : masks.lower_keys) masks.is_lower_key[static_cast<std::size_t>(k)] = 1;
+    const LipLine line = open_mouth_lip_line(
+        surface.V, skin_F,
+        {key_vertex[static_cast<std::size_t>(right)], key_vertex[static_cast<std::size_t>(left)]},
+        upper_vertices.front());
+    surface_side = lip_sides(surface.V, adjacency, line, upper_vertices, {}, &surface_reached);
+    for (Eigen::Index i = 0; i < surface_count; ++i) {
+      const auto u = static_cast<std::size_t>(i);
+      if (!surface_reached[u] || is_key[u]) continue;
+      masks.mask[u] = surface_side[u] == LipSide::Lower ? Mask::lower : Mask::upper;
+      if (apply_mask(R, i, total(i), masks, surface.V, key_vertex)) ++result.mask_fallbacks;
+    }
+  }
+  result.timings.lips = seconds_since(step);
+
+  // Step 5: smoothing with eq. (1)'s weights, rows rescaled to their totals.
+  step = Clock::now();
+  if (options.smoothing_iterations > 0) {
+    std::vector<double> w(adjacency.neighbours.size());
+    for (Eigen::Index i = 0; i < surface_count; ++i) {
+      const auto first = static_cast<std::size_t>(adjacency.offsets[static_cast<std::size_t>(i)]);
+      const auto ring = adjacency.of(static_cast<std::size_t>(i));
+      for (std::size_t j = 0; j < ring.size(); ++j) {
+        w[first + j] = 1.0 / (surface.V.row(i) - surface.V.row(ring[j])).norm();
+      }
+    }
+    RowMatrix next = R;
+    for (int sweep = 0; sweep < options.smoothing_iterations; ++sweep) {
+      for (Eigen::Index i = 0; i < surface_count; ++i) {
+        const auto u = static_cast<std::size_t>(i);
+        const auto ring = adjacency.of(u);
+        if (is_key[u] || ring.empty() || total(i) <= 0.0) continue;
+        const auto first = static_cast<std::size_t>(adjacency.offsets[u]);
+        next.row(i).setZero();
+        for (std::size_t j = 0; j < ring.size(); ++j) next.row(i) += w[first + j] * R.row(ring[j]);
+        const double sum = next.row(i).sum();
+        if (sum > 1e-12) {
+          next.row(i) *= total(i) / sum;
+        } else {
+          next.row(i) = R.row(i);  // only unmoved neighbours: keep the band's own row
+        }
+        if (apply_mask(next, i, total(i), masks, surface.V, key_vertex)) ++result.mask_fallbacks;
+      }
+      std::swap(R, next);
+    }
+  }
+  result.timings.smooth = seconds_since(step);
+
+  // Step 7: every input vertex's row.
+  step = Clock::now();
+  result.vertex_class.assign(static_cast<std::size_t>(input_count), VertexClass::unmoved);
+  result.row_source.assign(static_cast<std::size_t>(input_count), RowSource::nearest_skin);
+  result.source_vertex.assign(static_cast<std::size_t>(input_count), -1);
+  result.lip_side.assign(static_cast<std::size_t>(input_count), LipSide::Upper);
+  result.lip_reached.assign(static_cast<std::size_t>(input_count), 0);
+  std::vector<int> skin_inputs;  // input vertices on the skin
+  for (Eigen::Index v = 0; v < input_count; ++v) {
+    const int s = surface.surface_vertex[static_cast<std::size_t>(v)];
+    if (s < 0 || surface.is_cap_vertex(s)) continue;
+    const auto u = static_cast<std::size_t>(v);
+    skin_inputs.push_back(static_cast<int>(v));
+    result.vertex_class[u] = band[static_cast<std::size_t>(s)].vertex_class;
+    result.row_source[u] = is_key[static_cast<std::size_t>(s)] ? RowSource::marker : RowSource::skin;
+    result.lip_side[u] = surface_side[static_cast<std::size_t>(s)];
+    result.lip_reached[u] = surface_reached[static_cast<std::size_t>(s)];
+  }
+  const auto rule_of = [&](Eigen::Index v) -> const PartRule* {
+    for (const PartRule& rule : options.parts) {
+      if (v >= rule.first && v <= rule.last) return &rule;
+    }
+    return nullptr;
+  };
+  std::vector<Eigen::Triplet<double>> entries;
+  const auto add_row = [&](Eigen::Index v, Eigen::Index s) {
+    for (Eigen::Index k = 0; k < key_count; ++k) {
+      if (R(s, k) != 0.0) entries.emplace_back(static_cast<int>(v), static_cast<int>(k), R(s, k));
+    }
+  };
+  for (Eigen::Index v = 0; v < input_count; ++v) {
+    const auto u = static_cast<std::size_t>(v);
+    const int s = surface.surface_vertex[u];
+    if (s >= 0 && !surface.is_cap_vertex(s)) {
+      add_row(v, s);
+      continue;
+    }
+    const PartRule* rule = rule_of(v);
+    const PartFollow follow = rule ? rule->follow : PartFollow::nearest_skin;
+    if (follow == PartFollow::still) {
+      result.row_source[u] = RowSource::still;
+    } else if (follow == PartFollow::marker) {
+      result.row_source[u] = RowSource::part_marker;
+      entries.emplace_back(static_cast<int>(v), layout.marker_index(rule->marker), 1.0);
+    } else {
+      int best = -1;
+      double best_d = std::numeric_limits<double>::infinity();
+      for (const int c : skin_inputs) {
+        const double d = (target.V.row(v) - target.V.row(c)).squaredNorm();
+        if (d < best_d) best_d = d, best = c;
+      }
+      result.source_vertex[u] = best;
+      if (best >= 0) add_row(v, surface.surface_vertex[static_cast<std::size_t>(best)]);
+    }
+  }
+  result.W.resize(input_count, key_count);
+  result.W.setFromTriplets(entries.begin(), entries.end());
+  result.timings.parts = seconds_since(step);
+  result.timings.total = seconds_since(start);
+  return result;
+}
+
+}  // namespace facerelay
