@@ -31,8 +31,10 @@ struct FrameOutput {
 ///
 /// Markers are passed in the rig's order (`marker_names()`): `markers` is #M by 3,
 /// row-major x y z, `validity` is #M with 1 for a valid marker, 0 for a missing one whose
-/// coordinates are meaningless. The server calls one stage from one thread at a time
-/// (the rig's strand), so an implementation needs no locks; `apply` should not allocate.
+/// coordinates are meaningless. The server calls `calibrate` and `apply` from one thread
+/// at a time (the rig's strand), so an implementation needs no locks for them; `apply`
+/// should not allocate. The const accessors may be called from other threads meanwhile:
+/// what they return must not change after construction.
 class RemapStage {
  public:
   virtual ~RemapStage();
