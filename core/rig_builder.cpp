@@ -73,12 +73,12 @@ RigBuildOptions ict_rig_build_options(const std::string& chin_marker) {
   RigBuildOptions options;
   for (int v = 11248; v <= 14061; ++v) options.surface.excluded_vertices.push_back(v);
   options.parts = {
-      {11248, 14061, PartFollow::nearest_skin, {}},      // mouth and eye sockets
-      {14062, 17038, PartFollow::marker, chin_marker},   // gums and tongue
-      {17039, 19246, PartFollow::still, {}},             // upper teeth
-      {19247, 21450, PartFollow::marker, chin_marker},   // lower teeth
-      {21451, 24590, PartFollow::still, {}},             // eyeballs
-      {24591, 26718, PartFollow::nearest_skin, {}},      // lacrimal fluid, eye blend, lashes
+      {11248, 14061, PartFollow::nearest_skin, {}},     // mouth and eye sockets
+      {14062, 17038, PartFollow::marker, chin_marker},  // gums and tongue
+      {17039, 19246, PartFollow::still, {}},            // upper teeth
+      {19247, 21450, PartFollow::marker, chin_marker},  // lower teeth
+      {21451, 24590, PartFollow::still, {}},            // eyeballs
+      {24591, 26718, PartFollow::nearest_skin, {}},     // lacrimal fluid, eye blend, lashes
   };
   return options;
 }
@@ -98,8 +98,8 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
   for (const PartRule& rule : options.parts) {
     if (rule.follow == PartFollow::marker && layout.marker_index(rule.marker) < 0) {
       throw InvalidInputError(who + "part rule " + std::to_string(rule.first) + "-" +
-                              std::to_string(rule.last) + " names unknown marker '" +
-                              rule.marker + "'");
+                              std::to_string(rule.last) + " names unknown marker '" + rule.marker +
+                              "'");
     }
   }
   const int key_count = static_cast<int>(layout.markers.size());
@@ -126,13 +126,15 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
   Vertices K(key_count, 3);
   for (int k = 0; k < key_count; ++k) {
     key_vertex[static_cast<std::size_t>(k)] =
-        surface.surface_vertex[static_cast<std::size_t>(marker_vertices[static_cast<std::size_t>(k)])];
+        surface
+            .surface_vertex[static_cast<std::size_t>(marker_vertices[static_cast<std::size_t>(k)])];
     K.row(k) = sphere.sphere.row(key_vertex[static_cast<std::size_t>(k)]);
   }
   const auto key_triangles = layout.key_triangle_indices();
   Triangles T(static_cast<Eigen::Index>(key_triangles.size()), 3);
   for (std::size_t t = 0; t < key_triangles.size(); ++t) {
-    for (int c = 0; c < 3; ++c) T(static_cast<Eigen::Index>(t), c) = key_triangles[t][static_cast<std::size_t>(c)];
+    for (int c = 0; c < 3; ++c)
+      T(static_cast<Eigen::Index>(t), c) = key_triangles[t][static_cast<std::size_t>(c)];
   }
   const KeyMeshLocator locator(K, T);
   const std::vector<BandWeights> band = transition_band(sphere.sphere, locator, options.band);
@@ -171,8 +173,9 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
     const int right = layout.marker_index(layout.mouth_corners[0]);
     const int left = layout.marker_index(layout.mouth_corners[1]);
     if (masks.upper_keys.empty() || masks.lower_keys.empty() || right < 0 || left < 0) {
-      throw InvalidInputError(who + "apply_lip_masks needs mouth_corners, upper_lip and lower_lip in layout '" +
-                              layout.name + "'");
+      throw InvalidInputError(
+          who + "apply_lip_masks needs mouth_corners, upper_lip and lower_lip in layout '" +
+          layout.name + "'");
     }
     masks.is_upper_key.assign(static_cast<std::size_t>(key_count), 0);
     masks.is_lower_key.assign(static_cast<std::size_t>(key_count), 0);
@@ -243,7 +246,8 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
     const auto u = static_cast<std::size_t>(v);
     skin_inputs.push_back(static_cast<int>(v));
     result.vertex_class[u] = band[static_cast<std::size_t>(s)].vertex_class;
-    result.row_source[u] = is_key[static_cast<std::size_t>(s)] ? RowSource::marker : RowSource::skin;
+    result.row_source[u] =
+        is_key[static_cast<std::size_t>(s)] ? RowSource::marker : RowSource::skin;
     result.lip_side[u] = surface_side[static_cast<std::size_t>(s)];
     result.lip_reached[u] = surface_reached[static_cast<std::size_t>(s)];
   }

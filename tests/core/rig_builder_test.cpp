@@ -32,7 +32,8 @@ class RigBuilder : public ::testing::Test {
         std::make_unique<MarkerLayout>(read_marker_layout(test::ict_kit() / "markers/ict39.json"));
     actor_ =
         std::make_unique<Vertices>(read_obj_vertices(test::ict_kit() / "identities/actor.obj"));
-    neutral_ = std::make_unique<PolygonMesh>(read_obj(test::ict_kit() / "generic_neutral_mesh.obj"));
+    neutral_ =
+        std::make_unique<PolygonMesh>(read_obj(test::ict_kit() / "generic_neutral_mesh.obj"));
     target_ = std::make_unique<PolygonMesh>(read_obj(test::ict_kit() / "identities/target_a.obj"));
     take_ =
         std::make_unique<Take>(read_live_link_csv(test::data_path("takes/arkit/alex_rom_3.csv")));
@@ -57,10 +58,10 @@ class RigBuilder : public ::testing::Test {
     const RigBuildTimings& t = r.timings;
     std::cout << "build (smoothing " << smoothing << ", masks " << masks << "): total " << t.total
               << " s = prepare " << t.prepare << " + sphere " << t.parameterize << " ("
-              << r.sphere_iterations << " iterations) + locate " << t.locate << " + lips "
-              << t.lips << " + smooth " << t.smooth << " + parts " << t.parts << "; "
-              << r.W.nonZeros() << " non-zeros, " << r.folded << " folded, "
-              << r.mask_fallbacks << " mask fallbacks\n";
+              << r.sphere_iterations << " iterations) + locate " << t.locate << " + lips " << t.lips
+              << " + smooth " << t.smooth << " + parts " << t.parts << "; " << r.W.nonZeros()
+              << " non-zeros, " << r.folded << " folded, " << r.mask_fallbacks
+              << " mask fallbacks\n";
     return r;
   }
   static void expect_invariants(const BuildResult& r, const PolygonMesh& mesh) {
@@ -198,6 +199,10 @@ TEST_F(RigBuilder, BeatsDoingNothingOnTheFirst300FramesOfAlexRom3) {
 
 // The whole take, for the report: slow, so run only when asked,
 // FACERELAY_FULL_EVALUATION=1 rig_builder_test --gtest_filter='*Full*'.
+// Measured (rel_rms_narrow, lip_gap_p95_mm), 4,030 frames, identity retargeting:
+// lip masks, 0/2/5 smoothing sweeps: 0.448, 2.69; 0.445, 2.55; 0.443, 2.42; without
+// masks: 0.481, 13.3; 0.479, 13.4; 0.479, 13.5. Baselines (evaluation_test): nearest
+// marker 0.564, 5.3; RBF 0.475, 31.8; biharmonic 0.371, 2.5.
 TEST_F(RigBuilder, FullAlexRom3Variants) {
   if (std::getenv("FACERELAY_FULL_EVALUATION") == nullptr)
     GTEST_SKIP() << "set FACERELAY_FULL_EVALUATION=1 to run";
