@@ -114,6 +114,8 @@ class Client {
   }
 
   // Sends `request` and returns its reply (skipping any vertex frames before it).
+  tcp::socket& socket() { return socket_; }
+
   v1::Reply request(v1::Request request) {
     request.set_request_id(++next_request_id_);
     v1::Envelope envelope;
@@ -455,6 +457,12 @@ TEST_F(ServerTest, BadInputIsCountedAnsweredAndTheStreamGoesOn) {
   send_udp(old_revision);
   EXPECT_TRUE(
       eventually([&] { return server_->bad_input_count(BadInput::kUnknownRevision) == 1; }));
+
+  // A TCP message that is not an Envelope: counted, the connection stays usable.
+  const std::string garbage("\x03\x0a\x7f\x00", 4);  // length 3, then a truncated field 1
+  boost::asio::write(control.socket(), boost::asio::buffer(garbage));
+  EXPECT_TRUE(
+      eventually([&] { return server_->bad_input_count(BadInput::kMalformedEnvelope) == 1; }));
 
   // Unknown rigs: every request is answered, the connection stays usable.
   v1::Request request;
