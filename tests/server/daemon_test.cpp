@@ -640,6 +640,36 @@ TEST_F(ServerTest, TwoRigsOnOneSourceEachKeepTheirOrder) {
   EXPECT_EQ(next_k[rig_b], kFrames + 1);
 }
 
+TEST_F(ServerTest, ARigThatThrowsIsCountedAndTheOthersGoOn) {
+  Client control(io_, server_->tcp_port());
+  control.hello("control");
+  const std::uint32_t good = set_up_rig(control);
+  const std::filesystem::path throwing_path =
+      std::filesystem::path(::testing::TempDir()) / "facerelay_server_test_throwing_rig.txt";
+  std::ofstream(throwing_path) << "vertices 10\nmarkers a b\nthrow_on_apply 1\n";
+  v1::Request request;
+  request.mutable_register_rig()->set_name("throwing");
+  request.mutable_register_rig()->set_rig_path(throwing_path.string());
+  const v1::Reply registered = control.request(request);
+  ASSERT_EQ(registered.status(), v1::STATUS_CODE_OK) << registered.message();
+  request.Clear();
+  request.mutable_bind_source()->set_source_id(kSourceId);
+  request.mutable_bind_source()->add_rig_ids(registered.register_rig().rig_id());
+  ASSERT_EQ(control.request(request).status(), v1::STATUS_CODE_OK);
+
+  Client reader(io_, server_->tcp_port());
+  reader.hello("reader");
+  ASSERT_EQ(subscribe(reader, good, v1::VERTEX_ENCODING_FLOAT32).status(), v1::STATUS_CODE_OK);
+  for (std::uint64_t k = 1; k <= 3; ++k) {
+    send_udp(frame(k + 1, k));
+    const std::optional<v1::Envelope> received = reader.receive();
+    ASSERT_TRUE(received && received->has_vertex_frame()) << "frame " << k;
+    EXPECT_TRUE(same_bits(decoded_vertices(received->vertex_frame()), expected_vertices(k)));
+  }
+  EXPECT_TRUE(eventually([&] { return server_->bad_input_count(BadInput::kApplyFailed) == 3; }));
+  std::filesystem::remove(throwing_path);
+}
+
 TEST_F(ServerTest, StopsWithAClientStillConnected) {
   Client client(io_, server_->tcp_port());
   client.hello("lingering");

@@ -6,6 +6,7 @@
 // Rig file format of the double, one `key values` line each:
 //   vertices 20000
 //   markers a b c d
+//   throw_on_apply 1      (optional: apply throws, to test that the server survives it)
 // Rest vertex i is (0.5 i, -0.25 i, 1 + i / 8): exact in float32 for i < 2^20.
 
 #include <cstdint>
@@ -29,8 +30,10 @@ inline float rest_coordinate(std::size_t vertex, std::size_t axis) {
 
 class TestRemapStage final : public server::RemapStage {
  public:
-  TestRemapStage(std::size_t vertex_count, std::vector<std::string> marker_names)
-      : marker_names_(std::move(marker_names)),
+  TestRemapStage(std::size_t vertex_count, std::vector<std::string> marker_names,
+                 bool is_throwing = false)
+      : is_throwing_(is_throwing),
+        marker_names_(std::move(marker_names)),
         rest_(3 * vertex_count),
         neutral_(3 * marker_names_.size(), 0.0f) {
     for (std::size_t v = 0; v < vertex_count; ++v) {
@@ -51,6 +54,7 @@ class TestRemapStage final : public server::RemapStage {
 
   server::FrameOutput apply(std::span<const float> markers, std::span<const std::uint8_t> validity,
                             std::span<float> out_vertices) override {
+    if (is_throwing_) throw std::runtime_error("TestRemapStage::apply: asked to throw");
     double sum[3] = {0.0, 0.0, 0.0};
     std::size_t valid = 0;
     for (std::size_t m = 0; m < validity.size(); ++m) {
@@ -70,6 +74,7 @@ class TestRemapStage final : public server::RemapStage {
   }
 
  private:
+  bool is_throwing_;
   std::vector<std::string> marker_names_;
   std::vector<float> rest_;
   std::vector<float> neutral_;
@@ -81,6 +86,7 @@ inline std::unique_ptr<server::RemapStage> load_test_rig(const std::filesystem::
   if (!in) throw std::runtime_error("load_test_rig: cannot read '" + path.string() + "'");
   std::size_t vertex_count = 0;
   std::vector<std::string> markers;
+  bool is_throwing = false;
   std::string line;
   while (std::getline(in, line)) {
     std::istringstream fields(line);
@@ -90,12 +96,14 @@ inline std::unique_ptr<server::RemapStage> load_test_rig(const std::filesystem::
       fields >> vertex_count;
     } else if (key == "markers") {
       for (std::string name; fields >> name;) markers.push_back(name);
+    } else if (key == "throw_on_apply") {
+      fields >> is_throwing;
     }
   }
   if (vertex_count == 0 || markers.empty()) {
     throw std::runtime_error("load_test_rig: '" + path.string() + "' names no vertices or markers");
   }
-  return std::make_unique<TestRemapStage>(vertex_count, std::move(markers));
+  return std::make_unique<TestRemapStage>(vertex_count, std::move(markers), is_throwing);
 }
 
 }  // namespace facerelay::test
