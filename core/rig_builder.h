@@ -40,8 +40,11 @@ struct RigBuildOptions {
   SurfacePreparationOptions surface;
   /// Step 1's solver. Default: preconditioned, tolerance 1e-9.
   SphericalParameterizationOptions sphere;
-  /// Eq. (5)'s band. Default: d_ext = one mean key edge angle, arc-projection weights.
-  TransitionBandOptions band;
+  /// Eq. (5)'s band. Default: d_ext = two mean key edge angles (TransitionBandOptions'
+  /// own default is one), arc-projection weights. On alex_rom_3 → target_a (2 smoothing
+  /// sweeps, lip masks) d_ext of 0.5 / 1 / 2 / 3 key edges scores 0.478 / 0.445 / 0.422 /
+  /// 0.421 relative RMS on the narrow face and 0.488 / 0.457 / 0.444 / 0.463 on the skin.
+  TransitionBandOptions band{.width = 0.0, .width_in_key_edges = 2.0};
   /// Step 5: Jacobi sweeps of eq. (1)'s convex combination over the skin's one-rings,
   /// w_ij = 1 / |X_i − X_j| on the rest mesh, applied to W's rows (the motions are
   /// linear in them, so this is the same as smoothing the motion vectors). Each

@@ -199,10 +199,10 @@ TEST_F(RigBuilder, BeatsDoingNothingOnTheFirst300FramesOfAlexRom3) {
 
 // The whole take, for the report: slow, so run only when asked,
 // FACERELAY_FULL_EVALUATION=1 rig_builder_test --gtest_filter='*Full*'.
-// Measured (rel_rms_narrow, lip_gap_p95_mm), 4,030 frames, identity retargeting:
-// lip masks, 0/2/5 smoothing sweeps: 0.448, 2.69; 0.445, 2.55; 0.443, 2.42; without
-// masks: 0.481, 13.3; 0.479, 13.4; 0.479, 13.5. Baselines (evaluation_test): nearest
-// marker 0.564, 5.3; RBF 0.475, 31.8; biharmonic 0.371, 2.5.
+// Measured (rel_rms_narrow, lip_gap_p95_mm), 4,030 frames, identity retargeting, band
+// of two key edges: lip masks, 0/2/5 smoothing sweeps: 0.426, 2.69; 0.422, 2.55; 0.420,
+// 2.42; without masks: 0.460, 13.3; 0.458, 13.4; 0.458, 13.5. Baselines
+// (evaluation_test): nearest marker 0.564, 5.3; RBF 0.475, 31.8; biharmonic 0.371, 2.5.
 TEST_F(RigBuilder, FullAlexRom3Variants) {
   if (std::getenv("FACERELAY_FULL_EVALUATION") == nullptr)
     GTEST_SKIP() << "set FACERELAY_FULL_EVALUATION=1 to run";
