@@ -239,6 +239,7 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
   result.source_vertex.assign(static_cast<std::size_t>(input_count), -1);
   result.lip_side.assign(static_cast<std::size_t>(input_count), LipSide::Upper);
   result.lip_reached.assign(static_cast<std::size_t>(input_count), 0);
+  result.sphere = Vertices::Constant(input_count, 3, std::numeric_limits<double>::quiet_NaN());
   std::vector<int> skin_inputs;  // input vertices on the skin
   for (Eigen::Index v = 0; v < input_count; ++v) {
     const int s = surface.surface_vertex[static_cast<std::size_t>(v)];
@@ -250,6 +251,7 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
         is_key[static_cast<std::size_t>(s)] ? RowSource::marker : RowSource::skin;
     result.lip_side[u] = surface_side[static_cast<std::size_t>(s)];
     result.lip_reached[u] = surface_reached[static_cast<std::size_t>(s)];
+    result.sphere.row(v) = sphere.sphere.row(s);
   }
   const auto rule_of = [&](Eigen::Index v) -> const PartRule* {
     for (const PartRule& rule : options.parts) {

@@ -103,6 +103,9 @@ struct BuildResult {
   std::vector<int> source_vertex;         ///< #V_input: nearest_skin's vertex, else −1
   std::vector<LipSide> lip_side;          ///< #V_input: Upper where not classified
   std::vector<std::uint8_t> lip_reached;  ///< #V_input: 1 where lip_sides classified it
+  /// #V_input by 3: each skin vertex's point on the unit sphere (step 1); NaN rows off
+  /// the skin (excluded vertices, other parts). For inspection.
+  Vertices sphere;
   int folded = 0;                         ///< folded triangles of the parameterization
   int sphere_iterations = 0;              ///< spherical_parameterization's sweeps
   int mask_fallbacks = 0;                 ///< rows the lip masks emptied (see options)
