@@ -25,6 +25,7 @@ add_library(facerelay_core
   accuracy.cpp
   evaluation.cpp
   rig_builder.cpp
+  crc32.cpp rig.cpp rig_file.cpp remapper.cpp
 )
 add_library(facerelay::core ALIAS facerelay_core)
 target_include_directories(facerelay_core PUBLIC ${PROJECT_SOURCE_DIR})

@@ -1,0 +1,171 @@
+#include "core/remapper.h"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+#include "core/errors.h"
+#include "core/weight_matrix.h"
+
+namespace facerelay {
+namespace {
+
+bool is_finite(const Eigen::Vector3d& p) { return p.allFinite(); }
+
+std::vector<Eigen::Vector3d> rows(const Vertices& V) {
+  std::vector<Eigen::Vector3d> out(static_cast<std::size_t>(V.rows()));
+  for (Eigen::Index i = 0; i < V.rows(); ++i) out[static_cast<std::size_t>(i)] = V.row(i).transpose();
+  return out;
+}
+
+/// RMS distance of the points from their centroid.
+double rms_radius(const Vertices& V) {
+  if (V.rows() == 0) return 0.0;
+  const Eigen::RowVector3d centroid = V.colwise().mean();
+  return std::sqrt((V.rowwise() - centroid).squaredNorm() / static_cast<double>(V.rows()));
+}
+
+}  // namespace
+
+Remapper::Remapper(std::shared_ptr<const Rig> rig, const RemapperOptions& options)
+    : rig_(std::move(rig)), options_(options) {
+  if (!rig_) throw InvalidInputError("Remapper: the rig is null");
+  rig_->check("Remapper: rig '" + rig_->name + "'");
+  if (rig_->rigid_markers.size() < 3) {
+    throw InvalidInputError("Remapper: rig '" + rig_->name + "' has " +
+                            std::to_string(rig_->rigid_markers.size()) +
+                            " rigid markers, at least 3 are needed for the head pose");
+  }
+}
+
+void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
+                         std::span<const std::uint8_t> validity) {
+  const Rig& rig = *rig_;
+  const std::size_t K = rig.marker_count();
+  if (neutral.size() != K || (!validity.empty() && validity.size() != K)) {
+    throw InvalidInputError("Remapper::calibrate: " + std::to_string(neutral.size()) +
+                            " neutral markers and " + std::to_string(validity.size()) +
+                            " validity flags for rig '" + rig.name + "' of " + std::to_string(K) +
+                            " markers");
+  }
+  std::vector<Eigen::Vector3d> n(neutral.begin(), neutral.end());
+  std::vector<double> weights(K, 1.0);
+  bool has_missing = false;
+  for (std::size_t k = 0; k < K; ++k) {
+    if ((!validity.empty() && validity[k] == 0) || !is_finite(n[k])) {
+      weights[k] = 0.0;
+      has_missing = true;
+    }
+  }
+  if (has_missing) {
+    const std::vector<Eigen::Vector3d> rest = rows(rig.key_rest);
+    const std::optional<RigidTransform> fit = rigid_fit(rest, n, weights, options_.rigid_fit);
+    if (!fit) {
+      throw InvalidInputError("Remapper::calibrate: too few or degenerate valid neutral markers " +
+                              std::string("to place the missing ones of rig '") + rig.name + "'");
+    }
+    for (std::size_t k = 0; k < K; ++k) {
+      if (weights[k] == 0.0) n[k] = fit->apply(rest[k]);
+    }
+  }
+
+  // Everything is built aside and committed at the end, so a throw leaves the previous
+  // calibration in place.
+  HeadStabilizer stabilizer(n, rig.rigid_markers, options_.rigid_fit);
+  GapFiller filler(n, rig.key_triangles, options_.gap_fill);
+  std::vector<Eigen::Matrix3d> R(K, Eigen::Matrix3d::Identity());
+  if (options_.retarget == Retarget::eq6) {
+    Vertices actor_key(static_cast<Eigen::Index>(K), 3);
+    for (std::size_t k = 0; k < K; ++k) actor_key.row(static_cast<Eigen::Index>(k)) = n[k].transpose();
+    R = local_frame_retarget(actor_key, rig.key_rest, rig.key_triangles, options_.local_frames);
+  }
+  const double floor = 1e-9 * rms_radius(rig.key_rest);
+
+  neutral_ = std::move(n);
+  R_ = std::move(R);
+  stabilizer_.emplace(std::move(stabilizer));
+  filler_.emplace(std::move(filler));
+  motion_floor_squared_ = floor * floor;
+  frame_.assign(K, Eigen::Vector3d::Zero());
+  valid_.assign(K, 0);
+  motion_.assign(3 * K, 0.0f);
+}
+
+FrameResult Remapper::apply(std::span<const Eigen::Vector3d> markers,
+                            std::span<const std::uint8_t> validity, std::span<float> out) {
+  if (!is_calibrated()) {
+    throw std::logic_error("Remapper::apply: rig '" + rig_->name + "' has not been calibrated");
+  }
+  if (markers.size() != frame_.size()) {
+    throw InvalidInputError("Remapper::apply: " + std::to_string(markers.size()) +
+                            " markers for rig '" + rig_->name + "' of " +
+                            std::to_string(frame_.size()));
+  }
+  for (std::size_t k = 0; k < frame_.size(); ++k) frame_[k] = markers[k];
+  return apply_frame(validity, out, "Remapper::apply");
+}
+
+FrameResult Remapper::apply(std::span<const float> markers, std::span<const std::uint8_t> validity,
+                            std::span<float> out) {
+  if (!is_calibrated()) {
+    throw std::logic_error("Remapper::apply: rig '" + rig_->name + "' has not been calibrated");
+  }
+  if (markers.size() != 3 * frame_.size()) {
+    throw InvalidInputError("Remapper::apply: " + std::to_string(markers.size()) +
+                            " marker coordinates for rig '" + rig_->name + "' of " +
+                            std::to_string(frame_.size()) + " markers (want 3 per marker)");
+  }
+  for (std::size_t k = 0; k < frame_.size(); ++k) {
+    frame_[k] = Eigen::Vector3d(markers[3 * k], markers[3 * k + 1], markers[3 * k + 2]);
+  }
+  return apply_frame(validity, out, "Remapper::apply");
+}
+
+FrameResult Remapper::apply_frame(std::span<const std::uint8_t> validity, std::span<float> out,
+                                  const char* function) {
+  const Rig& rig = *rig_;
+  const std::size_t K = frame_.size();
+  if (!validity.empty() && validity.size() != K) {
+    throw InvalidInputError(std::string(function) + ": " + std::to_string(validity.size()) +
+                            " validity flags for rig '" + rig.name + "' of " + std::to_string(K) +
+                            " markers");
+  }
+  if (out.size() != rig.rest.size()) {
+    throw InvalidInputError(std::string(function) + ": an output of " + std::to_string(out.size()) +
+                            " floats for rig '" + rig.name + "' of " +
+                            std::to_string(rig.vertex_count) + " vertices (want 3 per vertex)");
+  }
+  for (std::size_t k = 0; k < K; ++k) {
+    valid_[k] = (validity.empty() || validity[k] != 0) && is_finite(frame_[k]) ? 1 : 0;
+  }
+
+  FrameResult result;
+  result.head_pose = stabilizer_->stabilize(frame_, valid_);
+  result.head_fit_ok = stabilizer_->last_fit_succeeded();
+  stabilizer_->to_head_frame(frame_, frame_);
+  result.filled = static_cast<int>(filler_->fill(frame_, valid_));
+
+  for (std::size_t k = 0; k < K; ++k) {
+    Eigen::Vector3d m = frame_[k] - neutral_[k];
+    if (m.squaredNorm() < motion_floor_squared_) m.setZero();
+    const Eigen::Vector3d m1 = R_[k] * m;
+    const Eigen::Vector3f m1f = m1.cast<float>();
+    // Finite doubles can still overflow float; such a marker is not moved.
+    const bool ok = m1f.allFinite();
+    for (int c = 0; c < 3; ++c) motion_[3 * k + static_cast<std::size_t>(c)] = ok ? m1f[c] : 0.0f;
+  }
+  apply_weights(rig.W, rig.rest, motion_, out);
+
+  if (options_.apply_head_pose) {
+    const Eigen::Matrix3f R = result.head_pose.R.cast<float>();
+    const Eigen::Vector3f t = result.head_pose.t.cast<float>();
+    for (std::size_t v = 0; v < rig.vertex_count; ++v) {
+      Eigen::Map<Eigen::Vector3f> p(out.data() + 3 * v);
+      p = R * p + t;
+    }
+  }
+  return result;
+}
+
+}  // namespace facerelay

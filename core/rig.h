@@ -1,0 +1,76 @@
+#pragma once
+// The compiled rig: everything the per-frame runtime (Remapper) needs, built once from a
+// target mesh, its marker layout and build_weights' result, and stored in a rig file
+// (rig_file.h). A frame is `v = rest + W · m1` (SPEC.md, "a rig compiles to a sparse
+// weight matrix plus per-key-point 3×3 matrices"); the 3×3 matrices of eq. (6) depend on
+// the actor and are made by Remapper::calibrate, not stored here.
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/marker_layout.h"
+#include "core/mesh.h"
+#include "core/rig_builder.h"
+#include "core/weight_matrix.h"
+
+namespace facerelay {
+
+/// What build_weights reported when the rig was made (kept for tools and logs; the
+/// runtime does not read it).
+struct RigMetadata {
+  int folded = 0;             ///< folded triangles of the parameterization
+  int sphere_iterations = 0;  ///< spherical_parameterization's sweeps
+  int mask_fallbacks = 0;     ///< rows the lip masks emptied
+  RigBuildTimings timings;    ///< seconds per build step
+  std::string options;        ///< the build options as text (rig_build_options_summary)
+
+};
+
+/// Field-by-field equality (timings bit for bit).
+bool operator==(const RigMetadata& a, const RigMetadata& b);
+
+/// A compiled rig. #K markers (the layout's order, which is also the order of W's
+/// columns and of every frame's markers), #V vertices of the input mesh (its order is
+/// the order of every output buffer).
+struct Rig {
+  std::string name;
+  std::vector<std::string> marker_names;  ///< #K, layout order
+  std::vector<int> marker_vertices;       ///< #K vertex indices into the input mesh
+  std::vector<int> rigid_markers;         ///< head-stable markers, indices into the #K
+  Triangles key_triangles;                ///< #T by 3 marker indices, CCW from outside
+  std::uint32_t vertex_count = 0;         ///< #V of the input mesh
+  std::vector<float> rest;                ///< 3·#V: the target's rest positions, x y z per vertex
+  Vertices key_rest;                      ///< #K by 3: the rest positions of the key points
+  WeightMatrix W;                         ///< #V by #K, the kernel's form
+  std::optional<RigMetadata> metadata;    ///< empty when not known
+
+  std::size_t marker_count() const { return marker_names.size(); }
+  /// Checks the invariants every consumer relies on: sizes agree (rest 3·#V, key_rest
+  /// #K by 3, W #V by #K with well-formed rows and columns below #K), indices in range,
+  /// positions and weights finite.
+  /// \throw InvalidInputError naming `what` (a function or file) and the broken field.
+  void check(const std::string& what) const;
+};
+
+/// Field-by-field equality (positions and weights bit for bit).
+bool operator==(const Rig& a, const Rig& b);
+
+/// The build options as one line of text, e.g. for RigMetadata::options.
+std::string rig_build_options_summary(const RigBuildOptions& options);
+
+/// Assembles a rig: marker names, vertices, rigid markers and key triangles from
+/// `layout`; rest positions from `target` (float for the kernel, the key points' in
+/// double); W compiled by weight_matrix(build.W); metadata from `build` (with
+/// `options_summary` as its text).
+/// \param target the mesh build_weights was given, #V vertices
+/// \param layout the layout build_weights was given (#K markers, with key triangles)
+/// \param build  build_weights(target, layout, …)
+/// \param name   the rig's name (free text)
+/// \throw InvalidInputError naming make_rig when W is not #V by #K, the layout does not
+///        fit the mesh (MarkerLayout::check) or has no key triangles.
+Rig make_rig(const PolygonMesh& target, const MarkerLayout& layout, const BuildResult& build,
+             std::string name = {}, std::string options_summary = {});
+
+}  // namespace facerelay

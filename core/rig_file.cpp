@@ -1,0 +1,403 @@
+#include "core/rig_file.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <array>
+#include <bit>
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/crc32.h"
+#include "core/errors.h"
+
+namespace facerelay {
+namespace {
+
+constexpr std::array<char, 4> file_magic{'F', 'R', 'R', 'G'};
+constexpr std::array<char, 4> trailer_magic{'G', 'R', 'R', 'F'};
+constexpr std::size_t header_bytes = 16;
+constexpr std::size_t trailer_bytes = 8;
+constexpr std::size_t section_header_bytes = 12;
+
+using Tag = std::array<char, 4>;
+
+constexpr Tag tag(const char (&s)[5]) { return {s[0], s[1], s[2], s[3]}; }
+
+std::string tag_text(std::span<const std::byte> bytes) {
+  std::string s;
+  for (const std::byte b : bytes) {
+    const auto c = static_cast<unsigned char>(b);
+    s += (c >= 0x20 && c < 0x7F) ? static_cast<char>(c) : '?';
+  }
+  return s;
+}
+
+/// Little-endian encoder into a growing byte buffer.
+class Encoder {
+ public:
+  void u16(std::uint16_t v) { put(v, 2); }
+  void u32(std::uint32_t v) { put(v, 4); }
+  void u64(std::uint64_t v) { put(v, 8); }
+  void i32(int v) { u32(static_cast<std::uint32_t>(v)); }
+  void f32(float v) { u32(std::bit_cast<std::uint32_t>(v)); }
+  void f64(double v) { u64(std::bit_cast<std::uint64_t>(v)); }
+  void chars(const Tag& t) {
+    for (const char c : t) bytes_.push_back(static_cast<std::byte>(c));
+  }
+  void str(const std::string& s) {
+    u32(static_cast<std::uint32_t>(s.size()));
+    for (const char c : s) bytes_.push_back(static_cast<std::byte>(c));
+  }
+  void count(std::size_t n) { u32(static_cast<std::uint32_t>(n)); }
+  std::vector<std::byte>& bytes() { return bytes_; }
+
+ private:
+  void put(std::uint64_t v, int n) {
+    for (int i = 0; i < n; ++i) bytes_.push_back(static_cast<std::byte>((v >> (8 * i)) & 0xFFu));
+  }
+  std::vector<std::byte> bytes_;
+};
+
+/// Little-endian decoder of one section, every read bounds-checked.
+class Decoder {
+ public:
+  Decoder(std::span<const std::byte> bytes, std::string what)
+      : bytes_(bytes), what_(std::move(what)) {}
+
+  std::uint16_t u16() { return static_cast<std::uint16_t>(get(2)); }
+  std::uint32_t u32() { return static_cast<std::uint32_t>(get(4)); }
+  std::uint64_t u64() { return get(8); }
+  int i32() { return static_cast<int>(u32()); }
+  float f32() { return std::bit_cast<float>(u32()); }
+  double f64() { return std::bit_cast<double>(u64()); }
+  std::string str() {
+    const std::uint32_t n = u32();
+    need(n);
+    std::string s(reinterpret_cast<const char*>(bytes_.data() + pos_), n);
+    pos_ += n;
+    return s;
+  }
+  /// A count of items of `item_bytes` each, checked against the bytes left.
+  std::size_t count(std::size_t item_bytes) {
+    const std::uint32_t n = u32();
+    need(static_cast<std::size_t>(n) * item_bytes);
+    return n;
+  }
+  void need(std::size_t n) const {
+    if (bytes_.size() - pos_ < n) {
+      throw InvalidInputError(what_ + " ends early: " + std::to_string(n) + " more bytes needed, " +
+                              std::to_string(bytes_.size() - pos_) + " left");
+    }
+  }
+  void expect_end() const {
+    if (pos_ != bytes_.size()) {
+      throw InvalidInputError(what_ + " has " + std::to_string(bytes_.size() - pos_) +
+                              " bytes after its data");
+    }
+  }
+
+ private:
+  std::uint64_t get(int n) {
+    need(static_cast<std::size_t>(n));
+    std::uint64_t v = 0;
+    for (int i = 0; i < n; ++i) {
+      v |= static_cast<std::uint64_t>(bytes_[pos_ + static_cast<std::size_t>(i)]) << (8 * i);
+    }
+    pos_ += static_cast<std::size_t>(n);
+    return v;
+  }
+
+  std::span<const std::byte> bytes_;
+  std::size_t pos_ = 0;
+  std::string what_;
+};
+
+void section(Encoder& out, const Tag& t, Encoder&& body) {
+  out.chars(t);
+  out.u64(body.bytes().size());
+  out.bytes().insert(out.bytes().end(), body.bytes().begin(), body.bytes().end());
+}
+
+std::vector<std::byte> encode(const Rig& rig) {
+  Encoder payload;
+  {
+    Encoder s;
+    s.str(rig.name);
+    section(payload, tag("NAME"), std::move(s));
+  }
+  {
+    Encoder s;
+    s.count(rig.marker_names.size());
+    for (std::size_t k = 0; k < rig.marker_names.size(); ++k) {
+      s.str(rig.marker_names[k]);
+      s.i32(rig.marker_vertices[k]);
+    }
+    section(payload, tag("MRKS"), std::move(s));
+  }
+  {
+    Encoder s;
+    s.count(rig.rigid_markers.size());
+    for (const int m : rig.rigid_markers) s.i32(m);
+    section(payload, tag("RGID"), std::move(s));
+  }
+  {
+    Encoder s;
+    s.count(static_cast<std::size_t>(rig.key_triangles.rows()));
+    for (Eigen::Index t = 0; t < rig.key_triangles.rows(); ++t) {
+      for (int c = 0; c < 3; ++c) s.i32(rig.key_triangles(t, c));
+    }
+    section(payload, tag("KTRI"), std::move(s));
+  }
+  {
+    Encoder s;
+    s.u32(rig.vertex_count);
+    for (const float x : rig.rest) s.f32(x);
+    section(payload, tag("REST"), std::move(s));
+  }
+  {
+    Encoder s;
+    s.count(static_cast<std::size_t>(rig.key_rest.rows()));
+    for (Eigen::Index k = 0; k < rig.key_rest.rows(); ++k) {
+      for (int c = 0; c < 3; ++c) s.f64(rig.key_rest(k, c));
+    }
+    section(payload, tag("KRST"), std::move(s));
+  }
+  {
+    Encoder s;
+    s.u32(rig.W.rows);
+    s.u32(rig.W.cols);
+    s.count(rig.W.nonzeros());
+    for (const std::uint32_t o : rig.W.row_offsets) s.u32(o);
+    for (const std::uint16_t k : rig.W.key) s.u16(k);
+    for (const float w : rig.W.weight) s.f32(w);
+    section(payload, tag("WMAT"), std::move(s));
+  }
+  if (rig.metadata) {
+    const RigMetadata& m = *rig.metadata;
+    const RigBuildTimings& t = m.timings;
+    Encoder s;
+    s.i32(m.folded);
+    s.i32(m.sphere_iterations);
+    s.i32(m.mask_fallbacks);
+    for (const double x : {t.prepare, t.parameterize, t.locate, t.lips, t.smooth, t.parts, t.total}) {
+      s.f64(x);
+    }
+    s.str(m.options);
+    section(payload, tag("META"), std::move(s));
+  }
+
+  Encoder file;
+  file.chars(file_magic);
+  file.u32(rig_file_version);
+  file.u64(payload.bytes().size());
+  file.bytes().insert(file.bytes().end(), payload.bytes().begin(), payload.bytes().end());
+  file.u32(crc32(payload.bytes()));
+  file.chars(trailer_magic);
+  return std::move(file.bytes());
+}
+
+void decode_section(const Tag& t, Decoder& d, Rig& rig, bool& has_vertex_count) {
+  if (t == tag("NAME")) {
+    rig.name = d.str();
+  } else if (t == tag("MRKS")) {
+    const std::size_t K = d.count(8);
+    for (std::size_t k = 0; k < K; ++k) {
+      rig.marker_names.push_back(d.str());
+      rig.marker_vertices.push_back(d.i32());
+    }
+  } else if (t == tag("RGID")) {
+    const std::size_t n = d.count(4);
+    for (std::size_t i = 0; i < n; ++i) rig.rigid_markers.push_back(d.i32());
+  } else if (t == tag("KTRI")) {
+    const std::size_t T = d.count(12);
+    rig.key_triangles.resize(static_cast<Eigen::Index>(T), 3);
+    for (std::size_t i = 0; i < T; ++i) {
+      for (int c = 0; c < 3; ++c) rig.key_triangles(static_cast<Eigen::Index>(i), c) = d.i32();
+    }
+  } else if (t == tag("REST")) {
+    rig.vertex_count = d.u32();
+    has_vertex_count = true;
+    d.need(12 * static_cast<std::size_t>(rig.vertex_count));
+    rig.rest.resize(3 * static_cast<std::size_t>(rig.vertex_count));
+    for (float& x : rig.rest) x = d.f32();
+  } else if (t == tag("KRST")) {
+    const std::size_t K = d.count(24);
+    rig.key_rest.resize(static_cast<Eigen::Index>(K), 3);
+    for (std::size_t k = 0; k < K; ++k) {
+      for (int c = 0; c < 3; ++c) rig.key_rest(static_cast<Eigen::Index>(k), c) = d.f64();
+    }
+  } else if (t == tag("WMAT")) {
+    rig.W.rows = d.u32();
+    rig.W.cols = d.u32();
+    const std::size_t nnz = d.u32();
+    d.need(4 * (static_cast<std::size_t>(rig.W.rows) + 1) + 6 * nnz);
+    rig.W.row_offsets.resize(static_cast<std::size_t>(rig.W.rows) + 1);
+    for (std::uint32_t& o : rig.W.row_offsets) o = d.u32();
+    rig.W.key.resize(nnz);
+    for (std::uint16_t& k : rig.W.key) k = d.u16();
+    rig.W.weight.resize(nnz);
+    for (float& w : rig.W.weight) w = d.f32();
+  } else if (t == tag("META")) {
+    RigMetadata m;
+    m.folded = d.i32();
+    m.sphere_iterations = d.i32();
+    m.mask_fallbacks = d.i32();
+    RigBuildTimings& s = m.timings;
+    for (double* x : {&s.prepare, &s.parameterize, &s.locate, &s.lips, &s.smooth, &s.parts, &s.total}) {
+      *x = d.f64();
+    }
+    m.options = d.str();
+    rig.metadata = std::move(m);
+  } else {
+    return;  // a section of a later writer of version 1: skipped
+  }
+  d.expect_end();
+}
+
+Rig decode(std::span<const std::byte> file, const std::string& where) {
+  const std::string what = "read_rig: " + where;
+  if (file.size() < header_bytes) {
+    throw InvalidInputError(what + " is truncated: " + std::to_string(file.size()) +
+                            " bytes, shorter than the " + std::to_string(header_bytes) +
+                            "-byte header");
+  }
+  if (std::memcmp(file.data(), file_magic.data(), 4) != 0) {
+    throw InvalidInputError(what + " is not a rig file: magic '" + tag_text(file.first(4)) +
+                            "', want 'FRRG'");
+  }
+  Decoder header(file.subspan(4, 12), what);
+  const std::uint32_t version = header.u32();
+  if (version != rig_file_version) {
+    throw InvalidInputError(what + ": format version " + std::to_string(version) +
+                            " is not supported (this build reads version " +
+                            std::to_string(rig_file_version) + ")");
+  }
+  const std::uint64_t payload_bytes = header.u64();
+  const std::size_t available = file.size() - header_bytes;
+  if (payload_bytes > available || available - payload_bytes < trailer_bytes) {
+    throw InvalidInputError(what + " is truncated: the header announces " +
+                            std::to_string(payload_bytes) + " payload bytes and an " +
+                            std::to_string(trailer_bytes) + "-byte trailer, the file has " +
+                            std::to_string(available) + " bytes after the header");
+  }
+  if (available - payload_bytes > trailer_bytes) {
+    throw InvalidInputError(what + " has " + std::to_string(available - payload_bytes - trailer_bytes) +
+                            " bytes after its trailer");
+  }
+  const std::span<const std::byte> payload = file.subspan(header_bytes, payload_bytes);
+  const std::span<const std::byte> trailer = file.subspan(header_bytes + payload_bytes);
+  if (std::memcmp(trailer.data() + 4, trailer_magic.data(), 4) != 0) {
+    throw InvalidInputError(what + ": wrong trailer '" + tag_text(trailer.subspan(4)) +
+                            "', want 'GRRF'");
+  }
+  const std::uint32_t stored = Decoder(trailer.first(4), what).u32();
+  const std::uint32_t computed = crc32(payload);
+  if (stored != computed) {
+    throw InvalidInputError(what + ": checksum mismatch (stored CRC-32 " + std::to_string(stored) +
+                            ", payload has " + std::to_string(computed) + ")");
+  }
+
+  Rig rig;
+  bool has_vertex_count = false;
+  std::map<std::string, int> seen;
+  std::size_t pos = 0;
+  while (pos < payload.size()) {
+    if (payload.size() - pos < section_header_bytes) {
+      throw InvalidInputError(what + ": section header at payload byte " + std::to_string(pos) +
+                              " ends early");
+    }
+    Tag t{};
+    std::memcpy(t.data(), payload.data() + pos, 4);
+    const std::string name = tag_text(payload.subspan(pos, 4));
+    const std::uint64_t length = Decoder(payload.subspan(pos + 4, 8), what).u64();
+    pos += section_header_bytes;
+    if (length > payload.size() - pos) {
+      throw InvalidInputError(what + ": section '" + name + "' claims " + std::to_string(length) +
+                              " bytes, " + std::to_string(payload.size() - pos) + " are left");
+    }
+    if (++seen[name] > 1) throw InvalidInputError(what + ": section '" + name + "' repeats");
+    Decoder d(payload.subspan(pos, length), what + ": section '" + name + "'");
+    decode_section(t, d, rig, has_vertex_count);
+    pos += length;
+  }
+  for (const char* required : {"NAME", "MRKS", "RGID", "KTRI", "REST", "KRST", "WMAT"}) {
+    if (seen.count(required) == 0) {
+      throw InvalidInputError(what + ": required section '" + required + "' is missing");
+    }
+  }
+  rig.check(what);
+  return rig;
+}
+
+std::string errno_text() { return std::strerror(errno); }
+
+}  // namespace
+
+void write_rig(const std::filesystem::path& path, const Rig& rig) {
+  rig.check("write_rig: " + path.string());
+  const std::vector<std::byte> bytes = encode(rig);
+
+  std::string temp = path.string() + ".tmp-XXXXXX";
+  const int fd = ::mkstemp(temp.data());
+  if (fd < 0) {
+    throw IoError("write_rig: cannot create a temporary file beside " + path.string() + ": " +
+                  errno_text());
+  }
+  const auto fail = [&](const std::string& step) {
+    const std::string reason = errno_text();
+    ::close(fd);
+    ::unlink(temp.c_str());
+    throw IoError("write_rig: " + path.string() + ": " + step + " failed: " + reason);
+  };
+  std::size_t written = 0;
+  while (written < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + written, bytes.size() - written);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      fail("write");
+    }
+    written += static_cast<std::size_t>(n);
+  }
+  if (::fchmod(fd, 0644) != 0) fail("fchmod");
+  if (::fsync(fd) != 0) fail("fsync");
+  if (::close(fd) != 0) {
+    const std::string reason = errno_text();
+    ::unlink(temp.c_str());
+    throw IoError("write_rig: " + path.string() + ": close failed: " + reason);
+  }
+  if (std::rename(temp.c_str(), path.c_str()) != 0) {
+    const std::string reason = errno_text();
+    ::unlink(temp.c_str());
+    throw IoError("write_rig: cannot rename " + temp + " to " + path.string() + ": " + reason);
+  }
+  // Make the rename itself durable.
+  std::filesystem::path folder = path.parent_path();
+  if (folder.empty()) folder = ".";
+  const int dir = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY);
+  if (dir >= 0) {
+    ::fsync(dir);
+    ::close(dir);
+  }
+}
+
+Rig read_rig(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
+  if (!in) throw IoError("read_rig: cannot open " + path.string());
+  const std::streamoff size = in.tellg();
+  if (size < 0) throw IoError("read_rig: cannot read the size of " + path.string());
+  std::vector<std::byte> bytes(static_cast<std::size_t>(size));
+  in.seekg(0);
+  if (!in.read(reinterpret_cast<char*>(bytes.data()), size)) {
+    throw IoError("read_rig: cannot read " + path.string());
+  }
+  return decode(bytes, path.string());
+}
+
+}  // namespace facerelay

@@ -1,0 +1,44 @@
+#pragma once
+// The rig file: a compiled Rig on disk, so the daemon loads a rig in milliseconds
+// instead of building it.
+//
+// Binary, little-endian:
+//
+//   header   "FRRG" · uint32 format version (1) · uint64 payload bytes P
+//   payload  P bytes of sections, each: 4-character tag · uint64 length L · L bytes
+//   trailer  uint32 CRC-32 (crc32.h) of the P payload bytes · "GRRF"
+//
+// Sections of version 1 (counts uint32, indices int32, strings uint32 length + UTF-8):
+// NAME the rig's name; MRKS #K × (name, vertex); RGID rigid marker indices; KTRI #T × 3
+// marker indices; REST #V then 3·#V float32; KRST #K then 3·#K float64; WMAT rows, cols,
+// nonzeros, (rows + 1) uint32 row offsets, nonzeros uint16 keys, nonzeros float32
+// weights; META (optional) folded, sphere iterations, mask fallbacks (int32), the seven
+// timings (float64), the options text. Readers skip sections with unknown tags.
+
+#include <filesystem>
+
+#include "core/rig.h"
+
+namespace facerelay {
+
+/// The format version write_rig writes and read_rig reads.
+inline constexpr std::uint32_t rig_file_version = 1;
+
+/// Writes `rig` to `path` atomically: the bytes go to a temporary file in the same
+/// folder, which is flushed to disk (fsync) and renamed over `path`, so a reader sees
+/// the old file or the new one, never a part. POSIX (open, fsync, rename).
+/// \throw InvalidInputError when the rig fails Rig::check.
+/// \throw IoError naming the file when it cannot be written.
+void write_rig(const std::filesystem::path& path, const Rig& rig);
+
+/// Reads a rig file, checking it fully before anything is returned (a rig is returned
+/// whole or not at all).
+/// \throw IoError naming the file when it cannot be read.
+/// \throw InvalidInputError naming the file and the problem: shorter than its header or
+///        than the header says ("truncated"), a wrong magic, an unknown format version
+///        (named), a wrong trailer, a CRC-32 that does not match ("checksum mismatch"), a
+///        section that ends early or repeats, a required section missing, or a rig that
+///        fails Rig::check.
+Rig read_rig(const std::filesystem::path& path);
+
+}  // namespace facerelay

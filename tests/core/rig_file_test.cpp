@@ -1,0 +1,182 @@
+#include "core/rig_file.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cstddef>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <iterator>
+#include <memory>
+#include <string>
+#include <system_error>
+#include <unistd.h>
+#include <vector>
+
+#include "core/crc32.h"
+#include "core/errors.h"
+#include "core/marker_layout.h"
+#include "core/obj.h"
+#include "core/rig.h"
+#include "core/rig_builder.h"
+#include "test_data.h"
+
+namespace facerelay {
+namespace {
+
+std::vector<char> read_bytes(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+void write_bytes(const std::filesystem::path& path, const std::vector<char>& bytes) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+}
+
+/// The message read_rig throws for `path`, or "" when it does not throw.
+std::string read_error(const std::filesystem::path& path) {
+  try {
+    read_rig(path);
+  } catch (const InvalidInputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+/// The ICT rig (target_a, ict39) built once, written once to a folder of the suite's own.
+class RigFile : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    const PolygonMesh target = read_obj(test::ict_kit() / "identities/target_a.obj");
+    const MarkerLayout layout = read_marker_layout(test::ict_kit() / "markers/ict39.json");
+    const RigBuildOptions options = ict_rig_build_options();
+    const BuildResult build = build_weights(target, layout, options);
+    rig_ = std::make_unique<Rig>(
+        make_rig(target, layout, build, "target_a", rig_build_options_summary(options)));
+    folder_ = std::filesystem::temp_directory_path() /
+              ("facerelay_rig_file_test_" + std::to_string(::getpid()));
+    std::filesystem::create_directories(folder_);
+    path_ = folder_ / "target_a.frrg";
+    write_rig(path_, *rig_);
+  }
+  static void TearDownTestSuite() {
+    rig_.reset();
+    std::error_code ec;
+    std::filesystem::remove_all(folder_, ec);
+  }
+  /// A copy of the written file, changed by `edit`, at a new path.
+  static std::filesystem::path edited(const std::string& name,
+                                      void (*edit)(std::vector<char>&)) {
+    std::vector<char> bytes = read_bytes(path_);
+    edit(bytes);
+    const std::filesystem::path path = folder_ / name;
+    write_bytes(path, bytes);
+    return path;
+  }
+
+  static inline std::unique_ptr<Rig> rig_;
+  static inline std::filesystem::path folder_;
+  static inline std::filesystem::path path_;
+};
+
+TEST(Crc32, CheckValueAndContinuation) {
+  const std::string text = "123456789";
+  const auto bytes = std::as_bytes(std::span(text.data(), text.size()));
+  EXPECT_EQ(crc32(bytes), 0xCBF43926u);
+  EXPECT_EQ(crc32(bytes.subspan(4), crc32(bytes.first(4))), 0xCBF43926u);
+  EXPECT_EQ(crc32({}), 0u);
+}
+
+TEST_F(RigFile, MakeRigHoldsTheLayoutAndTheTarget) {
+  const Rig& rig = *rig_;
+  EXPECT_EQ(rig.vertex_count, 26719u);
+  EXPECT_EQ(rig.marker_count(), 39u);
+  EXPECT_EQ(rig.rigid_markers.size(), 6u);
+  EXPECT_EQ(rig.key_triangles.rows(), 60);
+  EXPECT_EQ(rig.W.rows, 26719u);
+  EXPECT_EQ(rig.W.cols, 39u);
+  ASSERT_TRUE(rig.metadata.has_value());
+  EXPECT_EQ(rig.metadata->folded, 0);
+  EXPECT_NE(rig.metadata->options.find("smoothing_iterations=2"), std::string::npos);
+  for (std::size_t k = 0; k < rig.marker_count(); ++k) {
+    const auto v = static_cast<std::size_t>(rig.marker_vertices[k]);
+    for (int c = 0; c < 3; ++c) {
+      EXPECT_EQ(rig.rest[3 * v + static_cast<std::size_t>(c)],
+                static_cast<float>(rig.key_rest(static_cast<Eigen::Index>(k), c)));
+    }
+  }
+}
+
+TEST_F(RigFile, RoundTripIsExact) {
+  const auto start = std::chrono::steady_clock::now();
+  const Rig loaded = read_rig(path_);
+  const double ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  std::cout << "read_rig of the ICT head (" << std::filesystem::file_size(path_) << " bytes, "
+            << loaded.W.nonzeros() << " weights): " << ms << " ms\n";
+  EXPECT_TRUE(loaded == *rig_);
+
+  Rig bare = *rig_;
+  bare.metadata.reset();
+  bare.name = "no metadata";
+  const std::filesystem::path bare_path = folder_ / "bare.frrg";
+  write_rig(bare_path, bare);
+  EXPECT_TRUE(read_rig(bare_path) == bare);
+  EXPECT_FALSE(read_rig(bare_path) == *rig_);
+}
+
+TEST_F(RigFile, WriteReplacesAtomicallyAndLeavesNoTemporary) {
+  const std::filesystem::path path = folder_ / "replaced.frrg";
+  write_bytes(path, {'o', 'l', 'd'});
+  write_rig(path, *rig_);
+  EXPECT_TRUE(read_rig(path) == *rig_);
+  for (const auto& entry : std::filesystem::directory_iterator(folder_)) {
+    EXPECT_EQ(entry.path().string().find(".tmp-"), std::string::npos) << entry.path();
+  }
+}
+
+TEST_F(RigFile, FlippedByteIsAChecksumMismatch) {
+  const auto path = edited("flipped.frrg", [](std::vector<char>& b) { b[b.size() / 2] ^= 0x01; });
+  const std::string message = read_error(path);
+  EXPECT_NE(message.find("checksum mismatch"), std::string::npos) << message;
+  EXPECT_NE(message.find("flipped.frrg"), std::string::npos) << message;
+}
+
+TEST_F(RigFile, TruncatedFileIsRejected) {
+  const auto path = edited("truncated.frrg", [](std::vector<char>& b) { b.resize(b.size() - 100); });
+  const std::string message = read_error(path);
+  EXPECT_NE(message.find("truncated"), std::string::npos) << message;
+  EXPECT_NE(message.find("truncated.frrg"), std::string::npos) << message;
+
+  const auto stub = edited("stub.frrg", [](std::vector<char>& b) { b.resize(10); });
+  EXPECT_NE(read_error(stub).find("truncated"), std::string::npos) << read_error(stub);
+}
+
+TEST_F(RigFile, WrongMagicIsRejected) {
+  const auto path = edited("magic.frrg", [](std::vector<char>& b) { b[0] = 'X'; });
+  const std::string message = read_error(path);
+  EXPECT_NE(message.find("magic 'XRRG'"), std::string::npos) << message;
+  EXPECT_NE(message.find("magic.frrg"), std::string::npos) << message;
+}
+
+TEST_F(RigFile, FutureVersionIsNamed) {
+  const auto path = edited("future.frrg", [](std::vector<char>& b) { b[4] = 2; });
+  const std::string message = read_error(path);
+  EXPECT_NE(message.find("format version 2 is not supported"), std::string::npos) << message;
+}
+
+TEST_F(RigFile, MissingFileIsAnIoError) {
+  EXPECT_THROW(read_rig(folder_ / "absent.frrg"), IoError);
+}
+
+TEST_F(RigFile, InconsistentRigIsNotWritten) {
+  Rig broken = *rig_;
+  broken.W.key[0] = 39;
+  EXPECT_THROW(write_rig(folder_ / "broken.frrg", broken), InvalidInputError);
+  EXPECT_FALSE(std::filesystem::exists(folder_ / "broken.frrg"));
+}
+
+}  // namespace
+}  // namespace facerelay
