@@ -15,7 +15,8 @@ bool is_finite(const Eigen::Vector3d& p) { return p.allFinite(); }
 
 std::vector<Eigen::Vector3d> rows(const Vertices& V) {
   std::vector<Eigen::Vector3d> out(static_cast<std::size_t>(V.rows()));
-  for (Eigen::Index i = 0; i < V.rows(); ++i) out[static_cast<std::size_t>(i)] = V.row(i).transpose();
+  for (Eigen::Index i = 0; i < V.rows(); ++i)
+    out[static_cast<std::size_t>(i)] = V.row(i).transpose();
   return out;
 }
 
@@ -77,7 +78,8 @@ void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
   std::vector<Eigen::Matrix3d> R(K, Eigen::Matrix3d::Identity());
   if (options_.retarget == Retarget::eq6) {
     Vertices actor_key(static_cast<Eigen::Index>(K), 3);
-    for (std::size_t k = 0; k < K; ++k) actor_key.row(static_cast<Eigen::Index>(k)) = n[k].transpose();
+    for (std::size_t k = 0; k < K; ++k)
+      actor_key.row(static_cast<Eigen::Index>(k)) = n[k].transpose();
     R = local_frame_retarget(actor_key, rig.key_rest, rig.key_triangles, options_.local_frames);
   }
   const double floor = 1e-9 * rms_radius(rig.key_rest);

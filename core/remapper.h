@@ -37,9 +37,9 @@ struct RemapperOptions {
   /// by the head pose, `v ↦ R v + t`, with the pose (neutral → current, capture
   /// coordinates) applied in the rig's coordinates as is.
   bool apply_head_pose = false;
-  GapFillOptions gap_fill;                    ///< the GapFiller's rings (key-mesh neighbours)
-  RigidFitOptions rigid_fit;                  ///< the HeadStabilizer's fit
-  LocalFrameRetargetOptions local_frames;     ///< eq. (6)'s frames (Retarget::eq6)
+  GapFillOptions gap_fill;                 ///< the GapFiller's rings (key-mesh neighbours)
+  RigidFitOptions rigid_fit;               ///< the HeadStabilizer's fit
+  LocalFrameRetargetOptions local_frames;  ///< eq. (6)'s frames (Retarget::eq6)
 };
 
 /// What apply reports about one frame.
@@ -94,8 +94,8 @@ class Remapper {
   /// \param out      3·#V floats, x y z per vertex in the input mesh's order
   /// \throw std::logic_error when calibrate has not been called.
   /// \throw InvalidInputError when a size is wrong.
-  FrameResult apply(std::span<const Eigen::Vector3d> markers, std::span<const std::uint8_t> validity,
-                    std::span<float> out);
+  FrameResult apply(std::span<const Eigen::Vector3d> markers,
+                    std::span<const std::uint8_t> validity, std::span<float> out);
   /// The same with the markers as 3·#K floats, x y z per marker (the wire's form).
   FrameResult apply(std::span<const float> markers, std::span<const std::uint8_t> validity,
                     std::span<float> out);
@@ -119,11 +119,11 @@ class Remapper {
   std::vector<Eigen::Matrix3d> R_;        ///< #K
   std::optional<HeadStabilizer> stabilizer_;
   std::optional<GapFiller> filler_;
-  double motion_floor_squared_ = 0.0;     ///< (1e-9 · key mesh size)²
+  double motion_floor_squared_ = 0.0;  ///< (1e-9 · key mesh size)²
   // Per-frame scratch, sized by calibrate.
-  std::vector<Eigen::Vector3d> frame_;    ///< #K markers, then in the head frame
-  std::vector<std::uint8_t> valid_;       ///< #K
-  std::vector<float> motion_;             ///< 3·#K retargeted motions
+  std::vector<Eigen::Vector3d> frame_;  ///< #K markers, then in the head frame
+  std::vector<std::uint8_t> valid_;     ///< #K
+  std::vector<float> motion_;           ///< 3·#K retargeted motions
 };
 
 }  // namespace facerelay

@@ -35,8 +35,8 @@ void Rig::check(const std::string& what) const {
   }
   for (const int m : rigid_markers) {
     if (m < 0 || static_cast<std::size_t>(m) >= K) {
-      fail(what, "rigid marker index " + std::to_string(m) + " outside 0…" + std::to_string(K) +
-                     "−1");
+      fail(what,
+           "rigid marker index " + std::to_string(m) + " outside 0…" + std::to_string(K) + "−1");
     }
   }
   for (Eigen::Index t = 0; t < key_triangles.rows(); ++t) {
@@ -53,7 +53,8 @@ void Rig::check(const std::string& what) const {
                    " vertices (want 3 per vertex)");
   }
   for (std::size_t i = 0; i < rest.size(); ++i) {
-    if (!std::isfinite(rest[i])) fail(what, "rest coordinate " + std::to_string(i) + " is not finite");
+    if (!std::isfinite(rest[i]))
+      fail(what, "rest coordinate " + std::to_string(i) + " is not finite");
   }
   if (static_cast<std::size_t>(key_rest.rows()) != K) {
     fail(what, std::to_string(key_rest.rows()) + " key rest positions for " + std::to_string(K) +
@@ -123,8 +124,10 @@ Rig make_rig(const PolygonMesh& target, const MarkerLayout& layout, const BuildR
   } catch (const InvalidInputError& e) {
     fail("make_rig", e.what());
   }
-  if (layout.key_triangles.empty()) fail("make_rig", "layout '" + layout.name + "' has no key triangles");
-  if (static_cast<std::size_t>(build.W.rows()) != V || static_cast<std::size_t>(build.W.cols()) != K) {
+  if (layout.key_triangles.empty())
+    fail("make_rig", "layout '" + layout.name + "' has no key triangles");
+  if (static_cast<std::size_t>(build.W.rows()) != V ||
+      static_cast<std::size_t>(build.W.cols()) != K) {
     fail("make_rig", "W is " + std::to_string(build.W.rows()) + " by " +
                          std::to_string(build.W.cols()) + ", want " + std::to_string(V) + " by " +
                          std::to_string(K));
@@ -142,7 +145,8 @@ Rig make_rig(const PolygonMesh& target, const MarkerLayout& layout, const BuildR
   const std::vector<std::array<int, 3>> triangles = layout.key_triangle_indices();
   rig.key_triangles.resize(static_cast<Eigen::Index>(triangles.size()), 3);
   for (std::size_t t = 0; t < triangles.size(); ++t) {
-    for (int c = 0; c < 3; ++c) rig.key_triangles(static_cast<Eigen::Index>(t), c) = triangles[t][c];
+    for (int c = 0; c < 3; ++c)
+      rig.key_triangles(static_cast<Eigen::Index>(t), c) = triangles[t][c];
   }
   rig.rest.resize(3 * V);
   for (std::size_t v = 0; v < V; ++v) {

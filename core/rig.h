@@ -25,7 +25,6 @@ struct RigMetadata {
   int mask_fallbacks = 0;     ///< rows the lip masks emptied
   RigBuildTimings timings;    ///< seconds per build step
   std::string options;        ///< the build options as text (rig_build_options_summary)
-
 };
 
 /// Field-by-field equality (timings bit for bit).

@@ -186,7 +186,8 @@ std::vector<std::byte> encode(const Rig& rig) {
     s.i32(m.folded);
     s.i32(m.sphere_iterations);
     s.i32(m.mask_fallbacks);
-    for (const double x : {t.prepare, t.parameterize, t.locate, t.lips, t.smooth, t.parts, t.total}) {
+    for (const double x :
+         {t.prepare, t.parameterize, t.locate, t.lips, t.smooth, t.parts, t.total}) {
       s.f64(x);
     }
     s.str(m.options);
@@ -250,7 +251,8 @@ void decode_section(const Tag& t, Decoder& d, Rig& rig, bool& has_vertex_count) 
     m.sphere_iterations = d.i32();
     m.mask_fallbacks = d.i32();
     RigBuildTimings& s = m.timings;
-    for (double* x : {&s.prepare, &s.parameterize, &s.locate, &s.lips, &s.smooth, &s.parts, &s.total}) {
+    for (double* x :
+         {&s.prepare, &s.parameterize, &s.locate, &s.lips, &s.smooth, &s.parts, &s.total}) {
       *x = d.f64();
     }
     m.options = d.str();
@@ -288,7 +290,8 @@ Rig decode(std::span<const std::byte> file, const std::string& where) {
                             std::to_string(available) + " bytes after the header");
   }
   if (available - payload_bytes > trailer_bytes) {
-    throw InvalidInputError(what + " has " + std::to_string(available - payload_bytes - trailer_bytes) +
+    throw InvalidInputError(what + " has " +
+                            std::to_string(available - payload_bytes - trailer_bytes) +
                             " bytes after its trailer");
   }
   const std::span<const std::byte> payload = file.subspan(header_bytes, payload_bytes);

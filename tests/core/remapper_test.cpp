@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
+#include <iostream>
 #include <limits>
 #include <memory>
 #include <random>
@@ -23,6 +25,13 @@ namespace {
 
 using Markers = std::vector<Eigen::Vector3d>;
 
+RemapperOptions with(Retarget retarget, bool apply_head_pose) {
+  RemapperOptions options;
+  options.retarget = retarget;
+  options.apply_head_pose = apply_head_pose;
+  return options;
+}
+
 /// The ICT model, ict39, the actor and target_a loaded once; the rig built from target_a
 /// once (its BuildResult kept for the uncompiled reference).
 class RemapperTest : public ::testing::Test {
@@ -34,7 +43,8 @@ class RemapperTest : public ::testing::Test {
     actor_ =
         std::make_unique<Vertices>(read_obj_vertices(test::ict_kit() / "identities/actor.obj"));
     target_ = std::make_unique<PolygonMesh>(read_obj(test::ict_kit() / "identities/target_a.obj"));
-    build_ = std::make_unique<BuildResult>(build_weights(*target_, *layout_, ict_rig_build_options()));
+    build_ =
+        std::make_unique<BuildResult>(build_weights(*target_, *layout_, ict_rig_build_options()));
     rig_ = std::make_shared<const Rig>(make_rig(*target_, *layout_, *build_, "target_a"));
     for (const LayoutMarker& m : layout_->markers) {
       vertices_.push_back(m.vertex);
@@ -53,7 +63,8 @@ class RemapperTest : public ::testing::Test {
   static std::vector<float> output() { return std::vector<float>(rig_->rest.size()); }
   static RigidTransform random_pose(std::mt19937& rng) {
     std::normal_distribution<double> normal(0.0, 1.0);
-    const Eigen::Vector3d axis = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    const Eigen::Vector3d axis =
+        Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
     RigidTransform pose;
     pose.R = Eigen::AngleAxisd(0.6 * normal(rng), axis).toRotationMatrix();
     pose.t = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)) * 5.0;
@@ -66,7 +77,8 @@ class RemapperTest : public ::testing::Test {
   }
   static double max_difference(std::span<const float> a, std::span<const float> b) {
     double d = 0.0;
-    for (std::size_t i = 0; i < a.size(); ++i) d = std::max(d, std::abs(double(a[i]) - double(b[i])));
+    for (std::size_t i = 0; i < a.size(); ++i)
+      d = std::max(d, std::abs(double(a[i]) - double(b[i])));
     return d;
   }
 
@@ -84,7 +96,230 @@ TEST_F(RemapperTest, ApplyBeforeCalibrateThrows) {
   Remapper remapper(rig_);
   std::vector<float> out = output();
   EXPECT_FALSE(remapper.is_calibrated());
-  EXPECT_THROW(remapper.apply(std::span<const Eigen::Vector3d>(neutral_), {}, out), std::logic_error);
+  EXPECT_THROW(remapper.apply(std::span<const Eigen::Vector3d>(neutral_), {}, out),
+               std::logic_error);
+}
+
+TEST_F(RemapperTest, NeutralGivesTheRestPoseExactly) {
+  Remapper remapper(rig_);
+  remapper.calibrate(neutral_);
+  std::vector<float> out = output();
+  const FrameResult r = remapper.apply(std::span<const Eigen::Vector3d>(neutral_), {}, out);
+  EXPECT_TRUE(r.head_fit_ok);
+  EXPECT_EQ(r.filled, 0);
+  EXPECT_TRUE(out == rig_->rest);
+}
+
+// The compiled path against the steps one by one, in double, with the BuildResult's W.
+TEST_F(RemapperTest, FrameEqualsTheUncompiledSteps) {
+  std::mt19937 rng(7);
+  std::normal_distribution<double> normal(0.0, 0.3);
+  const std::size_t K = neutral_.size();
+  Markers face = neutral_;
+  for (std::size_t k = 0; k < K; ++k) {
+    if (std::find(rig_->rigid_markers.begin(), rig_->rigid_markers.end(), int(k)) !=
+        rig_->rigid_markers.end()) {
+      continue;
+    }
+    face[k] += Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
+  }
+  const RigidTransform pose = random_pose(rng);
+  const Markers frame = moved(face, pose);
+  std::vector<std::uint8_t> validity(K, 1);
+  validity[20] = 0;
+
+  Vertices actor_key(static_cast<Eigen::Index>(K), 3);
+  for (std::size_t k = 0; k < K; ++k) actor_key.row(Eigen::Index(k)) = neutral_[k].transpose();
+  for (const Retarget retarget : {Retarget::identity, Retarget::eq6}) {
+    Remapper remapper(rig_, with(retarget, false));
+    remapper.calibrate(neutral_);
+    std::vector<float> out = output();
+    const FrameResult r = remapper.apply(std::span<const Eigen::Vector3d>(frame), validity, out);
+    EXPECT_EQ(r.filled, 1);
+    EXPECT_TRUE(r.head_fit_ok);
+    EXPECT_LT((r.head_pose.R - pose.R).norm(), 1e-9);
+    EXPECT_LT((r.head_pose.t - pose.t).norm(), 1e-9);
+
+    // 1. stabilise
+    std::vector<Eigen::Vector3d> rigid_neutral, rigid_frame;
+    for (const int m : rig_->rigid_markers) {
+      rigid_neutral.push_back(neutral_[std::size_t(m)]);
+      rigid_frame.push_back(frame[std::size_t(m)]);
+    }
+    const RigidTransform fit = *rigid_fit(rigid_neutral, rigid_frame);
+    Markers head(K);
+    for (std::size_t k = 0; k < K; ++k) head[k] = fit.apply_inverse(frame[k]);
+    // 2. fill
+    GapFiller filler(neutral_, rig_->key_triangles);
+    EXPECT_EQ(filler.fill(head, validity), 1u);
+    // 3. motions, retargeted
+    const std::vector<Eigen::Matrix3d> R =
+        retarget == Retarget::eq6
+            ? local_frame_retarget(actor_key, rig_->key_rest, rig_->key_triangles)
+            : std::vector<Eigen::Matrix3d>(K, Eigen::Matrix3d::Identity());
+    Eigen::MatrixXd m(Eigen::Index(K), 3);
+    for (std::size_t k = 0; k < K; ++k)
+      m.row(Eigen::Index(k)) = (R[k] * (head[k] - neutral_[k])).transpose();
+    // 4. rest + W · m1
+    const Eigen::MatrixXd expected = target_->V + build_->W * m;
+    double worst = 0.0;
+    for (Eigen::Index v = 0; v < expected.rows(); ++v) {
+      for (int c = 0; c < 3; ++c) {
+        worst =
+            std::max(worst, std::abs(expected(v, c) - out[3 * std::size_t(v) + std::size_t(c)]));
+      }
+    }
+    EXPECT_LT(worst, 1e-4) << "retarget " << int(retarget);
+    EXPECT_GT((build_->W * m).norm(), 1.0);  // the frame does move the face
+  }
+}
+
+TEST_F(RemapperTest, RigidMotionIsRemovedOrApplied) {
+  std::mt19937 rng(11);
+  for (int trial = 0; trial < 3; ++trial) {
+    const RigidTransform pose = random_pose(rng);
+    const Markers frame = moved(neutral_, pose);
+    std::vector<float> out = output();
+
+    Remapper removed(rig_);
+    removed.calibrate(neutral_);
+    const FrameResult r = removed.apply(std::span<const Eigen::Vector3d>(frame), {}, out);
+    EXPECT_TRUE(r.head_fit_ok);
+    EXPECT_LT((r.head_pose.R - pose.R).norm(), 1e-9);
+    EXPECT_LT(max_difference(out, rig_->rest), 1e-5);
+
+    Remapper applied(rig_, with(Retarget::identity, true));
+    applied.calibrate(neutral_);
+    applied.apply(std::span<const Eigen::Vector3d>(frame), {}, out);
+    double worst = 0.0;
+    for (std::size_t v = 0; v < rig_->vertex_count; ++v) {
+      const Eigen::Vector3d rest(rig_->rest[3 * v], rig_->rest[3 * v + 1], rig_->rest[3 * v + 2]);
+      const Eigen::Vector3d want = pose.apply(rest);
+      for (int c = 0; c < 3; ++c)
+        worst = std::max(worst, std::abs(want[c] - out[3 * v + std::size_t(c)]));
+    }
+    EXPECT_LT(worst, 1e-4);
+  }
+}
+
+TEST_F(RemapperTest, DroppedOrNaNMarkerIsFilledAndOutputStaysFinite) {
+  Remapper remapper(rig_);
+  remapper.calibrate(neutral_);
+  std::mt19937 rng(3);
+  const Markers frame = moved(neutral_, random_pose(rng));
+  std::vector<float> out = output();
+  std::vector<std::uint8_t> validity(neutral_.size(), 1);
+  validity[25] = 0;
+  FrameResult r = remapper.apply(std::span<const Eigen::Vector3d>(frame), validity, out);
+  EXPECT_EQ(r.filled, 1);
+  EXPECT_TRUE(std::all_of(out.begin(), out.end(), [](float x) { return std::isfinite(x); }));
+
+  Markers with_nan = frame;
+  with_nan[25].x() = std::numeric_limits<double>::quiet_NaN();
+  with_nan[rig_->rigid_markers[0]].y() = std::numeric_limits<double>::infinity();
+  r = remapper.apply(std::span<const Eigen::Vector3d>(with_nan), {}, out);
+  EXPECT_EQ(r.filled, 2);
+  EXPECT_TRUE(r.head_fit_ok);
+  EXPECT_TRUE(std::all_of(out.begin(), out.end(), [](float x) { return std::isfinite(x); }));
+  EXPECT_LT(max_difference(out, rig_->rest), 1e-4);  // pure head motion, filled from it
+
+  const Markers all_nan(neutral_.size(), Eigen::Vector3d::Constant(std::nan("")));
+  r = remapper.apply(std::span<const Eigen::Vector3d>(all_nan), {}, out);
+  EXPECT_FALSE(r.head_fit_ok);
+  EXPECT_EQ(r.filled, int(neutral_.size()));
+  EXPECT_TRUE(std::all_of(out.begin(), out.end(), [](float x) { return std::isfinite(x); }));
+}
+
+TEST_F(RemapperTest, ApplyDoesNotAllocateAndIsDeterministic) {
+  Remapper remapper(rig_, with(Retarget::eq6, true));
+  remapper.calibrate(neutral_);
+  std::mt19937 rng(5);
+  const Markers a = moved(neutral_, random_pose(rng));
+  const Markers b = moved(neutral_, random_pose(rng));
+  std::vector<float> a_floats;
+  for (const Eigen::Vector3d& x : a)
+    a_floats.insert(a_floats.end(), {float(x.x()), float(x.y()), float(x.z())});
+  std::vector<std::uint8_t> validity(neutral_.size(), 1);
+  validity[30] = 0;
+  std::vector<float> first = output(), again = output(), from_floats = output();
+
+  test::AllocationCounter counter;
+  remapper.apply(std::span<const Eigen::Vector3d>(a), validity, first);
+  remapper.apply(std::span<const Eigen::Vector3d>(b), {}, again);
+  remapper.apply(std::span<const Eigen::Vector3d>(a), validity, again);
+  remapper.apply(std::span<const float>(a_floats), validity, from_floats);
+  EXPECT_EQ(counter.count(), 0u);
+  EXPECT_TRUE(first == again);
+  EXPECT_LT(max_difference(first, from_floats), 1e-4);
+}
+
+TEST_F(RemapperTest, WrongSizesAreRejected) {
+  Remapper remapper(rig_);
+  EXPECT_THROW(remapper.calibrate(std::span<const Eigen::Vector3d>(neutral_).first(10)),
+               InvalidInputError);
+  remapper.calibrate(neutral_);
+  std::vector<float> out = output();
+  std::vector<float> short_out(10);
+  EXPECT_THROW(remapper.apply(std::span<const Eigen::Vector3d>(neutral_), {}, short_out),
+               InvalidInputError);
+  std::vector<std::uint8_t> validity(3, 1);
+  EXPECT_THROW(remapper.apply(std::span<const Eigen::Vector3d>(neutral_), validity, out),
+               InvalidInputError);
+  EXPECT_THROW(Remapper(nullptr), InvalidInputError);
+}
+
+TEST_F(RemapperTest, RecalibrationAndMissingNeutralMarkers) {
+  Remapper remapper(rig_);
+  std::vector<std::uint8_t> validity(neutral_.size(), 1);
+  validity[12] = 0;
+  Markers neutral = neutral_;
+  neutral[12] = Eigen::Vector3d::Constant(std::nan(""));
+  remapper.calibrate(neutral, validity);
+  EXPECT_TRUE(remapper.actor_neutral()[12].allFinite());
+  // The actor and target_a differ by millimetres near the face, not centimetres.
+  EXPECT_LT((remapper.actor_neutral()[12] - neutral_[12]).norm(), 2.0);
+
+  std::mt19937 rng(9);
+  const RigidTransform shift = random_pose(rng);
+  const Markers other_actor = moved(neutral_, shift);  // a new calibration, elsewhere
+  remapper.calibrate(other_actor);
+  std::vector<float> out = output();
+  const FrameResult r = remapper.apply(std::span<const Eigen::Vector3d>(other_actor), {}, out);
+  EXPECT_TRUE(out == rig_->rest);
+  EXPECT_LT((r.head_pose.R - Eigen::Matrix3d::Identity()).norm(), 1e-9);
+}
+
+// The rig from target_a driven by the actor's jawOpen markers opens target_a's mouth.
+TEST_F(RemapperTest, ActorJawOpenOpensTheTargetsMouth) {
+  std::vector<double> weights(model_->expression_count(), 0.0);
+  const int jaw = model_->expression_index("jawOpen");
+  ASSERT_GE(jaw, 0);
+  weights[std::size_t(jaw)] = 1.0;
+  Vertices at_markers;
+  model_->evaluate_at(*actor_, weights, vertices_, at_markers);
+  Markers frame;
+  for (Eigen::Index k = 0; k < at_markers.rows(); ++k)
+    frame.push_back(at_markers.row(k).transpose());
+  const std::vector<int> lips{5533, 5517};
+  Vertices truth;
+  model_->evaluate_at(target_->V, weights, lips, truth);
+
+  for (const Retarget retarget : {Retarget::identity, Retarget::eq6}) {
+    Remapper remapper(rig_, with(retarget, false));
+    remapper.calibrate(neutral_);
+    std::vector<float> out = output();
+    remapper.apply(std::span<const Eigen::Vector3d>(frame), {}, out);
+    const auto position = [&](int v) {
+      return Eigen::Vector3d(out[3 * std::size_t(v)], out[3 * std::size_t(v) + 1],
+                             out[3 * std::size_t(v) + 2]);
+    };
+    const double rest_gap = (target_->V.row(5533) - target_->V.row(5517)).norm();
+    const double true_gap = (truth.row(0) - truth.row(1)).norm();
+    const double gap = (position(5533) - position(5517)).norm();
+    std::cout << "jawOpen lip gap (retarget " << int(retarget) << "): rest " << rest_gap
+              << " cm, remapped " << gap << " cm, true " << true_gap << " cm\n";
+    EXPECT_GT(gap - rest_gap, 0.5 * (true_gap - rest_gap));
+  }
 }
 
 }  // namespace

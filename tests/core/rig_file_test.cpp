@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <chrono>
 #include <cstddef>
 #include <filesystem>
@@ -11,7 +12,6 @@
 #include <memory>
 #include <string>
 #include <system_error>
-#include <unistd.h>
 #include <vector>
 
 #include "core/crc32.h"
@@ -67,8 +67,7 @@ class RigFile : public ::testing::Test {
     std::filesystem::remove_all(folder_, ec);
   }
   /// A copy of the written file, changed by `edit`, at a new path.
-  static std::filesystem::path edited(const std::string& name,
-                                      void (*edit)(std::vector<char>&)) {
+  static std::filesystem::path edited(const std::string& name, void (*edit)(std::vector<char>&)) {
     std::vector<char> bytes = read_bytes(path_);
     edit(bytes);
     const std::filesystem::path path = folder_ / name;
@@ -145,7 +144,8 @@ TEST_F(RigFile, FlippedByteIsAChecksumMismatch) {
 }
 
 TEST_F(RigFile, TruncatedFileIsRejected) {
-  const auto path = edited("truncated.frrg", [](std::vector<char>& b) { b.resize(b.size() - 100); });
+  const auto path =
+      edited("truncated.frrg", [](std::vector<char>& b) { b.resize(b.size() - 100); });
   const std::string message = read_error(path);
   EXPECT_NE(message.find("truncated"), std::string::npos) << message;
   EXPECT_NE(message.find("truncated.frrg"), std::string::npos) << message;
