@@ -2,3 +2,11 @@
 add_executable(facerelay-kit kit/facerelay_kit.cpp)
 target_link_libraries(facerelay-kit PRIVATE facerelay::core facerelay::warnings)
 target_compile_definitions(facerelay-kit PRIVATE FACERELAY_DATA_DIR="${FACERELAY_DATA_DIR}")
+
+# facerelay-render: PNG pictures of meshes, on a small rasterizer library (libpng).
+find_package(PNG REQUIRED)
+add_library(facerelay_render render/rasterizer.cpp render/png_image.cpp render/vertex_cache.cpp)
+add_library(facerelay::render ALIAS facerelay_render)
+target_link_libraries(facerelay_render PUBLIC facerelay::core PRIVATE PNG::PNG facerelay::warnings)
+add_executable(facerelay-render render/facerelay_render.cpp)
+target_link_libraries(facerelay-render PRIVATE facerelay::render facerelay::warnings)

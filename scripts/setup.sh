@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 packages=(
   build-essential cmake ninja-build pkg-config git
   libeigen3-dev libboost-all-dev libprotobuf-dev protobuf-compiler libspdlog-dev
-  libgtest-dev libgmock-dev libbenchmark-dev libtinyobjloader-dev nlohmann-json3-dev
+  libgtest-dev libgmock-dev libbenchmark-dev libtinyobjloader-dev nlohmann-json3-dev libpng-dev
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -46,6 +46,7 @@ facerelay_add_test(evaluation_test core/evaluation_test.cpp)
 facerelay_add_test(rig_builder_test core/rig_builder_test.cpp)
 facerelay_add_test(rig_file_test core/rig_file_test.cpp)
 facerelay_add_test(remapper_test core/remapper_test.cpp)
+facerelay_add_test(render_test clients/render_test.cpp facerelay::render)
 
 # Google Benchmark programs (tests/bench/), run by hand: not part of the test suite.
 if(FACERELAY_BUILD_BENCHMARKS)
