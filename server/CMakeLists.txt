@@ -5,6 +5,7 @@ find_package(Boost REQUIRED COMPONENTS program_options)
 find_package(spdlog REQUIRED)
 
 add_library(facerelay_server
+  core_remap_stage.cpp
   daemon.cpp
   options.cpp
   rate_limiter.cpp
@@ -13,7 +14,7 @@ add_library(facerelay_server
 add_library(facerelay::server ALIAS facerelay_server)
 target_include_directories(facerelay_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(facerelay_server
-  PUBLIC facerelay::proto Boost::headers Boost::program_options spdlog::spdlog Threads::Threads
+  PUBLIC facerelay::core facerelay::proto Boost::headers Boost::program_options spdlog::spdlog Threads::Threads
   PRIVATE facerelay::warnings)
 
 add_executable(facerelayd main.cpp)

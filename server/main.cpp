@@ -9,21 +9,9 @@
 
 #include <spdlog/spdlog.h>
 
+#include "server/core_remap_stage.h"
 #include "server/daemon.h"
 #include "server/options.h"
-#include "server/remap_stage.h"
-
-namespace {
-
-// Core's rig runtime is not wired in yet: every register_rig request is refused with
-// this message (status INTERNAL), and the daemon otherwise runs normally.
-std::unique_ptr<facerelay::server::RemapStage> unavailable_rig_loader(
-    const std::filesystem::path& path) {
-  throw std::runtime_error("cannot load '" + path.string() +
-                           "': this facerelayd build has no rig runtime");
-}
-
-}  // namespace
 
 int main(int argc, char* argv[]) {
   try {
@@ -35,7 +23,7 @@ int main(int argc, char* argv[]) {
     }
     const facerelay::server::ServerOptions& options = command_line.options;
     spdlog::set_level(spdlog::level::from_str(options.log_level));
-    facerelay::server::Server server(options, unavailable_rig_loader);
+    facerelay::server::Server server(options, facerelay::server::core_remap_stage_factory());
     server.run();
     return 0;
   } catch (const facerelay::server::OptionsError& e) {

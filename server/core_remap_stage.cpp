@@ -1,0 +1,75 @@
+#include "server/core_remap_stage.h"
+
+#include <Eigen/Geometry>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "core/errors.h"
+#include "core/rig_file.h"
+
+namespace facerelay::server {
+
+namespace {
+
+HeadPose head_pose(const RigidTransform& pose) {
+  const Eigen::Quaterniond q(pose.R);
+  HeadPose out;
+  out.rotation = {static_cast<float>(q.w()), static_cast<float>(q.x()), static_cast<float>(q.y()),
+                  static_cast<float>(q.z())};
+  out.translation = {static_cast<float>(pose.t.x()), static_cast<float>(pose.t.y()),
+                     static_cast<float>(pose.t.z())};
+  return out;
+}
+
+class CoreRemapStage final : public RemapStage {
+ public:
+  CoreRemapStage(std::shared_ptr<const Rig> rig, const RemapperOptions& options)
+      : rig_(rig), remapper_(rig, options), neutral_(rig->marker_count()) {}
+
+  std::size_t vertex_count() const override { return rig_->vertex_count; }
+  std::span<const float> rest_positions() const override { return rig_->rest; }
+  std::span<const std::string> marker_names() const override { return rig_->marker_names; }
+
+  void calibrate(std::span<const float> markers, std::span<const std::uint8_t> validity) override {
+    if (markers.size() != 3 * neutral_.size()) {
+      throw std::invalid_argument("calibrate: " + std::to_string(markers.size() / 3) +
+                                  " markers, the rig has " + std::to_string(neutral_.size()));
+    }
+    for (std::size_t k = 0; k < neutral_.size(); ++k) {
+      neutral_[k] = Eigen::Vector3d(markers[3 * k], markers[3 * k + 1], markers[3 * k + 2]);
+    }
+    try {
+      remapper_.calibrate(neutral_, validity);
+    } catch (const InvalidInputError& e) {
+      throw std::invalid_argument(e.what());
+    }
+  }
+
+  FrameOutput apply(std::span<const float> markers, std::span<const std::uint8_t> validity,
+                    std::span<float> out_vertices) override {
+    const FrameResult r = remapper_.apply(markers, validity, out_vertices);
+    return {head_pose(r.head_pose), static_cast<std::size_t>(r.filled)};
+  }
+
+ private:
+  std::shared_ptr<const Rig> rig_;
+  Remapper remapper_;
+  std::vector<Eigen::Vector3d> neutral_;  ///< calibration scratch, #K
+};
+
+}  // namespace
+
+std::unique_ptr<RemapStage> load_core_remap_stage(const std::filesystem::path& path,
+                                                  const RemapperOptions& options) {
+  auto rig = std::make_shared<const Rig>(read_rig(path));
+  return std::make_unique<CoreRemapStage>(std::move(rig), options);
+}
+
+RemapStageFactory core_remap_stage_factory(const RemapperOptions& options) {
+  return [options](const std::filesystem::path& path) {
+    return load_core_remap_stage(path, options);
+  };
+}
+
+}  // namespace facerelay::server
