@@ -2,6 +2,8 @@
 add_executable(facerelay-kit kit/facerelay_kit.cpp)
 target_link_libraries(facerelay-kit PRIVATE facerelay::core facerelay::warnings)
 target_compile_definitions(facerelay-kit PRIVATE FACERELAY_DATA_DIR="${FACERELAY_DATA_DIR}")
+add_executable(facerelay-rig rig/facerelay_rig.cpp)
+target_link_libraries(facerelay-rig PRIVATE facerelay::core facerelay::warnings)
 
 # facerelay-render: PNG pictures of meshes, on a small rasterizer library (libpng).
 find_package(PNG REQUIRED)

@@ -48,6 +48,9 @@ facerelay_add_test(rig_builder_test core/rig_builder_test.cpp)
 facerelay_add_test(rig_file_test core/rig_file_test.cpp)
 facerelay_add_test(remapper_test core/remapper_test.cpp)
 facerelay_add_test(render_test clients/render_test.cpp facerelay::render)
+facerelay_add_test(rig_cli_test clients/rig_cli_test.cpp facerelay::render nlohmann_json::nlohmann_json)
+target_compile_definitions(rig_cli_test PRIVATE FACERELAY_RIG_EXE="$<TARGET_FILE:facerelay-rig>")
+add_dependencies(rig_cli_test facerelay-rig)
 
 # Google Benchmark programs (tests/bench/), run by hand: not part of the test suite.
 if(FACERELAY_BUILD_BENCHMARKS)

@@ -1,0 +1,311 @@
+// facerelay-rig end to end: the real executable on the ICT head, target_a and the first
+// frames of alex_rom_3; its files read back with the core's readers.
+
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "clients/render/vertex_cache.h"
+#include "core/face_kit.h"
+#include "core/face_model.h"
+#include "core/live_link_csv.h"
+#include "core/marker_layout.h"
+#include "core/obj.h"
+#include "core/ply.h"
+#include "core/rig.h"
+#include "core/rig_file.h"
+#include "core/trc.h"
+#include "test_data.h"
+
+namespace facerelay {
+namespace {
+
+namespace fs = std::filesystem;
+
+/// What a run of the executable gave.
+struct CliRun {
+  int status = -1;
+  std::string out;
+  std::string err;
+};
+
+std::string slurp(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+std::string quoted(const std::string& s) { return "'" + s + "'"; }
+
+class RigCli : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = fs::path(::testing::TempDir()) / ("facerelay_rig_cli_" + std::to_string(::getpid()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    rig_path_ = dir_ / "target_a.rig";
+    build_ = run("build --mesh " + quoted(target_path().string()) + " --layout " +
+                 quoted(layout_path().string()) + " --out " + quoted(rig_path_.string()));
+    std::cout << build_.out << build_.err;
+  }
+  static void TearDownTestSuite() { fs::remove_all(dir_); }
+
+  static fs::path target_path() { return test::ict_kit() / "identities/target_a.obj"; }
+  static fs::path layout_path() { return test::ict_kit() / "markers/ict39.json"; }
+
+  /// Runs facerelay-rig with `args` (shell words), capturing its output.
+  static CliRun run(const std::string& args) {
+    const fs::path out = dir_ / "stdout.txt";
+    const fs::path err = dir_ / "stderr.txt";
+    const std::string command = quoted(FACERELAY_RIG_EXE) + " " + args + " >" +
+                                quoted(out.string()) + " 2>" + quoted(err.string());
+    const int raw = std::system(command.c_str());
+    CliRun r;
+    r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
+    r.out = slurp(out);
+    r.err = slurp(err);
+    return r;
+  }
+
+  static std::string eval_args(const fs::path& json, const std::string& extra) {
+    return "eval --rig " + quoted(rig_path_.string()) + " --kit " +
+           quoted(test::ict_kit().string()) + " --layout " + quoted(layout_path().string()) +
+           " --actor " + quoted((test::ict_kit() / "identities/actor.obj").string()) +
+           " --target " + quoted(target_path().string()) + " --take " +
+           quoted(test::data_path("takes/arkit/alex_rom_3.csv").string()) + " --json " +
+           quoted(json.string()) + " " + extra;
+  }
+
+  /// Checks an eval JSON file: the four methods in order, every figure a finite number;
+  /// returns the method's narrow relative RMS.
+  static double check_eval_json(const fs::path& path, std::size_t frames) {
+    const nlohmann::json j = nlohmann::json::parse(slurp(path));
+    EXPECT_TRUE(j.is_array());
+    EXPECT_EQ(j.size(), 4u);
+    const std::vector<std::string> methods = {"method", "nearest", "rbf", "biharmonic"};
+    for (std::size_t i = 0; i < j.size() && i < methods.size(); ++i) {
+      EXPECT_EQ(j[i].at("method").get<std::string>(), methods[i]);
+      EXPECT_EQ(j[i].at("frames").get<std::size_t>(), frames);
+      for (const char* field : {"rel_rms_narrow", "rel_rms_skin", "p95_mm", "max_mm",
+                                "lip_gap_p50_mm", "lip_gap_p95_mm"}) {
+        EXPECT_TRUE(j[i].at(field).is_number()) << methods[i] << " " << field;
+        if (j[i].at(field).is_number()) {
+          const double value = j[i].at(field).get<double>();
+          EXPECT_TRUE(std::isfinite(value) && value >= 0.0) << methods[i] << " " << field;
+        }
+      }
+      EXPECT_LE(j[i].at("p95_mm").get<double>(), j[i].at("max_mm").get<double>());
+    }
+    return j.empty() ? 1.0 : j[0].at("rel_rms_narrow").get<double>();
+  }
+
+  static fs::path dir_;
+  static fs::path rig_path_;
+  static CliRun build_;
+};
+
+fs::path RigCli::dir_;
+fs::path RigCli::rig_path_;
+CliRun RigCli::build_;
+
+TEST_F(RigCli, BuildWritesARigOfTheMesh) {
+  ASSERT_EQ(build_.status, 0) << build_.err;
+  EXPECT_NE(build_.out.find("ICT vertex count 26,719"), std::string::npos) << build_.out;
+  EXPECT_NE(build_.out.find(" 0 folded triangles"), std::string::npos) << build_.out;
+  EXPECT_NE(build_.out.find("band corner"), std::string::npos);
+  const Rig rig = read_rig(rig_path_);
+  EXPECT_EQ(rig.vertex_count, 26719u);
+  EXPECT_EQ(rig.marker_count(), 39u);
+  ASSERT_TRUE(rig.metadata.has_value());
+  EXPECT_EQ(rig.metadata->folded, 0);
+}
+
+TEST_F(RigCli, InspectWritesColouredPlyFiles) {
+  ASSERT_EQ(build_.status, 0) << build_.err;
+  const fs::path out = dir_ / "inspect";
+  const CliRun r = run("inspect --rig " + quoted(rig_path_.string()) + " --mesh " +
+                       quoted(target_path().string()) + " --layout " +
+                       quoted(layout_path().string()) + " --out " + quoted(out.string()));
+  ASSERT_EQ(r.status, 0) << r.err;
+  std::cout << r.out;
+  EXPECT_NE(r.out.find("(the same weights)"), std::string::npos) << r.out;
+
+  const MarkerLayout layout = read_marker_layout(layout_path());
+  std::size_t weight_files = 0;
+  for (const auto& entry : fs::directory_iterator(out))
+    weight_files += entry.path().filename().string().rfind("weight_", 0) == 0 ? 1 : 0;
+  EXPECT_EQ(weight_files, layout.markers.size());
+
+  for (const char* name :
+       {"sphere.ply", "classes.ply", "lips.ply", "lip_line.ply", "weight_CHIN_C.ply"}) {
+    VertexColours colours;
+    const PolygonMesh mesh = read_ply(out / name, &colours);
+    EXPECT_EQ(mesh.vertex_count(), 26719u) << name;
+    EXPECT_EQ(colours.rows(), 26719) << name;
+    EXPECT_GT(mesh.face_count(), 0u) << name;
+  }
+
+  // Four classes, four colours; the sphere's skin vertices are unit vectors.
+  VertexColours colours;
+  const PolygonMesh sphere = read_ply(out / "sphere.ply", &colours);
+  std::set<std::tuple<int, int, int>> distinct;
+  for (Eigen::Index v = 0; v < colours.rows(); ++v)
+    distinct.insert({colours(v, 0), colours(v, 1), colours(v, 2)});
+  EXPECT_EQ(distinct.size(), 4u);
+  int on_sphere = 0;
+  for (Eigen::Index v = 0; v < sphere.V.rows(); ++v) {
+    const double n = sphere.V.row(v).norm();
+    if (n == 0.0) continue;  // off the skin
+    EXPECT_NEAR(n, 1.0, 1e-5) << v;
+    ++on_sphere;
+  }
+  EXPECT_GT(on_sphere, 8000);
+
+  // A marker's own vertex has weight one: the top of the ramp.
+  const int chin = layout.markers[static_cast<std::size_t>(layout.marker_index("CHIN_C"))].vertex;
+  std::ignore = read_ply(out / "weight_CHIN_C.ply", &colours);
+  EXPECT_EQ(colours.row(chin), colour_ramp(1.0));
+
+  // Both lips are there.
+  std::ignore = read_ply(out / "lips.ply", &colours);
+  distinct.clear();
+  for (Eigen::Index v = 0; v < colours.rows(); ++v)
+    distinct.insert({colours(v, 0), colours(v, 1), colours(v, 2)});
+  EXPECT_EQ(distinct.size(), 3u);  // upper, lower, unclassified
+
+  // --key writes one weight file.
+  const fs::path one = dir_ / "inspect_one";
+  const CliRun k =
+      run("inspect --rig " + quoted(rig_path_.string()) + " --mesh " +
+          quoted(target_path().string()) + " --layout " + quoted(layout_path().string()) +
+          " --out " + quoted(one.string()) + " --key CHIN_C");
+  ASSERT_EQ(k.status, 0) << k.err;
+  weight_files = 0;
+  for (const auto& entry : fs::directory_iterator(one))
+    weight_files += entry.path().filename().string().rfind("weight_", 0) == 0 ? 1 : 0;
+  EXPECT_EQ(weight_files, 1u);
+  EXPECT_TRUE(fs::exists(one / "weight_CHIN_C.ply"));
+}
+
+TEST_F(RigCli, EvalScoresTheMethodAndTheBaselines) {
+  ASSERT_EQ(build_.status, 0) << build_.err;
+  const fs::path json = dir_ / "eval.json";
+  const CliRun r = run(eval_args(json, "--frames 100"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  std::cout << r.out;
+  EXPECT_NE(r.out.find("biharmonic"), std::string::npos);
+  const double method = check_eval_json(json, 100);
+  EXPECT_GT(method, 0.0);
+  EXPECT_LT(method, 1.0);
+}
+
+TEST_F(RigCli, EvalThroughTheRuntimeWithNoiseHeadMotionAndDropouts) {
+  ASSERT_EQ(build_.status, 0) << build_.err;
+  const fs::path json = dir_ / "eval_runtime.json";
+  const CliRun r =
+      run(eval_args(json, "--frames 100 --noise-mm 0.2 --head-motion --dropout-rate 0.05"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  std::cout << r.out;
+  EXPECT_NE(r.out.find("runtime"), std::string::npos);
+  const double method = check_eval_json(json, 100);
+  EXPECT_GT(method, 0.0);
+  EXPECT_LT(method, 1.0);
+}
+
+TEST_F(RigCli, ApplyWritesAVertexCache) {
+  ASSERT_EQ(build_.status, 0) << build_.err;
+  // A marker take of the first 120 frames of alex_rom_3 on the actor.
+  const FaceModel model(test::ict_kit());
+  const MarkerLayout layout = read_marker_layout(layout_path());
+  const Vertices actor = read_obj_vertices(test::ict_kit() / "identities/actor.obj");
+  Take live_link = read_live_link_csv(test::data_path("takes/arkit/alex_rom_3.csv"));
+  const std::size_t frames = 120;
+  ASSERT_GT(live_link.frame_count(), frames);
+  live_link.timestamps_s.resize(frames);
+  live_link.timecodes.resize(frames);
+  live_link.frame_valid.resize(frames);
+  live_link.channels.resize(frames * live_link.channel_count());
+  const Take markers = synth(model, layout, actor, live_link).markers;
+  const fs::path take = dir_ / "markers.trc";
+  write_trc(take, markers);
+
+  const fs::path cache = dir_ / "out.frvc";
+  const fs::path objs = dir_ / "objs";
+  const CliRun r =
+      run("apply --rig " + quoted(rig_path_.string()) + " --take " + quoted(take.string()) +
+          " --neutral-frame 10 --out " + quoted(cache.string()) + " --obj-every 50 " +
+          quoted(objs.string()) + " --mesh " + quoted(target_path().string()));
+  ASSERT_EQ(r.status, 0) << r.err;
+  std::cout << r.out;
+
+  // The file as FRVC's own reader (clients/render/vertex_cache.h) sees it.
+  const std::uint32_t V = 26719;
+  ASSERT_EQ(fs::file_size(cache), 24u + 12u * frames * V);
+  const render::VertexCacheHeader header = render::read_vertex_cache_header(cache);
+  EXPECT_EQ(header.version, 1u);
+  EXPECT_EQ(header.frame_count, frames);
+  EXPECT_EQ(header.vertex_count, V);
+  EXPECT_EQ(header.rate_hz, markers.rate_hz);
+
+  // The neutral frame gives the rig's rest pose; a later frame moves the mouth open.
+  const Rig rig = read_rig(rig_path_);
+  const Vertices neutral = render::read_vertex_cache_frame(cache, 10);
+  ASSERT_EQ(neutral.rows(), V);
+  for (Eigen::Index v = 0; v < neutral.rows(); ++v) {
+    for (int c = 0; c < 3; ++c)
+      ASSERT_EQ(neutral(v, c), rig.rest[static_cast<std::size_t>(3 * v + c)]) << v;
+  }
+  double moved = 0.0;
+  for (std::uint32_t f = 0; f < frames; ++f) {
+    const Vertices frame = render::read_vertex_cache_frame(cache, f);
+    ASSERT_TRUE(frame.allFinite()) << f;
+    moved = std::max(moved, (frame - neutral).rowwise().norm().maxCoeff());
+  }
+  EXPECT_GT(moved, 0.02);  // cm; the first 120 frames move the face by up to about 0.85 mm
+
+  // OBJ files of frames 0, 50 and 100, with the mesh's faces.
+  for (const char* name : {"frame_000000.obj", "frame_000050.obj", "frame_000100.obj"}) {
+    const PolygonMesh mesh = read_obj(objs / name);
+    EXPECT_EQ(mesh.vertex_count(), V) << name;
+    EXPECT_GT(mesh.face_count(), 0u) << name;
+  }
+}
+
+TEST_F(RigCli, BadArgumentsExitTwoWithUsage) {
+  for (const std::string args :
+       {"", "frobnicate", "build", "build --mesh", "build --mesh a.obj --layout b.json",
+        "build --mesh a.obj --layout b.json --out c.rig --smoothing many",
+        "inspect --rig a.rig --mesh a.obj --layout b.json --out d --colour red",
+        "eval --rig a.rig --kit k --layout b.json --actor a.obj --target t.obj --take t.csv",
+        "apply --rig a.rig --take t.trc --out x.frvc --obj-every 0 d",
+        "apply --rig a.rig --take t.trc --out x.frvc --retarget sideways"}) {
+    const CliRun r = run(args);
+    EXPECT_EQ(r.status, 2) << args;
+    EXPECT_EQ(r.err.rfind("facerelay-rig: ", 0), 0u) << args << ": " << r.err;
+    EXPECT_NE(r.err.find("usage:"), std::string::npos) << args;
+  }
+  // A file that is not there is a core error: exit 1, no usage.
+  const CliRun r =
+      run("build --mesh " + quoted((dir_ / "none.obj").string()) + " --layout " +
+          quoted(layout_path().string()) + " --out " + quoted((dir_ / "x.rig").string()));
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.err.rfind("facerelay-rig: ", 0), 0u) << r.err;
+  EXPECT_EQ(r.err.find("usage:"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace facerelay
