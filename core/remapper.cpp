@@ -160,11 +160,17 @@ FrameResult Remapper::apply_frame(std::span<const std::uint8_t> validity, std::s
   apply_weights(rig.W, rig.rest, motion_, out);
 
   if (options_.apply_head_pose) {
+    // Scalar on purpose: a plain loop the compiler keeps in registers, one vertex at a time.
     const Eigen::Matrix3f R = result.head_pose.R.cast<float>();
     const Eigen::Vector3f t = result.head_pose.t.cast<float>();
-    for (std::size_t v = 0; v < rig.vertex_count; ++v) {
-      Eigen::Map<Eigen::Vector3f> p(out.data() + 3 * v);
-      p = R * p + t;
+    float* o = out.data();
+    for (std::size_t v = 0; v < rig.vertex_count; ++v, o += 3) {
+      const float x = o[0];
+      const float y = o[1];
+      const float z = o[2];
+      o[0] = R(0, 0) * x + R(0, 1) * y + R(0, 2) * z + t[0];
+      o[1] = R(1, 0) * x + R(1, 1) * y + R(1, 2) * z + t[1];
+      o[2] = R(2, 0) * x + R(2, 1) * y + R(2, 2) * z + t[2];
     }
   }
   return result;

@@ -1,0 +1,227 @@
+// Google Benchmark: the per-frame runtime on the full ICT head rig (target_a, ict39,
+// ict_rig_build_options(): 26,719 vertices with eyes, teeth and lashes). SPEC.md's apply
+// target: at least 10,000 frames per second on one core, and within 2× of a plain memcpy
+// of the bytes the kernel touches, measured in the same run.
+//
+//   Remapper/identity          Remapper::apply, R = I, output in the head frame
+//   Remapper/eq6_head_pose     Remapper::apply, eq. (6) and the head pose applied
+//   Remapper/identity_head_pose, Remapper/eq6   the two options one at a time
+//   ApplyWeights               the kernel alone (apply_weights)
+//   MemcpyTouchedBytes         memcpy of half the bytes apply_weights touches (rest floats
+//                              read + output floats written + W's offsets, keys and
+//                              weights read), so it reads and writes that many bytes in all
+//   MemcpyReadAndWrite         rest → output and W's arrays → a scratch buffer: every
+//                              byte the kernel reads, read and written once
+//   ReadRig                    read_rig of the ICT rig's file
+//
+// Frames cycle through 32 precomputed ones: the actor's markers under jawOpen and a few
+// other expressions at random weights, moved by a random head pose, one marker dropped
+// in every fourth frame.
+
+#include <benchmark/benchmark.h>
+#include <unistd.h>
+
+#include <Eigen/Geometry>
+#include <cstring>
+#include <filesystem>
+#include <memory>
+#include <random>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "core/face_model.h"
+#include "core/marker_layout.h"
+#include "core/obj.h"
+#include "core/remapper.h"
+#include "core/rig.h"
+#include "core/rig_builder.h"
+#include "core/rig_file.h"
+#include "test_data.h"
+
+namespace {
+
+using facerelay::Rig;
+
+std::filesystem::path written_rig;  ///< the fixture's rig file, removed at exit
+using Markers = std::vector<Eigen::Vector3d>;
+
+struct Fixture {
+  std::shared_ptr<const Rig> rig;
+  std::filesystem::path rig_path;
+  Markers neutral;
+  std::vector<Markers> frames;
+  std::vector<std::vector<std::uint8_t>> validity;
+
+  std::size_t kernel_bytes() const {
+    const facerelay::WeightMatrix& W = rig->W;
+    return 2 * rig->rest.size() * sizeof(float) + W.row_offsets.size() * sizeof(std::uint32_t) +
+           W.key.size() * sizeof(std::uint16_t) + W.weight.size() * sizeof(float);
+  }
+};
+
+const Fixture& fixture() {
+  static const Fixture f = [] {
+    Fixture f;
+    const facerelay::PolygonMesh target =
+        facerelay::read_obj(facerelay::test::ict_kit() / "identities/target_a.obj");
+    const facerelay::MarkerLayout layout =
+        facerelay::read_marker_layout(facerelay::test::ict_kit() / "markers/ict39.json");
+    const facerelay::BuildResult build =
+        facerelay::build_weights(target, layout, facerelay::ict_rig_build_options());
+    f.rig = std::make_shared<const Rig>(facerelay::make_rig(target, layout, build, "target_a"));
+    f.rig_path = std::filesystem::temp_directory_path() /
+                 ("facerelay_apply_bench_" + std::to_string(::getpid()) + ".frrg");
+    facerelay::write_rig(f.rig_path, *f.rig);
+    written_rig = f.rig_path;
+
+    const facerelay::FaceModel model(facerelay::test::ict_kit());
+    const facerelay::Vertices actor =
+        facerelay::read_obj_vertices(facerelay::test::ict_kit() / "identities/actor.obj");
+    std::vector<int> vertices;
+    for (const facerelay::LayoutMarker& m : layout.markers) {
+      vertices.push_back(m.vertex);
+      f.neutral.push_back(actor.row(m.vertex).transpose());
+    }
+    std::mt19937 rng(1);
+    std::uniform_real_distribution<double> unit(0.0, 1.0);
+    std::normal_distribution<double> normal(0.0, 1.0);
+    const std::vector<std::string> names{"jawOpen", "mouthSmile_L", "browInnerUp_L", "eyeBlink_R"};
+    for (int i = 0; i < 32; ++i) {
+      std::vector<double> w(model.expression_count(), 0.0);
+      for (const std::string& name : names) {
+        const int e = model.expression_index(name);
+        if (e < 0) throw std::runtime_error("apply_bench: no expression " + name);
+        w[static_cast<std::size_t>(e)] = unit(rng);
+      }
+      facerelay::Vertices at;
+      model.evaluate_at(actor, w, vertices, at);
+      const Eigen::Vector3d axis =
+          Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+      const Eigen::Matrix3d R = Eigen::AngleAxisd(0.3 * normal(rng), axis).toRotationMatrix();
+      const Eigen::Vector3d t(normal(rng), normal(rng), normal(rng));
+      Markers frame;
+      for (Eigen::Index k = 0; k < at.rows(); ++k) frame.push_back(R * at.row(k).transpose() + t);
+      std::vector<std::uint8_t> valid(frame.size(), 1);
+      if (i % 4 == 3) valid[static_cast<std::size_t>(i) % valid.size()] = 0;
+      f.frames.push_back(std::move(frame));
+      f.validity.push_back(std::move(valid));
+    }
+    return f;
+  }();
+  return f;
+}
+
+void remapper_apply(benchmark::State& state, facerelay::Retarget retarget, bool apply_head_pose) {
+  const Fixture& f = fixture();
+  facerelay::RemapperOptions options;
+  options.retarget = retarget;
+  options.apply_head_pose = apply_head_pose;
+  facerelay::Remapper remapper(f.rig, options);
+  remapper.calibrate(f.neutral);
+  std::vector<float> out(f.rig->rest.size());
+  std::size_t i = 0;
+  for (auto _ : state) {
+    const facerelay::FrameResult r =
+        remapper.apply(std::span<const Eigen::Vector3d>(f.frames[i]), f.validity[i], out);
+    benchmark::DoNotOptimize(r);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+    i = (i + 1) % f.frames.size();
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * f.kernel_bytes()));
+  state.counters["vertices"] = static_cast<double>(f.rig->vertex_count);
+  state.counters["nonzeros"] = static_cast<double>(f.rig->W.nonzeros());
+}
+
+void BM_RemapperIdentity(benchmark::State& state) {
+  remapper_apply(state, facerelay::Retarget::identity, false);
+}
+BENCHMARK(BM_RemapperIdentity)->Name("Remapper/identity");
+
+void BM_RemapperEq6HeadPose(benchmark::State& state) {
+  remapper_apply(state, facerelay::Retarget::eq6, true);
+}
+BENCHMARK(BM_RemapperEq6HeadPose)->Name("Remapper/eq6_head_pose");
+
+void BM_RemapperIdentityHeadPose(benchmark::State& state) {
+  remapper_apply(state, facerelay::Retarget::identity, true);
+}
+BENCHMARK(BM_RemapperIdentityHeadPose)->Name("Remapper/identity_head_pose");
+
+void BM_RemapperEq6(benchmark::State& state) {
+  remapper_apply(state, facerelay::Retarget::eq6, false);
+}
+BENCHMARK(BM_RemapperEq6)->Name("Remapper/eq6");
+
+void BM_ApplyWeights(benchmark::State& state) {
+  const Fixture& f = fixture();
+  std::vector<float> motion(3 * f.rig->marker_count(), 0.1f);
+  std::vector<float> out(f.rig->rest.size());
+  for (auto _ : state) {
+    facerelay::apply_weights(f.rig->W, f.rig->rest, motion, out);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * f.kernel_bytes()));
+}
+BENCHMARK(BM_ApplyWeights)->Name("ApplyWeights");
+
+void BM_MemcpyTouchedBytes(benchmark::State& state) {
+  const Fixture& f = fixture();
+  const std::size_t n = f.kernel_bytes() / 2;
+  std::vector<char> src(n, 1), dst(n, 0);
+  for (auto _ : state) {
+    std::memcpy(dst.data(), src.data(), n);
+    benchmark::DoNotOptimize(dst.data());
+    benchmark::ClobberMemory();
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * 2 * n));
+}
+BENCHMARK(BM_MemcpyTouchedBytes)->Name("MemcpyTouchedBytes");
+
+void BM_MemcpyReadAndWrite(benchmark::State& state) {
+  const Fixture& f = fixture();
+  const facerelay::WeightMatrix& W = f.rig->W;
+  std::vector<float> out(f.rig->rest.size());
+  const std::size_t offsets = W.row_offsets.size() * sizeof(std::uint32_t);
+  const std::size_t keys = W.key.size() * sizeof(std::uint16_t);
+  const std::size_t weights = W.weight.size() * sizeof(float);
+  std::vector<char> scratch(offsets + keys + weights);
+  for (auto _ : state) {
+    std::memcpy(out.data(), f.rig->rest.data(), out.size() * sizeof(float));
+    std::memcpy(scratch.data(), W.row_offsets.data(), offsets);
+    std::memcpy(scratch.data() + offsets, W.key.data(), keys);
+    std::memcpy(scratch.data() + offsets + keys, W.weight.data(), weights);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::DoNotOptimize(scratch.data());
+    benchmark::ClobberMemory();
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_MemcpyReadAndWrite)->Name("MemcpyReadAndWrite");
+
+void BM_ReadRig(benchmark::State& state) {
+  const Fixture& f = fixture();
+  for (auto _ : state) {
+    Rig rig = facerelay::read_rig(f.rig_path);
+    benchmark::DoNotOptimize(rig.rest.data());
+  }
+  state.counters["file_bytes"] = static_cast<double>(std::filesystem::file_size(f.rig_path));
+}
+BENCHMARK(BM_ReadRig)->Name("ReadRig")->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  std::error_code ec;
+  if (!written_rig.empty()) std::filesystem::remove(written_rig, ec);
+  return 0;
+}
