@@ -1,6 +1,9 @@
 #include "core/rig_builder.h"
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <Eigen/SparseCholesky>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -65,6 +68,146 @@ bool apply_mask(RowMatrix& R, Eigen::Index i, double total, const LipMasks& mask
   R.row(i).setZero();
   if (best >= 0) R(i, best) = total;
   return true;
+}
+
+/// The refinement of RigBuildOptions::biharmonic_inside: the rows of the free vertices
+/// (inside the key mesh, on a skin triangle, not key points, not on the mouth's rim)
+/// become the minimiser of Σ_k x_kᵀ L M⁻¹ L x_k with every other row of R held as it is
+/// (cotangent Laplacian L and lumped mass M on the skin triangles F over X); a lip-key
+/// column is also held at zero on the other lip's masked vertices. The refined rows are
+/// clipped at zero, rescaled to one and masked. Returns the rows the masks emptied.
+int refine_inside_biharmonic(RowMatrix& R, const Vertices& X, const Triangles& F,
+                             const std::vector<BandWeights>& band,
+                             const std::vector<std::uint8_t>& is_key, const LipMasks& masks,
+                             const std::vector<int>& key_vertex) {
+  using Sparse = Eigen::SparseMatrix<double>;
+  const Eigen::Index n = X.rows();
+  std::vector<Eigen::Triplet<double>> entries;
+  Eigen::VectorXd mass = Eigen::VectorXd::Zero(n);
+  for (Eigen::Index f = 0; f < F.rows(); ++f) {
+    const int c[3] = {F(f, 0), F(f, 1), F(f, 2)};
+    const Eigen::Vector3d p[3] = {X.row(c[0]).transpose(), X.row(c[1]).transpose(),
+                                  X.row(c[2]).transpose()};
+    const double doubled_area = (p[1] - p[0]).cross(p[2] - p[0]).norm();
+    if (!(doubled_area > 0.0)) continue;  // a degenerate triangle adds no energy
+    for (int j = 0; j < 3; ++j) {
+      mass(c[j]) += doubled_area / 6.0;
+      const Eigen::Vector3d u = p[(j + 1) % 3] - p[j];
+      const Eigen::Vector3d w = p[(j + 2) % 3] - p[j];
+      const double half_cot = 0.5 * u.dot(w) / doubled_area;
+      const int a = c[(j + 1) % 3], b = c[(j + 2) % 3];
+      entries.emplace_back(a, b, half_cot);
+      entries.emplace_back(b, a, half_cot);
+      entries.emplace_back(a, a, -half_cot);
+      entries.emplace_back(b, b, -half_cot);
+    }
+  }
+  Sparse L(n, n);
+  L.setFromTriplets(entries.begin(), entries.end());
+  Eigen::VectorXd inverse_mass(n);
+  for (Eigen::Index i = 0; i < n; ++i) inverse_mass(i) = mass(i) > 0.0 ? 1.0 / mass(i) : 0.0;
+  const Sparse Q = L * inverse_mass.asDiagonal() * L;
+
+  // Each column is solved with the vertices that may not use it (the other lip's
+  // masked vertices) held at zero: three column groups, three factorisations.
+  // The open mouth's rim (boundary vertices a lip mask reaches) keeps its rows: the
+  // natural boundary there would let the lips' inner edges swing apart.
+  std::vector<std::uint8_t> on_rim(static_cast<std::size_t>(n), 0);
+  {
+    std::vector<std::pair<int, int>> edges;
+    for (Eigen::Index f = 0; f < F.rows(); ++f) {
+      for (int j = 0; j < 3; ++j) {
+        const int a = F(f, j), b = F(f, (j + 1) % 3);
+        edges.emplace_back(std::min(a, b), std::max(a, b));
+      }
+    }
+    std::sort(edges.begin(), edges.end());
+    for (std::size_t e = 0; e < edges.size();) {
+      std::size_t end = e;
+      while (end < edges.size() && edges[end] == edges[e]) ++end;
+      if (end - e == 1) {
+        for (const int v : {edges[e].first, edges[e].second}) {
+          const auto u = static_cast<std::size_t>(v);
+          if (!masks.mask.empty() && masks.mask[u] != Mask::none) on_rim[u] = 1;
+        }
+      }
+      e = end;
+    }
+  }
+  const auto inside = [&](std::size_t u) {
+    return mass(static_cast<Eigen::Index>(u)) > 0.0 && !is_key[u] && !on_rim[u] &&
+           band[u].vertex_class == VertexClass::inside;
+  };
+  RowMatrix refined = R;
+  for (const Mask barred : {Mask::none, Mask::upper, Mask::lower}) {
+    // barred: the mask of the vertices that may not use this group's columns.
+    std::vector<Eigen::Index> columns;
+    for (Eigen::Index k = 0; k < R.cols(); ++k) {
+      const auto uk = static_cast<std::size_t>(k);
+      const bool upper = !masks.is_upper_key.empty() && masks.is_upper_key[uk];
+      const bool lower = !masks.is_lower_key.empty() && masks.is_lower_key[uk];
+      const Mask group = upper ? Mask::lower : lower ? Mask::upper : Mask::none;
+      if (group == barred) columns.push_back(k);
+    }
+    if (columns.empty()) continue;
+    std::vector<Eigen::Index> index(static_cast<std::size_t>(n));
+    std::vector<Eigen::Index> free_vertices, fixed_vertices;
+    std::vector<std::uint8_t> is_free(static_cast<std::size_t>(n), 0);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const auto u = static_cast<std::size_t>(i);
+      is_free[u] = inside(u) && (barred == Mask::none || masks.mask[u] != barred);
+      std::vector<Eigen::Index>& list = is_free[u] ? free_vertices : fixed_vertices;
+      index[u] = static_cast<Eigen::Index>(list.size());
+      list.push_back(i);
+    }
+    if (free_vertices.empty()) continue;
+    std::vector<Eigen::Triplet<double>> ff, fc;
+    for (Eigen::Index col = 0; col < Q.outerSize(); ++col) {
+      for (Sparse::InnerIterator it(Q, col); it; ++it) {
+        const auto r = static_cast<std::size_t>(it.row());
+        const auto c = static_cast<std::size_t>(it.col());
+        if (!is_free[r]) continue;
+        (is_free[c] ? ff : fc)
+            .emplace_back(static_cast<int>(index[r]), static_cast<int>(index[c]), it.value());
+      }
+    }
+    const auto free_count = static_cast<Eigen::Index>(free_vertices.size());
+    const auto fixed_count = static_cast<Eigen::Index>(fixed_vertices.size());
+    const auto column_count = static_cast<Eigen::Index>(columns.size());
+    Sparse Qff(free_count, free_count), Qfc(free_count, fixed_count);
+    Qff.setFromTriplets(ff.begin(), ff.end());
+    Qfc.setFromTriplets(fc.begin(), fc.end());
+    Eigen::MatrixXd fixed(fixed_count, column_count);
+    for (Eigen::Index j = 0; j < fixed_count; ++j) {
+      for (Eigen::Index c = 0; c < column_count; ++c)
+        fixed(j, c) =
+            R(fixed_vertices[static_cast<std::size_t>(j)], columns[static_cast<std::size_t>(c)]);
+    }
+    const Eigen::SimplicialLDLT<Sparse> solver(Qff);
+    if (solver.info() != Eigen::Success) {
+      throw SolverError("build_weights: biharmonic_inside could not factor the bi-Laplacian of " +
+                        std::to_string(free_count) + " vertices inside the key mesh");
+    }
+    const Eigen::MatrixXd solved = solver.solve(-(Qfc * fixed));
+    if (solver.info() != Eigen::Success || !solved.allFinite()) {
+      throw SolverError("build_weights: biharmonic_inside's solve failed");
+    }
+    for (Eigen::Index j = 0; j < free_count; ++j) {
+      for (Eigen::Index c = 0; c < column_count; ++c)
+        refined(free_vertices[static_cast<std::size_t>(j)], columns[static_cast<std::size_t>(c)]) =
+            solved(j, c);
+    }
+  }
+  int fallbacks = 0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (!inside(static_cast<std::size_t>(i))) continue;
+    const Eigen::RowVectorXd row = refined.row(i).cwiseMax(0.0);
+    const double sum = row.sum();
+    if (sum <= 1e-12) continue;  // nothing positive: keep the method's own row
+    R.row(i) = row / sum;
+    if (apply_mask(R, i, 1.0, masks, X, key_vertex)) ++fallbacks;
+  }
+  return fallbacks;
 }
 
 }  // namespace
@@ -231,6 +374,12 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
     }
   }
   result.timings.smooth = seconds_since(step);
+  step = Clock::now();
+  if (options.biharmonic_inside) {
+    result.mask_fallbacks +=
+        refine_inside_biharmonic(R, surface.V, skin_F, band, is_key, masks, key_vertex);
+  }
+  result.timings.refine = seconds_since(step);
 
   // Step 7: every input vertex's row.
   step = Clock::now();

@@ -61,6 +61,21 @@ struct RigBuildOptions {
   /// BuildResult::mask_fallbacks). Needs the layout's mouth corners and lip roles and
   /// an open mouth on the skin. Default true.
   bool apply_lip_masks = true;
+  /// A refinement after step 5, not in the paper: eq. (4) is piecewise linear inside a
+  /// key triangle, with kinks along the key edges. When set, the rows of the vertices
+  /// inside the key mesh become the bi-Laplacian interpolation, on the skin triangles of
+  /// the rest mesh, of every other skin vertex's row as built: for each key point k the
+  /// column x_k minimising x_kᵀ L M⁻¹ L x_k (L the cotangent Laplacian, M the lumped
+  /// mass), with held rows: the key points (one-hot), the band and unmoved vertices, and
+  /// the open mouth's rim (boundary vertices the lip masks reach, whose free boundary
+  /// would let the inner lips swing apart); with lip masks, an upper-lip key's column is
+  /// also held at zero on the lower lip and vice versa. Each refined row is clipped at
+  /// zero and rescaled to sum to one, so the rows inside stay non-negative, sum to one
+  /// and keep the masks; the eyes are free boundaries. On alex_rom_3 → target_a (band of
+  /// two key edges, 2 sweeps, masks), off / on: narrow rel RMS 0.422 / 0.409, skin 0.444 /
+  /// 0.432, p95 3.53 / 3.41 mm, lip gap p50 0.73 / 0.86 mm, p95 2.55 / 2.43 mm. Without
+  /// the held rim 0.381 narrow but lip gap p95 4.10 mm; without clipping 0.395. Default true.
+  bool biharmonic_inside = true;
   /// Off-skin vertices: the first rule whose range holds the vertex decides; vertices no
   /// rule names follow the nearest skin vertex. Default: none.
   std::vector<PartRule> parts;
@@ -90,6 +105,7 @@ struct RigBuildTimings {
   double locate = 0.0;        ///< key mesh, eq. (4)/(5) for every skin vertex
   double lips = 0.0;          ///< lip line, lip sides, masks
   double smooth = 0.0;        ///< smoothing sweeps
+  double refine = 0.0;        ///< biharmonic_inside
   double parts = 0.0;         ///< off-skin rows and assembling W
   double total = 0.0;
 };
@@ -106,9 +122,9 @@ struct BuildResult {
   /// #V_input by 3: each skin vertex's point on the unit sphere (step 1); NaN rows off
   /// the skin (excluded vertices, other parts). For inspection.
   Vertices sphere;
-  int folded = 0;                         ///< folded triangles of the parameterization
-  int sphere_iterations = 0;              ///< spherical_parameterization's sweeps
-  int mask_fallbacks = 0;                 ///< rows the lip masks emptied (see options)
+  int folded = 0;             ///< folded triangles of the parameterization
+  int sphere_iterations = 0;  ///< spherical_parameterization's sweeps
+  int mask_fallbacks = 0;     ///< rows the lip masks emptied (see options)
   RigBuildTimings timings;
 };
 
@@ -120,7 +136,7 @@ struct BuildResult {
 /// 4. transition_band: eq. (4) inside the key mesh, eq. (5) in the band, else unmoved;
 /// 5. lip masks (options.apply_lip_masks): open_mouth_lip_line on the skin triangles,
 ///    lip_sides from the upper-lip markers, masks as the option says;
-/// 6. smoothing (options.smoothing_iterations);
+/// 6. smoothing (options.smoothing_iterations), then options.biharmonic_inside;
 /// 7. marker vertices get one-hot rows; off-skin vertices follow options.parts.
 /// \param target the rig's mesh, #V_input vertices
 /// \param layout markers on target's topology, with key_triangles
@@ -128,7 +144,8 @@ struct BuildResult {
 ///        has no key triangles, a negative smoothing_iterations, a part rule naming an
 ///        unknown marker; and whatever prepare_surface, KeyMeshLocator, transition_band
 ///        and open_mouth_lip_line throw.
-/// \throw SolverError when the parameterization fails (spherical_parameterization).
+/// \throw SolverError when the parameterization fails (spherical_parameterization) or
+///        biharmonic_inside's factorisation or solve fails.
 BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
                           const RigBuildOptions& options = {});
 

@@ -16,6 +16,7 @@
 #include "core/face_model.h"
 #include "core/live_link_csv.h"
 #include "core/marker_layout.h"
+#include "core/mesh_topology.h"
 #include "core/obj.h"
 #include "test_data.h"
 
@@ -162,6 +163,50 @@ TEST_F(RigBuilder, LipMasksKeepTheLipsApart) {
   }
 }
 
+TEST_F(RigBuilder, BiharmonicInsideChangesOnlyInsideRowsAndKeepsUnitRowsAndMasks) {
+  RigBuildOptions off = options(2, true);
+  off.biharmonic_inside = false;
+  const BuildResult plain = build_weights(*target_, *layout_, off);
+  const BuildResult refined = build(*target_, 2, true);  // the default refines
+  ASSERT_TRUE(options(2, true).biharmonic_inside);
+  expect_invariants(refined, *target_);
+  EXPECT_EQ(plain.vertex_class, refined.vertex_class);
+  const Eigen::MatrixXd a(plain.W), b(refined.W);
+  int changed = 0;
+  for (Eigen::Index v = 0; v <= 11247; ++v) {
+    const auto u = static_cast<std::size_t>(v);
+    if (refined.row_source[u] != RowSource::skin) continue;
+    const double difference = (a.row(v) - b.row(v)).cwiseAbs().maxCoeff();
+    if (refined.vertex_class[u] != VertexClass::inside) {
+      EXPECT_EQ(difference, 0.0) << v;  // band and unmoved rows are held
+    } else if (difference > 1e-3) {
+      ++changed;
+    }
+  }
+  EXPECT_GT(changed, 1000);
+  // The mouth's rim (skin boundary vertices the lip masks reach) is held.
+  int rim = 0;
+  for (const auto& loop : boundary_loops(skin_triangles(*target_, 11247))) {
+    for (const int v : loop) {
+      const auto u = static_cast<std::size_t>(v);
+      if (!refined.lip_reached[u] || refined.row_source[u] != RowSource::skin) continue;
+      ++rim;
+      EXPECT_EQ((a.row(v) - b.row(v)).norm(), 0.0) << v;
+    }
+  }
+  EXPECT_GT(rim, 20);
+  // The masks: no upper-lip weight on the lower lip and vice versa.
+  const std::vector<int> upper_keys = layout_->indices(layout_->upper_lip);
+  const std::vector<int> lower_keys = layout_->indices(layout_->lower_lip);
+  for (Eigen::Index v = 0; v <= 11247; ++v) {
+    const auto u = static_cast<std::size_t>(v);
+    if (!refined.lip_reached[u] || refined.row_source[u] != RowSource::skin) continue;
+    const std::vector<int>& forbidden =
+        refined.lip_side[u] == LipSide::Lower ? upper_keys : lower_keys;
+    for (const int k : forbidden) EXPECT_EQ(b(v, k), 0.0) << v;
+  }
+}
+
 TEST_F(RigBuilder, RejectsALayoutWithoutKeyTriangles) {
   MarkerLayout bare = *layout_;
   bare.key_triangles.clear();
@@ -198,6 +243,8 @@ TEST_F(RigBuilder, BeatsDoingNothingOnTheFirst300FramesOfAlexRom3) {
 }
 
 // The whole take, for the report: slow, so run only when asked,
+// (figures before biharmonic_inside, which is now the default; with it, 2 sweeps and
+// masks: 0.409, 2.43 — see RigBuildOptions::biharmonic_inside)
 // FACERELAY_FULL_EVALUATION=1 rig_builder_test --gtest_filter='*Full*'.
 // Measured (rel_rms_narrow, lip_gap_p95_mm), 4,030 frames, identity retargeting, band
 // of two key edges: lip masks, 0/2/5 smoothing sweeps: 0.426, 2.69; 0.422, 2.55; 0.420,
