@@ -247,8 +247,8 @@ TEST_F(RigBuilder, BeatsDoingNothingOnTheFirst300FramesOfAlexRom3) {
 // Measured (rel_rms_narrow, lip_gap_p95_mm), 4,030 frames, identity retargeting, band
 // of two key edges. With biharmonic_inside (the default), lip masks, 0/2/5 sweeps: 0.415,
 // 2.44; 0.409, 2.43; 0.407, 2.40; without masks (no held rim): 0.384, 4.65; 0.381, 4.67;
-// 0.380, 4.67. Before it (biharmonic_inside false): lip masks, 0/2/5 smoothing sweeps: 0.426, 2.69; 0.422, 2.55; 0.420,
-// 2.42; without masks: 0.460, 13.3; 0.458, 13.4; 0.458, 13.5. Baselines
+// 0.380, 4.67. Before it (biharmonic_inside false): lip masks, 0/2/5 smoothing sweeps: 0.426, 2.69;
+// 0.422, 2.55; 0.420, 2.42; without masks: 0.460, 13.3; 0.458, 13.4; 0.458, 13.5. Baselines
 // (evaluation_test): nearest marker 0.564, 5.3; RBF 0.475, 31.8; biharmonic 0.371, 2.5.
 TEST_F(RigBuilder, FullAlexRom3Variants) {
   if (std::getenv("FACERELAY_FULL_EVALUATION") == nullptr)
