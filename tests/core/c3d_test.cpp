@@ -56,8 +56,7 @@ std::vector<Take>* C3dSample::takes_ = nullptr;
 /// A path in the temporary directory that no other test (or run) uses.
 fs::path temp_file(const std::string& stem) {
   static std::mt19937_64 rng{std::random_device{}()};
-  return fs::temp_directory_path() /
-         ("facerelay_c3d_test_" + stem + "_" + std::to_string(rng()) + ".c3d");
+  return test::scratch_dir("facerelay_c3d_test") / (stem + "_" + std::to_string(rng()) + ".c3d");
 }
 
 std::vector<std::uint8_t> bytes_of(const fs::path& path) {

@@ -1,7 +1,6 @@
 #include "core/live_link_csv.h"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cctype>
 #include <cmath>
@@ -20,16 +19,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// A directory of its own for each test process (ctest runs tests in parallel).
-fs::path scratch_dir() {
-  static const fs::path dir = [] {
-    fs::path d =
-        fs::temp_directory_path() / ("facerelay_live_link_csv_test_" + std::to_string(getpid()));
-    fs::create_directories(d);
-    return d;
-  }();
-  return dir;
-}
+fs::path scratch_dir() { return test::scratch_dir("facerelay_live_link_csv_test"); }
 
 fs::path write_text(const std::string& name, const std::string& content) {
   const fs::path path = scratch_dir() / name;
