@@ -694,10 +694,7 @@ void write_c3d(const std::filesystem::path& path, const Take& take,
   params.real(kPoint, "SCALE", static_cast<float>(scale));
   params.real(kPoint, "RATE", static_cast<float>(take.rate_hz));
   params.int16(kPoint, "FRAMES", {u16(last_frame)});
-  const char* units = take.units == Units::Millimetres   ? "mm"
-                      : take.units == Units::Centimetres ? "cm"
-                                                         : "m";
-  params.text(kPoint, "UNITS", units);
+  params.text(kPoint, "UNITS", units_name(take.units));
   // Labels in chunks: a dimension is one byte and a parameter's payload must fit the
   // signed 16-bit offset to the next item.
   const std::size_t per_chunk = std::min<std::size_t>(255, kMaxParameterBytes / width);

@@ -42,6 +42,16 @@ inline double millimetres_per_unit(Units u) {
   return 1.0;
 }
 
+/// The unit's symbol as take files write it: "mm", "cm" or "m".
+inline const char* units_name(Units u) {
+  switch (u) {
+    case Units::Millimetres: return "mm";
+    case Units::Centimetres: return "cm";
+    case Units::Metres: return "m";
+  }
+  return "mm";
+}
+
 /// A recorded take. Marker takes (C3D, TRC) fill `marker_names` and `positions`;
 /// face-tracking takes (Live Link Face) fill `channel_names` and `channels` (blendshape
 /// weights, head and eye angles) and leave the markers empty. A take may hold both.

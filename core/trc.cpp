@@ -40,18 +40,6 @@ Units parse_units(const std::filesystem::path& path, std::string_view field) {
        "unknown Units '" + std::string(u) + "' (expected \"mm\", \"cm\" or \"m\")");
 }
 
-const char* units_name(Units u) {
-  switch (u) {
-    case Units::Millimetres:
-      return "mm";
-    case Units::Centimetres:
-      return "cm";
-    case Units::Metres:
-      return "m";
-  }
-  return "mm";
-}
-
 // The header's keys (line 2) paired with their values (line 3).
 std::map<std::string, std::string, std::less<>> header_values(
     const std::filesystem::path& path, const std::vector<std::string_view>& lines) {

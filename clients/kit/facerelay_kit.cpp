@@ -116,18 +116,6 @@ void write_marker_take(const fs::path& path, Format format, const Take& take) {
   }
 }
 
-const char* units_name(Units u) {
-  switch (u) {
-    case Units::Millimetres:
-      return "mm";
-    case Units::Centimetres:
-      return "cm";
-    case Units::Metres:
-      return "m";
-  }
-  return "?";
-}
-
 double parse_number(const std::string& option, const std::string& text) {
   double value = 0.0;
   const char* end = text.data() + text.size();

@@ -16,16 +16,15 @@
 #include "core/spherical_parameterization.h"
 #include "core/surface_preparation.h"
 #include "test_data.h"
+#include "test_meshes.h"
 
 namespace {
 
 using facerelay::Triangles;
 using facerelay::Vertices;
 
-struct TriangleMesh {
-  Vertices V;
-  Triangles F;
-};
+using facerelay::test::subdivided_cube;
+using facerelay::test::TriangleMesh;
 
 // Every triangle into four at its edge midpoints (flat: the geometry does not change).
 TriangleMesh midpoint_subdivision(const TriangleMesh& mesh) {
@@ -67,37 +66,6 @@ const TriangleMesh& ict_face_and_head() {
   return mesh;
 }
 
-// A cube of n by n quads per face, triangulated, outward.
-TriangleMesh subdivided_cube(int n) {
-  facerelay::PolygonMesh cube;
-  std::map<std::tuple<int, int, int>, int> index;
-  std::vector<Eigen::RowVector3d> points;
-  auto vertex = [&](int x, int y, int z) {
-    auto key = std::make_tuple(x, y, z);
-    auto it = index.find(key);
-    if (it != index.end()) return it->second;
-    points.emplace_back(2.0 * x / n - 1, 2.0 * y / n - 1, 2.0 * z / n - 1);
-    return index[key] = static_cast<int>(points.size()) - 1;
-  };
-  for (int axis = 0; axis < 3; ++axis)
-    for (int side : {0, n})
-      for (int u = 0; u < n; ++u)
-        for (int v = 0; v < n; ++v) {
-          auto at = [&](int a, int b) {
-            int c[3];
-            c[axis] = side;
-            c[(axis + 1) % 3] = a;
-            c[(axis + 2) % 3] = b;
-            return vertex(c[0], c[1], c[2]);
-          };
-          std::vector<int> quad{at(u, v), at(u + 1, v), at(u + 1, v + 1), at(u, v + 1)};
-          if (side == 0) std::swap(quad[1], quad[3]);
-          cube.add_face(quad);
-        }
-  cube.V.resize(static_cast<Eigen::Index>(points.size()), 3);
-  for (std::size_t i = 0; i < points.size(); ++i) cube.V.row(static_cast<Eigen::Index>(i)) = points[i];
-  return {cube.V, facerelay::triangulate(cube).F};
-}
 
 void run(benchmark::State& state, const TriangleMesh& mesh, const facerelay::SphericalParameterizationOptions& options) {
   facerelay::SphericalParameterization result;

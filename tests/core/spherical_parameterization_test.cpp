@@ -20,14 +20,13 @@
 #include "core/obj.h"
 #include "core/surface_preparation.h"
 #include "test_data.h"
+#include "test_meshes.h"
 
 namespace facerelay {
 namespace {
 
-struct TriangleMesh {
-  Vertices V;
-  Triangles F;
-};
+using test::subdivided_cube;
+using test::TriangleMesh;
 
 // Splits every triangle into four at its edge midpoints (moved onto the unit sphere
 // when `onto_sphere`).
@@ -74,38 +73,6 @@ TriangleMesh icosphere(int levels) {
   return mesh;
 }
 
-// A cube of n by n quads per face, each split into two triangles, outward.
-TriangleMesh subdivided_cube(int n) {
-  PolygonMesh cube;
-  std::map<std::tuple<int, int, int>, int> index;
-  std::vector<Eigen::RowVector3d> points;
-  auto vertex = [&](int x, int y, int z) {
-    auto key = std::make_tuple(x, y, z);
-    auto it = index.find(key);
-    if (it != index.end()) return it->second;
-    points.emplace_back(2.0 * x / n - 1, 2.0 * y / n - 1, 2.0 * z / n - 1);
-    return index[key] = static_cast<int>(points.size()) - 1;
-  };
-  // Each face: a fixed axis at 0 or n, the other two spanning the grid, wound outward.
-  for (int axis = 0; axis < 3; ++axis)
-    for (int side : {0, n})
-      for (int u = 0; u < n; ++u)
-        for (int v = 0; v < n; ++v) {
-          auto at = [&](int a, int b) {
-            int c[3];
-            c[axis] = side;
-            c[(axis + 1) % 3] = a;
-            c[(axis + 2) % 3] = b;
-            return vertex(c[0], c[1], c[2]);
-          };
-          std::vector<int> quad{at(u, v), at(u + 1, v), at(u + 1, v + 1), at(u, v + 1)};
-          if (side == 0) std::swap(quad[1], quad[3]);
-          cube.add_face(quad);
-        }
-  cube.V.resize(static_cast<Eigen::Index>(points.size()), 3);
-  for (std::size_t i = 0; i < points.size(); ++i) cube.V.row(static_cast<Eigen::Index>(i)) = points[i];
-  return {cube.V, triangulate(cube).F};
-}
 
 // The icosphere of `levels` with a smooth pit pressed into its north pole, its floor
 // `depth` below the pole: from depth 1 on the floor lies below the bounding-box centre,
