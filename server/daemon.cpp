@@ -467,12 +467,13 @@ Server::Server(ServerOptions options, RemapStageFactory factory)
 
 Server::~Server() = default;
 
-void Server::run() {
-  asio::post(strand_, [this] {
+void Server::run(std::function<void()> on_serving) {
+  asio::post(strand_, [this, on_serving = std::move(on_serving)] {
     if (is_stopping_) return;  // stop() came first: start nothing
     do_await_signal();
     do_accept();
     do_receive();
+    if (on_serving) on_serving();
   });
   std::vector<std::thread> threads;
   for (std::size_t i = 1; i < options_.worker_threads; ++i) {

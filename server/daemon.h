@@ -22,6 +22,7 @@
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -76,8 +77,10 @@ class Server {
   Server& operator=(const Server&) = delete;
 
   /// Runs the daemon until `stop()` (or a signal) and every pending operation has ended.
-  /// Call once.
-  void run();
+  /// Call once. `on_serving`, when given, is called once on one of the daemon's threads
+  /// after every socket is bound and accepting/receiving has started (not at all when
+  /// `stop()` came first); facerelayd prints its ports from it.
+  void run(std::function<void()> on_serving = {});
 
   /// Graceful stop, from any thread, idempotent: closes the acceptor, the UDP socket and
   /// every session; `run()` returns when their pending operations have been cancelled.
@@ -86,6 +89,8 @@ class Server {
   /// The ports actually bound (the ephemeral ones when 0 was asked for).
   std::uint16_t udp_port() const { return udp_port_; }
   std::uint16_t tcp_port() const { return tcp_port_; }
+  /// The HTTP metrics port; 0 while the metrics endpoint is not served.
+  std::uint16_t metrics_port() const { return metrics_port_; }
 
   /// How many inputs were dropped for `reason` since the start.
   std::uint64_t bad_input_count(BadInput reason) const;
@@ -149,6 +154,7 @@ class Server {
   std::vector<char> udp_buffer_;
   std::uint16_t udp_port_ = 0;
   std::uint16_t tcp_port_ = 0;
+  std::uint16_t metrics_port_ = 0;
   bool is_stopping_ = false;  // on strand_
 
   mutable std::mutex sessions_mutex_;

@@ -1,5 +1,15 @@
 // facerelayd: the daemon. Parses its options, starts the server and runs it until
 // SIGINT or SIGTERM. Startup errors are caught here, once.
+//
+// Once every socket is bound and the daemon is serving, it prints exactly one line to
+// stdout, and flushes it, naming the ports it actually bound (the ephemeral ones when a
+// port of 0 was asked for):
+//
+//   facerelayd listening udp=<port> tcp=<port> metrics=<port>
+//
+// Scripts and the integration tests read the ports from that line; keep its form. All
+// logging goes to stderr (spdlog's default sink is stdout, so main moves it to stderr),
+// so stdout carries nothing but that line.
 
 #include <cstdio>
 #include <exception>
@@ -7,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
 #include "server/core_remap_stage.h"
@@ -15,16 +26,26 @@
 
 int main(int argc, char* argv[]) {
   try {
+    spdlog::set_default_logger(spdlog::stderr_color_mt("facerelayd"));
     const facerelay::server::CommandLine command_line =
         facerelay::server::parse_command_line(std::vector<std::string>(argv + 1, argv + argc));
     if (command_line.wants_help) {
-      std::printf("usage: facerelayd [options]\n%s", command_line.usage.c_str());
+      std::printf(
+          "usage: facerelayd [options]\n%s\n"
+          "Once serving, prints one line to stdout with the ports it bound:\n"
+          "  facerelayd listening udp=<port> tcp=<port> metrics=<port>\n",
+          command_line.usage.c_str());
       return 0;
     }
     const facerelay::server::ServerOptions& options = command_line.options;
     spdlog::set_level(spdlog::level::from_str(options.log_level));
     facerelay::server::Server server(options, facerelay::server::core_remap_stage_factory());
-    server.run();
+    server.run([&server] {
+      std::printf("facerelayd listening udp=%u tcp=%u metrics=%u\n",
+                  static_cast<unsigned>(server.udp_port()), static_cast<unsigned>(server.tcp_port()),
+                  static_cast<unsigned>(server.metrics_port()));
+      std::fflush(stdout);
+    });
     return 0;
   } catch (const facerelay::server::OptionsError& e) {
     std::fprintf(stderr, "facerelayd: %s\n", e.what());
