@@ -6,6 +6,7 @@ file(MAKE_DIRECTORY "${FACERELAY_PROTO_GENERATED_DIR}/proto")
 
 add_library(facerelay_proto
   facerelay.proto
+  state.proto
   wire/framing.cpp
   wire/fragmentation.cpp
   wire/vertex_encoding.cpp

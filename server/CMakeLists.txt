@@ -9,6 +9,7 @@ add_library(facerelay_server
   daemon.cpp
   options.cpp
   rate_limiter.cpp
+  registry_store.cpp
   remap_stage.cpp
 )
 add_library(facerelay::server ALIAS facerelay_server)
