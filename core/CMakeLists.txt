@@ -25,6 +25,7 @@ add_library(facerelay_core
   accuracy.cpp
   evaluation.cpp
   rig_builder.cpp
+  key_mesh.cpp
   crc32.cpp rig.cpp rig_file.cpp remapper.cpp
 )
 add_library(facerelay::core ALIAS facerelay_core)
