@@ -1,5 +1,7 @@
 #include "server/daemon.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -7,6 +9,7 @@
 #include <exception>
 #include <filesystem>
 #include <functional>
+#include <system_error>
 #include <thread>
 #include <utility>
 
@@ -158,6 +161,11 @@ struct Server::Rig {
   std::mutex apply_times_mutex;
   std::vector<std::uint64_t> apply_times_ns;
   std::size_t apply_times_next = 0;
+
+  // What the state directory holds of the rig; saved under the lock, so in order.
+  std::mutex record_mutex;
+  state::v1::RigRecord record;
+  bool is_removed = false;  // unregistered: saved no more
 };
 
 // Collects the rigs' answers to one calibrate_actor request; the last rig replies.
@@ -460,6 +468,10 @@ Server::Server(ServerOptions options, RemapStageFactory factory)
 
   for (std::size_t i = 0; i < static_cast<std::size_t>(BadInput::kCount); ++i) {
     log_limiters_.emplace_back(5, std::chrono::seconds(1));
+  }
+  if (!options_.state_directory.empty()) {
+    store_.emplace(options_.state_directory);
+    restore_registry();
   }
   spdlog::info("{}: TCP {}:{}, UDP {}:{}, {} worker thread(s)", kServerName, options_.bind_address,
                tcp_port_, options_.bind_address, udp_port_, options_.worker_threads);
@@ -828,64 +840,144 @@ std::shared_ptr<Server::Rig> Server::find_rig(std::uint32_t rig_id) const {
 }
 
 void Server::register_rig(const v1::RegisterRigRequest& request, v1::Reply& reply) {
+  const std::string what = "register_rig '" + request.name() + "'";
   if (request.name().empty()) {
     return set_status(reply, v1::STATUS_CODE_INVALID_ARGUMENT, "register_rig: empty rig name");
   }
-  if (request.source_case() != v1::RegisterRigRequest::kRigPath) {
-    return set_status(
-        reply, v1::STATUS_CODE_UNIMPLEMENTED,
-        "register_rig '" + request.name() + "': only rig_path is supported, not uploads");
+  const bool is_upload = request.source_case() == v1::RegisterRigRequest::kUpload;
+  if (!is_upload && request.source_case() != v1::RegisterRigRequest::kRigPath) {
+    return set_status(reply, v1::STATUS_CODE_INVALID_ARGUMENT,
+                      what + ": give a rig_path or an upload");
   }
-  {
-    std::lock_guard lock(registry_mutex_);
+  const std::string& uploaded = request.upload().rig_file();
+  if (is_upload && uploaded.empty()) {
+    return set_status(reply, v1::STATUS_CODE_INVALID_ARGUMENT, what + ": the upload is empty");
+  }
+  if (is_upload && uploaded.size() > wire::kDefaultMaxMessageSize) {
+    return set_status(reply, v1::STATUS_CODE_INVALID_ARGUMENT,
+                      what + ": the upload has " + std::to_string(uploaded.size()) +
+                          " bytes, more than Welcome.max_message_size " +
+                          std::to_string(wire::kDefaultMaxMessageSize));
+  }
+  const auto existing_id = [this, &request]() -> std::uint32_t {  // under registry_mutex_
     for (const auto& [id, rig] : rigs_) {
-      if (rig->name == request.name()) {
-        return set_status(reply, v1::STATUS_CODE_ALREADY_EXISTS,
-                          "register_rig: a rig named '" + request.name() + "' exists (id " +
-                              std::to_string(id) + ")");
-      }
+      if (rig->name == request.name()) return id;
     }
-  }
-  std::filesystem::path path = request.rig_path();
-  if (path.is_relative() && !options_.state_directory.empty())
-    path = options_.state_directory / path;
-  std::error_code file_error;
-  if (!std::filesystem::is_regular_file(path, file_error)) {
-    return set_status(reply, v1::STATUS_CODE_NOT_FOUND,
-                      "register_rig: no rig file at '" + path.string() + "'");
-  }
-  std::unique_ptr<RemapStage> stage;
-  try {
-    // Loading may take long; it runs on this session's strand, outside every lock.
-    stage = factory_(path);
-  } catch (const std::exception& e) {
-    return set_status(reply, v1::STATUS_CODE_INTERNAL,
-                      "register_rig '" + request.name() + "': " + e.what());
-  }
-  if (!stage) {
-    return set_status(reply, v1::STATUS_CODE_INTERNAL,
-                      "register_rig '" + request.name() + "': the rig loader returned nothing");
-  }
-  const std::size_t vertex_count = stage->vertex_count();
+    return 0;
+  };
+  const auto already_exists = [&](std::uint32_t id) {
+    set_status(reply, v1::STATUS_CODE_ALREADY_EXISTS,
+               "register_rig: a rig named '" + request.name() + "' exists (id " +
+                   std::to_string(id) + ")");
+  };
   std::uint32_t id = 0;
   {
     std::lock_guard lock(registry_mutex_);
-    for (const auto& [other_id, rig] : rigs_) {
-      if (rig->name == request.name()) {  // registered meanwhile by another session
-        return set_status(reply, v1::STATUS_CODE_ALREADY_EXISTS,
-                          "register_rig: a rig named '" + request.name() + "' exists (id " +
-                              std::to_string(other_id) + ")");
+    if (const std::uint32_t other = existing_id(); other != 0) return already_exists(other);
+  }
+  std::filesystem::path path;
+  if (!is_upload) {
+    path = request.rig_path();
+    if (path.is_relative() && !options_.state_directory.empty())
+      path = options_.state_directory / path;
+    std::error_code file_error;
+    if (!std::filesystem::is_regular_file(path, file_error)) {
+      return set_status(reply, v1::STATUS_CODE_NOT_FOUND,
+                        "register_rig: no rig file at '" + path.string() + "'");
+    }
+  }
+  {
+    std::lock_guard lock(registry_mutex_);
+    id = next_rig_id_++;  // an id a failed registration takes is not reused
+  }
+
+  // The stage loads from the state directory's copy of the rig file, so what is stored
+  // is what runs; without a state directory, from the given path or, for an upload, from
+  // a temporary file that is removed once loaded.
+  std::filesystem::path load_path = path;
+  std::filesystem::path temporary;
+  try {
+    if (store_) {
+      load_path = store_->rig_file_path(id);
+      if (is_upload) {
+        store_->store_rig_file(id, uploaded);
+      } else {
+        store_->copy_rig_file(id, path);
+      }
+    } else if (is_upload) {
+      temporary = std::filesystem::temp_directory_path() /
+                  ("facerelayd-upload-" + std::to_string(::getpid()) + "-" + std::to_string(id) +
+                   ".rig");
+      write_file_atomically(temporary, uploaded);
+      load_path = temporary;
+    }
+  } catch (const std::exception& e) {
+    return set_status(reply, v1::STATUS_CODE_INTERNAL,
+                      what + ": cannot store the rig file: " + e.what());
+  }
+  const auto discard = [&] {
+    std::error_code ignored;
+    if (!temporary.empty()) std::filesystem::remove(temporary, ignored);
+    if (store_) {
+      try {
+        store_->remove(id);
+      } catch (const std::exception& e) {
+        spdlog::error("{}: {}", what, e.what());
       }
     }
-    id = next_rig_id_++;
-    rigs_.emplace(id, std::make_shared<Rig>(io_, id, request.name(), std::move(stage)));
+  };
+  std::unique_ptr<RemapStage> stage;
+  try {
+    // Loading may take long; it runs on this session's strand, outside every lock.
+    stage = factory_(load_path);
+  } catch (const std::exception& e) {
+    discard();
+    if (is_upload) {
+      return set_status(reply, v1::STATUS_CODE_INVALID_ARGUMENT,
+                        what + ": the uploaded " + std::to_string(uploaded.size()) +
+                            "-byte rig file is not a valid rig: " + e.what());
+    }
+    return set_status(reply, v1::STATUS_CODE_INTERNAL, what + ": " + e.what());
   }
-  spdlog::info("rig {} '{}': registered from '{}', {} vertices", id, request.name(), path.string(),
+  if (!temporary.empty()) {
+    std::error_code ignored;
+    std::filesystem::remove(temporary, ignored);
+  }
+  if (!stage) {
+    discard();
+    return set_status(reply, v1::STATUS_CODE_INTERNAL, what + ": the rig loader returned nothing");
+  }
+  const std::size_t vertex_count = stage->vertex_count();
+  auto rig = std::make_shared<Rig>(io_, id, request.name(), std::move(stage));
+  rig->record.set_rig_id(id);
+  rig->record.set_name(request.name());
+  rig->record.set_rig_file(load_path.filename().string());
+  rig->record.set_origin(is_upload ? std::string("upload") : path.string());
+  if (store_) {
+    try {
+      store_->save(rig->record);
+    } catch (const std::exception& e) {
+      discard();
+      return set_status(reply, v1::STATUS_CODE_INTERNAL,
+                        what + ": cannot save the registry: " + e.what());
+    }
+    persist_next_rig_id(id + 1);
+  }
+  {
+    std::lock_guard lock(registry_mutex_);
+    if (const std::uint32_t other = existing_id(); other != 0) {  // registered meanwhile
+      discard();
+      return already_exists(other);
+    }
+    rigs_.emplace(id, rig);
+  }
+  spdlog::info("rig {} '{}': registered from {}, {} vertices", id, request.name(),
+               is_upload ? "an upload of " + std::to_string(uploaded.size()) + " bytes"
+                         : "'" + path.string() + "'",
                vertex_count);
   reply.mutable_register_rig()->set_rig_id(id);
   reply.mutable_register_rig()->set_vertex_count(static_cast<std::uint32_t>(vertex_count));
-  set_status(reply, v1::STATUS_CODE_OK,
-             "register_rig '" + request.name() + "': rig " + std::to_string(id));
+  set_status(reply, v1::STATUS_CODE_OK, what + ": rig " + std::to_string(id));
 }
 
 void Server::unregister_rig(const v1::UnregisterRigRequest& request, v1::Reply& reply) {
@@ -906,8 +998,22 @@ void Server::unregister_rig(const v1::UnregisterRigRequest& request, v1::Reply& 
     std::lock_guard lock(rig->subscribers_mutex);
     rig->subscribers.clear();
   }
+  std::string saved;
+  {
+    std::lock_guard lock(rig->record_mutex);
+    rig->is_removed = true;
+    if (store_) {
+      try {
+        store_->remove(rig->id);
+      } catch (const std::exception& e) {
+        spdlog::error("unregister_rig: rig {}: {}", rig->id, e.what());
+        saved = std::string(" (but its files stay in the state directory: ") + e.what() + ")";
+      }
+    }
+  }
   spdlog::info("rig {} '{}': unregistered", rig->id, rig->name);
-  set_status(reply, v1::STATUS_CODE_OK, "unregister_rig: rig " + std::to_string(rig->id));
+  set_status(reply, v1::STATUS_CODE_OK,
+             "unregister_rig: rig " + std::to_string(rig->id) + saved);
 }
 
 void Server::list_rigs(v1::Reply& reply) const {
@@ -929,14 +1035,30 @@ void Server::bind_source(const v1::BindSourceRequest& request, v1::Reply& reply)
     return set_status(reply, v1::STATUS_CODE_INVALID_ARGUMENT,
                       "bind_source: source id 0 means 'none'");
   }
-  std::lock_guard lock(registry_mutex_);
-  for (std::uint32_t id : request.rig_ids()) {
-    if (rigs_.find(id) == rigs_.end()) {
-      return set_status(reply, v1::STATUS_CODE_NOT_FOUND,
-                        "bind_source: no rig " + std::to_string(id));
+  std::vector<std::shared_ptr<Rig>> bound;
+  {
+    std::lock_guard lock(registry_mutex_);
+    for (std::uint32_t id : request.rig_ids()) {
+      if (rigs_.find(id) == rigs_.end()) {
+        return set_status(reply, v1::STATUS_CODE_NOT_FOUND,
+                          "bind_source: no rig " + std::to_string(id));
+      }
+    }
+    for (std::uint32_t id : request.rig_ids()) {
+      bound.push_back(rigs_.at(id));
+      bound.back()->source_id.store(request.source_id());
     }
   }
-  for (std::uint32_t id : request.rig_ids()) rigs_.at(id)->source_id.store(request.source_id());
+  std::string errors;
+  for (const auto& rig : bound) {
+    const std::string error =
+        persist(*rig, [&](state::v1::RigRecord& r) { r.set_source_id(request.source_id()); });
+    if (!error.empty()) errors += "; " + error;
+  }
+  if (!errors.empty()) {
+    return set_status(reply, v1::STATUS_CODE_INTERNAL,
+                      "bind_source: bound, but not saved in the state directory" + errors);
+  }
   set_status(reply, v1::STATUS_CODE_OK,
              "bind_source: source " + std::to_string(request.source_id()) + " drives " +
                  std::to_string(request.rig_ids_size()) + " rig(s)");
@@ -1053,6 +1175,15 @@ bool Server::calibrate_actor(const std::shared_ptr<Session>& session,
         gather_markers(*rig, *sample);
         rig->stage->calibrate(rig->markers, rig->validity);
         rig->is_calibrated = true;
+        const std::string error = persist(*rig, [&](state::v1::RigRecord& r) {
+          state::v1::Calibration& c = *r.mutable_calibration();
+          c.Clear();
+          c.set_source_id(sample->description->source_id);
+          for (const std::string& name : sample->description->marker_names) c.add_marker_names(name);
+          for (float x : sample->positions) c.add_positions(x);
+          c.set_validity(std::string(sample->validity.begin(), sample->validity.end()));
+        });
+        if (!error.empty()) throw std::runtime_error("calibrated, but not saved: " + error);
       } catch (const std::exception& e) {
         std::lock_guard lock(join->errors_mutex);
         join->errors += (join->errors.empty() ? "" : "; ") + std::string("rig ") +
@@ -1070,6 +1201,99 @@ bool Server::calibrate_actor(const std::shared_ptr<Session>& session,
     });
   }
   return true;
+}
+
+// ---------------------------------------------------------------------------------------
+// Persistence
+
+std::shared_ptr<const Server::MarkerSample> Server::calibration_sample(
+    const state::v1::Calibration& calibration) {
+  const auto marker_count = static_cast<std::size_t>(calibration.marker_names_size());
+  if (static_cast<std::size_t>(calibration.positions_size()) != 3 * marker_count ||
+      calibration.validity().size() != marker_count) {
+    throw std::invalid_argument(
+        "the saved neutral has " + std::to_string(calibration.positions_size()) +
+        " coordinates and " + std::to_string(calibration.validity().size()) +
+        " validity bytes for " + std::to_string(marker_count) + " markers");
+  }
+  auto description = std::make_shared<Description>();
+  description->source_id = calibration.source_id();
+  description->marker_names.assign(calibration.marker_names().begin(),
+                                   calibration.marker_names().end());
+  auto sample = std::make_shared<MarkerSample>();
+  sample->description = std::move(description);
+  sample->positions.assign(calibration.positions().begin(), calibration.positions().end());
+  sample->validity.assign(calibration.validity().begin(), calibration.validity().end());
+  return sample;
+}
+
+void Server::restore_registry() {
+  StoredRegistry stored = store_->load();
+  next_rig_id_ = stored.next_rig_id;
+  saved_next_rig_id_ = stored.next_rig_id;
+  for (state::v1::RigRecord& record : stored.rigs) {
+    const std::filesystem::path file = store_->rig_file_path(record.rig_id()).parent_path() /
+                                       record.rig_file();
+    const std::string what =
+        "state directory: rig " + std::to_string(record.rig_id()) + " '" + record.name() + "'";
+    std::unique_ptr<RemapStage> stage;
+    try {
+      stage = factory_(file);
+    } catch (const std::exception& e) {
+      spdlog::error("{}: skipped, its rig file '{}' does not load: {}", what, file.string(),
+                    e.what());
+      continue;
+    }
+    if (!stage) {
+      spdlog::error("{}: skipped, the rig loader returned nothing", what);
+      continue;
+    }
+    auto rig = std::make_shared<Rig>(io_, record.rig_id(), record.name(), std::move(stage));
+    rig->source_id.store(record.source_id());
+    if (record.has_calibration()) {
+      try {
+        const auto sample = calibration_sample(record.calibration());
+        gather_markers(*rig, *sample);
+        rig->stage->calibrate(rig->markers, rig->validity);
+        rig->is_calibrated = true;
+      } catch (const std::exception& e) {
+        spdlog::error("{}: loaded uncalibrated, its saved neutral does not apply: {}", what,
+                      e.what());
+      }
+    }
+    rig->record = std::move(record);
+    spdlog::info("{}: restored, source {}, {}", what, rig->source_id.load(),
+                 rig->is_calibrated ? "calibrated" : "not calibrated");
+    rigs_.emplace(rig->id, std::move(rig));
+  }
+}
+
+std::string Server::persist(Rig& rig,
+                            const std::function<void(state::v1::RigRecord&)>& change) {
+  if (!store_) return {};
+  std::lock_guard lock(rig.record_mutex);
+  if (rig.is_removed) return {};
+  change(rig.record);
+  try {
+    store_->save(rig.record);
+  } catch (const std::exception& e) {
+    spdlog::error("rig {} '{}': {}", rig.id, rig.name, e.what());
+    return e.what();
+  }
+  return {};
+}
+
+void Server::persist_next_rig_id(std::uint32_t next_rig_id) {
+  std::lock_guard lock(header_mutex_);
+  if (next_rig_id <= saved_next_rig_id_) return;
+  state::v1::RegistryHeader header;
+  header.set_next_rig_id(next_rig_id);
+  try {
+    store_->save(header);
+    saved_next_rig_id_ = next_rig_id;
+  } catch (const std::exception& e) {
+    spdlog::error("{}: {}", kServerName, e.what());
+  }
 }
 
 v1::GetStatsResult Server::stats() const {

@@ -13,7 +13,14 @@
 // subscriber's strand. Each subscriber keeps a bounded queue that drops its oldest frame
 // when full, so a stalled subscriber never holds up the others.
 //
-// Errors. Construction (binding the sockets) throws; afterwards nothing a peer sends
+// Persistence. With a state directory (`ServerOptions::state_directory`) the registry is
+// kept on disk by a `RegistryStore` (layout in registry_store.h): every registered rig's
+// file is copied there, and its id, name, binding and calibration are saved on every
+// change; construction reloads them, so ids stay the same and calibrations are
+// re-applied. A file that does not load is logged and skipped. Without a state
+// directory nothing is persisted.
+//
+// Errors. Construction (binding the sockets, reading the state directory) throws; afterwards nothing a peer sends
 // throws: bad input is counted per `BadInput` reason and logged at a rate limit, and a
 // request that cannot be served is answered with a status and a message.
 
@@ -26,6 +33,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -41,6 +49,7 @@
 #include "proto/wire/sequence_tracker.h"
 #include "server/options.h"
 #include "server/rate_limiter.h"
+#include "server/registry_store.h"
 #include "server/remap_stage.h"
 
 namespace facerelay::server {
@@ -68,9 +77,11 @@ std::string_view bad_input_name(BadInput reason);
 /// from anywhere, or send SIGINT/SIGTERM.
 class Server {
  public:
-  /// Binds the UDP and TCP sockets of `options` (port 0: ephemeral).
+  /// Binds the UDP and TCP sockets of `options` (port 0: ephemeral) and, when
+  /// `options.state_directory` is set, reloads the registry saved there (rigs that do not
+  /// load are logged and skipped).
   /// \throw boost::system::system_error when an address does not parse or a port cannot
-  ///        be bound.
+  ///        be bound; facerelay::IoError when the state directory cannot be created.
   Server(ServerOptions options, RemapStageFactory factory);
   ~Server();
   Server(const Server&) = delete;
@@ -137,6 +148,15 @@ class Server {
 
   std::shared_ptr<Rig> find_rig(std::uint32_t rig_id) const;
 
+  // Persistence (no-ops without a state directory). `persist` applies `change` to the
+  // rig's record and saves it, unless the rig was unregistered; it returns the error
+  // (logged), empty on success.
+  void restore_registry();
+  std::string persist(Rig& rig, const std::function<void(state::v1::RigRecord&)>& change);
+  void persist_next_rig_id(std::uint32_t next_rig_id);
+  static std::shared_ptr<const MarkerSample> calibration_sample(
+      const state::v1::Calibration& calibration);
+
   // Counts `reason` and logs `detail` unless the reason's rate limit holds it back.
   void report(BadInput reason, const std::string& detail);
 
@@ -170,6 +190,10 @@ class Server {
   mutable std::mutex registry_mutex_;
   std::map<std::uint32_t, std::shared_ptr<Rig>> rigs_;
   std::uint32_t next_rig_id_ = 1;
+
+  std::optional<RegistryStore> store_;
+  std::mutex header_mutex_;
+  std::uint32_t saved_next_rig_id_ = 0;  // under header_mutex_
 
   std::array<std::atomic<std::uint64_t>, static_cast<std::size_t>(BadInput::kCount)> bad_inputs_{};
   std::mutex log_mutex_;

@@ -65,7 +65,7 @@ const std::vector<Field>& fields() {
        [](const std::string& v, const std::string& where, ServerOptions& o) {
          o.metrics_port = parse_port(v, where);
        }},
-      {"state_directory", "directory relative rig paths are resolved against",
+      {"state_directory", "where the rig registry is saved (empty: nothing persisted)",
        [](const std::string& v, const std::string&, ServerOptions& o) { o.state_directory = v; }},
       {"worker_threads", "I/O and rig threads (default: hardware concurrency)",
        [](const std::string& v, const std::string& where, ServerOptions& o) {

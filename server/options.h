@@ -35,9 +35,12 @@ struct ServerOptions {
   /// HTTP port of the metrics endpoint. Key `metrics_port`, flag `--metrics-port`.
   /// Default 7402. (Parsed and validated; the endpoint itself is not served yet.)
   std::uint16_t metrics_port = 7402;
-  /// Directory of the daemon's state; a relative rig path in `register_rig` is resolved
-  /// against it. Key `state_directory`, flag `--state-directory`. Default: empty, the
-  /// daemon's working directory.
+  /// Directory of the daemon's state: the rig registry (rig file copies, ids, names,
+  /// bindings, calibrations; layout in server/registry_store.h) is saved there and
+  /// reloaded on start, and a relative rig path in `register_rig` is resolved against it.
+  /// Key `state_directory`, flag `--state-directory`. Default: empty, which persists
+  /// nothing (rigs and calibrations are lost on restart; relative rig paths are resolved
+  /// against the working directory).
   std::filesystem::path state_directory;
   /// Threads that run the I/O and the rigs. Key `worker_threads`, flag
   /// `--worker-threads`. Default std::thread::hardware_concurrency() (1 if unknown).

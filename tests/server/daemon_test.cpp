@@ -20,6 +20,8 @@
 #include <optional>
 #include <string>
 #include <thread>
+#include <tuple>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -178,10 +180,10 @@ v1::MarkerFrame frame(std::uint64_t sequence, std::uint64_t k) {
 }
 
 // What the double gives for frame k after calibration on frame k = 0, bit for bit.
-std::vector<float> expected_vertices(std::uint64_t k) {
+std::vector<float> expected_vertices(std::uint64_t k, std::size_t vertex_count = kVertexCount) {
   const std::array<float, 3> d = motion(k);
-  std::vector<float> v(3 * kVertexCount);
-  for (std::size_t i = 0; i < kVertexCount; ++i) {
+  std::vector<float> v(3 * vertex_count);
+  for (std::size_t i = 0; i < vertex_count; ++i) {
     for (std::size_t a = 0; a < 3; ++a)
       v[3 * i + a] = facerelay::test::rest_coordinate(i, a) + d[a];
   }
@@ -224,6 +226,7 @@ class ServerTest : public ::testing::Test {
     options.bind_address = "127.0.0.1";
     options.udp_port = 0;
     options.tcp_port = 0;
+    options.metrics_port = 0;
     options.worker_threads = 2;
     options.subscriber_queue_depth = 8;
     server_ = std::make_unique<Server>(options, facerelay::test::load_test_rig);
@@ -687,12 +690,276 @@ TEST(Server, StopBeforeRunReturnsAtOnce) {
   facerelay::server::ServerOptions options = facerelay::server::ServerOptions::defaults();
   options.udp_port = 0;
   options.tcp_port = 0;
+  options.metrics_port = 0;
   options.worker_threads = 2;
   Server server(options, facerelay::test::load_test_rig);
   server.stop();
   std::future<void> stopped = std::async(std::launch::async, [&] { server.run(); });
   ASSERT_EQ(stopped.wait_for(10s), std::future_status::ready);
   stopped.get();
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------
+// The registry in a state directory: two Server instances in sequence on one directory.
+
+namespace {
+
+// The double's rig file text for `vertex_count` vertices driven by kRigMarkers.
+std::string test_rig_text(std::size_t vertex_count) {
+  std::string text = "vertices " + std::to_string(vertex_count) + "\nmarkers";
+  for (const std::string& m : kRigMarkers) text += " " + m;
+  return text + "\n";
+}
+
+// A Server running on its own thread, stopped (bounded) when destroyed.
+class RunningServer {
+ public:
+  explicit RunningServer(const std::filesystem::path& state_directory) {
+    facerelay::server::ServerOptions options = facerelay::server::ServerOptions::defaults();
+    options.udp_port = 0;
+    options.tcp_port = 0;
+    options.metrics_port = 0;
+    options.worker_threads = 2;
+    options.state_directory = state_directory;
+    server_ = std::make_unique<Server>(options, facerelay::test::load_test_rig);
+    stopped_ = std::async(std::launch::async, [s = server_.get()] { s->run(); });
+  }
+  ~RunningServer() {
+    server_->stop();
+    if (stopped_.wait_for(10s) != std::future_status::ready) {
+      ADD_FAILURE() << "the server did not stop within 10 s";
+      std::abort();
+    }
+  }
+  Server& operator*() { return *server_; }
+  Server* operator->() { return server_.get(); }
+
+ private:
+  std::unique_ptr<Server> server_;
+  std::future<void> stopped_;
+};
+
+class PersistenceTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    spdlog::set_level(spdlog::level::off);
+    const std::string test = ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    state_ = std::filesystem::path(::testing::TempDir()) / ("facerelay_state_" + test);
+    rig_path_ = std::filesystem::path(::testing::TempDir()) / ("facerelay_rig_" + test + ".txt");
+    std::filesystem::remove_all(state_);
+    std::ofstream(rig_path_) << test_rig_text(kVertexCount);
+    udp_.open(udp::v4());
+  }
+  void TearDown() override {
+    std::filesystem::remove_all(state_);
+    std::filesystem::remove(rig_path_);
+  }
+
+  void send_udp(Server& server, const google::protobuf::Message& content) {
+    v1::Datagram d;
+    if (const auto* f = dynamic_cast<const v1::MarkerFrame*>(&content)) {
+      *d.mutable_marker_frame() = *f;
+    } else {
+      *d.mutable_stream_description() = dynamic_cast<const v1::StreamDescription&>(content);
+    }
+    const std::string bytes = d.SerializeAsString();
+    udp_.send_to(asio::buffer(bytes),
+                 udp::endpoint(asio::ip::make_address("127.0.0.1"), server.udp_port()));
+  }
+
+  static std::uint64_t frames_received(const Server& server) {
+    const v1::GetStatsResult stats = server.stats();
+    for (const v1::SourceStats& s : stats.sources()) {
+      if (s.source_id() == kSourceId) return s.frames_received();
+    }
+    return 0;
+  }
+
+  static v1::Reply register_path(Client& client, const std::string& name,
+                                 const std::filesystem::path& path) {
+    v1::Request request;
+    request.mutable_register_rig()->set_name(name);
+    request.mutable_register_rig()->set_rig_path(path.string());
+    return client.request(request);
+  }
+
+  static v1::Reply register_upload(Client& client, const std::string& name,
+                                   const std::string& bytes) {
+    v1::Request request;
+    request.mutable_register_rig()->set_name(name);
+    request.mutable_register_rig()->mutable_upload()->set_rig_file(bytes);
+    return client.request(request);
+  }
+
+  static v1::ListRigsResult list(Client& client) {
+    v1::Request request;
+    request.mutable_list_rigs();
+    return client.request(request).list_rigs();
+  }
+
+  // Registers target_a from the path and target_b (500 vertices) uploaded, binds both
+  // to the source and calibrates them on frame k = 0. Returns their ids.
+  std::pair<std::uint32_t, std::uint32_t> set_up_two_rigs(Server& server, Client& control) {
+    const v1::Reply a = register_path(control, "target_a", rig_path_);
+    EXPECT_EQ(a.status(), v1::STATUS_CODE_OK) << a.message();
+    const v1::Reply b = register_upload(control, "target_b", test_rig_text(500));
+    EXPECT_EQ(b.status(), v1::STATUS_CODE_OK) << b.message();
+    EXPECT_EQ(b.register_rig().vertex_count(), 500u);
+    v1::Request request;
+    request.mutable_bind_source()->set_source_id(kSourceId);
+    request.mutable_bind_source()->add_rig_ids(a.register_rig().rig_id());
+    request.mutable_bind_source()->add_rig_ids(b.register_rig().rig_id());
+    EXPECT_EQ(control.request(request).status(), v1::STATUS_CODE_OK);
+    send_udp(server, description());
+    send_udp(server, frame(1, 0));
+    EXPECT_TRUE(eventually([&] { return frames_received(server) >= 1; }));
+    request.Clear();
+    request.mutable_calibrate_actor()->set_source_id(kSourceId);
+    request.mutable_calibrate_actor()->mutable_current_frame();
+    const v1::Reply calibrated = control.request(request);
+    EXPECT_EQ(calibrated.status(), v1::STATUS_CODE_OK) << calibrated.message();
+    return {a.register_rig().rig_id(), b.register_rig().rig_id()};
+  }
+
+  // Subscribes a new client to `rig_id`, streams frame k = 3 and checks its vertices.
+  void expect_streams(Server& server, std::uint32_t rig_id, std::size_t vertex_count) {
+    Client subscriber(io_, server.tcp_port());
+    subscriber.hello("subscriber");
+    v1::Request request;
+    request.mutable_subscribe()->add_rig_ids(rig_id);
+    request.mutable_subscribe()->set_encoding(v1::VERTEX_ENCODING_FLOAT32);
+    ASSERT_EQ(subscriber.request(request).status(), v1::STATUS_CODE_OK);
+    send_udp(server, description());
+    static std::uint64_t sequence = 100;
+    send_udp(server, frame(++sequence, 3));
+    const std::optional<v1::Envelope> received = subscriber.receive();
+    ASSERT_TRUE(received && received->has_vertex_frame());
+    EXPECT_EQ(received->vertex_frame().rig_id(), rig_id);
+    EXPECT_TRUE(same_bits(decoded_vertices(received->vertex_frame()),
+                          expected_vertices(3, vertex_count)));
+  }
+
+  std::filesystem::path state_;
+  std::filesystem::path rig_path_;
+  asio::io_context io_;
+  udp::socket udp_{io_};
+};
+
+TEST_F(PersistenceTest, RegistryAndCalibrationsSurviveARestart) {
+  std::uint32_t id_a = 0;
+  std::uint32_t id_b = 0;
+  v1::ListRigsResult before;
+  {
+    RunningServer server(state_);
+    Client control(io_, server->tcp_port());
+    control.hello("control");
+    std::tie(id_a, id_b) = set_up_two_rigs(*server, control);
+    before = list(control);
+    ASSERT_EQ(before.rigs_size(), 2);
+    EXPECT_TRUE(before.rigs(0).is_calibrated());
+    EXPECT_TRUE(before.rigs(1).is_calibrated());
+  }
+  // The registry keeps its own copy: the original rig file is not needed any more.
+  std::filesystem::remove(rig_path_);
+  RunningServer server(state_);
+  Client control(io_, server->tcp_port());
+  control.hello("control");
+  const v1::ListRigsResult after = list(control);
+  ASSERT_EQ(after.rigs_size(), 2);
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_EQ(after.rigs(i).rig_id(), before.rigs(i).rig_id());
+    EXPECT_EQ(after.rigs(i).name(), before.rigs(i).name());
+    EXPECT_EQ(after.rigs(i).vertex_count(), before.rigs(i).vertex_count());
+    EXPECT_EQ(after.rigs(i).source_id(), kSourceId);
+    EXPECT_TRUE(after.rigs(i).is_calibrated());
+  }
+  // Calibrated on the saved neutral: frame k = 3 moves every vertex by motion(3).
+  expect_streams(*server, id_a, kVertexCount);
+  expect_streams(*server, id_b, 500);
+  // Ids are never reused: the next rig gets a new one.
+  const v1::Reply c = register_upload(control, "target_c", test_rig_text(10));
+  ASSERT_EQ(c.status(), v1::STATUS_CODE_OK) << c.message();
+  EXPECT_GT(c.register_rig().rig_id(), std::max(id_a, id_b));
+}
+
+TEST_F(PersistenceTest, ACorruptFileIsSkippedAndTheRestLoads) {
+  std::uint32_t id_a = 0;
+  std::uint32_t id_b = 0;
+  {
+    RunningServer server(state_);
+    Client control(io_, server->tcp_port());
+    control.hello("control");
+    std::tie(id_a, id_b) = set_up_two_rigs(*server, control);
+  }
+  const std::filesystem::path record =
+      state_ / "rigs" / (std::to_string(id_a) + ".record");
+  ASSERT_TRUE(std::filesystem::exists(record));
+  std::filesystem::resize_file(record, std::filesystem::file_size(record) - 2);
+  RunningServer server(state_);
+  Client control(io_, server->tcp_port());
+  control.hello("control");
+  const v1::ListRigsResult after = list(control);
+  ASSERT_EQ(after.rigs_size(), 1);
+  EXPECT_EQ(after.rigs(0).rig_id(), id_b);
+  EXPECT_TRUE(after.rigs(0).is_calibrated());
+  expect_streams(*server, id_b, 500);
+}
+
+TEST_F(PersistenceTest, UnregisteredRigIsGoneAfterARestart) {
+  std::uint32_t id_a = 0;
+  {
+    RunningServer server(state_);
+    Client control(io_, server->tcp_port());
+    control.hello("control");
+    id_a = set_up_two_rigs(*server, control).first;
+    v1::Request request;
+    request.mutable_unregister_rig()->set_rig_id(id_a);
+    ASSERT_EQ(control.request(request).status(), v1::STATUS_CODE_OK);
+  }
+  RunningServer server(state_);
+  Client control(io_, server->tcp_port());
+  control.hello("control");
+  const v1::ListRigsResult after = list(control);
+  ASSERT_EQ(after.rigs_size(), 1);
+  EXPECT_NE(after.rigs(0).rig_id(), id_a);
+  EXPECT_FALSE(std::filesystem::exists(state_ / "rigs" / (std::to_string(id_a) + ".rig")));
+}
+
+TEST_F(PersistenceTest, CorruptUploadIsAnInvalidArgumentWithOrWithoutAStateDirectory) {
+  for (const std::filesystem::path& state : {state_, std::filesystem::path()}) {
+    RunningServer server(state);
+    Client control(io_, server->tcp_port());
+    control.hello("control");
+    const v1::Reply corrupt = register_upload(control, "broken", "FRRG\x01 not a rig");
+    EXPECT_EQ(corrupt.status(), v1::STATUS_CODE_INVALID_ARGUMENT) << corrupt.message();
+    EXPECT_NE(corrupt.message().find("not a valid rig"), std::string::npos) << corrupt.message();
+    EXPECT_EQ(register_upload(control, "empty", "").status(), v1::STATUS_CODE_INVALID_ARGUMENT);
+    EXPECT_EQ(list(control).rigs_size(), 0);
+    // A valid upload registers and streams without a state directory too.
+    const v1::Reply good = register_upload(control, "uploaded", test_rig_text(64));
+    ASSERT_EQ(good.status(), v1::STATUS_CODE_OK) << good.message();
+    v1::Request request;
+    request.mutable_bind_source()->set_source_id(kSourceId);
+    request.mutable_bind_source()->add_rig_ids(good.register_rig().rig_id());
+    ASSERT_EQ(control.request(request).status(), v1::STATUS_CODE_OK);
+    send_udp(*server, description());
+    const std::uint64_t before = frames_received(*server);
+    send_udp(*server, frame(1, 0));
+    ASSERT_TRUE(eventually([&] { return frames_received(*server) > before; }));
+    request.Clear();
+    request.mutable_calibrate_actor()->set_source_id(kSourceId);
+    request.mutable_calibrate_actor()->mutable_current_frame();
+    ASSERT_EQ(control.request(request).status(), v1::STATUS_CODE_OK);
+    expect_streams(*server, good.register_rig().rig_id(), 64);
+    if (!state.empty()) {
+      std::size_t rig_files = 0;
+      for (const auto& entry : std::filesystem::directory_iterator(state / "rigs"))
+        rig_files += entry.path().extension() == ".rig";
+      EXPECT_EQ(rig_files, 1u);  // the broken upload left nothing behind
+    }
+  }
 }
 
 }  // namespace
