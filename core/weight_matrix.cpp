@@ -1,12 +1,234 @@
 #include "core/weight_matrix.h"
 
+#include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstring>
 #include <limits>
+#include <map>
 #include <string>
+#include <utility>
+
+#if (defined(__x86_64__) || defined(__i386__)) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#define FACERELAY_HAS_AVX2_PATH 1
+#else
+#define FACERELAY_HAS_AVX2_PATH 0
+#endif
 
 #include "core/errors.h"
 
 namespace facerelay {
+namespace {
+
+constexpr std::uint32_t kLanes = 8;         // vertices per compute slice
+constexpr std::uint32_t kShortestRun = 8;   // shorter constant/copy runs become compute
+
+/// Raw pointers into a CompiledWeights, for the kernels below.
+struct KernelView {
+  std::uint32_t rows;
+  const float* rest;
+  const CompiledWeights::Run* runs;
+  std::size_t run_count;
+  const std::uint32_t* slice_begin;
+  const std::uint16_t* slice_key;
+  const float* slice_weight;
+  const std::uint32_t* copy_source;
+  const float* copy_offset;
+};
+
+// ---- Portable path: plain loops over the 8 lanes (GCC vectorises them to SSE2). ----
+
+void compute_run_generic(const KernelView& k, const CompiledWeights::Run& run, const float* m,
+                         float* out) {
+  for (std::uint32_t done = 0, s = run.index; done < run.count; done += kLanes, ++s) {
+    float ax[kLanes] = {}, ay[kLanes] = {}, az[kLanes] = {};
+    for (std::uint32_t j = k.slice_begin[s]; j < k.slice_begin[s + 1]; ++j) {
+      const float* w = k.slice_weight + kLanes * j;
+      const float* mk = m + 3 * static_cast<std::uint32_t>(k.slice_key[j]);
+      const float mx = mk[0], my = mk[1], mz = mk[2];
+      for (std::uint32_t l = 0; l < kLanes; ++l) {
+        ax[l] += w[l] * mx;
+        ay[l] += w[l] * my;
+        az[l] += w[l] * mz;
+      }
+    }
+    const std::uint32_t n = std::min(kLanes, run.count - done);
+    const std::size_t v = run.first + done;
+    for (std::uint32_t l = 0; l < n; ++l) {
+      out[3 * (v + l) + 0] = k.rest[3 * (v + l) + 0] + ax[l];
+      out[3 * (v + l) + 1] = k.rest[3 * (v + l) + 1] + ay[l];
+      out[3 * (v + l) + 2] = k.rest[3 * (v + l) + 2] + az[l];
+    }
+  }
+}
+
+void constant_run_generic(const KernelView& k, const CompiledWeights::Run& run, const float* m,
+                          float* out) {
+  const std::size_t b = 3 * static_cast<std::size_t>(run.first);
+  const std::size_t n = 3 * static_cast<std::size_t>(run.count);
+  if (run.weight == 0.0f) {
+    std::memcpy(out + b, k.rest + b, n * sizeof(float));
+    return;
+  }
+  const float* mk = m + 3 * static_cast<std::uint32_t>(run.key);
+  const float c[3] = {run.weight * mk[0], run.weight * mk[1], run.weight * mk[2]};
+  for (std::size_t i = 0; i < n; i += 3) {
+    out[b + i + 0] = k.rest[b + i + 0] + c[0];
+    out[b + i + 1] = k.rest[b + i + 1] + c[1];
+    out[b + i + 2] = k.rest[b + i + 2] + c[2];
+  }
+}
+
+void copy_run_generic(const KernelView& k, const CompiledWeights::Run& run, float* out) {
+  for (std::uint32_t i = 0; i < run.count; ++i) {
+    const std::size_t v = run.first + i;
+    const std::size_t s = k.copy_source[run.index + i];
+    const float* d = k.copy_offset + 3 * static_cast<std::size_t>(run.index + i);
+    out[3 * v + 0] = out[3 * s + 0] + d[0];
+    out[3 * v + 1] = out[3 * s + 1] + d[1];
+    out[3 * v + 2] = out[3 * s + 2] + d[2];
+  }
+}
+
+void apply_generic(const KernelView& k, const float* m, float* out) {
+  for (std::size_t r = 0; r < k.run_count; ++r) {
+    const CompiledWeights::Run& run = k.runs[r];
+    switch (run.kind) {
+      case CompiledWeights::RunKind::compute: compute_run_generic(k, run, m, out); break;
+      case CompiledWeights::RunKind::constant: constant_run_generic(k, run, m, out); break;
+      case CompiledWeights::RunKind::copy: copy_run_generic(k, run, out); break;
+    }
+  }
+}
+
+#if FACERELAY_HAS_AVX2_PATH
+// ---- AVX2 + FMA path, chosen at run time (the default build targets plain x86-64). ----
+//
+// Every run is written in vertex order, and a copy stores 16 bytes per vertex (its
+// x y z and the next vertex's x, which that vertex overwrites later); only the
+// array's last vertex is stored with 12 bytes. Full compute slices and constant
+// blocks store exactly their 24 floats.
+
+#define FACERELAY_AVX2 __attribute__((target("avx2,fma")))
+
+/// x0…x7, y0…y7, z0…z7 → x0 y0 z0 x1 … z7 in three vectors (3 permutes, 6 blends).
+FACERELAY_AVX2 inline void interleave_xyz(__m256 x, __m256 y, __m256 z, __m256& o0, __m256& o1,
+                                          __m256& o2) {
+  const __m256 xp = _mm256_permutevar8x32_ps(x, _mm256_setr_epi32(0, 3, 6, 1, 4, 7, 2, 5));
+  const __m256 yp = _mm256_permutevar8x32_ps(y, _mm256_setr_epi32(5, 0, 3, 6, 1, 4, 7, 2));
+  const __m256 zp = _mm256_permutevar8x32_ps(z, _mm256_setr_epi32(2, 5, 0, 3, 6, 1, 4, 7));
+  // Lanes 0, 3, 6 from the first, 1, 4, 7 (0x92) from the second, 2, 5 (0x24) the third.
+  o0 = _mm256_blend_ps(_mm256_blend_ps(xp, yp, 0x92), zp, 0x24);
+  o1 = _mm256_blend_ps(_mm256_blend_ps(zp, xp, 0x92), yp, 0x24);
+  o2 = _mm256_blend_ps(_mm256_blend_ps(yp, zp, 0x92), xp, 0x24);
+}
+
+FACERELAY_AVX2 void compute_run_avx2(const KernelView& k, const CompiledWeights::Run& run,
+                                     const float* m, float* out) {
+  for (std::uint32_t done = 0, s = run.index; done < run.count; done += kLanes, ++s) {
+    __m256 ax = _mm256_setzero_ps(), ay = _mm256_setzero_ps(), az = _mm256_setzero_ps();
+    for (std::uint32_t j = k.slice_begin[s]; j < k.slice_begin[s + 1]; ++j) {
+      const __m256 w = _mm256_loadu_ps(k.slice_weight + kLanes * j);
+      const float* mk = m + 3 * static_cast<std::uint32_t>(k.slice_key[j]);
+      ax = _mm256_fmadd_ps(w, _mm256_broadcast_ss(mk + 0), ax);
+      ay = _mm256_fmadd_ps(w, _mm256_broadcast_ss(mk + 1), ay);
+      az = _mm256_fmadd_ps(w, _mm256_broadcast_ss(mk + 2), az);
+    }
+    const std::size_t v = run.first + done;
+    const std::uint32_t n = std::min(kLanes, run.count - done);
+    if (n == kLanes) {
+      __m256 o0, o1, o2;
+      interleave_xyz(ax, ay, az, o0, o1, o2);
+      const float* r = k.rest + 3 * v;
+      float* o = out + 3 * v;
+      _mm256_storeu_ps(o + 0, _mm256_add_ps(_mm256_loadu_ps(r + 0), o0));
+      _mm256_storeu_ps(o + 8, _mm256_add_ps(_mm256_loadu_ps(r + 8), o1));
+      _mm256_storeu_ps(o + 16, _mm256_add_ps(_mm256_loadu_ps(r + 16), o2));
+    } else {
+      alignas(32) float tx[kLanes], ty[kLanes], tz[kLanes];
+      _mm256_store_ps(tx, ax);
+      _mm256_store_ps(ty, ay);
+      _mm256_store_ps(tz, az);
+      for (std::uint32_t l = 0; l < n; ++l) {
+        out[3 * (v + l) + 0] = k.rest[3 * (v + l) + 0] + tx[l];
+        out[3 * (v + l) + 1] = k.rest[3 * (v + l) + 1] + ty[l];
+        out[3 * (v + l) + 2] = k.rest[3 * (v + l) + 2] + tz[l];
+      }
+    }
+  }
+}
+
+FACERELAY_AVX2 void constant_run_avx2(const KernelView& k, const CompiledWeights::Run& run,
+                                      const float* m, float* out) {
+  const std::size_t b = 3 * static_cast<std::size_t>(run.first);
+  const std::size_t n = 3 * static_cast<std::size_t>(run.count);
+  if (run.weight == 0.0f) {
+    std::memcpy(out + b, k.rest + b, n * sizeof(float));
+    return;
+  }
+  const float* mk = m + 3 * static_cast<std::uint32_t>(run.key);
+  const float cx = run.weight * mk[0], cy = run.weight * mk[1], cz = run.weight * mk[2];
+  const __m256 p0 = _mm256_setr_ps(cx, cy, cz, cx, cy, cz, cx, cy);
+  const __m256 p1 = _mm256_setr_ps(cz, cx, cy, cz, cx, cy, cz, cx);
+  const __m256 p2 = _mm256_setr_ps(cy, cz, cx, cy, cz, cx, cy, cz);
+  const float* r = k.rest + b;
+  float* o = out + b;
+  std::size_t i = 0;
+  for (; i + 24 <= n; i += 24) {
+    _mm256_storeu_ps(o + i + 0, _mm256_add_ps(_mm256_loadu_ps(r + i + 0), p0));
+    _mm256_storeu_ps(o + i + 8, _mm256_add_ps(_mm256_loadu_ps(r + i + 8), p1));
+    _mm256_storeu_ps(o + i + 16, _mm256_add_ps(_mm256_loadu_ps(r + i + 16), p2));
+  }
+  for (; i < n; i += 3) {
+    o[i + 0] = r[i + 0] + cx;
+    o[i + 1] = r[i + 1] + cy;
+    o[i + 2] = r[i + 2] + cz;
+  }
+}
+
+FACERELAY_AVX2 void copy_run_avx2(const KernelView& k, const CompiledWeights::Run& run,
+                                  float* out) {
+  // The array's last vertex takes a 12-byte store; every other one 16 bytes.
+  const std::uint32_t wide = run.first + run.count == k.rows ? run.count - 1 : run.count;
+  const std::uint32_t* source = k.copy_source + run.index;
+  const float* d = k.copy_offset + 3 * static_cast<std::size_t>(run.index);
+  float* o = out + 3 * static_cast<std::size_t>(run.first);
+  for (std::uint32_t i = 0; i < wide; ++i) {
+    const __m128 x = _mm_loadu_ps(out + 3 * static_cast<std::size_t>(source[i]));
+    _mm_storeu_ps(o + 3 * i, _mm_add_ps(x, _mm_loadu_ps(d + 3 * i)));
+  }
+  for (std::uint32_t i = wide; i < run.count; ++i) {
+    const float* x = out + 3 * static_cast<std::size_t>(source[i]);
+    o[3 * i + 0] = x[0] + d[3 * i + 0];
+    o[3 * i + 1] = x[1] + d[3 * i + 1];
+    o[3 * i + 2] = x[2] + d[3 * i + 2];
+  }
+}
+
+FACERELAY_AVX2 void apply_avx2(const KernelView& k, const float* m, float* out) {
+  for (std::size_t r = 0; r < k.run_count; ++r) {
+    const CompiledWeights::Run& run = k.runs[r];
+    switch (run.kind) {
+      case CompiledWeights::RunKind::compute: compute_run_avx2(k, run, m, out); break;
+      case CompiledWeights::RunKind::constant: constant_run_avx2(k, run, m, out); break;
+      case CompiledWeights::RunKind::copy: copy_run_avx2(k, run, out); break;
+    }
+  }
+}
+
+bool cpu_has_avx2_fma() {
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+}
+#else
+bool cpu_has_avx2_fma() { return false; }
+#endif
+
+/// A row's entries as (key, weight bits), for finding equal rows.
+using RowKey = std::vector<std::pair<std::uint16_t, std::uint32_t>>;
+
+}  // namespace
 
 WeightMatrix weight_matrix(const Eigen::SparseMatrix<double, Eigen::RowMajor>& W,
                            double drop_below) {
@@ -71,6 +293,173 @@ void apply_weights(const WeightMatrix& W, std::span<const float> rest,
     o[3 * v + 1] = y;
     o[3 * v + 2] = z;
   }
+}
+
+}  // namespace facerelay
+
+namespace facerelay {
+
+CompiledWeights::CompiledWeights(const WeightMatrix& W, std::span<const float> rest, KernelIsa isa)
+    : rows_(W.rows), cols_(W.cols), rest_(rest.begin(), rest.end()) {
+  const std::string who = "CompiledWeights: ";
+  if (rest.size() != 3 * static_cast<std::size_t>(W.rows)) {
+    throw InvalidInputError(who + std::to_string(rest.size()) + " rest floats for " +
+                            std::to_string(W.rows) + " rows (want 3 per row)");
+  }
+  if (W.row_offsets.size() != static_cast<std::size_t>(W.rows) + 1 || W.row_offsets[0] != 0 ||
+      W.row_offsets.back() != W.weight.size() || W.key.size() != W.weight.size()) {
+    throw InvalidInputError(who + "row_offsets, key and weight sizes do not fit " +
+                            std::to_string(W.rows) + " rows");
+  }
+  for (std::uint32_t r = 0; r < W.rows; ++r) {
+    if (W.row_offsets[r + 1] < W.row_offsets[r]) {
+      throw InvalidInputError(who + "row_offsets decrease at row " + std::to_string(r));
+    }
+  }
+  for (std::size_t e = 0; e < W.key.size(); ++e) {
+    if (W.key[e] >= W.cols) {
+      throw InvalidInputError(who + "key " + std::to_string(W.key[e]) + " of entry " +
+                              std::to_string(e) + " is not below " + std::to_string(W.cols));
+    }
+  }
+  isa_ = isa == KernelIsa::generic ? KernelIsa::generic
+         : cpu_has_avx2_fma()      ? KernelIsa::avx2_fma
+                                   : KernelIsa::generic;
+
+  // Classify every row: constant (at most one entry), a copy of an earlier row, or compute.
+  const std::uint32_t V = W.rows;
+  std::vector<RunKind> kind(V, RunKind::compute);
+  std::vector<std::uint32_t> source(V, 0);
+  std::map<RowKey, std::uint32_t> first_row;
+  RowKey row;
+  for (std::uint32_t v = 0; v < V; ++v) {
+    const std::uint32_t b = W.row_offsets[v], e = W.row_offsets[v + 1];
+    if (e - b <= 1) {
+      kind[v] = RunKind::constant;
+      continue;
+    }
+    row.clear();
+    for (std::uint32_t i = b; i < e; ++i) row.emplace_back(W.key[i], std::bit_cast<std::uint32_t>(W.weight[i]));
+    const auto [it, inserted] = first_row.emplace(row, v);
+    if (!inserted) {
+      kind[v] = RunKind::copy;
+      source[v] = it->second;
+    }
+  }
+  auto same_run = [&](std::uint32_t a, std::uint32_t b) {
+    if (kind[a] != kind[b]) return false;
+    if (kind[a] != RunKind::constant) return true;
+    const std::uint32_t na = W.row_offsets[a + 1] - W.row_offsets[a];
+    const std::uint32_t nb = W.row_offsets[b + 1] - W.row_offsets[b];
+    const float wa = na == 0 ? 0.0f : W.weight[W.row_offsets[a]];
+    const float wb = nb == 0 ? 0.0f : W.weight[W.row_offsets[b]];
+    if (wa == 0.0f || wb == 0.0f) return wa == 0.0f && wb == 0.0f;
+    return W.key[W.row_offsets[a]] == W.key[W.row_offsets[b]] &&
+           std::bit_cast<std::uint32_t>(wa) == std::bit_cast<std::uint32_t>(wb);
+  };
+  // Short constant and copy runs become compute (fewer partial slices).
+  for (std::uint32_t v = 0; v < V;) {
+    std::uint32_t end = v + 1;
+    while (end < V && same_run(v, end)) ++end;
+    if (kind[v] != RunKind::compute && end - v < kShortestRun) {
+      for (std::uint32_t u = v; u < end; ++u) kind[u] = RunKind::compute;
+    }
+    v = end;
+  }
+
+  slice_begin_.push_back(0);
+  for (std::uint32_t v = 0; v < V;) {
+    std::uint32_t end = v + 1;
+    while (end < V && same_run(v, end)) ++end;
+    Run run;
+    run.kind = kind[v];
+    run.first = v;
+    run.count = end - v;
+    if (run.kind == RunKind::constant) {
+      if (W.row_offsets[v + 1] > W.row_offsets[v]) {
+        run.key = W.key[W.row_offsets[v]];
+        run.weight = W.weight[W.row_offsets[v]];
+      }
+    } else if (run.kind == RunKind::copy) {
+      run.index = static_cast<std::uint32_t>(copy_source_.size());
+      for (std::uint32_t u = v; u < end; ++u) {
+        const std::uint32_t s = source[u];
+        copy_source_.push_back(s);
+        for (int c = 0; c < 3; ++c) {
+          copy_offset_.push_back(static_cast<float>(static_cast<double>(rest[3 * u + c]) -
+                                                    static_cast<double>(rest[3 * s + c])));
+        }
+      }
+    } else {
+      run.index = static_cast<std::uint32_t>(slice_begin_.size() - 1);
+      std::vector<std::uint16_t> keys;
+      for (std::uint32_t s = v; s < end; s += kLanes) {
+        const std::uint32_t n = std::min(kLanes, end - s);
+        keys.clear();
+        for (std::uint32_t i = W.row_offsets[s]; i < W.row_offsets[s + n]; ++i) keys.push_back(W.key[i]);
+        std::sort(keys.begin(), keys.end());
+        keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+        const std::size_t base = slice_key_.size();
+        slice_key_.insert(slice_key_.end(), keys.begin(), keys.end());
+        slice_weight_.resize(kLanes * slice_key_.size(), 0.0f);
+        for (std::uint32_t l = 0; l < n; ++l) {
+          for (std::uint32_t i = W.row_offsets[s + l]; i < W.row_offsets[s + l + 1]; ++i) {
+            const std::size_t j =
+                base + static_cast<std::size_t>(std::lower_bound(keys.begin(), keys.end(), W.key[i]) - keys.begin());
+            slice_weight_[kLanes * j + l] += W.weight[i];
+          }
+        }
+        slice_begin_.push_back(static_cast<std::uint32_t>(slice_key_.size()));
+      }
+    }
+    runs_.push_back(run);
+    v = end;
+  }
+  copy_offset_.push_back(0.0f);  // the last offset's 16-byte load stays in bounds
+}
+
+void CompiledWeights::apply(std::span<const float> motion, std::span<float> out) const {
+  const KernelView k{rows_,
+                     rest_.data(),
+                     runs_.data(),
+                     runs_.size(),
+                     slice_begin_.data(),
+                     slice_key_.data(),
+                     slice_weight_.data(),
+                     copy_source_.data(),
+                     copy_offset_.data()};
+#if FACERELAY_HAS_AVX2_PATH
+  if (isa_ == KernelIsa::avx2_fma) {
+    apply_avx2(k, motion.data(), out.data());
+    return;
+  }
+#endif
+  apply_generic(k, motion.data(), out.data());
+}
+
+CompiledWeights::Stats CompiledWeights::stats() const {
+  Stats s;
+  for (const Run& run : runs_) {
+    if (run.kind == RunKind::compute) s.compute_vertices += run.count;
+    if (run.kind == RunKind::constant) s.constant_vertices += run.count;
+    if (run.kind == RunKind::copy) s.copy_vertices += run.count;
+  }
+  s.slices = static_cast<std::uint32_t>(slice_begin_.size() - 1);
+  s.slice_keys = static_cast<std::uint32_t>(slice_key_.size());
+  s.runs = static_cast<std::uint32_t>(runs_.size());
+  return s;
+}
+
+std::size_t CompiledWeights::touched_bytes() const {
+  const Stats s = stats();
+  const std::size_t vertex = 3 * sizeof(float);
+  return runs_.size() * sizeof(Run) + slice_begin_.size() * sizeof(std::uint32_t) +
+         slice_key_.size() * sizeof(std::uint16_t) + slice_weight_.size() * sizeof(float) +
+         copy_source_.size() * sizeof(std::uint32_t) + copy_offset_.size() * sizeof(float) +
+         (s.compute_vertices + s.constant_vertices) * vertex  // rest read
+         + s.copy_vertices * vertex                           // earlier outputs read
+         + cols_ * vertex                                     // motion read
+         + static_cast<std::size_t>(rows_) * vertex;          // output written
 }
 
 }  // namespace facerelay

@@ -43,4 +43,100 @@ Eigen::SparseMatrix<double, Eigen::RowMajor> to_sparse(const WeightMatrix& W);
 void apply_weights(const WeightMatrix& W, std::span<const float> rest,
                    std::span<const float> motion, std::span<float> out);
 
+/// Which instruction set CompiledWeights::apply runs on.
+enum class KernelIsa : std::uint8_t {
+  best,     ///< avx2_fma when the CPU has AVX2 and FMA (checked at run time), else generic
+  generic,  ///< portable C++ (SSE2 on x86-64): multiply, then add
+  avx2_fma, ///< AVX2 with fused multiply-add (x86-64 only; falls back to generic elsewhere)
+};
+
+/// The per-frame kernel's fast form of `out = rest + W · motion`, derived from the
+/// canonical CSR WeightMatrix and the rest positions once, when a rig is loaded (never
+/// stored in a rig file, never made per frame). The vertices are cut into runs, in
+/// vertex order, of one kind each:
+///
+///   - compute: slices of 8 consecutive vertices (SELL-8 without σ-sorting, since the
+///     output order is fixed): each slice holds the sorted union of its rows' key
+///     points, and for each of those keys its 8 weights contiguously (zero where a row
+///     lacks the key), so one vector load feeds 8 lanes; three accumulators (x, y, z)
+///     take `w · broadcast(motion[key])` per key, are transposed to x y z per vertex and
+///     added to the rest positions;
+///   - constant: every row is empty, or the same single key with the same weight (the
+///     teeth, gums and eyeballs of the ICT head): `out = rest + w · motion[key]` (or a
+///     copy of the rest) streamed 8 vertices at a time;
+///   - copy: every row equals the row of an earlier vertex `s` (sockets and lashes
+///     follow their nearest skin vertex): `out[v] = out[s] + (rest[v] − rest[s])`, the
+///     offset rounded to float once at compile time.
+///
+/// Runs shorter than 8 vertices of the constant or copy kind are folded into compute.
+///
+/// Numerics: compute rows sum their keys in ascending key order (with FMA on the
+/// avx2_fma path) and then add the rest position; constant rows round exactly as
+/// apply_weights does. Against the exact (double) value, every coordinate is within
+/// `(n_v + 4) · 2⁻²⁴ · (|rest[v]| + |rest[s]| + |rest[v] − rest[s]| + Σ_k |W(v,k)| |motion[k]|)`
+/// (n_v the row's entries, s the copied row's vertex, s = v for other rows), which is
+/// the float rounding bound of the CSR kernel with room for the copy's two extra
+/// additions. The result is deterministic: the same inputs give the same bytes on the
+/// same machine and path (generic and avx2_fma may differ in the last bits).
+class CompiledWeights {
+ public:
+  CompiledWeights() = default;
+  /// Compiles W for the rest positions `rest` (3·#V floats, x y z per vertex).
+  /// 	hrow InvalidInputError when rest.size() != 3 · W.rows or W is malformed
+  ///        (row offsets not increasing, a key not below W.cols).
+  CompiledWeights(const WeightMatrix& W, std::span<const float> rest,
+                  KernelIsa isa = KernelIsa::best);
+
+  /// `out[v] = rest[v] + Σ_k W(v, k) · motion[k]` for every vertex (see the class
+  /// comment). No allocation, no locks; safe to call concurrently on one object.
+  /// \pre motion.size() == 3 · cols(), out.size() == 3 · rows(), every motion finite
+  ///      (a non-finite motion may spread to the other rows of its slice: the padding's
+  ///      zero weights multiply it too); `out` does not overlap the object's data.
+  void apply(std::span<const float> motion, std::span<float> out) const;
+
+  std::uint32_t rows() const { return rows_; }
+  std::uint32_t cols() const { return cols_; }
+  /// The path apply runs on (never KernelIsa::best).
+  KernelIsa isa() const { return isa_; }
+
+  /// Bytes one apply reads and writes: the compiled arrays it reads (run table, slice
+  /// offsets, keys, padded weights, copy sources and offsets), the rest positions it
+  /// reads, the earlier outputs the copies read, the motion, and the output it writes.
+  /// Padding counts. The figure a memcpy baseline should move (half read, half written).
+  std::size_t touched_bytes() const;
+
+  /// Counts per kind, for tests and benchmarks.
+  struct Stats {
+    std::uint32_t compute_vertices = 0;
+    std::uint32_t constant_vertices = 0;
+    std::uint32_t copy_vertices = 0;
+    std::uint32_t slices = 0;
+    std::uint32_t slice_keys = 0;  ///< Σ over slices of its key count (8 weights each)
+    std::uint32_t runs = 0;
+  };
+  Stats stats() const;
+
+  enum class RunKind : std::uint8_t { compute, constant, copy };
+  struct Run {
+    RunKind kind = RunKind::compute;
+    std::uint16_t key = 0;      ///< constant: the key (unused when weight is 0)
+    std::uint32_t first = 0;    ///< first vertex
+    std::uint32_t count = 0;    ///< vertices
+    std::uint32_t index = 0;    ///< compute: first slice; copy: first copy entry
+    float weight = 0.0f;        ///< constant: the weight, 0 for a copy of the rest
+  };
+
+ private:
+  std::uint32_t rows_ = 0;
+  std::uint32_t cols_ = 0;
+  KernelIsa isa_ = KernelIsa::generic;
+  std::vector<float> rest_;                  ///< 3·#V, a copy of the rest positions
+  std::vector<Run> runs_;                    ///< in vertex order, covering 0 … #V − 1
+  std::vector<std::uint32_t> slice_begin_;   ///< #slices + 1 offsets into slice_key_
+  std::vector<std::uint16_t> slice_key_;     ///< each slice's keys, ascending
+  std::vector<float> slice_weight_;          ///< 8 per slice key: lane l = row first + l
+  std::vector<std::uint32_t> copy_source_;   ///< #copies: the vertex whose output is copied
+  std::vector<float> copy_offset_;           ///< 3·#copies + 1: rest[v] − rest[s], padded
+};
+
 }  // namespace facerelay

@@ -6,7 +6,14 @@
 //   Remapper/identity          Remapper::apply, R = I, output in the head frame
 //   Remapper/eq6_head_pose     Remapper::apply, eq. (6) and the head pose applied
 //   Remapper/identity_head_pose, Remapper/eq6   the two options one at a time
-//   ApplyWeights               the kernel alone (apply_weights)
+//   CompiledWeights            the kernel Remapper runs (CompiledWeights::apply: the
+//                              rig's W compiled into constant, copy and SELL-8 runs)
+//   MemcpyCompiledTouchedBytes memcpy of half of CompiledWeights::touched_bytes() (its
+//                              run table, slice keys and padded weights, copy sources and
+//                              offsets, the rest and earlier outputs it reads, the motion,
+//                              the output it writes), so it reads and writes that many
+//                              bytes in all: SPEC.md's "same bytes the kernel must touch"
+//   ApplyWeights               the CSR reference kernel alone (apply_weights)
 //   MemcpyTouchedBytes         memcpy of half the bytes apply_weights touches (rest floats
 //                              read + output floats written + W's offsets, keys and
 //                              weights read), so it reads and writes that many bytes in all
@@ -37,6 +44,7 @@
 #include "core/rig.h"
 #include "core/rig_builder.h"
 #include "core/rig_file.h"
+#include "core/weight_matrix.h"
 #include "test_data.h"
 
 namespace {
@@ -154,6 +162,58 @@ void BM_RemapperEq6(benchmark::State& state) {
   remapper_apply(state, facerelay::Retarget::eq6, false);
 }
 BENCHMARK(BM_RemapperEq6)->Name("Remapper/eq6");
+
+void BM_CompiledWeights(benchmark::State& state) {
+  const Fixture& f = fixture();
+  const facerelay::CompiledWeights compiled(f.rig->W, f.rig->rest);
+  std::vector<float> motion(3 * f.rig->marker_count(), 0.1f);
+  std::vector<float> out(f.rig->rest.size());
+  for (auto _ : state) {
+    compiled.apply(motion, out);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  const facerelay::CompiledWeights::Stats s = compiled.stats();
+  state.SetItemsProcessed(state.iterations());
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * compiled.touched_bytes()));
+  state.counters["touched_bytes"] = static_cast<double>(compiled.touched_bytes());
+  state.counters["avx2_fma"] = compiled.isa() == facerelay::KernelIsa::avx2_fma ? 1 : 0;
+  state.counters["compute_vertices"] = s.compute_vertices;
+  state.counters["constant_vertices"] = s.constant_vertices;
+  state.counters["copy_vertices"] = s.copy_vertices;
+  state.counters["slice_keys"] = s.slice_keys;
+}
+BENCHMARK(BM_CompiledWeights)->Name("CompiledWeights");
+
+void BM_CompiledWeightsGeneric(benchmark::State& state) {
+  const Fixture& f = fixture();
+  const facerelay::CompiledWeights compiled(f.rig->W, f.rig->rest, facerelay::KernelIsa::generic);
+  std::vector<float> motion(3 * f.rig->marker_count(), 0.1f);
+  std::vector<float> out(f.rig->rest.size());
+  for (auto _ : state) {
+    compiled.apply(motion, out);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * compiled.touched_bytes()));
+}
+BENCHMARK(BM_CompiledWeightsGeneric)->Name("CompiledWeights/generic");
+
+void BM_MemcpyCompiledTouchedBytes(benchmark::State& state) {
+  const Fixture& f = fixture();
+  const facerelay::CompiledWeights compiled(f.rig->W, f.rig->rest);
+  const std::size_t n = compiled.touched_bytes() / 2;
+  std::vector<char> src(n, 1), dst(n, 0);
+  for (auto _ : state) {
+    std::memcpy(dst.data(), src.data(), n);
+    benchmark::DoNotOptimize(dst.data());
+    benchmark::ClobberMemory();
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * 2 * n));
+}
+BENCHMARK(BM_MemcpyCompiledTouchedBytes)->Name("MemcpyCompiledTouchedBytes");
 
 void BM_ApplyWeights(benchmark::State& state) {
   const Fixture& f = fixture();
