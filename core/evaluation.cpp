@@ -25,7 +25,7 @@ std::vector<Accuracy> evaluate_linear_maps(const FaceModel& model, const MarkerL
   }
   const SynthResult synthesised = synth(model, layout, actor, live_link);
   const Take& markers = synthesised.markers;
-  const GroundTruth truth(model, target, synthesised.expressions);
+  const GroundTruth truth(model, target, synthesised.expressions, options.target_motion_scale);
   const std::size_t frames = markers.frame_count();
   if (options.first_frame >= frames) {
     throw InvalidInputError("evaluate_linear_maps: first frame " +

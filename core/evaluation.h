@@ -27,6 +27,9 @@ struct EvaluationOptions {
   std::size_t first_frame = 0;  ///< first frame of the take scored
   std::size_t frame_count = 0;  ///< frames scored from first_frame; 0: to the end of the take
   AccuracyOptions accuracy;     ///< subsets, units and lip vertices (ICT defaults)
+  /// The diagonal of A in the truth target + A Σ w_e Δ_e: ones for an identity of the
+  /// model, the scale of a target made by scaled_identity().
+  Eigen::Vector3d target_motion_scale = Eigen::Vector3d::Ones();
 };
 
 /// Scores linear maps on one take, all on the same frames in one pass.
@@ -34,7 +37,8 @@ struct EvaluationOptions {
 /// The actor's markers are synthesised from the take (synth() with default options: no
 /// head motion, no noise, no dropout), the marker motions are m = markers − actor at
 /// the marker vertices (#K by 3, the actor's rest markers), and each map predicts the
-/// target surface p = target + W · m; the truth g is GroundTruth's target + Σ w_e Δ_e.
+/// target surface p = target + W · m; the truth g is GroundTruth's target + A Σ w_e Δ_e,
+/// A = diag(options.target_motion_scale).
 /// Frames where the take lost tracking (any marker invalid) are skipped. The rest pose
 /// of the accumulator is `target`.
 /// \param model the ICT model the layout indexes

@@ -393,8 +393,33 @@ SynthResult synth(const FaceModel& model, const MarkerLayout& layout, const Vert
   return result;
 }
 
-GroundTruth::GroundTruth(const FaceModel& model, Vertices target, ExpressionTrack track)
-    : model_(&model), target_(std::move(target)), track_(std::move(track)) {
+Vertices scaled_identity(const Vertices& identity, const Eigen::Vector3d& scale) {
+  for (int c = 0; c < 3; ++c) {
+    if (!(scale[c] > 0.0) || !std::isfinite(scale[c])) {
+      throw InvalidInputError("scaled_identity: scale factor " + std::to_string(c) +
+                              " must be positive and finite, got " + std::to_string(scale[c]));
+    }
+  }
+  if (identity.rows() == 0) throw InvalidInputError("scaled_identity: the identity is empty");
+  const Eigen::RowVector3d centre = box_centre(identity).transpose();
+  const Eigen::RowVector3d a = scale.transpose();
+  Vertices out(identity.rows(), 3);
+  for (Eigen::Index v = 0; v < identity.rows(); ++v)
+    out.row(v) = centre + (identity.row(v) - centre).cwiseProduct(a);
+  return out;
+}
+
+GroundTruth::GroundTruth(const FaceModel& model, Vertices target, ExpressionTrack track,
+                         const Eigen::Vector3d& motion_scale)
+    : model_(&model),
+      target_(std::move(target)),
+      track_(std::move(track)),
+      motion_scale_(motion_scale) {
+  if (!motion_scale_.allFinite()) {
+    throw InvalidInputError("GroundTruth: the motion scale (" + std::to_string(motion_scale_[0]) +
+                            ", " + std::to_string(motion_scale_[1]) + ", " +
+                            std::to_string(motion_scale_[2]) + ") is not finite");
+  }
   if (static_cast<std::size_t>(target_.rows()) != model.vertex_count()) {
     throw InvalidInputError("GroundTruth: the target has " + std::to_string(target_.rows()) +
                             " vertices, the model " + std::to_string(model.vertex_count()));
@@ -419,14 +444,28 @@ std::span<const double> GroundTruth::weights(std::size_t f, const char* function
   return track_.frame(f);
 }
 
+template <typename VertexOf>
+void GroundTruth::scale_motion(Vertices& out, VertexOf vertex) const {
+  if (motion_scale_ == Eigen::Vector3d::Ones()) return;
+  const Eigen::RowVector3d a = motion_scale_.transpose();
+  for (Eigen::Index i = 0; i < out.rows(); ++i) {
+    const Eigen::Index v = vertex(i);
+    out.row(i) = target_.row(v) + (out.row(i) - target_.row(v)).cwiseProduct(a);
+  }
+}
+
 bool GroundTruth::frame(std::size_t f, Vertices& out) const {
   model_->evaluate(target_, weights(f, "GroundTruth::frame"), out);
+  scale_motion(out, [](Eigen::Index i) { return i; });
   return is_valid(f);
 }
 
 bool GroundTruth::frame_at(std::size_t f, std::span<const int> vertex_indices,
                            Vertices& out) const {
   model_->evaluate_at(target_, weights(f, "GroundTruth::frame_at"), vertex_indices, out);
+  scale_motion(out, [&](Eigen::Index i) {
+    return static_cast<Eigen::Index>(vertex_indices[static_cast<std::size_t>(i)]);
+  });
   return is_valid(f);
 }
 

@@ -137,10 +137,28 @@ std::vector<Eigen::Isometry3d> synthetic_head_path(std::span<const double> times
                                                    const Eigen::Vector3d& pivot,
                                                    const SynthOptions& options);
 
+/// A target identity made from `identity` by the known anisotropic scale
+/// A = diag(scale) about the centre c of its bounding box (all vertices):
+///
+///     V' = c + A (V − c).
+///
+/// Its expressions are the scaled ones, so its true surface at weights w is
+/// V' + A Σ_e w_e Δ_e (GroundTruth with motion_scale = scale): a target whose proportions
+/// differ from the actor's by a known amount, where eq. (6)'s retargeting has a known
+/// answer. The centre only translates the result; every figure of the evaluation is
+/// invariant to it.
+/// \param identity #V by 3
+/// \param scale the three factors of A, each positive and finite
+/// 	hrow InvalidInputError when a factor is not positive and finite or identity is empty.
+Vertices scaled_identity(const Vertices& identity, const Eigen::Vector3d& scale);
+
 /// The true surface of a target identity at every frame of a track, computed on demand
 /// frame by frame into the caller's buffer (a take's dense surfaces are never held):
 ///
-///     S_f = target + Σ_e w_e(f) Δ_e.
+///     S_f = target + A Σ_e w_e(f) Δ_e,
+///
+/// A = diag(motion_scale), the identity by default (a target made by scaled_identity
+/// takes its scale).
 ///
 /// The surface is in the model's frame, without head motion (apply SynthResult's
 /// head_poses to compare with a moving result). Keeps a reference to the model, which
@@ -148,13 +166,16 @@ std::vector<Eigen::Isometry3d> synthetic_head_path(std::span<const double> times
 class GroundTruth {
  public:
   /// \pre track's expressions are the model's (as expression_track() gives).
-  /// \throw InvalidInputError when target is not #V by 3 or the track's expression
-  ///        names differ from the model's.
-  GroundTruth(const FaceModel& model, Vertices target, ExpressionTrack track);
+  /// \param motion_scale the diagonal of A (see the class comment)
+  /// \throw InvalidInputError when target is not #V by 3, the track's expression
+  ///        names differ from the model's, or a factor of motion_scale is not finite.
+  GroundTruth(const FaceModel& model, Vertices target, ExpressionTrack track,
+              const Eigen::Vector3d& motion_scale = Eigen::Vector3d::Ones());
 
   std::size_t frame_count() const { return track_.frame_count(); }
   const ExpressionTrack& expressions() const { return track_; }
   const Vertices& target() const { return target_; }
+  const Eigen::Vector3d& motion_scale() const { return motion_scale_; }
   /// Whether frame f has a truth (tracking was not lost).
   bool is_valid(std::size_t f) const { return track_.frame_valid[f] != 0; }
 
@@ -168,10 +189,14 @@ class GroundTruth {
 
  private:
   std::span<const double> weights(std::size_t f, const char* function) const;
+  /// out.row(i) ← target.row(v_i) + A (out.row(i) − target.row(v_i)), v_i = vertex(i).
+  template <typename VertexOf>
+  void scale_motion(Vertices& out, VertexOf vertex) const;
 
   const FaceModel* model_;
   Vertices target_;
   ExpressionTrack track_;
+  Eigen::Vector3d motion_scale_ = Eigen::Vector3d::Ones();
 };
 
 }  // namespace facerelay

@@ -20,12 +20,14 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <numbers>
 #include <optional>
 #include <set>
 #include <span>
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -63,8 +65,9 @@ constexpr const char* kUsage = R"(usage:
                         [build options]
   facerelay-rig eval    --rig R.rig --kit DIR --layout L.json --actor A.obj --target T.obj
                         --take TAKE.csv --json OUT.json [--frames N] [--noise-mm S]
-                        [--head-motion] [--dropout-rate R] [--seed N]
-                        [--retarget identity|eq6]
+                        [--head-motion] [--head-translation-mm T] [--head-rotation-deg D]
+                        [--dropout-rate R] [--seed N] [--compare-clean]
+                        [--retarget identity|eq6|both] [--target-scale SX,SY,SZ]
   facerelay-rig apply   --rig R.rig --take T.{c3d,trc} --out X.frvc [--neutral-frame N]
                         [--apply-head-pose] [--obj-every N DIR] [--mesh M.obj]
                         [--rig-units cm|mm|m] [--retarget identity|eq6]
@@ -75,6 +78,9 @@ build options (defaults in brackets):
   --band-width-key-edges X  eq. (5)'s d_ext in mean key edge angles [2]
   --smoothing N             eq. (1) smoothing sweeps of the weights [2]
   --no-lip-masks            let upper- and lower-lip key points move both lips
+  --scale SX,SY,SZ          build on the mesh scaled by diag(SX, SY, SZ) about the centre of
+                            its bounding box (a target of known proportions for eval's
+                            --target-scale) [none]
 
 inspect writes, with per-vertex colours: sphere.ply (the parameterized positions, off-skin
   vertices at the centre), classes.ply (inside green, band edge orange, band corner
@@ -84,11 +90,22 @@ inspect writes, with per-vertex colours: sphere.ply (the parameterized positions
 
 eval scores the rig ("method") and the baselines nearest, rbf and biharmonic on the same
   frames: the take drives the actor (markers) and the target (ground truth). With
-  --noise-mm, --head-motion (synthetic, 10 mm and 10 deg bounds), --dropout-rate or
-  --retarget eq6 every method runs through the runtime (Remapper: head stabilisation, gap
-  filling), calibrated on the actor's neutral.
-  --frames N      score the first N frames only [all]
-  --seed N        seed of noise, dropouts and head motion [1]
+  --noise-mm, --head-motion, --dropout-rate or --retarget eq6|both every method runs
+  through the runtime (Remapper: head stabilisation, gap filling), calibrated on the
+  actor's neutral. JSON objects carry "retarget" and "markers" (exact, perturbed, clean).
+  --frames N                score the first N frames only [all]
+  --seed N                  seed of noise, dropouts and head motion [1]
+  --head-translation-mm T   bound of the synthetic head travel per axis; implies
+                            --head-motion [10]
+  --head-rotation-deg D     bound of the synthetic yaw, pitch and roll; implies
+                            --head-motion [10]
+  --compare-clean           also score every method on the clean markers (same frames,
+                            same runtime; named NAME_clean) and print perturbed / clean
+  --retarget both           every method with eq. (6) on and off in one run, named
+                            NAME_eq6 and NAME_identity [identity]
+  --target-scale SX,SY,SZ   the target is --target scaled by A = diag(SX, SY, SZ) about its
+                            bounding-box centre, its truth target + A·Σ w Δ; --rig must
+                            be built with --scale SX,SY,SZ
 
 apply calibrates on frame --neutral-frame [0] and writes every frame to an FRVC vertex
   cache (lost frames hold the previous output); --obj-every N DIR also writes every N-th
@@ -177,7 +194,7 @@ double seconds_since(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }
 
-const std::vector<std::string> kBuildValued = {"--band-width-key-edges", "--smoothing"};
+const std::vector<std::string> kBuildValued = {"--band-width-key-edges", "--smoothing", "--scale"};
 const std::vector<std::string> kBuildFlags = {"--ict", "--no-lip-masks"};
 
 /// The build options of a command line, checked before any file is read.
@@ -186,7 +203,10 @@ struct BuildChoices {
   std::optional<double> band_width_key_edges;
   std::optional<int> smoothing;
   bool has_lip_masks = true;
+  std::optional<Eigen::Vector3d> scale;  ///< --scale: the mesh scaled by scaled_identity first
 };
+
+Eigen::Vector3d parse_scale(const std::string& option, const std::string& text);
 
 BuildChoices build_choices(const Options& options) {
   BuildChoices c;
@@ -203,6 +223,7 @@ BuildChoices build_choices(const Options& options) {
     c.smoothing = static_cast<int>(n);
   }
   c.has_lip_masks = !options.has("--no-lip-masks");
+  if (options.has("--scale")) c.scale = parse_scale("--scale", options.values.at("--scale"));
   return c;
 }
 
@@ -294,7 +315,8 @@ int run_build(const std::vector<std::string>& args) {
   const BuildChoices choices = build_choices(options);
 
   Clock::time_point start = Clock::now();
-  const PolygonMesh mesh = read_obj(mesh_path);
+  PolygonMesh mesh = read_obj(mesh_path);
+  if (choices.scale) mesh.V = scaled_identity(mesh.V, *choices.scale);
   const MarkerLayout layout = read_marker_layout(layout_path);
   const double read_s = seconds_since(start);
   std::string description;
@@ -309,6 +331,10 @@ int run_build(const std::vector<std::string>& args) {
 
   std::printf("build %s -> %s\n", mesh_path.string().c_str(), out_path.string().c_str());
   std::printf("  mesh         %zu vertices, %zu faces\n", mesh.vertex_count(), mesh.face_count());
+  if (choices.scale) {
+    std::printf("  scaled       by diag(%g, %g, %g) about its bounding-box centre (--scale)\n",
+                (*choices.scale)[0], (*choices.scale)[1], (*choices.scale)[2]);
+  }
   std::printf("  layout       %s: %zu markers, %zu key triangles\n", layout.name.c_str(),
               layout.markers.size(), layout.key_triangles.size());
   std::printf("  options      %s\n", description.c_str());
@@ -345,7 +371,8 @@ int run_inspect(const std::vector<std::string>& args) {
   const BuildChoices choices = build_choices(options);
 
   const Rig rig = read_rig(rig_path);
-  const PolygonMesh mesh = read_obj(mesh_path);
+  PolygonMesh mesh = read_obj(mesh_path);
+  if (choices.scale) mesh.V = scaled_identity(mesh.V, *choices.scale);
   const MarkerLayout layout = read_marker_layout(layout_path);
   if (rig.vertex_count != mesh.vertex_count() || rig.marker_names.size() != layout.markers.size()) {
     throw InvalidInputError(
@@ -488,11 +515,17 @@ int run_inspect(const std::vector<std::string>& args) {
   return 0;
 }
 
-/// The figures of `a` as the eval JSON object, named `method`.
-std::string json_object(const Accuracy& a, const std::string& method) {
+/// The figures of `a` as the eval JSON object, named `method`, with `extra` (a JSON
+/// fragment `"key": value, …`, or empty) appended as further fields.
+std::string json_object(const Accuracy& a, const std::string& method, const std::string& extra) {
   Accuracy named = a;
   named.method = method;
-  return named.to_json();
+  std::string object = named.to_json();
+  if (!extra.empty() && !object.empty() && object.back() == '}') {
+    object.pop_back();
+    object += "," + extra + "}";
+  }
+  return object;
 }
 
 /// The names eval reports the baselines under.
@@ -500,12 +533,107 @@ std::string report_name(const std::string& baseline) {
   return baseline == "nearest_marker" ? "nearest" : baseline;
 }
 
+/// The diagonal of an anisotropic scale written "sx,sy,sz", each factor positive.
+Eigen::Vector3d parse_scale(const std::string& option, const std::string& text) {
+  Eigen::Vector3d scale;
+  std::size_t begin = 0;
+  for (int c = 0; c < 3; ++c) {
+    const std::size_t comma = text.find(',', begin);
+    if ((c < 2) != (comma != std::string::npos)) {
+      throw UsageError("option " + option + " needs three factors sx,sy,sz, got '" + text + "'");
+    }
+    scale[c] = parse_number(option, text.substr(begin, c < 2 ? comma - begin : std::string::npos));
+    if (!(scale[c] > 0.0)) {
+      throw UsageError("option " + option + " needs positive factors, got '" + text + "'");
+    }
+    begin = comma + 1;
+  }
+  return scale;
+}
+
+/// Which retargeting eval runs the maps with: one of them, or both in the same run.
+enum class RetargetChoice { identity, eq6, both };
+
+RetargetChoice parse_retarget_choice(const std::string& text) {
+  if (text == "identity") return RetargetChoice::identity;
+  if (text == "eq6") return RetargetChoice::eq6;
+  if (text == "both") return RetargetChoice::both;
+  throw UsageError("option --retarget takes identity, eq6 or both, got '" + text + "'");
+}
+
+const char* retarget_name(Retarget r) { return r == Retarget::eq6 ? "eq6" : "identity"; }
+
+/// One line of eval's report: a linear map, on the perturbed markers or the clean
+/// reference, exactly (m = markers − actor neutral) or through its own Remapper.
+struct Scorer {
+  std::string name;                  ///< the JSON "method"
+  std::size_t map = 0;               ///< index into the maps
+  Retarget retarget = Retarget::identity;
+  bool is_perturbed = true;          ///< false: the clean reference of --compare-clean
+  std::optional<Remapper> remapper;  ///< the runtime path; empty on the exact path
+  AccuracyAccumulator accumulator;
+};
+
+/// What the perturbations did to the markers on the scored frames, measured against the
+/// clean take: the check that the options perturb by the stated amounts.
+struct PerturbationMeasure {
+  double noise_sum_squares = 0.0;  ///< Σ |p − pose · c|² over valid samples, cm²
+  std::size_t valid_samples = 0;
+  std::size_t samples = 0;            ///< marker samples of the scored frames
+  double max_translation_mm = 0.0;    ///< largest |component| of the pivot's travel
+  double max_rotation_deg = 0.0;      ///< largest |yaw|, |pitch| or |roll|
+
+  double noise_rms_mm() const {
+    return valid_samples ? 10.0 * std::sqrt(noise_sum_squares / (3.0 * valid_samples)) : 0.0;
+  }
+  double dropout_fraction() const {
+    return samples ? 1.0 - static_cast<double>(valid_samples) / static_cast<double>(samples) : 0.0;
+  }
+  /// Adds one pose: R = Ry(yaw) Rx(pitch) Rz(roll) about the pivot, then d (face_kit.h).
+  void add_pose(const Eigen::Isometry3d& pose, const Eigen::Vector3d& pivot) {
+    const Eigen::Matrix3d R = pose.linear();
+    const Eigen::Vector3d d = pose * pivot - pivot;
+    max_translation_mm = std::max(max_translation_mm, 10.0 * d.cwiseAbs().maxCoeff());
+    const double pitch = std::asin(std::clamp(-R(1, 2), -1.0, 1.0));
+    const double yaw = std::atan2(R(0, 2), R(2, 2));
+    const double roll = std::atan2(R(1, 0), R(1, 1));
+    const double most = std::max({std::abs(yaw), std::abs(pitch), std::abs(roll)});
+    max_rotation_deg = std::max(max_rotation_deg, most * 180.0 / std::numbers::pi);
+  }
+};
+
+/// How far the HeadStabilizer's fitted poses are from the true ones: the rotation angle
+/// of R_fit R_trueᵀ and the distance between the two images of the pivot.
+struct PoseError {
+  double sum_squared_deg = 0.0;
+  double max_deg = 0.0;
+  double sum_squared_mm = 0.0;
+  double max_mm = 0.0;
+  std::size_t frames = 0;
+
+  void add(const RigidTransform& fit, const Eigen::Isometry3d& truth,
+           const Eigen::Vector3d& pivot) {
+    const Eigen::Matrix3d E = fit.R * truth.linear().transpose();
+    const double deg =
+        std::acos(std::clamp(0.5 * (E.trace() - 1.0), -1.0, 1.0)) * 180.0 / std::numbers::pi;
+    const double mm = 10.0 * (fit.apply(pivot) - truth * pivot).norm();
+    sum_squared_deg += deg * deg;
+    sum_squared_mm += mm * mm;
+    max_deg = std::max(max_deg, deg);
+    max_mm = std::max(max_mm, mm);
+    ++frames;
+  }
+  double rms_deg() const { return frames ? std::sqrt(sum_squared_deg / frames) : 0.0; }
+  double rms_mm() const { return frames ? std::sqrt(sum_squared_mm / frames) : 0.0; }
+};
+
 int run_eval(const std::vector<std::string>& args) {
-  const Options options =
-      parse_options(args,
-                    {"--rig", "--kit", "--layout", "--actor", "--target", "--take", "--json",
-                     "--frames", "--noise-mm", "--dropout-rate", "--seed", "--retarget"},
-                    {"--head-motion"});
+  const Options options = parse_options(
+      args,
+      {"--rig", "--kit", "--layout", "--actor", "--target", "--take", "--json", "--frames",
+       "--noise-mm", "--dropout-rate", "--seed", "--retarget", "--head-translation-mm",
+       "--head-rotation-deg", "--target-scale"},
+      {"--head-motion", "--compare-clean"});
   const fs::path rig_path = options.required("eval", "--rig");
   const fs::path kit_path = options.required("eval", "--kit");
   const fs::path layout_path = options.required("eval", "--layout");
@@ -532,24 +660,36 @@ int run_eval(const std::vector<std::string>& args) {
   if (options.has("--seed"))
     synth_options.seed = parse_count("--seed", options.values.at("--seed"));
   if (options.has("--head-motion")) synth_options.head_motion = HeadMotion::Synthetic;
-  RemapperOptions remapper_options;
-  if (options.has("--retarget")) {
-    const std::string& r = options.values.at("--retarget");
-    if (r == "eq6") {
-      remapper_options.retarget = Retarget::eq6;
-    } else if (r != "identity") {
-      throw UsageError("option --retarget takes identity or eq6, got '" + r + "'");
-    }
+  for (const auto& [name, bound] :
+       {std::pair<std::string, double*>{"--head-translation-mm", &synth_options.head_translation_mm},
+        std::pair<std::string, double*>{"--head-rotation-deg", &synth_options.head_rotation_deg}}) {
+    if (!options.has(name)) continue;
+    *bound = parse_number(name, options.values.at(name));
+    if (*bound < 0.0) throw UsageError("option " + name + " must be >= 0");
+    synth_options.head_motion = HeadMotion::Synthetic;
   }
-  const bool is_runtime = synth_options.noise_mm > 0.0 || synth_options.dropout_rate > 0.0 ||
-                          synth_options.head_motion != HeadMotion::None ||
-                          remapper_options.retarget != Retarget::identity;
+  RetargetChoice retarget_choice = RetargetChoice::identity;
+  if (options.has("--retarget"))
+    retarget_choice = parse_retarget_choice(options.values.at("--retarget"));
+  std::optional<Eigen::Vector3d> target_scale;
+  if (options.has("--target-scale"))
+    target_scale = parse_scale("--target-scale", options.values.at("--target-scale"));
+  const bool is_perturbed = synth_options.noise_mm > 0.0 || synth_options.dropout_rate > 0.0 ||
+                            synth_options.head_motion != HeadMotion::None;
+  const bool is_runtime = is_perturbed || retarget_choice != RetargetChoice::identity;
+  const bool compare_clean = options.has("--compare-clean");
+  if (compare_clean && !is_perturbed) {
+    throw UsageError(
+        "option --compare-clean needs a perturbation (--noise-mm, --head-motion or "
+        "--dropout-rate)");
+  }
 
   Clock::time_point start = Clock::now();
   const FaceModel model(kit_path);
   const MarkerLayout layout = read_marker_layout(layout_path);
   const Vertices actor = read_obj_vertices(actor_path);
-  const PolygonMesh target = read_obj(target_path);
+  PolygonMesh target = read_obj(target_path);
+  if (target_scale) target.V = scaled_identity(target.V, *target_scale);
   const Take take = read_live_link_csv(take_path);
   auto rig = std::make_shared<Rig>(read_rig(rig_path));
   const double load_s = seconds_since(start);
@@ -583,8 +723,11 @@ int run_eval(const std::vector<std::string>& args) {
     }
   }
   if (rest_difference > 1e-4) {
-    throw InvalidInputError(who + " was not built on target '" + target_path.string() +
-                            "': rest positions differ by up to " + std::to_string(rest_difference));
+    throw InvalidInputError(who + " was not built on target '" + target_path.string() + "'" +
+                            (target_scale ? " scaled by --target-scale (build it with the same "
+                                            "factors as --scale)"
+                                          : "") +
+                            ": rest positions differ by up to " + std::to_string(rest_difference));
   }
 
   start = Clock::now();
@@ -608,22 +751,29 @@ int run_eval(const std::vector<std::string>& args) {
   using RowMajorMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   std::vector<RowMajorMatrix> dense(maps.size());
   std::vector<std::uint8_t> is_sparse(maps.size(), 0);
-  for (std::size_t i = 0; i < maps.size(); ++i) {
-    const Eigen::MatrixXd top = maps[i].W.topRows(S);
-    if ((top.array() != 0.0).count() < top.size() / 5) {
-      sparse[i] = top.sparseView();
-      is_sparse[i] = 1;
-    } else {
-      dense[i] = top;
+  if (!is_runtime) {
+    for (std::size_t i = 0; i < maps.size(); ++i) {
+      const Eigen::MatrixXd top = maps[i].W.topRows(S);
+      if ((top.array() != 0.0).count() < top.size() / 5) {
+        sparse[i] = top.sparseView();
+        is_sparse[i] = 1;
+      } else {
+        dense[i] = top;
+      }
     }
   }
 
+  // The perturbed take, and the clean one it is measured against (same frames, same
+  // expressions: only the perturbations differ).
   const SynthResult synthesised = synth(model, layout, actor, take, synth_options);
   const Take& markers = synthesised.markers;
-  // The truth S_f = target + Σ_e w_e Δ_e on the first S vertices (GroundTruth's sum as
-  // one product with the deltas' first 3·S rows).
+  std::optional<SynthResult> clean;
+  if (is_perturbed) clean = synth(model, layout, actor, take, SynthOptions{});
+  // The truth S_f = target + A Σ_e w_e Δ_e on the first S vertices (GroundTruth's sum as
+  // one product with the deltas' first 3·S rows; A = diag(--target-scale) or I).
   const ExpressionTrack& track = synthesised.expressions;
   const Eigen::MatrixXd deltas = model.deltas().topRows(3 * S).cast<double>();
+  const Eigen::Vector3d motion_scale = target_scale.value_or(Eigen::Vector3d::Ones());
   const std::size_t K = layout.markers.size();
   Eigen::Matrix<double, Eigen::Dynamic, 3> rest_markers(K, 3);
   std::vector<Eigen::Vector3d> neutral(K);
@@ -631,33 +781,58 @@ int run_eval(const std::vector<std::string>& args) {
     neutral[k] = actor.row(layout.markers[k].vertex).transpose();
     rest_markers.row(static_cast<Eigen::Index>(k)) = neutral[k].transpose();
   }
-  // The runtime path: every method through a Remapper of the same rig with its own W,
-  // calibrated on the actor's exact neutral.
-  std::vector<Remapper> remappers;
-  if (is_runtime) {
-    for (const LinearMap& map : maps) {
-      std::shared_ptr<const Rig> map_rig = rig;
-      if (map.method != "method") {
-        auto copy = std::make_shared<Rig>(*rig);
-        copy->W = weight_matrix(Eigen::SparseMatrix<double, Eigen::RowMajor>(map.W.sparseView()));
-        map_rig = copy;
+
+  // The scorers: every map, with each retargeting asked for, on the perturbed markers
+  // and (--compare-clean) on the clean ones. On the runtime path each has a Remapper of
+  // the same rig with its own W, calibrated on the actor's exact neutral.
+  std::vector<Retarget> retargets;
+  if (retarget_choice != RetargetChoice::identity) retargets.push_back(Retarget::eq6);
+  if (retarget_choice != RetargetChoice::eq6) retargets.push_back(Retarget::identity);
+  std::vector<std::shared_ptr<const Rig>> map_rigs;
+  for (const LinearMap& map : maps) {
+    if (!is_runtime) break;
+    if (map.method == "method") {
+      map_rigs.push_back(rig);
+      continue;
+    }
+    auto copy = std::make_shared<Rig>(*rig);
+    copy->W = weight_matrix(Eigen::SparseMatrix<double, Eigen::RowMajor>(map.W.sparseView()));
+    map_rigs.push_back(copy);
+  }
+  std::vector<Scorer> scorers;
+  for (std::size_t i = 0; i < maps.size(); ++i) {
+    for (const Retarget r : retargets) {
+      for (const bool perturbed : {true, false}) {
+        if (!perturbed && !compare_clean) continue;
+        std::string name = maps[i].method;
+        if (retarget_choice == RetargetChoice::both) name += std::string("_") + retarget_name(r);
+        if (!perturbed) name += "_clean";
+        Scorer scorer{name, i, r, perturbed, std::nullopt,
+                      AccuracyAccumulator(target_rows, accuracy)};
+        if (is_runtime) {
+          RemapperOptions remapper_options;
+          remapper_options.retarget = r;
+          scorer.remapper.emplace(map_rigs[i], remapper_options);
+          scorer.remapper->calibrate(neutral);
+        }
+        scorers.push_back(std::move(scorer));
       }
-      remappers.emplace_back(map_rig, remapper_options);
-      remappers.back().calibrate(neutral);
     }
   }
-  std::vector<AccuracyAccumulator> accumulators;
-  for (std::size_t i = 0; i < maps.size(); ++i) accumulators.emplace_back(target_rows, accuracy);
+
   const std::size_t frames = markers.frame_count();
   const std::size_t end =
       evaluation.frame_count == 0 ? frames : std::min(frames, evaluation.frame_count);
-  std::vector<Eigen::Vector3d> frame(K);
-  std::vector<std::uint8_t> validity(K);
+  std::vector<Eigen::Vector3d> frame(K), clean_frame(K);
+  std::vector<std::uint8_t> validity(K), clean_validity(K);
   std::vector<float> out(3 * static_cast<std::size_t>(rig->vertex_count));
   Eigen::Matrix<double, Eigen::Dynamic, 3> motion(K, 3);
   Vertices true_rows(S, 3), predicted(S, 3);
   Eigen::VectorXd true_flat(3 * S);
   std::size_t filled = 0, pose_holds = 0;
+  PerturbationMeasure measure;
+  PoseError perturbed_pose_error, clean_pose_error;  // of the method's Remappers
+  const Eigen::Isometry3d still = Eigen::Isometry3d::Identity();
   for (std::size_t f = 0; f < end; ++f) {
     if (markers.frame_valid[f] == 0) continue;
     bool is_complete = true;
@@ -670,21 +845,46 @@ int run_eval(const std::vector<std::string>& args) {
     // runtime fills the gaps.
     if (!is_runtime && !is_complete) continue;
     if (track.frame_valid[f] == 0) continue;
+    if (clean) {
+      const Eigen::Isometry3d& pose = synthesised.head_poses[f];
+      measure.add_pose(pose, synthesised.pivot);
+      for (std::size_t k = 0; k < K; ++k) {
+        clean_frame[k] = clean->markers.position(f, k);
+        clean_validity[k] = clean->markers.is_valid(f, k) ? 1 : 0;
+        ++measure.samples;
+        if (validity[k] == 0 || clean_validity[k] == 0) continue;
+        ++measure.valid_samples;
+        measure.noise_sum_squares += (frame[k] - pose * clean_frame[k]).squaredNorm();
+      }
+    }
     const std::span<const double> w = track.frame(f);
     true_flat.noalias() =
         deltas * Eigen::Map<const Eigen::VectorXd>(w.data(), static_cast<Eigen::Index>(w.size()));
-    true_rows = target_rows + Eigen::Map<const Vertices>(true_flat.data(), S, 3);
+    true_rows = Eigen::Map<const Vertices>(true_flat.data(), S, 3);
+    for (int c = 0; c < 3; ++c) true_rows.col(c) *= motion_scale[c];
+    true_rows += target_rows;
     if (!is_runtime) {
       for (std::size_t k = 0; k < K; ++k)
         motion.row(static_cast<Eigen::Index>(k)) =
             frame[k].transpose() - rest_markers.row(static_cast<Eigen::Index>(k));
     }
-    for (std::size_t i = 0; i < maps.size(); ++i) {
-      if (is_runtime) {
-        const FrameResult r = remappers[i].apply(frame, validity, out);
-        if (i == 0) {
+    for (std::size_t s = 0; s < scorers.size(); ++s) {
+      Scorer& scorer = scorers[s];
+      const std::size_t i = scorer.map;
+      if (scorer.remapper) {
+        const FrameResult r = scorer.is_perturbed
+                                  ? scorer.remapper->apply(frame, validity, out)
+                                  : scorer.remapper->apply(clean_frame, clean_validity, out);
+        if (s == 0) {
           filled += static_cast<std::size_t>(r.filled);
           pose_holds += r.head_fit_ok ? 0 : 1;
+        }
+        if (scorer.map == 0 && scorer.retarget == scorers[0].retarget) {
+          if (scorer.is_perturbed) {
+            perturbed_pose_error.add(r.head_pose, synthesised.head_poses[f], synthesised.pivot);
+          } else {
+            clean_pose_error.add(r.head_pose, still, synthesised.pivot);
+          }
         }
         for (Eigen::Index v = 0; v < S; ++v) {
           for (int c = 0; c < 3; ++c) predicted(v, c) = out[static_cast<std::size_t>(3 * v + c)];
@@ -697,18 +897,43 @@ int run_eval(const std::vector<std::string>& args) {
         predicted.noalias() = dense[i].lazyProduct(motion);
         predicted += target_rows;
       }
-      accumulators[i].add_frame(predicted, true_rows);
+      scorer.accumulator.add_frame(predicted, true_rows);
     }
   }
   std::vector<Accuracy> results;
-  for (std::size_t i = 0; i < maps.size(); ++i)
-    results.push_back(accumulators[i].result(maps[i].method));
+  for (const Scorer& scorer : scorers) results.push_back(scorer.accumulator.result(scorer.name));
   const double evaluate_s = seconds_since(start);
 
+  // The clean reference of each perturbed scorer (--compare-clean).
+  const auto clean_of = [&](std::size_t s) -> std::optional<std::size_t> {
+    for (std::size_t t = 0; t < scorers.size(); ++t) {
+      if (!scorers[t].is_perturbed && scorers[t].map == scorers[s].map &&
+          scorers[t].retarget == scorers[s].retarget)
+        return t;
+    }
+    return std::nullopt;
+  };
+  const auto ratio = [](double a, double b) { return b > 0.0 ? a / b : 0.0; };
+
   std::string json = "[\n";
-  for (std::size_t i = 0; i < results.size(); ++i) {
-    json +=
-        "  " + json_object(results[i], maps[i].method) + (i + 1 < results.size() ? ",\n" : "\n");
+  for (std::size_t s = 0; s < scorers.size(); ++s) {
+    std::string extra = std::string("\"retarget\":\"") + retarget_name(scorers[s].retarget) +
+                        "\",\"markers\":\"" +
+                        (!is_perturbed ? "exact" : scorers[s].is_perturbed ? "perturbed" : "clean") +
+                        "\"";
+    if (const auto c = clean_of(s); c && scorers[s].is_perturbed) {
+      const Accuracy& a = results[s];
+      const Accuracy& b = results[*c];
+      char line[320];
+      std::snprintf(line, sizeof line,
+                    ",\"ratio_to_clean\":{\"rel_rms_narrow\":%.6g,\"rel_rms_skin\":%.6g,"
+                    "\"p95_mm\":%.6g,\"lip_gap_p95_mm\":%.6g}",
+                    ratio(a.rel_rms_narrow, b.rel_rms_narrow), ratio(a.rel_rms_skin, b.rel_rms_skin),
+                    ratio(a.p95_mm, b.p95_mm), ratio(a.lip_gap_p95_mm, b.lip_gap_p95_mm));
+      extra += line;
+    }
+    json += "  " + json_object(results[s], scorers[s].name, extra) +
+            (s + 1 < results.size() ? ",\n" : "\n");
   }
   json += "]\n";
   if (json_path.has_parent_path()) fs::create_directories(json_path.parent_path());
@@ -720,38 +945,108 @@ int run_eval(const std::vector<std::string>& args) {
   std::printf("eval %s on %s: actor %s, target %s\n", rig_path.filename().string().c_str(),
               take_path.filename().string().c_str(), actor_path.filename().string().c_str(),
               target_path.filename().string().c_str());
+  if (target_scale) {
+    std::printf(
+        "  target       scaled by A = diag(%g, %g, %g) about its bounding-box centre; truth "
+        "target + A·Σ w Δ\n",
+        (*target_scale)[0], (*target_scale)[1], (*target_scale)[2]);
+  }
+  const std::string retarget_text = retarget_choice == RetargetChoice::both ? "eq6 and identity"
+                                    : retarget_choice == RetargetChoice::eq6 ? "eq6"
+                                                                             : "identity";
   if (is_runtime) {
+    char head[96] = "none";
+    if (synth_options.head_motion == HeadMotion::Synthetic) {
+      std::snprintf(head, sizeof head, "synthetic (bounds %g mm, %g deg)",
+                    synth_options.head_translation_mm, synth_options.head_rotation_deg);
+    }
     std::printf(
         "  path         runtime (Remapper, retarget %s): noise %g mm, head motion %s, dropout "
         "rate %g, seed %llu; %zu markers filled, %zu frames held the previous head pose\n",
-        remapper_options.retarget == Retarget::eq6 ? "eq6" : "identity", synth_options.noise_mm,
-        synth_options.head_motion == HeadMotion::Synthetic ? "synthetic" : "none",
-        synth_options.dropout_rate, static_cast<unsigned long long>(synth_options.seed), filled,
-        pose_holds);
+        retarget_text.c_str(), synth_options.noise_mm, head, synth_options.dropout_rate,
+        static_cast<unsigned long long>(synth_options.seed), filled, pose_holds);
   } else {
     std::printf(
         "  path         exact markers, m = markers - actor neutral (as evaluate_linear_maps)\n");
   }
-  std::printf("  %-12s %7s %15s %13s %8s %8s %15s %15s\n", "method", "frames", "rel_rms_narrow",
+  if (is_perturbed) {
+    std::printf(
+        "  measured     on the scored frames: noise %.3f mm rms per axis, head travel up to "
+        "%.3f mm per axis and %.3f deg per angle, %.2f%% of marker samples dropped\n",
+        measure.noise_rms_mm(), measure.max_translation_mm, measure.max_rotation_deg,
+        100.0 * measure.dropout_fraction());
+  }
+  if (perturbed_pose_error.frames) {
+    std::printf(
+        "  head fit     fitted vs true pose (method's Remapper), rotation rms %.3f / max %.3f "
+        "deg, pivot rms %.3f / max %.3f mm",
+        perturbed_pose_error.rms_deg(), perturbed_pose_error.max_deg,
+        perturbed_pose_error.rms_mm(), perturbed_pose_error.max_mm);
+    if (clean_pose_error.frames) {
+      std::printf("; on the clean markers (true pose still) %.3f / %.3f deg, %.3f / %.3f mm",
+                  clean_pose_error.rms_deg(), clean_pose_error.max_deg, clean_pose_error.rms_mm(),
+                  clean_pose_error.max_mm);
+    }
+    std::printf("\n");
+  }
+  std::printf("  %-26s %7s %15s %13s %8s %8s %15s %15s\n", "method", "frames", "rel_rms_narrow",
               "rel_rms_skin", "p95_mm", "max_mm", "lip_gap_p50_mm", "lip_gap_p95_mm");
-  for (std::size_t i = 0; i < results.size(); ++i) {
-    const Accuracy& a = results[i];
-    std::printf("  %-12s %7zu %15.4f %13.4f %8.3f %8.3f %15.3f %15.3f\n", maps[i].method.c_str(),
+  for (std::size_t s = 0; s < results.size(); ++s) {
+    const Accuracy& a = results[s];
+    std::printf("  %-26s %7zu %15.4f %13.4f %8.3f %8.3f %15.3f %15.3f\n", scorers[s].name.c_str(),
                 a.frames, a.rel_rms_narrow, a.rel_rms_skin, a.p95_mm, a.max_mm, a.lip_gap_p50_mm,
                 a.lip_gap_p95_mm);
   }
-  double best_baseline = std::numeric_limits<double>::infinity();
-  std::string best_name;
-  for (std::size_t i = 1; i < results.size(); ++i) {
-    if (results[i].rel_rms_narrow < best_baseline) {
-      best_baseline = results[i].rel_rms_narrow;
-      best_name = maps[i].method;
+  // The method against the best baseline of the same retargeting and markers.
+  for (std::size_t s = 0; s < scorers.size(); ++s) {
+    if (scorers[s].map != 0) continue;
+    double best_baseline = std::numeric_limits<double>::infinity();
+    std::string best_name;
+    for (std::size_t t = 0; t < scorers.size(); ++t) {
+      if (scorers[t].map == 0 || scorers[t].retarget != scorers[s].retarget ||
+          scorers[t].is_perturbed != scorers[s].is_perturbed)
+        continue;
+      if (results[t].rel_rms_narrow < best_baseline) {
+        best_baseline = results[t].rel_rms_narrow;
+        best_name = scorers[t].name;
+      }
+    }
+    std::printf(
+        "  %s / best baseline (%s) narrow rel RMS: %.3f (target <= 0.75); lip gap p95 %.2f "
+        "mm (target < 4)\n",
+        scorers[s].name.c_str(), best_name.c_str(), results[s].rel_rms_narrow / best_baseline,
+        results[s].lip_gap_p95_mm);
+  }
+  if (retarget_choice == RetargetChoice::both) {
+    for (std::size_t s = 0; s < scorers.size(); ++s) {
+      if (scorers[s].retarget != Retarget::eq6) continue;
+      for (std::size_t t = 0; t < scorers.size(); ++t) {
+        if (scorers[t].retarget != Retarget::identity || scorers[t].map != scorers[s].map ||
+            scorers[t].is_perturbed != scorers[s].is_perturbed)
+          continue;
+        const Accuracy& a = results[s];
+        const Accuracy& b = results[t];
+        std::printf(
+            "  eq. (6)      %s on / off: narrow %.4f / %.4f, skin %.4f / %.4f, p95 %.3f / %.3f "
+            "mm, lip gap p95 %.3f / %.3f mm\n",
+            maps[scorers[s].map].method.c_str(), a.rel_rms_narrow, b.rel_rms_narrow,
+            a.rel_rms_skin, b.rel_rms_skin, a.p95_mm, b.p95_mm, a.lip_gap_p95_mm,
+            b.lip_gap_p95_mm);
+      }
     }
   }
-  std::printf(
-      "  method / best baseline (%s) narrow rel RMS: %.3f (target <= 0.75); lip gap p95 %.2f "
-      "mm (target < 4)\n",
-      best_name.c_str(), results[0].rel_rms_narrow / best_baseline, results[0].lip_gap_p95_mm);
+  for (std::size_t s = 0; s < scorers.size(); ++s) {
+    const auto c = clean_of(s);
+    if (!c || !scorers[s].is_perturbed) continue;
+    const Accuracy& a = results[s];
+    const Accuracy& b = results[*c];
+    std::printf(
+        "  robustness   %s perturbed / clean: narrow %.3f, skin %.3f, p95 %.3f, lip gap p95 "
+        "%.3f (target <= 1.3)\n",
+        scorers[s].name.c_str(), ratio(a.rel_rms_narrow, b.rel_rms_narrow),
+        ratio(a.rel_rms_skin, b.rel_rms_skin), ratio(a.p95_mm, b.p95_mm),
+        ratio(a.lip_gap_p95_mm, b.lip_gap_p95_mm));
+  }
   std::printf("  time         load %.2f s, baselines %.2f s, evaluate %.2f s\n", load_s,
               baselines_s, evaluate_s);
   std::printf("  json         %s\n", json_path.string().c_str());

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -13,6 +14,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
@@ -81,8 +83,10 @@ class RigCli : public ::testing::Test {
     return r;
   }
 
-  static std::string eval_args(const fs::path& json, const std::string& extra) {
-    return "eval --rig " + quoted(rig_path_.string()) + " --kit " +
+  /// eval on alex_rom_3, actor -> target_a, with the suite's rig or `rig`.
+  static std::string eval_args(const fs::path& json, const std::string& extra,
+                               const fs::path& rig = {}) {
+    return "eval --rig " + quoted((rig.empty() ? rig_path_ : rig).string()) + " --kit " +
            quoted(test::ict_kit().string()) + " --layout " + quoted(layout_path().string()) +
            " --actor " + quoted((test::ict_kit() / "identities/actor.obj").string()) +
            " --target " + quoted(target_path().string()) + " --take " +
@@ -226,6 +230,115 @@ TEST_F(RigCli, EvalThroughTheRuntimeWithNoiseHeadMotionAndDropouts) {
   EXPECT_LT(method, 1.0);
 }
 
+/// The objects of an eval JSON file by their "method".
+std::map<std::string, nlohmann::json> eval_objects(const fs::path& path) {
+  std::map<std::string, nlohmann::json> by_name;
+  for (const nlohmann::json& object : nlohmann::json::parse(slurp(path)))
+    by_name[object.at("method").get<std::string>()] = object;
+  return by_name;
+}
+
+/// The number after `label` on the line of `text` that starts (after spaces) with `line`.
+double number_after(const std::string& text, const std::string& line, const std::string& label) {
+  const std::size_t at = text.find(line);
+  if (at == std::string::npos) return std::nan("");
+  const std::size_t end = text.find('\n', at);
+  const std::string row = text.substr(at, end == std::string::npos ? end : end - at);
+  const std::size_t p = row.find(label);
+  if (p == std::string::npos) return std::nan("");
+  return std::strtod(row.c_str() + p + label.size(), nullptr);
+}
+
+// A target of known proportions: target_a scaled by A = diag(1.15, 0.9, 1.05), its true
+// motion A·Δ. Eq. (6) sees the actor's and the target's key meshes differ and scales
+// the motion; with it off the target moves by Δ. One run reports both.
+TEST_F(RigCli, EvalOnAScaledTargetReportsEq6OnAndOff) {
+  ASSERT_EQ(build_.status, 0) << build_.err;
+  const fs::path scaled_rig = dir_ / "target_a_scaled.rig";
+  const CliRun b = run("build --mesh " + quoted(target_path().string()) + " --layout " +
+                       quoted(layout_path().string()) + " --scale 1.15,0.9,1.05 --out " +
+                       quoted(scaled_rig.string()));
+  ASSERT_EQ(b.status, 0) << b.err;
+  EXPECT_NE(b.out.find("scaled       by diag(1.15, 0.9, 1.05)"), std::string::npos) << b.out;
+  const Rig rig = read_rig(scaled_rig);
+  const Rig plain = read_rig(rig_path_);
+  // Vertices 0 and 5533 of the rest: their difference is scaled by A.
+  const std::array<double, 3> A = {1.15, 0.9, 1.05};
+  for (int c = 0; c < 3; ++c) {
+    const double scaled_d = rig.rest[static_cast<std::size_t>(c)] - rig.rest[3 * 5533 + c];
+    const double plain_d = plain.rest[static_cast<std::size_t>(c)] - plain.rest[3 * 5533 + c];
+    EXPECT_NEAR(scaled_d, A[static_cast<std::size_t>(c)] * plain_d, 1e-4) << c;
+  }
+
+  const fs::path json = dir_ / "eval_scaled.json";
+  const CliRun r = run(
+      eval_args(json, "--frames 300 --target-scale 1.15,0.9,1.05 --retarget both", scaled_rig));
+  ASSERT_EQ(r.status, 0) << r.err;
+  std::cout << r.out;
+  auto objects = eval_objects(json);
+  ASSERT_EQ(objects.size(), 8u);
+  for (const char* base : {"method", "nearest", "rbf", "biharmonic"}) {
+    for (const char* retarget : {"eq6", "identity"}) {
+      const std::string name = std::string(base) + "_" + retarget;
+      ASSERT_TRUE(objects.count(name)) << name;
+      EXPECT_EQ(objects[name].at("retarget").get<std::string>(), retarget);
+      EXPECT_EQ(objects[name].at("frames").get<std::size_t>(), 300u);
+    }
+  }
+  // Eq. (6) brings the motion closer to A·Δ than the captured motion is.
+  EXPECT_LT(objects["method_eq6"].at("rel_rms_narrow").get<double>(),
+            objects["method_identity"].at("rel_rms_narrow").get<double>());
+  EXPECT_LT(objects["method_eq6"].at("rel_rms_skin").get<double>(),
+            objects["method_identity"].at("rel_rms_skin").get<double>());
+  EXPECT_NE(r.out.find("eq. (6)      method on / off"), std::string::npos);
+
+  // The unscaled rig is not the scaled target's: a clear error.
+  const CliRun wrong = run(eval_args(json, "--frames 10 --target-scale 1.15,0.9,1.05"));
+  EXPECT_EQ(wrong.status, 1);
+  EXPECT_NE(wrong.err.find("--scale"), std::string::npos) << wrong.err;
+}
+
+// The robustness case on the first 300 frames: the measured perturbations are the
+// requested ones, and the clean reference runs on the same frames in the same run.
+TEST_F(RigCli, EvalPerturbsByTheStatedAmountsAndComparesWithClean) {
+  ASSERT_EQ(build_.status, 0) << build_.err;
+  const fs::path json = dir_ / "eval_robust.json";
+  const CliRun r = run(eval_args(json,
+                                 "--frames 300 --noise-mm 0.5 --head-translation-mm 2 "
+                                 "--head-rotation-deg 5 --dropout-rate 0.02 --compare-clean"));
+  ASSERT_EQ(r.status, 0) << r.err;
+  std::cout << r.out;
+  EXPECT_NE(r.out.find("synthetic (bounds 2 mm, 5 deg)"), std::string::npos) << r.out;
+  const double noise = number_after(r.out, "measured", "noise ");
+  const double travel = number_after(r.out, "measured", "head travel up to ");
+  const double angle = number_after(r.out, "measured", "mm per axis and ");
+  const double dropped = number_after(r.out, "measured", "deg per angle, ");
+  EXPECT_NEAR(noise, 0.5, 0.03);
+  EXPECT_LE(travel, 2.0 + 1e-9);
+  EXPECT_GT(travel, 1.0);
+  EXPECT_LE(angle, 5.0 + 1e-9);
+  EXPECT_GT(angle, 2.5);
+  EXPECT_GT(dropped, 1.0);  // percent
+  EXPECT_LT(dropped, 3.5);
+
+  auto objects = eval_objects(json);
+  ASSERT_EQ(objects.size(), 8u);
+  for (const char* base : {"method", "nearest", "rbf", "biharmonic"}) {
+    const std::string clean = std::string(base) + "_clean";
+    ASSERT_TRUE(objects.count(base) && objects.count(clean)) << base;
+    EXPECT_EQ(objects[base].at("markers").get<std::string>(), "perturbed");
+    EXPECT_EQ(objects[clean].at("markers").get<std::string>(), "clean");
+    EXPECT_EQ(objects[base].at("frames"), objects[clean].at("frames"));
+    const double a = objects[base].at("rel_rms_narrow").get<double>();
+    const double b = objects[clean].at("rel_rms_narrow").get<double>();
+    EXPECT_GT(a, b) << base;  // the perturbations cost something
+    EXPECT_NEAR(objects[base].at("ratio_to_clean").at("rel_rms_narrow").get<double>(), a / b,
+                1e-4 * a / b);
+  }
+  // Without perturbation there is nothing to compare: a usage error.
+  EXPECT_EQ(run(eval_args(json, "--frames 10 --compare-clean")).status, 2);
+}
+
 TEST_F(RigCli, ApplyWritesAVertexCache) {
   ASSERT_EQ(build_.status, 0) << build_.err;
   // A marker take of the first 120 frames of alex_rom_3 on the actor.
@@ -292,7 +405,16 @@ TEST_F(RigCli, BadArgumentsExitTwoWithUsage) {
         "inspect --rig a.rig --mesh a.obj --layout b.json --out d --colour red",
         "eval --rig a.rig --kit k --layout b.json --actor a.obj --target t.obj --take t.csv",
         "apply --rig a.rig --take t.trc --out x.frvc --obj-every 0 d",
-        "apply --rig a.rig --take t.trc --out x.frvc --retarget sideways"}) {
+        "apply --rig a.rig --take t.trc --out x.frvc --retarget sideways",
+        "eval --rig a.rig --kit k --layout b.json --actor a.obj --target t.obj --take t.csv "
+        "--json o.json --target-scale 1,2",
+        "eval --rig a.rig --kit k --layout b.json --actor a.obj --target t.obj --take t.csv "
+        "--json o.json --target-scale 1,0,1",
+        "eval --rig a.rig --kit k --layout b.json --actor a.obj --target t.obj --take t.csv "
+        "--json o.json --retarget sideways",
+        "eval --rig a.rig --kit k --layout b.json --actor a.obj --target t.obj --take t.csv "
+        "--json o.json --head-rotation-deg -1",
+        "build --mesh a.obj --layout b.json --out c.rig --scale 1,1"}) {
     const CliRun r = run(args);
     EXPECT_EQ(r.status, 2) << args;
     EXPECT_EQ(r.err.rfind("facerelay-rig: ", 0), 0u) << args << ": " << r.err;

@@ -3,11 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <cstdlib>
 #include <iostream>
 #include <memory>
-#include <random>
-#include <set>
 #include <string>
 #include <vector>
 
@@ -129,41 +126,8 @@ TEST_F(Evaluation, BaselinesOnTheFirst300FramesOfAlexRom3) {
   EXPECT_DOUBLE_EQ(find(results, "nothing").rel_rms_skin, 1.0);
 }
 
-// The figures on whole takes, for the report: slow (about 80 s), so run only when asked,
-// FACERELAY_FULL_EVALUATION=1 evaluation_test --gtest_filter='*Full*'.
-// Measured (rel_rms_narrow, lip_gap_p95_mm): alex_rom_3, 4,030 frames: nearest marker
-// 0.564, 5.3; RBF 0.475, 31.8; biharmonic 0.371, 2.5. 200 random frames: nearest marker
-// 0.490, RBF 0.404, biharmonic 0.282.
-TEST_F(Evaluation, FullAlexRom3AndRandomFourExpressionFrames) {
-  if (std::getenv("FACERELAY_FULL_EVALUATION") == nullptr)
-    GTEST_SKIP() << "set FACERELAY_FULL_EVALUATION=1 to run";
-  std::cout << "alex_rom_3, actor -> target_a, all frames:\n";
-  print(evaluate_linear_maps(*model_, *layout_, *actor_, target_->V, *take_, *maps_));
-
-  // 200 frames, each four random ARKit channels at uniform random weights.
-  Take random;
-  random.rate_hz = 30.0;
-  std::set<std::string> seen;
-  for (const auto& d : arkit_to_ict()) {
-    if (seen.insert(d.arkit).second) random.channel_names.push_back(d.arkit);
-  }
-  constexpr std::size_t kFrames = 200;
-  std::mt19937 rng(2009);
-  std::uniform_real_distribution<double> weight(0.0, 1.0);
-  std::vector<std::size_t> channel(random.channel_count());
-  for (std::size_t c = 0; c < channel.size(); ++c) channel[c] = c;
-  random.channels.assign(kFrames * random.channel_count(), 0.0);
-  for (std::size_t f = 0; f < kFrames; ++f) {
-    random.timestamps_s.push_back(static_cast<double>(f) / 30.0);
-    std::shuffle(channel.begin(), channel.end(), rng);
-    for (std::size_t i = 0; i < 4; ++i)
-      random.channels[f * random.channel_count() + channel[i]] = weight(rng);
-  }
-  random.timecodes.assign(kFrames, std::nullopt);
-  random.frame_valid.assign(kFrames, 1);
-  std::cout << "200 random four-expression frames, actor -> target_a:\n";
-  print(evaluate_linear_maps(*model_, *layout_, *actor_, target_->V, random, *maps_));
-}
+// The whole take and 200 random four-expression frames are commands, not tests:
+// scripts/eval.sh target_a random (facerelay-rig eval on the same frames, same figures).
 
 }  // namespace
 }  // namespace facerelay

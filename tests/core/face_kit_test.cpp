@@ -9,6 +9,7 @@
 #include <numbers>
 #include <set>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <unistd.h>
@@ -175,6 +176,52 @@ TEST_F(FaceKit, GroundTruthIsTargetPlusDeltaEverywhere) {
   EXPECT_LT((at.row(0) - expected.row(5533)).norm(), kTolerance);
   EXPECT_LT((at.row(1) - expected.row(5517)).norm(), kTolerance);
   EXPECT_THROW(truth.frame(2, surface), InvalidInputError);
+}
+
+TEST_F(FaceKit, ScaledIdentityScalesAboutTheBoxCentre) {
+  const Vertices target = read_obj_vertices(test::ict_kit() / "identities/target_a.obj");
+  const Eigen::Vector3d A(1.15, 0.9, 1.05);
+  const Vertices scaled = scaled_identity(target, A);
+  ASSERT_EQ(scaled.rows(), target.rows());
+  const Eigen::RowVector3d centre =
+      0.5 * (target.colwise().minCoeff() + target.colwise().maxCoeff());
+  const Eigen::RowVector3d scaled_centre =
+      0.5 * (scaled.colwise().minCoeff() + scaled.colwise().maxCoeff());
+  EXPECT_LT((scaled_centre - centre).norm(), 1e-12);
+  // Any difference of two vertices is scaled by A.
+  for (const auto& [u, v] : {std::pair{0, 5533}, std::pair{100, 20000}, std::pair{5517, 11247}}) {
+    const Eigen::RowVector3d d = target.row(u) - target.row(v);
+    const Eigen::RowVector3d expected(A[0] * d[0], A[1] * d[1], A[2] * d[2]);
+    EXPECT_LT((scaled.row(u) - scaled.row(v) - expected).norm(), 1e-12) << u << " " << v;
+  }
+  EXPECT_THROW(scaled_identity(target, Eigen::Vector3d(1.0, 0.0, 1.0)), InvalidInputError);
+  EXPECT_THROW(scaled_identity(target, Eigen::Vector3d(1.0, -1.0, 1.0)), InvalidInputError);
+}
+
+TEST_F(FaceKit, GroundTruthOfAScaledTargetMovesByTheScaledDeltas) {
+  Take take = live_link_take(2);
+  set_channel(take, 1, "JawOpen", 1.0);
+  const Eigen::Vector3d A(1.15, 0.9, 1.05);
+  const Vertices target =
+      scaled_identity(read_obj_vertices(test::ict_kit() / "identities/target_a.obj"), A);
+  const GroundTruth truth(model(), target, expression_track(take, model()), A);
+  EXPECT_EQ(truth.motion_scale(), A);
+  const Vertices delta = jaw_open_delta();
+  Vertices surface;
+  ASSERT_TRUE(truth.frame(1, surface));
+  // The lower inner lip moves by A · Δ (down and forward with the jaw), not by Δ.
+  for (const int v : {5517, 5533, 0, 11247}) {
+    const Eigen::RowVector3d expected(A[0] * delta(v, 0), A[1] * delta(v, 1), A[2] * delta(v, 2));
+    EXPECT_LT((surface.row(v) - target.row(v) - expected).norm(), kTolerance) << v;
+  }
+  EXPECT_GT((A[1] * delta.row(5517) - delta.row(5517)).norm(), 0.05);  // a visible difference
+  const std::vector<int> lips = {5533, 5517};
+  Vertices at;
+  ASSERT_TRUE(truth.frame_at(1, lips, at));
+  EXPECT_LT((at.row(0) - surface.row(5533)).norm(), 1e-12);
+  EXPECT_LT((at.row(1) - surface.row(5517)).norm(), 1e-12);
+  ASSERT_TRUE(truth.frame(0, surface));
+  EXPECT_LT((surface - target).rowwise().norm().maxCoeff(), 1e-12);
 }
 
 TEST_F(FaceKit, BrowInnerUpAndCheekPuffDriveBothSidesTongueOutNothing) {

@@ -242,24 +242,12 @@ TEST_F(RigBuilder, BeatsDoingNothingOnTheFirst300FramesOfAlexRom3) {
   EXPECT_LT(method.rel_rms_skin, 1.0);
 }
 
-// The whole take, for the report: slow, so run only when asked,
-// FACERELAY_FULL_EVALUATION=1 rig_builder_test --gtest_filter='*Full*'.
-// Measured (rel_rms_narrow, lip_gap_p95_mm), 4,030 frames, identity retargeting, band
-// of two key edges. With biharmonic_inside (the default), lip masks, 0/2/5 sweeps: 0.415,
-// 2.44; 0.409, 2.43; 0.407, 2.40; without masks (no held rim): 0.384, 4.65; 0.381, 4.67;
-// 0.380, 4.67. Before it (biharmonic_inside false): lip masks, 0/2/5 smoothing sweeps: 0.426, 2.69;
-// 0.422, 2.55; 0.420, 2.42; without masks: 0.460, 13.3; 0.458, 13.4; 0.458, 13.5. Baselines
-// (evaluation_test): nearest marker 0.564, 5.3; RBF 0.475, 31.8; biharmonic 0.371, 2.5.
-TEST_F(RigBuilder, FullAlexRom3Variants) {
-  if (std::getenv("FACERELAY_FULL_EVALUATION") == nullptr)
-    GTEST_SKIP() << "set FACERELAY_FULL_EVALUATION=1 to run";
-  const std::vector<LinearMap> maps = method_maps(
-      {{0, true}, {2, true}, {5, true}, {0, false}, {2, false}, {5, false}}, *target_, *layout_);
-  std::cout << "alex_rom_3, actor -> target_a, all frames:\n";
-  for (const Accuracy& a :
-       evaluate_linear_maps(*model_, *layout_, *actor_, target_->V, *take_, maps))
-    std::cout << a.to_json() << "\n";
-}
+// The whole take, and the variants of smoothing and lip masks, are commands, not tests:
+// scripts/eval.sh target_a variants. Measured (rel_rms_narrow, lip_gap_p95_mm), 4,030
+// frames, identity retargeting, band of two key edges. With biharmonic_inside (the
+// default), lip masks, 0/2/5 sweeps: 0.415, 2.44; 0.409, 2.43; 0.407, 2.40; without masks
+// (no held rim): 0.384, 4.65; 0.381, 4.67; 0.380, 4.67. Baselines: nearest marker 0.564,
+// 5.3; RBF 0.475, 31.8; biharmonic 0.371, 2.5.
 
 }  // namespace
 }  // namespace facerelay
