@@ -70,16 +70,17 @@ struct MouthMarkers {
 struct KeyMeshOptions {
   /// A triangle reached from the back of the head is dropped when its circumradius exceeds
   /// this many times the median circumradius of the triangulation (an empty cap far larger
-  /// than the markers' spacing). Default 2.5: on target_a the face's largest is 2.0 times
-  /// the median with ict39 and 1.7 with animface41, the back's smallest 2.5 and 2.5 (those
-  /// just above are slivers, caught by `min_fatness` too).
-  double max_circumradius_ratio = 2.5;
+  /// than the markers' spacing). Default 2.1: on target_a the largest triangle left at the
+  /// face's edge is 1.70 times the median (ict39; 1.62 with animface41), the smallest one
+  /// the back loses to this rule alone 2.59 (2.66).
+  double max_circumradius_ratio = 2.1;
   /// A triangle reached from the back of the head is dropped when its fatness, area /
   /// ((3√3/4) r²) with r its circumradius (1 for an equilateral triangle, near 0 for a
   /// sliver), is below this: the thin triangles a convex hull lays along a row of markers
-  /// at the edge of the face (the forehead row, the chin row). Default 0.3: on target_a the
-  /// slivers dropped reach 0.22, the triangles left on the face's edge start at 0.35.
-  double min_fatness = 0.3;
+  /// at the edge of the face (the forehead row, the chin row). Default 0.28: on target_a the
+  /// slivers dropped reach 0.23, the triangles left at the face's edge start at 0.35
+  /// (animface41; 0.50 with ict39).
+  double min_fatness = 0.28;
   SphericalDelaunayOptions delaunay;
 };
 

@@ -399,5 +399,32 @@ TEST_F(AutomaticKeyMeshOnTargetA, Animface41CoversTheFace) {
   EXPECT_THROW(automatic_key_mesh(K.topRows(40), *animface41_), InvalidInputError);
 }
 
+// The whole rig path with the automatic key mesh written into the layout, as build_weights
+// would use it, against the hand-made key mesh on the same frames.
+TEST_F(AutomaticKeyMeshOnTargetA, Ict39RigScoresLikeTheHandMadeMeshOnAlexRom3) {
+  MarkerLayout automatic = *ict39_;
+  automatic.key_triangles = key_triangle_names(*ict39_, automatic_key_mesh(key_points(*ict39_), *ict39_));
+  const RigBuildOptions options = ict_rig_build_options();
+  const BuildResult hand = build_weights(*target_, *ict39_, options);
+  const BuildResult made = build_weights(*target_, automatic, options);
+  EXPECT_EQ(made.folded, 0);
+  const FaceModel model(test::ict_kit());
+  const Vertices actor = read_obj_vertices(test::ict_kit() / "identities/actor.obj");
+  const Take take = read_live_link_csv(test::data_path("takes/arkit/alex_rom_3.csv"));
+  const std::vector<LinearMap> maps = {{"hand_made", Eigen::MatrixXd(hand.W)},
+                                       {"automatic", Eigen::MatrixXd(made.W)}};
+  EvaluationOptions evaluation;
+  evaluation.frame_count = 300;
+  const std::vector<Accuracy> results =
+      evaluate_linear_maps(model, *ict39_, actor, target_->V, take, maps, evaluation);
+  for (const Accuracy& a : results) std::cout << a.to_json() << "\n";
+  std::cout << "mask fallbacks: hand-made " << hand.mask_fallbacks << ", automatic "
+            << made.mask_fallbacks << "\n";
+  ASSERT_EQ(results.size(), 2u);
+  EXPECT_GT(results[1].frames, 250u);
+  EXPECT_LT(results[1].rel_rms_narrow, 1.1 * results[0].rel_rms_narrow);
+  EXPECT_LT(results[1].lip_gap_p95_mm, results[0].lip_gap_p95_mm + 1.0);
+}
+
 }  // namespace
 }  // namespace facerelay
