@@ -1,4 +1,7 @@
 # Command-line tools. They use facerelay::core and (later) the client library.
+add_subdirectory(lib)
+add_subdirectory(replay)
+add_subdirectory(sub)
 add_executable(facerelay-kit kit/facerelay_kit.cpp)
 target_link_libraries(facerelay-kit PRIVATE facerelay::core facerelay::warnings)
 target_compile_definitions(facerelay-kit PRIVATE FACERELAY_DATA_DIR="${FACERELAY_DATA_DIR}")

@@ -53,6 +53,8 @@ facerelay_add_test(render_test clients/render_test.cpp facerelay::render)
 facerelay_add_test(rig_cli_test clients/rig_cli_test.cpp facerelay::render nlohmann_json::nlohmann_json)
 target_compile_definitions(rig_cli_test PRIVATE FACERELAY_RIG_EXE="$<TARGET_FILE:facerelay-rig>")
 add_dependencies(rig_cli_test facerelay-rig)
+facerelay_add_test(client_test clients/client_test.cpp facerelay::client facerelay::server)
+add_subdirectory(integration)
 
 # Google Benchmark programs (tests/bench/), run by hand: not part of the test suite.
 if(FACERELAY_BUILD_BENCHMARKS)

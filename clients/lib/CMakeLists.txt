@@ -1,0 +1,16 @@
+# facerelay::client — the client library: a blocking Envelope stream with timeouts,
+# control requests and subscriptions (Client), capture sources over UDP and TCP, and
+# marker frames from core takes. Used by facerelay-replay, facerelay-sub and the tests.
+find_package(Boost REQUIRED)
+
+add_library(facerelay_client
+  envelope_stream.cpp
+  client.cpp
+  marker_source.cpp
+  take_frames.cpp
+)
+add_library(facerelay::client ALIAS facerelay_client)
+target_include_directories(facerelay_client PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(facerelay_client
+  PUBLIC facerelay::proto facerelay::core Boost::headers
+  PRIVATE facerelay::warnings)

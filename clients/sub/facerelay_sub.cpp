@@ -1,0 +1,514 @@
+// facerelay-sub: a subscriber of facerelayd that measures what it receives. Looks its
+// rigs up by name or id, subscribes in float32 or delta-int16, checks each rig's
+// sequence numbers for continuity, and prints every second, per rig, the frame rate, the
+// frames missed (sequence gaps) and the end-to-end latency percentiles: from the frame's
+// capture timestamp (CLOCK_REALTIME of the source) to the moment the whole vertex buffer
+// is decoded here (same host, same clock). Stops after --frames, --duration, an idle
+// stream or SIGINT, and prints a summary (also as JSON with --json). Can write the
+// received frames as OBJ or PLY meshes, and all of them as an FRVC vertex cache.
+//
+// Exit status: 0 on success, 1 when the daemon or a file fails or --frames was not
+// reached, 2 on a usage error.
+
+#include <signal.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <bit>
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <exception>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <optional>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "clients/lib/client.h"
+#include "core/errors.h"
+#include "core/mesh.h"
+#include "core/obj.h"
+#include "core/ply.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+namespace v1 = facerelay::v1;
+namespace client = facerelay::client;
+using Clock = std::chrono::steady_clock;
+
+constexpr const char* kUsage = R"(usage:
+  facerelay-sub --rig NAME|ID [--rig ...] [options]
+
+options (defaults in brackets):
+  --connect HOST:PORT     the daemon's TCP port [127.0.0.1:7401]
+  --rig NAME|ID           a rig to subscribe to, by name or id; repeatable
+  --wait S                wait up to S seconds for the rigs to be registered [0]
+  --encoding E            float32 or int16 (delta-quantized) [float32]
+  --decimation N          receive every N-th frame [1]
+  --frames N              stop once every rig received N frames
+  --duration S            stop after S seconds
+  --idle-timeout S        stop when no frame came for S seconds [none]
+  --json FILE             write the summary as JSON: per rig frames, gaps, missing,
+                          p50_us, p99_us, p999_us, fps, server_dropped
+  --write-obj DIR         write received frames as DIR/<rig>_<NNNNNN>.obj
+  --write-ply DIR         write received frames as DIR/<rig>_<NNNNNN>.ply
+  --every N               with --write-obj/--write-ply: every N-th received frame [1]
+  --mesh M.obj            faces of the written meshes (the rig's topology) [none]
+  --frvc OUT              write every received frame to the FRVC vertex cache OUT; with
+                          several rigs, one file per rig: OUT's stem + "_<rig>" + extension
+  --name NAME             client name the daemon shows [facerelay-sub <pid>]
+  --receive-buffer BYTES  SO_RCVBUF of the connection [system default]
+  --quiet                 no per-second lines
+)";
+
+class UsageError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+volatile sig_atomic_t g_stop = 0;
+extern "C" void on_signal(int) { g_stop = 1; }
+
+struct Options {
+  std::map<std::string, std::vector<std::string>> values;
+  std::vector<std::string> flags;
+  bool has(const std::string& name) const {
+    return values.count(name) || std::find(flags.begin(), flags.end(), name) != flags.end();
+  }
+  const std::string& value(const std::string& name) const { return values.at(name).front(); }
+};
+
+Options parse_options(const std::vector<std::string>& args, const std::vector<std::string>& known,
+                      const std::vector<std::string>& repeatable,
+                      const std::vector<std::string>& flags) {
+  Options options;
+  const auto contains = [](const std::vector<std::string>& v, const std::string& s) {
+    return std::find(v.begin(), v.end(), s) != v.end();
+  };
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    std::string name = args[i];
+    std::optional<std::string> value;
+    if (name.rfind("--", 0) != 0) throw UsageError("unexpected argument '" + name + "'");
+    if (const auto eq = name.find('='); eq != std::string::npos) {
+      value = name.substr(eq + 1);
+      name = name.substr(0, eq);
+    }
+    if (contains(flags, name)) {
+      if (value) throw UsageError("option " + name + " takes no value");
+      options.flags.push_back(name);
+      continue;
+    }
+    if (!contains(known, name) && !contains(repeatable, name))
+      throw UsageError("unknown option '" + name + "'");
+    if (!value) {
+      if (i + 1 >= args.size()) throw UsageError("option " + name + " needs a value");
+      value = args[++i];
+    }
+    if (options.values.count(name) && !contains(repeatable, name))
+      throw UsageError("option " + name + " given twice");
+    options.values[name].push_back(*value);
+  }
+  return options;
+}
+
+double parse_seconds(const std::string& option, const std::string& text) {
+  double value = 0.0;
+  const char* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
+  if (ec != std::errc() || ptr != end || !(value >= 0.0)) {
+    throw UsageError("option " + option + " needs a non-negative number of seconds, got '" + text +
+                     "'");
+  }
+  return value;
+}
+
+std::uint64_t parse_count(const std::string& option, const std::string& text) {
+  std::uint64_t value = 0;
+  const char* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
+  if (ec != std::errc() || ptr != end) {
+    throw UsageError("option " + option + " needs a non-negative integer, got '" + text + "'");
+  }
+  return value;
+}
+
+/// The q-quantile (nearest rank) of `sorted`, 0 when empty.
+double quantile(const std::vector<double>& sorted, double q) {
+  if (sorted.empty()) return 0.0;
+  const auto rank = static_cast<std::size_t>(std::ceil(q * static_cast<double>(sorted.size())));
+  return sorted[std::clamp<std::size_t>(rank, 1, sorted.size()) - 1];
+}
+
+struct Percentiles {
+  double p50 = 0.0, p99 = 0.0, p999 = 0.0;
+};
+
+Percentiles percentiles(std::vector<double> values) {
+  std::sort(values.begin(), values.end());
+  return {quantile(values, 0.5), quantile(values, 0.99), quantile(values, 0.999)};
+}
+
+/// An FRVC vertex cache written frame by frame (the layout of clients/render/
+/// vertex_cache.h, whose writer takes a whole cache in memory; a subscriber cannot hold
+/// a long stream): the header's frame count and rate are written when it is closed.
+class FrvcStream {
+ public:
+  FrvcStream(const fs::path& path, std::uint32_t vertex_count)
+      : path_(path), file_(path, std::ios::binary | std::ios::trunc), vertex_count_(vertex_count) {
+    static_assert(std::endian::native == std::endian::little,
+                  "FRVC is little-endian; this writer copies host bytes");
+    if (!file_) throw facerelay::IoError("facerelay-sub: cannot open '" + path.string() + "'");
+    write_header(0.0);
+  }
+  void write_frame(std::span<const float> xyz) {
+    file_.write(reinterpret_cast<const char*>(xyz.data()),
+                static_cast<std::streamsize>(xyz.size() * sizeof(float)));
+    ++frames_;
+  }
+  void close(double rate_hz) {
+    file_.seekp(0);
+    write_header(rate_hz);
+    file_.close();
+    if (!file_) throw facerelay::IoError("facerelay-sub: cannot write '" + path_.string() + "'");
+  }
+  const fs::path& path() const { return path_; }
+
+ private:
+  void write_header(double rate_hz) {
+    const std::uint32_t version = 1;
+    file_.write("FRVC", 4);
+    file_.write(reinterpret_cast<const char*>(&version), sizeof version);
+    file_.write(reinterpret_cast<const char*>(&frames_), sizeof frames_);
+    file_.write(reinterpret_cast<const char*>(&vertex_count_), sizeof vertex_count_);
+    file_.write(reinterpret_cast<const char*>(&rate_hz), sizeof rate_hz);
+  }
+  fs::path path_;
+  std::ofstream file_;
+  std::uint32_t vertex_count_;
+  std::uint32_t frames_ = 0;
+};
+
+/// What is measured for one subscribed rig.
+struct RigState {
+  v1::RigInfo info;
+  std::uint64_t frames = 0;
+  std::uint64_t gaps = 0;          ///< discontinuities: a sequence beyond the expected one
+  std::uint64_t missing = 0;       ///< frames skipped by the gaps
+  std::uint64_t out_of_order = 0;  ///< a sequence at or below the previous one
+  std::optional<std::uint64_t> last_sequence;
+  std::vector<double> latencies_us;  ///< every frame's
+  std::size_t window_start = 0;      ///< first latency of the current report window
+  std::uint64_t window_missing = 0;
+  Clock::time_point first_at, last_at;
+  std::unique_ptr<FrvcStream> frvc;
+  std::string file_name;  ///< for written meshes: the rig's name, or its id
+};
+
+fs::path per_rig_path(const fs::path& out, const std::string& rig, std::size_t rig_count) {
+  if (rig_count == 1) return out;
+  return out.parent_path() / (out.stem().string() + "_" + rig + out.extension().string());
+}
+
+int run(const std::vector<std::string>& args) {
+  const Options options =
+      parse_options(args,
+                    {"--connect", "--wait", "--encoding", "--decimation", "--frames", "--duration",
+                     "--idle-timeout", "--json", "--write-obj", "--write-ply", "--every", "--mesh",
+                     "--frvc", "--name", "--receive-buffer"},
+                    {"--rig"}, {"--quiet"});
+  if (!options.values.count("--rig")) throw UsageError("give at least one --rig NAME|ID");
+  const std::vector<std::string>& wanted = options.values.at("--rig");
+  client::ConnectOptions connect;
+  if (options.has("--connect")) {
+    try {
+      std::tie(connect.host, connect.port) = client::parse_host_port(options.value("--connect"));
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(std::string("option --connect: ") + e.what());
+    }
+  }
+  connect.client_name = options.has("--name") ? options.value("--name")
+                                              : "facerelay-sub " + std::to_string(::getpid());
+  if (options.has("--receive-buffer"))
+    connect.receive_buffer_bytes =
+        static_cast<int>(parse_count("--receive-buffer", options.value("--receive-buffer")));
+  v1::VertexEncoding encoding = v1::VERTEX_ENCODING_FLOAT32;
+  if (options.has("--encoding")) {
+    const std::string& e = options.value("--encoding");
+    if (e == "int16") {
+      encoding = v1::VERTEX_ENCODING_DELTA_INT16;
+    } else if (e != "float32") {
+      throw UsageError("option --encoding takes float32 or int16, got '" + e + "'");
+    }
+  }
+  const std::uint64_t decimation =
+      options.has("--decimation")
+          ? std::max<std::uint64_t>(1, parse_count("--decimation", options.value("--decimation")))
+          : 1;
+  const std::optional<std::uint64_t> frames_wanted =
+      options.has("--frames") ? std::optional(parse_count("--frames", options.value("--frames")))
+                              : std::nullopt;
+  const std::optional<double> duration_s =
+      options.has("--duration")
+          ? std::optional(parse_seconds("--duration", options.value("--duration")))
+          : std::nullopt;
+  const std::optional<double> idle_s =
+      options.has("--idle-timeout")
+          ? std::optional(parse_seconds("--idle-timeout", options.value("--idle-timeout")))
+          : std::nullopt;
+  const double wait_s =
+      options.has("--wait") ? parse_seconds("--wait", options.value("--wait")) : 0.0;
+  if (options.has("--write-obj") && options.has("--write-ply"))
+    throw UsageError("--write-obj and --write-ply exclude each other");
+  const bool writes_meshes = options.has("--write-obj") || options.has("--write-ply");
+  const fs::path mesh_dir = options.has("--write-obj")   ? fs::path(options.value("--write-obj"))
+                            : options.has("--write-ply") ? fs::path(options.value("--write-ply"))
+                                                         : fs::path();
+  const std::uint64_t every =
+      options.has("--every") ? parse_count("--every", options.value("--every")) : 1;
+  if (every == 0) throw UsageError("option --every needs N of at least 1");
+  if ((options.has("--every") || options.has("--mesh")) && !writes_meshes)
+    throw UsageError("--every and --mesh go with --write-obj or --write-ply");
+  const bool is_quiet = options.has("--quiet");
+
+  client::Client sub(connect);
+  // The rigs, by name or id; with --wait, until they are registered.
+  std::map<std::uint32_t, RigState> rigs;
+  const Clock::time_point wait_until = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                                          std::chrono::duration<double>(wait_s));
+  for (const std::string& name : wanted) {
+    std::optional<v1::RigInfo> info;
+    while (!(info = sub.find_rig(name)) && Clock::now() < wait_until && !g_stop)
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    if (!info) {
+      throw client::ClientError("facerelay-sub: no rig '" + name + "' on " +
+                                client::peer_name(connect));
+    }
+    RigState& state = rigs[info->rig_id()];
+    state.info = *info;
+    state.file_name = info->name().empty() ? std::to_string(info->rig_id()) : info->name();
+  }
+
+  facerelay::PolygonMesh mesh;
+  if (options.has("--mesh")) {
+    mesh = facerelay::read_obj(options.value("--mesh"));
+    for (const auto& [id, state] : rigs) {
+      if (mesh.vertex_count() != state.info.vertex_count()) {
+        throw facerelay::InvalidInputError("facerelay-sub: mesh '" + options.value("--mesh") +
+                                           "' has " + std::to_string(mesh.vertex_count()) +
+                                           " vertices, rig '" + state.info.name() + "' " +
+                                           std::to_string(state.info.vertex_count()));
+      }
+    }
+  }
+  if (writes_meshes) fs::create_directories(mesh_dir);
+  if (options.has("--frvc")) {
+    const fs::path out = options.value("--frvc");
+    if (out.has_parent_path()) fs::create_directories(out.parent_path());
+    for (auto& [id, state] : rigs) {
+      state.frvc = std::make_unique<FrvcStream>(per_rig_path(out, state.file_name, rigs.size()),
+                                                state.info.vertex_count());
+    }
+  }
+
+  struct sigaction action {};
+  action.sa_handler = on_signal;
+  sigemptyset(&action.sa_mask);
+  ::sigaction(SIGINT, &action, nullptr);
+  ::sigaction(SIGTERM, &action, nullptr);
+
+  std::vector<std::uint32_t> ids;
+  for (const auto& [id, state] : rigs) ids.push_back(id);
+  sub.subscribe(ids, encoding, static_cast<std::uint32_t>(decimation));
+  std::printf("facerelay-sub: subscribed to");
+  for (const auto& [id, state] : rigs)
+    std::printf(" rig %u '%s' (%u vertices)", id, state.info.name().c_str(),
+                state.info.vertex_count());
+  std::printf(" on %s, %s, decimation %llu\n", client::peer_name(connect).c_str(),
+              encoding == v1::VERTEX_ENCODING_FLOAT32 ? "float32" : "delta-int16",
+              static_cast<unsigned long long>(decimation));
+
+  const Clock::time_point start = Clock::now();
+  Clock::time_point next_report = start + std::chrono::seconds(1);
+  Clock::time_point last_frame_at = start;
+  std::string stop_reason = "interrupted";
+  client::ReceivedFrame received;
+  facerelay::PolygonMesh out_mesh = mesh;
+  bool is_done = false;
+  while (!is_done) {
+    if (g_stop) break;
+    const Clock::time_point now = Clock::now();
+    if (duration_s && now - start >= std::chrono::duration<double>(*duration_s)) {
+      stop_reason = "duration";
+      break;
+    }
+    if (idle_s && now - last_frame_at >= std::chrono::duration<double>(*idle_s)) {
+      stop_reason = "idle";
+      break;
+    }
+    if (now >= next_report) {
+      if (!is_quiet) {
+        for (auto& [id, s] : rigs) {
+          const std::vector<double> window(
+              s.latencies_us.begin() + static_cast<std::ptrdiff_t>(s.window_start),
+              s.latencies_us.end());
+          const Percentiles p = percentiles(window);
+          std::printf(
+              "%7.1f s  rig %u '%s': %zu frames/s, %llu dropped, latency p50 %.0f us p99 %.0f us "
+              "p99.9 %.0f us\n",
+              std::chrono::duration<double>(now - start).count(), id, s.info.name().c_str(),
+              window.size(), static_cast<unsigned long long>(s.window_missing), p.p50, p.p99,
+              p.p999);
+          s.window_start = s.latencies_us.size();
+          s.window_missing = 0;
+        }
+      }
+      next_report += std::chrono::seconds(1);
+      if (next_report < now) next_report = now + std::chrono::seconds(1);
+    }
+    const auto timeout = std::clamp(
+        std::chrono::duration_cast<std::chrono::milliseconds>(next_report - Clock::now()),
+        std::chrono::milliseconds(0), std::chrono::milliseconds(200));
+    if (!sub.receive_frame(received, timeout)) continue;
+    const v1::VertexFrame& m = received.message;
+    const auto found = rigs.find(m.rig_id());
+    if (found == rigs.end()) continue;
+    RigState& s = found->second;
+    const Clock::time_point at = Clock::now();
+    last_frame_at = at;
+    const double latency_us =
+        (static_cast<double>(received.decoded_time_ns) - static_cast<double>(m.capture_time_ns())) /
+        1e3;
+    s.latencies_us.push_back(latency_us);
+    if (s.frames == 0) s.first_at = at;
+    s.last_at = at;
+    if (s.last_sequence) {
+      const std::uint64_t expected = *s.last_sequence + decimation;
+      if (m.sequence() > expected) {
+        ++s.gaps;
+        const std::uint64_t skipped = (m.sequence() - expected) / decimation;
+        s.missing += skipped;
+        s.window_missing += skipped;
+      } else if (m.sequence() < expected) {
+        ++s.out_of_order;
+      }
+    }
+    s.last_sequence = m.sequence();
+    if (s.frvc) s.frvc->write_frame(received.positions);
+    if (writes_meshes && s.frames % every == 0) {
+      out_mesh.V.resize(static_cast<Eigen::Index>(m.vertex_count()), 3);
+      for (Eigen::Index v = 0; v < out_mesh.V.rows(); ++v) {
+        for (int c = 0; c < 3; ++c)
+          out_mesh.V(v, c) = received.positions[static_cast<std::size_t>(3 * v + c)];
+      }
+      char name[64];
+      std::snprintf(name, sizeof name, "_%06llu", static_cast<unsigned long long>(s.frames));
+      if (options.has("--write-obj")) {
+        facerelay::write_obj(mesh_dir / (s.file_name + name + ".obj"), out_mesh);
+      } else {
+        facerelay::write_ply(mesh_dir / (s.file_name + name + ".ply"), out_mesh);
+      }
+    }
+    ++s.frames;
+    if (frames_wanted) {
+      is_done = std::all_of(rigs.begin(), rigs.end(),
+                            [&](const auto& r) { return r.second.frames >= *frames_wanted; });
+      if (is_done) stop_reason = "frames";
+    }
+  }
+  const double elapsed_s = std::chrono::duration<double>(Clock::now() - start).count();
+
+  // What the daemon dropped for this connection (its queue was full).
+  std::optional<std::uint64_t> server_dropped;
+  try {
+    const v1::GetStatsResult stats = sub.stats();
+    for (const v1::SubscriberStats& s : stats.subscribers()) {
+      if (s.client_name() == connect.client_name) server_dropped = s.frames_dropped();
+    }
+  } catch (const client::ClientError& e) {
+    std::fprintf(stderr, "facerelay-sub: no stats: %s\n", e.what());
+  }
+
+  nlohmann::json json;
+  json["encoding"] = encoding == v1::VERTEX_ENCODING_FLOAT32 ? "float32" : "int16";
+  json["decimation"] = decimation;
+  json["duration_s"] = elapsed_s;
+  json["stopped_by"] = stop_reason;
+  if (server_dropped) json["server_dropped"] = *server_dropped;
+  json["rigs"] = nlohmann::json::array();
+  bool has_enough = true;
+  for (auto& [id, s] : rigs) {
+    const Percentiles p = percentiles(s.latencies_us);
+    const double span_s = std::chrono::duration<double>(s.last_at - s.first_at).count();
+    const double fps =
+        s.frames > 1 && span_s > 0.0 ? static_cast<double>(s.frames - 1) / span_s : 0.0;
+    std::printf(
+        "facerelay-sub: rig %u '%s': %llu frames, %llu gaps (%llu missing, %llu out of order), "
+        "%.1f frames/s, latency p50 %.0f us p99 %.0f us p99.9 %.0f us\n",
+        id, s.info.name().c_str(), static_cast<unsigned long long>(s.frames),
+        static_cast<unsigned long long>(s.gaps), static_cast<unsigned long long>(s.missing),
+        static_cast<unsigned long long>(s.out_of_order), fps, p.p50, p.p99, p.p999);
+    nlohmann::json r;
+    r["rig_id"] = id;
+    r["name"] = s.info.name();
+    r["vertex_count"] = s.info.vertex_count();
+    r["frames"] = s.frames;
+    r["gaps"] = s.gaps;
+    r["missing"] = s.missing;
+    r["out_of_order"] = s.out_of_order;
+    r["p50_us"] = p.p50;
+    r["p99_us"] = p.p99;
+    r["p999_us"] = p.p999;
+    r["fps"] = fps;
+    if (s.frvc) {
+      s.frvc->close(fps);
+      r["frvc"] = s.frvc->path().string();
+    }
+    json["rigs"].push_back(r);
+    if (frames_wanted && s.frames < *frames_wanted) has_enough = false;
+  }
+  std::printf("facerelay-sub: stopped by %s after %.3f s%s\n", stop_reason.c_str(), elapsed_s,
+              server_dropped ? (", the daemon dropped " + std::to_string(*server_dropped) +
+                                " frame(s) for this subscriber")
+                                   .c_str()
+                             : "");
+  if (options.has("--json")) {
+    const fs::path out = options.value("--json");
+    if (out.has_parent_path()) fs::create_directories(out.parent_path());
+    std::ofstream file(out);
+    file << json.dump(2) << '\n';
+    if (!file) throw facerelay::IoError("facerelay-sub: cannot write '" + out.string() + "'");
+  }
+  return has_enough ? 0 : 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);
+  const std::vector<std::string> args(argv + 1, argv + argc);
+  try {
+    if (!args.empty() && (args[0] == "-h" || args[0] == "--help" || args[0] == "help")) {
+      std::cout << kUsage;
+      return 0;
+    }
+    return run(args);
+  } catch (const UsageError& e) {
+    std::cerr << "facerelay-sub: " << e.what() << "\n" << kUsage;
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "facerelay-sub: " << e.what() << "\n";
+    return 1;
+  }
+}

@@ -1,0 +1,12 @@
+# Integration tests with real processes: facerelayd, facerelay-rig, facerelay-kit,
+# facerelay-replay and facerelay-sub, found through their build paths.
+facerelay_add_test(replay_integration_test replay_test.cpp facerelay::client facerelay::render
+  nlohmann_json::nlohmann_json)
+target_compile_definitions(replay_integration_test PRIVATE
+  FACERELAYD_EXE="$<TARGET_FILE:facerelayd>"
+  FACERELAY_RIG_EXE="$<TARGET_FILE:facerelay-rig>"
+  FACERELAY_KIT_EXE="$<TARGET_FILE:facerelay-kit>"
+  FACERELAY_REPLAY_EXE="$<TARGET_FILE:facerelay-replay>"
+  FACERELAY_SUB_EXE="$<TARGET_FILE:facerelay-sub>")
+add_dependencies(replay_integration_test facerelayd facerelay-rig facerelay-kit facerelay-replay
+  facerelay-sub)

@@ -1,0 +1,668 @@
+// Replay-driven integration tests with real processes on loopback: facerelayd on
+// ephemeral ports, rigs built by facerelay-rig, a take made by facerelay-kit from a slice
+// of a bundled Live Link Face recording, streamed by facerelay-replay over UDP and TCP
+// into the daemon, received by facerelay-sub processes and compared frame by frame with
+// `facerelay-rig apply` of the same take calibrated on the same frame.
+//
+// Every child is killed in teardown; every wait is bounded; nothing asserts on time.
+
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <iterator>
+#include <limits>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <regex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/ip/udp.hpp>
+
+#include "clients/lib/client.h"
+#include "clients/lib/marker_source.h"
+#include "clients/lib/take_frames.h"
+#include "clients/render/vertex_cache.h"
+#include "core/c3d.h"
+#include "core/live_link_csv.h"
+#include "core/rig.h"
+#include "core/rig_file.h"
+#include "core/take.h"
+#include "proto/wire/marker_packing.h"
+#include "test_data.h"
+
+extern char** environ;
+
+namespace facerelay {
+namespace {
+
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+using Clock = std::chrono::steady_clock;
+
+// The slice of alex_rom_3 (30 Hz, no lost frames) the take is made of, resampled by the
+// kit at 120 Hz: about 1.5 s.
+constexpr std::size_t kSliceFirst = 600;
+constexpr std::size_t kSliceFrames = 46;
+constexpr double kTakeRate = 120.0;
+constexpr std::size_t kNeutralFrame = 0;
+
+std::string slurp(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+/// A child process, its stdout and stderr in files; killed when destroyed.
+class Child {
+ public:
+  Child(const std::vector<std::string>& argv, const fs::path& out, const fs::path& err)
+      : out_(out), err_(err), command_(argv.empty() ? "" : fs::path(argv[0]).filename().string()) {
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_addopen(&actions, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_addopen(&actions, 2, err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    std::vector<char*> args;
+    for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+    args.push_back(nullptr);
+    const int rc = ::posix_spawn(&pid_, args[0], &actions, nullptr, args.data(), environ);
+    posix_spawn_file_actions_destroy(&actions);
+    if (rc != 0) {
+      pid_ = -1;
+      ADD_FAILURE() << "cannot spawn " << argv[0] << ": " << std::strerror(rc);
+    }
+  }
+  ~Child() { kill(); }
+  Child(const Child&) = delete;
+  Child& operator=(const Child&) = delete;
+
+  pid_t pid() const { return pid_; }
+  bool is_running() const { return pid_ > 0 && !status_; }
+
+  /// The exit status once the child ended within `timeout` (128 + signal when killed).
+  std::optional<int> wait_for(std::chrono::milliseconds timeout) {
+    const Clock::time_point deadline = Clock::now() + timeout;
+    while (is_running()) {
+      int raw = 0;
+      const pid_t r = ::waitpid(pid_, &raw, WNOHANG);
+      if (r == pid_) {
+        status_ = WIFEXITED(raw) ? WEXITSTATUS(raw) : 128 + WTERMSIG(raw);
+        break;
+      }
+      if (Clock::now() >= deadline) break;
+      std::this_thread::sleep_for(5ms);
+    }
+    return status_;
+  }
+
+  /// Sends `signal`.
+  void signal(int signal) {
+    if (is_running()) ::kill(pid_, signal);
+  }
+
+  /// SIGKILL and reap.
+  void kill() {
+    if (!is_running()) return;
+    ::kill(pid_, SIGKILL);
+    int raw = 0;
+    ::waitpid(pid_, &raw, 0);
+    status_ = 128 + SIGKILL;
+  }
+
+  /// Waits until stdout holds a match of `pattern` and returns it, or nothing within
+  /// `timeout` (or when the child ended without printing it).
+  std::optional<std::smatch> await_output(const std::regex& pattern,
+                                          std::chrono::milliseconds timeout) {
+    const Clock::time_point deadline = Clock::now() + timeout;
+    for (;;) {
+      output_ = slurp(out_);
+      std::smatch match;
+      if (std::regex_search(output_, match, pattern)) return match;
+      if (Clock::now() >= deadline || wait_for(0ms)) return std::nullopt;
+      std::this_thread::sleep_for(10ms);
+    }
+  }
+
+  std::string out() const { return slurp(out_); }
+  std::string err() const { return slurp(err_); }
+  /// For failure messages.
+  std::string describe() const { return command_ + " stdout:\n" + out() + "\nstderr:\n" + err(); }
+
+ private:
+  fs::path out_, err_;
+  std::string command_;
+  pid_t pid_ = -1;
+  std::optional<int> status_;
+  std::string output_;
+};
+
+/// Runs a tool to completion (bounded); returns its exit status, -1 on timeout.
+int run_tool(const std::vector<std::string>& argv, const fs::path& dir, const std::string& name,
+             std::chrono::milliseconds timeout = 60s) {
+  Child child(argv, dir / (name + ".out"), dir / (name + ".err"));
+  const std::optional<int> status = child.wait_for(timeout);
+  if (!status || *status != 0) std::cerr << child.describe() << "\n";
+  return status.value_or(-1);
+}
+
+std::uint64_t vm_rss_kib(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("VmRSS:", 0) == 0) return std::stoull(line.substr(6));
+  }
+  return 0;
+}
+
+std::uint16_t unused_port_tcp() {
+  boost::asio::io_context io;
+  boost::asio::ip::tcp::acceptor a(io, {boost::asio::ip::make_address("127.0.0.1"), 0});
+  return a.local_endpoint().port();
+}
+
+std::uint16_t unused_port_udp() {
+  boost::asio::io_context io;
+  boost::asio::ip::udp::socket s(io, {boost::asio::ip::make_address("127.0.0.1"), 0});
+  return s.local_endpoint().port();
+}
+
+const v1::SourceStats* source_stats(const v1::GetStatsResult& stats, std::uint32_t id) {
+  for (const v1::SourceStats& s : stats.sources()) {
+    if (s.source_id() == id) return &s;
+  }
+  return nullptr;
+}
+
+const v1::SubscriberStats* subscriber_stats(const v1::GetStatsResult& stats,
+                                            const std::string& name) {
+  for (const v1::SubscriberStats& s : stats.subscribers()) {
+    if (s.client_name() == name) return &s;
+  }
+  return nullptr;
+}
+
+template <class Condition>
+bool eventually(Condition condition, std::chrono::milliseconds timeout = 5s) {
+  const Clock::time_point deadline = Clock::now() + timeout;
+  while (Clock::now() < deadline) {
+    if (condition()) return true;
+    std::this_thread::sleep_for(10ms);
+  }
+  return condition();
+}
+
+struct RigData {
+  std::string name;
+  fs::path rig_file;
+  fs::path reference;       // facerelay-rig apply's FRVC of the take
+  std::vector<float> rest;  // the rig's rest pose (3 V)
+};
+
+class ReplayTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = test::scratch_dir("facerelay_replay_test");
+    const fs::path kit = test::ict_kit();
+    const fs::path layout = kit / "markers/ict39.json";
+    // The two rigs, built at once (two cores).
+    rigs_ = {{"target_a", dir_ / "target_a.rig", dir_ / "ref_target_a.frvc", {}},
+             {"target_b", dir_ / "target_b.rig", dir_ / "ref_target_b.frvc", {}}};
+    {
+      std::vector<std::unique_ptr<Child>> builds;
+      for (const RigData& rig : rigs_) {
+        builds.push_back(std::make_unique<Child>(
+            std::vector<std::string>{FACERELAY_RIG_EXE, "build", "--mesh",
+                                     (kit / "identities" / (rig.name + ".obj")).string(),
+                                     "--layout", layout.string(), "--out", rig.rig_file.string()},
+            dir_ / ("build_" + rig.name + ".out"), dir_ / ("build_" + rig.name + ".err")));
+      }
+      for (auto& b : builds) {
+        const std::optional<int> status = b->wait_for(60s);
+        if (!status || *status != 0) {
+          setup_error_ = "facerelay-rig build failed: " + b->describe();
+          return;
+        }
+      }
+    }
+    // The take: a slice of alex_rom_3 made into the actor's markers by the kit.
+    Take live_link = read_live_link_csv(test::data_path("takes/arkit/alex_rom_3.csv"));
+    Take slice;
+    slice.rate_hz = live_link.rate_hz;
+    slice.channel_names = live_link.channel_names;
+    const std::size_t C = live_link.channel_count();
+    for (std::size_t f = kSliceFirst; f < kSliceFirst + kSliceFrames; ++f) {
+      slice.timestamps_s.push_back(live_link.timestamps_s[f] - live_link.timestamps_s[kSliceFirst]);
+      slice.timecodes.push_back(live_link.timecodes[f]);
+      slice.frame_valid.push_back(live_link.frame_valid[f]);
+      slice.channels.insert(slice.channels.end(), live_link.channels.begin() + f * C,
+                            live_link.channels.begin() + (f + 1) * C);
+    }
+    slice_csv_ = dir_ / "slice.csv";
+    write_live_link_csv(slice_csv_, slice);
+    take_ = dir_ / "take.c3d";
+    if (run_tool({FACERELAY_KIT_EXE, "synth", "--kit", kit.string(), "--layout", layout.string(),
+                  "--actor", (kit / "identities/actor.obj").string(), "--take", slice_csv_.string(),
+                  "--rate", std::to_string(kTakeRate), "--out", take_.string()},
+                 dir_, "synth") != 0) {
+      setup_error_ = "facerelay-kit synth failed";
+      return;
+    }
+    frame_count_ = read_c3d(take_).frame_count();
+    // The offline reference of each rig.
+    std::vector<std::unique_ptr<Child>> applies;
+    for (RigData& rig : rigs_) {
+      rig.rest = read_rig(rig.rig_file).rest;
+      applies.push_back(std::make_unique<Child>(
+          std::vector<std::string>{FACERELAY_RIG_EXE, "apply", "--rig", rig.rig_file.string(),
+                                   "--take", take_.string(), "--neutral-frame",
+                                   std::to_string(kNeutralFrame), "--out", rig.reference.string()},
+          dir_ / ("apply_" + rig.name + ".out"), dir_ / ("apply_" + rig.name + ".err")));
+    }
+    for (auto& a : applies) {
+      const std::optional<int> status = a->wait_for(60s);
+      if (!status || *status != 0) {
+        setup_error_ = "facerelay-rig apply failed: " + a->describe();
+        return;
+      }
+    }
+  }
+
+  void SetUp() override {
+    ASSERT_TRUE(setup_error_.empty()) << setup_error_;
+    ASSERT_GT(frame_count_, 100u);
+    start_daemon();
+  }
+
+  void TearDown() override {
+    control_.reset();
+    if (daemon_ && daemon_->is_running()) {
+      daemon_->signal(SIGINT);
+      const std::optional<int> status = daemon_->wait_for(10s);
+      EXPECT_EQ(status, std::optional<int>(0)) << "facerelayd did not stop cleanly on SIGINT\n"
+                                               << daemon_->describe();
+    }
+    children_.clear();  // kills whatever still runs
+    daemon_.reset();
+  }
+
+  // facerelayd on ephemeral ports, learnt from its "listening" line; a daemon that does
+  // not print it gets free ports chosen here, and is ready when it accepts a client.
+  void start_daemon() {
+    static int run = 0;
+    const std::string name = "daemon_" + std::to_string(++run);
+    const std::vector<std::string> base = {FACERELAYD_EXE, "--worker-threads", "2", "--log-level",
+                                           "warning"};
+    const std::regex listening(R"(facerelayd listening udp=(\d+) tcp=(\d+) metrics=(\d+))");
+    if (prints_ports_ != 0) {
+      std::vector<std::string> argv = base;
+      argv.insert(argv.end(), {"--udp-port", "0", "--tcp-port", "0", "--metrics-port", "0"});
+      daemon_ = std::make_unique<Child>(argv, dir_ / (name + ".out"), dir_ / (name + ".err"));
+      if (const auto m = daemon_->await_output(listening, prints_ports_ > 0 ? 10s : 3s)) {
+        prints_ports_ = 1;
+        udp_port_ = static_cast<std::uint16_t>(std::stoi((*m)[1]));
+        tcp_port_ = static_cast<std::uint16_t>(std::stoi((*m)[2]));
+      } else {
+        ASSERT_LT(prints_ports_, 1) << "facerelayd printed no listening line\n"
+                                    << daemon_->describe();
+        prints_ports_ = 0;
+        daemon_.reset();
+      }
+    }
+    if (prints_ports_ == 0) {
+      udp_port_ = unused_port_udp();
+      tcp_port_ = unused_port_tcp();
+      std::vector<std::string> argv = base;
+      argv.insert(argv.end(),
+                  {"--udp-port", std::to_string(udp_port_), "--tcp-port", std::to_string(tcp_port_),
+                   "--metrics-port", std::to_string(unused_port_tcp())});
+      daemon_ = std::make_unique<Child>(argv, dir_ / (name + ".out"), dir_ / (name + ".err"));
+    }
+    ASSERT_TRUE(eventually(
+        [&] {
+          try {
+            control_ = std::make_unique<client::Client>(connect_options("test-control"));
+            return true;
+          } catch (const client::ClientError&) {
+            return false;
+          }
+        },
+        10s))
+        << "facerelayd does not accept connections\n"
+        << daemon_->describe();
+  }
+
+  client::ConnectOptions connect_options(const std::string& name, int receive_buffer = 0) const {
+    client::ConnectOptions o;
+    o.host = "127.0.0.1";
+    o.port = tcp_port_;
+    o.client_name = name;
+    o.timeout = 10s;
+    o.receive_buffer_bytes = receive_buffer;
+    return o;
+  }
+
+  std::string tcp_address() const { return "127.0.0.1:" + std::to_string(tcp_port_); }
+  std::string udp_address() const { return "127.0.0.1:" + std::to_string(udp_port_); }
+
+  Child& spawn(const std::vector<std::string>& argv, const std::string& name) {
+    children_.push_back(
+        std::make_unique<Child>(argv, dir_ / (name + ".out"), dir_ / (name + ".err")));
+    return *children_.back();
+  }
+
+  void register_rigs() {
+    for (const RigData& rig : rigs_) control_->register_rig(rig.name, rig.rig_file);
+  }
+
+  /// A facerelay-sub of one rig that stops after the take's frames; returns it once it
+  /// has subscribed.
+  Child& start_sub(const RigData& rig, const std::string& encoding, const std::string& name) {
+    Child& sub = spawn({FACERELAY_SUB_EXE, "--connect", tcp_address(), "--rig", rig.name,
+                        "--encoding", encoding, "--frames", std::to_string(frame_count_),
+                        "--idle-timeout", "15", "--frvc", (dir_ / (name + ".frvc")).string(),
+                        "--json", (dir_ / (name + ".json")).string(), "--name", name, "--quiet"},
+                       name);
+    EXPECT_TRUE(sub.await_output(std::regex("subscribed to"), 10s)) << sub.describe();
+    return sub;
+  }
+
+  /// facerelay-replay of the take over `transport` ("--udp" or "--tcp"), registering
+  /// (the rigs exist already: reused), binding and calibrating on the neutral frame.
+  std::vector<std::string> replay_args(const std::string& transport, std::uint32_t source_id,
+                                       const std::vector<std::string>& extra = {}) const {
+    std::vector<std::string> argv = {FACERELAY_REPLAY_EXE,
+                                     "--take",
+                                     take_.string(),
+                                     transport,
+                                     transport == "--udp" ? udp_address() : tcp_address(),
+                                     "--control",
+                                     tcp_address(),
+                                     "--source-id",
+                                     std::to_string(source_id),
+                                     "--calibrate-frame",
+                                     std::to_string(kNeutralFrame),
+                                     "--bind"};
+    for (const RigData& rig : rigs_) {
+      argv.push_back("--register");
+      argv.push_back(rig.name + "=" + rig.rig_file.string());
+    }
+    argv.insert(argv.end(), extra.begin(), extra.end());
+    return argv;
+  }
+
+  /// Checks a finished subscriber: every frame, no gap, and its FRVC against the rig's
+  /// reference (bit for bit for float32; within scale / 2 per coordinate for int16,
+  /// scale = max |reference − rest| / 32767 as the daemon's encoder picks it).
+  void check_sub(Child& sub, const RigData& rig, const std::string& name, bool is_int16) {
+    const std::optional<int> status = sub.wait_for(30s);
+    ASSERT_EQ(status, std::optional<int>(0)) << sub.describe();
+    const nlohmann::json j = nlohmann::json::parse(slurp(dir_ / (name + ".json")));
+    ASSERT_EQ(j.at("rigs").size(), 1u);
+    const nlohmann::json& r = j.at("rigs")[0];
+    EXPECT_EQ(r.at("name"), rig.name);
+    EXPECT_EQ(r.at("frames").get<std::size_t>(), frame_count_) << name;
+    EXPECT_EQ(r.at("gaps").get<std::size_t>(), 0u) << name;
+    EXPECT_EQ(r.at("missing").get<std::size_t>(), 0u) << name;
+    EXPECT_EQ(r.at("out_of_order").get<std::size_t>(), 0u) << name;
+    EXPECT_EQ(j.at("server_dropped").get<std::size_t>(), 0u) << name;
+    std::cout << name << ": " << r.at("frames") << " frames, " << r.at("fps")
+              << " frames/s, latency p50 " << r.at("p50_us") << " us p99 " << r.at("p99_us")
+              << " us p99.9 " << r.at("p999_us") << " us\n";
+
+    const fs::path received = dir_ / (name + ".frvc");
+    const render::VertexCacheHeader got = render::read_vertex_cache_header(received);
+    const render::VertexCacheHeader want = render::read_vertex_cache_header(rig.reference);
+    ASSERT_EQ(got.frame_count, want.frame_count);
+    ASSERT_EQ(got.vertex_count, want.vertex_count);
+    std::size_t differing_frames = 0;
+    double worst_excess = -std::numeric_limits<double>::infinity();
+    for (std::uint32_t k = 0; k < got.frame_count; ++k) {
+      const Vertices a = render::read_vertex_cache_frame(received, k);
+      const Vertices b = render::read_vertex_cache_frame(rig.reference, k);
+      if (!is_int16) {
+        if (std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) !=
+            0)
+          ++differing_frames;
+        continue;
+      }
+      double max_delta = 0.0;
+      for (Eigen::Index i = 0; i < b.size(); ++i)
+        max_delta = std::max(max_delta,
+                             std::abs(static_cast<double>(static_cast<float>(b.data()[i]) -
+                                                          rig.rest[static_cast<std::size_t>(i)])));
+      const double scale = static_cast<double>(static_cast<float>(max_delta) / 32767.0f);
+      bool is_within = true;
+      for (Eigen::Index i = 0; i < b.size(); ++i) {
+        // Float rounding of rest + scale q comes on top of scale / 2 (vertex_encoding.h).
+        const double bound = scale / 2 * (1 + 1e-5) + 2.4e-7 * std::abs(b.data()[i]);
+        const double error = std::abs(a.data()[i] - b.data()[i]);
+        worst_excess = std::max(worst_excess, error - bound);
+        if (error > bound) is_within = false;
+      }
+      if (!is_within) ++differing_frames;
+    }
+    EXPECT_EQ(differing_frames, 0u)
+        << name
+        << (is_int16
+                ? ": frames beyond scale / 2 (worst excess " + std::to_string(worst_excess) + ")"
+                : ": frames not bit-exact");
+  }
+
+  /// Replays over `transport` to two subscribers per rig (float32 and int16) and checks
+  /// every received frame.
+  void replay_to_two_subscribers_per_rig(const std::string& transport, std::uint32_t source_id) {
+    register_rigs();
+    const std::string tag = transport.substr(2);
+    std::vector<std::pair<Child*, std::string>> subs;
+    for (const RigData& rig : rigs_) {
+      for (const std::string encoding : {"float32", "int16"}) {
+        const std::string name = tag + "_" + rig.name + "_" + encoding;
+        subs.emplace_back(&start_sub(rig, encoding, name), name);
+      }
+    }
+    Child& replay = spawn(replay_args(transport, source_id), "replay_" + tag);
+    const std::optional<int> status = replay.wait_for(30s);
+    ASSERT_EQ(status, std::optional<int>(0)) << replay.describe();
+    std::cout << replay.out();
+    EXPECT_NE(replay.out().find("sent " + std::to_string(frame_count_) + " frames"),
+              std::string::npos);
+    for (std::size_t i = 0; i < subs.size(); ++i) {
+      check_sub(*subs[i].first, rigs_[i / 2], subs[i].second, i % 2 == 1);
+    }
+    const v1::GetStatsResult stats = control_->stats();
+    const v1::SourceStats* source = source_stats(stats, source_id);
+    ASSERT_NE(source, nullptr);
+    EXPECT_EQ(source->frames_received(), frame_count_);
+    EXPECT_EQ(source->frames_in_order(), frame_count_);
+    EXPECT_EQ(source->gaps(), 0u);
+    for (const v1::RigStats& rig : stats.rigs()) EXPECT_EQ(rig.frames_applied(), frame_count_);
+    for (const v1::RigInfo& rig : control_->list_rigs()) {
+      EXPECT_TRUE(rig.is_calibrated()) << rig.name();
+      EXPECT_EQ(rig.source_id(), source_id) << rig.name();
+    }
+  }
+
+  static fs::path dir_;
+  static std::vector<RigData> rigs_;
+  static fs::path slice_csv_;
+  static fs::path take_;
+  static std::size_t frame_count_;
+  static std::string setup_error_;
+  static int prints_ports_;  // -1 unknown, 0 no, 1 yes
+
+  std::unique_ptr<Child> daemon_;
+  std::vector<std::unique_ptr<Child>> children_;
+  std::unique_ptr<client::Client> control_;
+  std::uint16_t udp_port_ = 0;
+  std::uint16_t tcp_port_ = 0;
+};
+
+fs::path ReplayTest::dir_;
+std::vector<RigData> ReplayTest::rigs_;
+fs::path ReplayTest::slice_csv_;
+fs::path ReplayTest::take_;
+std::size_t ReplayTest::frame_count_ = 0;
+std::string ReplayTest::setup_error_;
+int ReplayTest::prints_ports_ = -1;
+
+TEST_F(ReplayTest, UdpReplayReachesTwoSubscribersPerRigFrameForFrame) {
+  replay_to_two_subscribers_per_rig("--udp", 21);
+}
+
+TEST_F(ReplayTest, TcpReplayReachesTwoSubscribersPerRigFrameForFrame) {
+  replay_to_two_subscribers_per_rig("--tcp", 22);
+}
+
+TEST_F(ReplayTest, AStalledSubscriberLosesTheOthersNothingAndIsCountedWithBoundedMemory) {
+  register_rigs();
+  constexpr int kLoops = 3;
+  // A subscriber of both rigs that never reads, with a small receive buffer.
+  client::Client stalled(connect_options("stalled", 16 * 1024));
+  std::vector<std::uint32_t> ids;
+  for (const v1::RigInfo& rig : control_->list_rigs()) ids.push_back(rig.rig_id());
+  stalled.subscribe(ids, v1::VERTEX_ENCODING_FLOAT32);
+
+  std::vector<std::pair<Child*, std::string>> subs;
+  const std::size_t frames = kLoops * frame_count_;
+  for (const RigData& rig : rigs_) {
+    const std::string name = "stall_" + rig.name;
+    Child& sub = spawn({FACERELAY_SUB_EXE, "--connect", tcp_address(), "--rig", rig.name,
+                        "--frames", std::to_string(frames), "--idle-timeout", "15", "--json",
+                        (dir_ / (name + ".json")).string(), "--name", name, "--quiet"},
+                       name);
+    ASSERT_TRUE(sub.await_output(std::regex("subscribed to"), 10s)) << sub.describe();
+    subs.emplace_back(&sub, name);
+  }
+  const std::uint64_t rss_before = vm_rss_kib(daemon_->pid());
+  Child& replay =
+      spawn(replay_args("--udp", 23, {"--loops", std::to_string(kLoops)}), "replay_stall");
+  ASSERT_EQ(replay.wait_for(60s), std::optional<int>(0)) << replay.describe();
+  for (auto& [sub, name] : subs) {
+    ASSERT_EQ(sub->wait_for(30s), std::optional<int>(0)) << sub->describe();
+    const nlohmann::json j = nlohmann::json::parse(slurp(dir_ / (name + ".json")));
+    EXPECT_EQ(j.at("rigs")[0].at("frames").get<std::size_t>(), frames) << name;
+    EXPECT_EQ(j.at("rigs")[0].at("gaps").get<std::size_t>(), 0u) << name;
+    EXPECT_EQ(j.at("server_dropped").get<std::size_t>(), 0u) << name;
+    std::cout << name << " beside a stalled subscriber: " << j.at("rigs")[0].dump() << "\n";
+  }
+  const std::uint64_t rss_after = vm_rss_kib(daemon_->pid());
+  const v1::GetStatsResult stats = control_->stats();
+  const v1::SubscriberStats* s = subscriber_stats(stats, "stalled");
+  ASSERT_NE(s, nullptr);
+  // Both rigs' frames went to it: most were dropped, the queue holds the newest only.
+  const std::uint64_t produced = 2 * frames;
+  EXPECT_GT(s->frames_dropped(), produced / 2);
+  EXPECT_LE(s->frames_sent() + s->frames_dropped() + s->queue_depth(), produced);
+  // Unbounded, the stalled queue would hold every frame it was not sent: about
+  // produced × 26,719 × 12 bytes (over 300 MB here).
+  const double frame_mib = 26719.0 * 12.0 / (1024.0 * 1024.0);
+  std::cout << "daemon VmRSS " << rss_before / 1024 << " MiB before, " << rss_after / 1024
+            << " MiB after; stalled subscriber: " << s->frames_sent() << " sent, "
+            << s->frames_dropped() << " dropped, queue " << s->queue_depth() << " (unbounded it "
+            << "would hold about " << static_cast<int>(s->frames_dropped() * frame_mib)
+            << " MiB)\n";
+  EXPECT_LT(rss_after, rss_before + 64 * 1024)
+      << "the daemon grew by " << (rss_after - rss_before) / 1024 << " MiB";
+}
+
+TEST_F(ReplayTest, BadInputIsCountedOrAnsweredAndTheStreamGoesOn) {
+  register_rigs();
+  constexpr std::uint32_t kSource = 24;
+  // The replay registers, binds and calibrates, and streams the first frames.
+  Child& replay = spawn(
+      replay_args("--udp", kSource, {"--frame-count", "5", "--as-fast-as-possible"}), "replay_bad");
+  ASSERT_EQ(replay.wait_for(30s), std::optional<int>(0)) << replay.describe();
+
+  client::Client sub(connect_options("bad-input-sub"));
+  const std::optional<v1::RigInfo> rig = sub.find_rig("target_a");
+  ASSERT_TRUE(rig);
+  sub.subscribe(std::array{rig->rig_id()}, v1::VERTEX_ENCODING_FLOAT32);
+
+  const Take take = read_c3d(take_);
+  const v1::StreamDescription description = client::stream_description(take, kSource, "bad");
+  client::UdpSourceOptions u;
+  u.port = udp_port_;
+  client::UdpSource source(u, description);
+  v1::MarkerFrame frame;
+  std::uint64_t sequence = 100;
+  client::ReceivedFrame received;
+  const auto good_frame_arrives = [&](std::size_t f) {
+    client::marker_frame(take, f, description, ++sequence, client::realtime_ns(), frame);
+    source.send(frame);
+    const bool ok = sub.receive_frame(received, 10s);
+    EXPECT_TRUE(ok) << "no frame after bad input";
+    EXPECT_EQ(received.message.source_sequence(), sequence);
+    return ok;
+  };
+  ASSERT_TRUE(good_frame_arrives(10));
+  const v1::GetStatsResult before = control_->stats();
+  const std::uint64_t received_before = source_stats(before, kSource)->frames_received();
+  const std::uint64_t malformed_before = source_stats(before, 0)->datagrams_malformed();
+  const std::uint64_t invalid_before = source_stats(before, kSource)->markers_invalid();
+
+  // A datagram that is not a Datagram.
+  source.send_datagram(std::string("\xff\xff\xff\xff not protobuf", 17));
+  EXPECT_TRUE(eventually([&] {
+    return source_stats(control_->stats(), 0)->datagrams_malformed() == malformed_before + 1;
+  }));
+  ASSERT_TRUE(good_frame_arrives(11));
+
+  // A frame with the wrong marker count: dropped, nothing applied for it.
+  client::marker_frame(take, 12, description, ++sequence, client::realtime_ns(), frame);
+  const std::vector<float> three_markers(9, 1.0f);
+  wire::pack_markers(three_markers, frame);
+  source.send(frame);
+  EXPECT_FALSE(sub.receive_frame(received, 300ms)) << "a frame of 3 markers was applied";
+  ASSERT_TRUE(good_frame_arrives(13));
+  EXPECT_EQ(source_stats(control_->stats(), kSource)->frames_received(), received_before + 2)
+      << "the wrong-count frame was taken as received";
+
+  // NaN positions on markers flagged valid: used as missing (counted), the frame applied.
+  client::marker_frame(take, 14, description, ++sequence, client::realtime_ns(), frame);
+  std::string& positions = *frame.mutable_positions();
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (std::size_t m : {3u, 7u}) std::memcpy(&positions[12 * m + 4], &nan, sizeof nan);
+  source.send(frame);
+  ASSERT_TRUE(sub.receive_frame(received, 10s));
+  EXPECT_EQ(received.message.source_sequence(), sequence);
+  EXPECT_TRUE(std::all_of(received.positions.begin(), received.positions.end(),
+                          [](float x) { return std::isfinite(x); }));
+  EXPECT_TRUE(eventually([&] {
+    return source_stats(control_->stats(), kSource)->markers_invalid() >= invalid_before + 2;
+  }));
+
+  // Requests naming an unknown rig: answered NOT_FOUND, the connection goes on.
+  v1::Request r;
+  r.mutable_subscribe()->add_rig_ids(9999);
+  r.mutable_subscribe()->set_encoding(v1::VERTEX_ENCODING_FLOAT32);
+  v1::Reply reply = control_->call(r);
+  EXPECT_EQ(reply.status(), v1::STATUS_CODE_NOT_FOUND);
+  EXPECT_NE(reply.message().find("9999"), std::string::npos) << reply.message();
+  r.Clear();
+  r.mutable_bind_source()->set_source_id(kSource);
+  r.mutable_bind_source()->add_rig_ids(9999);
+  EXPECT_EQ(control_->call(r).status(), v1::STATUS_CODE_NOT_FOUND);
+  r.Clear();
+  r.mutable_unregister_rig()->set_rig_id(9999);
+  EXPECT_EQ(control_->call(r).status(), v1::STATUS_CODE_NOT_FOUND);
+  ASSERT_TRUE(good_frame_arrives(15));
+  EXPECT_EQ(control_->list_rigs().size(), 2u);
+}
+
+}  // namespace
+}  // namespace facerelay
