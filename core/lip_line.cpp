@@ -8,6 +8,8 @@
 #include <string>
 #include <utility>
 
+#include <Eigen/Geometry>
+
 #include "core/errors.h"
 
 namespace facerelay {
@@ -45,7 +47,8 @@ struct DijkstraResult {
 
 DijkstraResult dijkstra(const Vertices& V, const VertexAdjacency& adjacency,
                         std::span<const int> sources, std::span<const std::uint8_t> blocked,
-                        const std::multimap<int, Bridge>& bridges, int stop_at = -1) {
+                        const std::multimap<int, Bridge>& bridges, int stop_at = -1,
+                        std::span<const double> edge_cost = {}) {
   const std::size_t n = adjacency.vertex_count();
   DijkstraResult r{std::vector<double>(n, kInfinity), std::vector<int>(n, -1),
                    std::vector<std::uint8_t>(n, 0)};
@@ -72,9 +75,14 @@ DijkstraResult dijkstra(const Vertices& V, const VertexAdjacency& adjacency,
     queue.pop();
     if (d > r.dist[static_cast<std::size_t>(v)]) continue;
     if (v == stop_at) break;
-    for (const int u : adjacency.of(static_cast<std::size_t>(v))) relax(v, u, distance(V, v, u), false);
+    const auto ring = adjacency.of(static_cast<std::size_t>(v));
+    const auto first = static_cast<std::size_t>(adjacency.offsets[static_cast<std::size_t>(v)]);
+    for (std::size_t k = 0; k < ring.size(); ++k) {
+      relax(v, ring[k], edge_cost.empty() ? distance(V, v, ring[k]) : edge_cost[first + k], false);
+    }
     const auto range = bridges.equal_range(v);
-    for (auto it = range.first; it != range.second; ++it) relax(v, it->second.to, it->second.length, true);
+    for (auto it = range.first; it != range.second; ++it)
+      relax(v, it->second.to, it->second.length, true);
   }
   return r;
 }
@@ -116,11 +124,17 @@ std::vector<int> extension_walls(const Vertices& V, const VertexAdjacency& adjac
 }  // namespace
 
 std::vector<int> shortest_path(const Vertices& V, const VertexAdjacency& adjacency, int from,
-                               int to, std::span<const std::uint8_t> blocked) {
+                               int to, std::span<const std::uint8_t> blocked,
+                               std::span<const double> edge_cost) {
   check_vertex("shortest_path", adjacency.vertex_count(), from);
   check_vertex("shortest_path", adjacency.vertex_count(), to);
+  if (!edge_cost.empty() && edge_cost.size() != adjacency.neighbours.size()) {
+    throw InvalidInputError("shortest_path: " + std::to_string(edge_cost.size()) +
+                            " edge costs for " + std::to_string(adjacency.neighbours.size()) +
+                            " adjacency entries");
+  }
   const int sources[] = {from};
-  const DijkstraResult r = dijkstra(V, adjacency, sources, blocked, {}, to);
+  const DijkstraResult r = dijkstra(V, adjacency, sources, blocked, {}, to, edge_cost);
   if (r.dist[static_cast<std::size_t>(to)] == kInfinity) return {};
   std::vector<int> path;
   for (int v = to; v != -1; v = r.parent[static_cast<std::size_t>(v)]) path.push_back(v);
@@ -143,7 +157,9 @@ std::vector<int> extension_walls(const Vertices& V, const VertexAdjacency& adjac
     int end = -1;
     double best = kInfinity;
     for (Eigen::Index v = 0; v < V.rows(); ++v) {
-      if (is_blocked(blocked, static_cast<int>(v)) || adjacency.of(static_cast<std::size_t>(v)).empty()) continue;
+      if (is_blocked(blocked, static_cast<int>(v)) ||
+          adjacency.of(static_cast<std::size_t>(v)).empty())
+        continue;
       const double d = (V.row(v) - goal).squaredNorm();
       if (d < best) {
         best = d;
@@ -172,6 +188,41 @@ std::vector<std::uint8_t> line_mask(std::size_t n, const LipLine& line) {
 
 }  // namespace
 
+std::vector<double> crease_edge_costs(const Vertices& V, const Triangles& F,
+                                      const VertexAdjacency& adjacency, double floor) {
+  if (!(floor > 0.0 && floor <= 1.0)) {
+    throw InvalidInputError("crease_edge_costs: floor " + std::to_string(floor) +
+                            " is not in (0, 1]");
+  }
+  std::map<std::pair<int, int>, int> face_of_edge;
+  for (int f = 0; f < F.rows(); ++f) {
+    for (int k = 0; k < 3; ++k) face_of_edge[{F(f, k), F(f, (k + 1) % 3)}] = f;
+  }
+  const auto normal = [&](int f) -> Eigen::RowVector3d {
+    const Eigen::RowVector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
+    return (b - a).cross(c - a).normalized();
+  };
+  std::vector<double> cost(adjacency.neighbours.size());
+  for (std::size_t v = 0; v < adjacency.vertex_count(); ++v) {
+    const auto ring = adjacency.of(v);
+    const auto first = static_cast<std::size_t>(adjacency.offsets[v]);
+    for (std::size_t k = 0; k < ring.size(); ++k) {
+      const int a = static_cast<int>(v), b = ring[k];
+      double factor = 1.0;
+      const auto left = face_of_edge.find({a, b});
+      const auto right = face_of_edge.find({b, a});
+      if (left != face_of_edge.end() && right != face_of_edge.end()) {
+        const Eigen::RowVector3d n = normal(left->second);
+        const auto c = rotated_to(F, right->second, b);  // b, a, d
+        const bool is_concave = (V.row(c[2]) - V.row(a)).dot(n) > 0.0;
+        if (is_concave) factor = std::max(floor, 0.5 * (1.0 + n.dot(normal(right->second))));
+      }
+      cost[first + k] = factor * distance(V, a, b);
+    }
+  }
+  return cost;
+}
+
 LipLine open_mouth_lip_line(const Vertices& V, const Triangles& F,
                             const std::array<int, 2>& corners, int upper_key_vertex,
                             std::span<const std::uint8_t> blocked) {
@@ -185,10 +236,12 @@ LipLine open_mouth_lip_line(const Vertices& V, const Triangles& F,
     }
   }
   Triangles open(static_cast<Eigen::Index>(kept.size()), 3);
-  for (std::size_t i = 0; i < kept.size(); ++i) open.row(static_cast<Eigen::Index>(i)) = F.row(kept[i]);
+  for (std::size_t i = 0; i < kept.size(); ++i)
+    open.row(static_cast<Eigen::Index>(i)) = F.row(kept[i]);
   const auto loops = boundary_loops(open);
   if (loops.empty()) {
-    throw InvalidInputError("open_mouth_lip_line: the surface has no boundary loop, so no open mouth");
+    throw InvalidInputError(
+        "open_mouth_lip_line: the surface has no boundary loop, so no open mouth");
   }
   const std::vector<int>* mouth = nullptr;
   double best = kInfinity;
@@ -238,13 +291,18 @@ MouthCut cut_stitched_mouth(const Vertices& V, const Triangles& F,
                             const std::array<int, 2>& corners, int upper_key_vertex,
                             std::span<const std::uint8_t> blocked) {
   const VertexAdjacency adjacency = vertex_adjacency(F, static_cast<std::size_t>(V.rows()));
-  const std::vector<int> path = shortest_path(V, adjacency, corners[0], corners[1], blocked);
+  // Plain edge length cuts across a lip wherever the line where the lips meet curves back
+  // into the head (on the zipped ICT mouth it ran three rings down the lower lip, in front
+  // of the seam); concave creases are cheap, so the path keeps to the valley between them.
+  const std::vector<double> cost = crease_edge_costs(V, F, adjacency);
+  const std::vector<int> path = shortest_path(V, adjacency, corners[0], corners[1], blocked, cost);
   if (path.empty()) {
     throw InvalidInputError("cut_stitched_mouth: mouth corners " + std::to_string(corners[0]) +
                             " and " + std::to_string(corners[1]) + " are not connected");
   }
   if (path.size() < 3) {
-    throw InvalidInputError("cut_stitched_mouth: the lip line between the corners has no interior vertex");
+    throw InvalidInputError(
+        "cut_stitched_mouth: the lip line between the corners has no interior vertex");
   }
   // Faces by directed edge, to sweep the fan of each path vertex from one path edge to
   // the other: those faces are on the left of the path.
@@ -296,7 +354,8 @@ MouthCut cut_stitched_mouth(const Vertices& V, const Triangles& F,
   cut.V.topRows(n) = V;
   cut.F = F;
   cut.source_vertex.resize(static_cast<std::size_t>(n + interior));
-  for (Eigen::Index v = 0; v < n; ++v) cut.source_vertex[static_cast<std::size_t>(v)] = static_cast<int>(v);
+  for (Eigen::Index v = 0; v < n; ++v)
+    cut.source_vertex[static_cast<std::size_t>(v)] = static_cast<int>(v);
   cut.line.upper = path;
   cut.line.lower = path;
   for (std::size_t i = 1; i + 1 < path.size(); ++i) {
@@ -323,7 +382,8 @@ MouthCut cut_stitched_mouth(const Vertices& V, const Triangles& F,
       }
     }
   }
-  const VertexAdjacency cut_adjacency = vertex_adjacency(cut.F, static_cast<std::size_t>(cut.V.rows()));
+  const VertexAdjacency cut_adjacency =
+      vertex_adjacency(cut.F, static_cast<std::size_t>(cut.V.rows()));
   std::vector<std::uint8_t> cut_blocked(static_cast<std::size_t>(cut.V.rows()), 0);
   for (std::size_t v = 0; v < blocked.size(); ++v) cut_blocked[v] = blocked[v];
   cut.line.extension = extension_walls(cut.V, cut_adjacency, corners, cut_blocked,

@@ -16,13 +16,38 @@
 
 namespace facerelay {
 
-/// Dijkstra shortest path along mesh edges, edge length the Euclidean distance of `V`.
-/// Returns the vertices from `from` to `to`, both included; empty when `to` cannot be
-/// reached (an expected "no result", not an error). Vertices with a non-zero entry in
-/// `blocked` (#V or empty) are never entered; the endpoints may be blocked.
-/// \throw InvalidInputError when `from` or `to` is not a vertex of `adjacency`.
+/// Dijkstra shortest path along mesh edges. An edge costs `edge_cost` (2 #E entries, in
+/// the order of `adjacency.neighbours`, the same cost seen from both ends) or, when that
+/// is empty, the Euclidean distance of `V`. Returns the vertices from `from` to `to`, both
+/// included; empty when `to` cannot be reached (an expected "no result", not an error).
+/// Vertices with a non-zero entry in `blocked` (#V or empty) are never entered; the
+/// endpoints may be blocked.
+/// \throw InvalidInputError when `from` or `to` is not a vertex of `adjacency`, or
+///        `edge_cost` is neither empty nor 2 #E long.
 std::vector<int> shortest_path(const Vertices& V, const VertexAdjacency& adjacency, int from,
-                               int to, std::span<const std::uint8_t> blocked = {});
+                               int to, std::span<const std::uint8_t> blocked = {},
+                               std::span<const double> edge_cost = {});
+
+/// Cost of an edge on a concave crease, as a fraction of its length: no less than this.
+inline constexpr double kCreaseCostFloor = 0.05;
+
+/// Edge costs that make the lip line of a stitched mouth follow the crease where the lips
+/// meet. Closed lips fold the surface back on itself along the line they share (a concave
+/// crease: a valley seen from outside), and part boundaries lie along concave creases
+/// (the minima rule, Hoffman & Richards 1984; mesh scissors weight their paths the same
+/// way), while a path of plain Euclidean length is free to cut across a curved lip. For
+/// the edge (a, b) between faces with unit normals n_l and n_r:
+///   cost = |a − b| · max(floor, (1 + n_l · n_r) / 2)   on a concave edge,
+///   cost = |a − b|                                     on a flat, convex or boundary edge,
+/// so a flat edge costs its length, a right-angle valley half of it, lips pressed
+/// together (normals opposed) `floor` of it. An edge is concave when the far corner of one
+/// face lies on the outer side (the normal's side) of the other face's plane.
+/// \param V #V by 3, \param F #F by 3 consistently oriented triangles,
+/// \param adjacency vertex_adjacency(F, #V). Returns 2 #E costs for shortest_path.
+/// \throw InvalidInputError when `floor` is not in (0, 1].
+std::vector<double> crease_edge_costs(const Vertices& V, const Triangles& F,
+                                      const VertexAdjacency& adjacency,
+                                      double floor = kCreaseCostFloor);
 
 /// The two edges of the mouth, both from the right corner (index 0 of the layout's
 /// mouth_corners) to the left one, corners included. On a cut mouth the two arcs have
@@ -64,9 +89,10 @@ struct MouthCut {
   LipLine line;                    ///< upper = path vertices, lower = their copies
 };
 
-/// Stitched mouth: the Dijkstra shortest path between the corners (avoiding `blocked`)
-/// is the lip line. Every path vertex but the two corners is duplicated; the faces on
-/// the lower side of the path (the side farther from the upper-lip key vertex) take the
+/// Stitched mouth: the Dijkstra shortest path between the corners (avoiding `blocked`),
+/// under crease_edge_costs so that it runs along the crease where the lips meet rather
+/// than across a lip, is the lip line. Every path vertex but the two corners is duplicated; the
+/// faces on the lower side of the path (the side farther from the upper-lip key vertex) take the
 /// copy. The result has an open mouth whose boundary is the lip line.
 /// \pre F is an edge-manifold, consistently oriented triangle mesh; the path's interior
 ///      vertices are interior vertices of the mesh.

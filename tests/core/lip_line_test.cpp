@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <set>
 
 #include "core/errors.h"
@@ -51,6 +52,95 @@ TEST(LipLine, DijkstraOnAStitchedStripFindsTheMiddleRow) {
   for (int i = 0; i < 7; ++i) EXPECT_EQ(path[static_cast<std::size_t>(i)], g.at(i - 3, 0));
 }
 
+/// The grid folded into a valley along an arched seam from (-3, 0) diagonally up to
+/// y = 2, across and down to (3, 0): every vertex is lifted by its distance (in the
+/// plane) to the seam, so both sides rise at 45 degrees and the seam is a right-angle
+/// concave crease, as where two lips meet. The straight row y = 0 is far shorter.
+std::vector<std::array<int, 2>> fold_along_arched_seam(Grid& g) {
+  std::vector<std::array<int, 2>> seam = {{-3, 0}, {-2, 1}};
+  for (int x = -1; x <= 3; ++x) seam.push_back({x, 2});
+  for (int y = 1; y >= 0; --y) seam.push_back({3, y});
+  const auto distance_to_segment = [](double px, double py, double ax, double ay, double bx,
+                                      double by) {
+    const double dx = bx - ax, dy = by - ay;
+    const double t = std::clamp(((px - ax) * dx + (py - ay) * dy) / (dx * dx + dy * dy), 0.0, 1.0);
+    return std::hypot(px - ax - t * dx, py - ay - t * dy);
+  };
+  for (Eigen::Index v = 0; v < g.V.rows(); ++v) {
+    double d = 1e9;
+    for (std::size_t i = 1; i < seam.size(); ++i) {
+      d = std::min(d, distance_to_segment(g.V(v, 0), g.V(v, 1), seam[i - 1][0], seam[i - 1][1],
+                                          seam[i][0], seam[i][1]));
+    }
+    g.V(v, 2) = d;
+  }
+  return seam;
+}
+
+TEST(LipLine, DijkstraOnAStitchedStripFindsTheCreaseWhereTheLipsMeet) {
+  Grid g = grid(5, 4);
+  const auto seam = fold_along_arched_seam(g);
+  const auto adj = vertex_adjacency(g.F, static_cast<std::size_t>(g.V.rows()));
+  // Plain length cuts across the fold, well inside the U.
+  const auto euclidean = shortest_path(g.V, adj, g.at(-3, 0), g.at(3, 0));
+  EXPECT_EQ(std::count(euclidean.begin(), euclidean.end(), g.at(0, 2)), 0);
+  // The crease cost keeps to the seam, vertex by vertex.
+  const auto cost = crease_edge_costs(g.V, g.F, adj);
+  ASSERT_EQ(cost.size(), adj.neighbours.size());
+  const auto path = shortest_path(g.V, adj, g.at(-3, 0), g.at(3, 0), {}, cost);
+  ASSERT_EQ(path.size(), seam.size());
+  for (std::size_t i = 0; i < seam.size(); ++i)
+    EXPECT_EQ(path[i], g.at(seam[i][0], seam[i][1])) << i;
+  // A seam edge (a right-angle valley) costs half its length; a flat edge, or one across
+  // a ridge, its full length; each edge the same from both ends.
+  const auto cost_of = [&](int a, int b) {
+    const auto ring = adj.of(static_cast<std::size_t>(a));
+    const auto k = static_cast<std::size_t>(std::find(ring.begin(), ring.end(), b) - ring.begin());
+    return cost[static_cast<std::size_t>(adj.offsets[static_cast<std::size_t>(a)]) + k];
+  };
+  EXPECT_NEAR(cost_of(g.at(0, 2), g.at(1, 2)), 0.5, 1e-12);
+  EXPECT_NEAR(cost_of(g.at(1, 2), g.at(0, 2)), 0.5, 1e-12);
+  EXPECT_NEAR(cost_of(g.at(0, 3), g.at(1, 3)), 1.0, 1e-12);  // on the plane slope above the seam
+  const Grid flat = grid(2, 2);
+  const auto flat_adj = vertex_adjacency(flat.F, static_cast<std::size_t>(flat.V.rows()));
+  const auto flat_cost = crease_edge_costs(flat.V, flat.F, flat_adj);
+  for (std::size_t v = 0; v < flat_adj.vertex_count(); ++v) {
+    const auto ring = flat_adj.of(v);
+    for (std::size_t k = 0; k < ring.size(); ++k) {
+      EXPECT_NEAR(flat_cost[static_cast<std::size_t>(flat_adj.offsets[v]) + k],
+                  (flat.V.row(static_cast<Eigen::Index>(v)) - flat.V.row(ring[k])).norm(), 1e-12);
+    }
+  }
+  EXPECT_THROW(crease_edge_costs(g.V, g.F, adj, 0.0), InvalidInputError);
+  EXPECT_THROW(shortest_path(g.V, adj, 0, 1, {}, std::span<const double>(cost).first(3)),
+               InvalidInputError);
+}
+
+TEST(LipLine, CutFollowsTheCreaseOfAFoldedStrip) {
+  Grid g = grid(5, 4);
+  const auto seam = fold_along_arched_seam(g);
+  const int upper_key = g.at(0, 4);
+  const MouthCut cut = cut_stitched_mouth(g.V, g.F, {g.at(-3, 0), g.at(3, 0)}, upper_key);
+  ASSERT_EQ(cut.line.upper.size(), seam.size());
+  for (std::size_t i = 0; i < seam.size(); ++i)
+    EXPECT_EQ(cut.line.upper[i], g.at(seam[i][0], seam[i][1]));
+  EXPECT_TRUE(is_edge_manifold(cut.F));
+  const auto adj = vertex_adjacency(cut.F, static_cast<std::size_t>(cut.V.rows()));
+  const int keys[] = {upper_key};
+  const auto sides = lip_sides(cut.V, adj, cut.line, keys);
+  // Under the arch is the lower lip, above it the upper one.
+  for (int x = -2; x <= 2; ++x) {
+    for (int y = 0; y <= 1; ++y) {
+      const int v = g.at(x, y);
+      if (std::find(cut.line.upper.begin(), cut.line.upper.end(), v) != cut.line.upper.end())
+        continue;
+      EXPECT_EQ(sides[static_cast<std::size_t>(v)], LipSide::Lower) << x << ", " << y;
+    }
+    for (int y = 3; y <= 4; ++y)
+      EXPECT_EQ(sides[static_cast<std::size_t>(g.at(x, y))], LipSide::Upper) << x << ", " << y;
+  }
+}
+
 TEST(LipLine, ShortestPathIsEmptyWhenBlocked) {
   const Grid g = grid(3, 1);
   const auto adj = vertex_adjacency(g.F, static_cast<std::size_t>(g.V.rows()));
@@ -69,8 +159,9 @@ TEST(LipLine, CutOpensAStitchedMouthAndClassifiesBothLips) {
   ASSERT_EQ(cut.line.upper.size(), 7u);
   for (int i = 1; i < 6; ++i) {
     EXPECT_EQ(cut.line.upper[static_cast<std::size_t>(i)], g.at(i - 3, 0));
-    EXPECT_EQ(cut.source_vertex[static_cast<std::size_t>(cut.line.lower[static_cast<std::size_t>(i)])],
-              g.at(i - 3, 0));
+    EXPECT_EQ(
+        cut.source_vertex[static_cast<std::size_t>(cut.line.lower[static_cast<std::size_t>(i)])],
+        g.at(i - 3, 0));
   }
   // The cut surface has a second boundary loop: the slit between the lips.
   EXPECT_EQ(boundary_loops(cut.F).size(), 2u);
@@ -98,13 +189,15 @@ TEST(LipLine, CutOpensAStitchedMouthAndClassifiesBothLips) {
     if (std::abs(x) >= 3) continue;  // beyond the corners either side is a shortest path
     const bool is_copy = v >= g.V.rows();
     const LipSide expected = (y < 0 || is_copy) ? LipSide::Lower : LipSide::Upper;
-    EXPECT_EQ(sides[static_cast<std::size_t>(v)], expected) << "vertex " << v << " at " << x << ", " << y;
+    EXPECT_EQ(sides[static_cast<std::size_t>(v)], expected)
+        << "vertex " << v << " at " << x << ", " << y;
   }
 }
 
 TEST(LipLine, CutRejectsAPathWithoutInterior) {
   const Grid g = grid(2, 2);
-  EXPECT_THROW(cut_stitched_mouth(g.V, g.F, {g.at(0, 0), g.at(1, 0)}, g.at(0, 2)), InvalidInputError);
+  EXPECT_THROW(cut_stitched_mouth(g.V, g.F, {g.at(0, 0), g.at(1, 0)}, g.at(0, 2)),
+               InvalidInputError);
 }
 
 /// The ICT head as it comes and a stitched variant of it, shared by the tests below.
@@ -112,7 +205,8 @@ class IctMouth : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     const PolygonMesh head = read_obj(test::data_path("ict-facekit/generic_neutral_mesh.obj"));
-    const MarkerLayout layout = read_marker_layout(test::data_path("ict-facekit/markers/ict39.json"));
+    const MarkerLayout layout =
+        read_marker_layout(test::data_path("ict-facekit/markers/ict39.json"));
     auto& s = *(state_ = new State);
     s.V = head.V;
     // The skin part (0-14061) triangulated; mouth socket and eye sockets block paths.
@@ -154,8 +248,10 @@ TEST_F(IctMouth, OpenMouthLipLineIsTheMouthBoundary) {
   EXPECT_EQ(line.upper.back(), line.lower.back());
   // The upper arc lies above the lower one at the centre of the mouth.
   double upper_y = -1e9, lower_y = 1e9;
-  for (const int v : line.upper) if (std::abs(s.V(v, 0)) < 0.3) upper_y = std::max(upper_y, s.V(v, 1));
-  for (const int v : line.lower) if (std::abs(s.V(v, 0)) < 0.3) lower_y = std::min(lower_y, s.V(v, 1));
+  for (const int v : line.upper)
+    if (std::abs(s.V(v, 0)) < 0.3) upper_y = std::max(upper_y, s.V(v, 1));
+  for (const int v : line.lower)
+    if (std::abs(s.V(v, 0)) < 0.3) lower_y = std::min(lower_y, s.V(v, 1));
   EXPECT_GT(upper_y, lower_y);
 }
 
@@ -187,7 +283,8 @@ TEST_F(IctMouth, OpenMouthClassificationPutsEveryLipVertexOnItsLip) {
   int checked = 0;
   for (int v = 0; v <= 11247; ++v) {
     const double x = s.V(v, 0), y = s.V(v, 1), z = s.V(v, 2);
-    if (x < xr + 0.5 || x > xl - 0.5 || z < 9.0) continue;  // front of the face, away from the corners
+    if (x < xr + 0.5 || x > xl - 0.5 || z < 9.0)
+      continue;  // front of the face, away from the corners
     if (y > -2.6 && y < -1.0) {
       EXPECT_EQ(side_of(v), LipSide::Upper) << v;
       ++checked;
@@ -201,7 +298,6 @@ TEST_F(IctMouth, OpenMouthClassificationPutsEveryLipVertexOnItsLip) {
 }
 
 TEST_F(IctMouth, StitchedMouthCutGivesTheSameClassification) {
-  GTEST_SKIP() << "in progress (issue 3): 511 of the mouth-region vertices differ; the stitched cut's Dijkstra path runs over the lower lip's inner surface in front of the seam, and the walls beyond the corners start from different corners";
   const auto& s = *state_;
   const LipLine open = open_mouth_lip_line(s.V, s.F, s.corners, s.upper_key, s.blocked);
   const auto adj = vertex_adjacency(s.F, static_cast<std::size_t>(s.V.rows()));
@@ -220,12 +316,14 @@ TEST_F(IctMouth, StitchedMouthCutGivesTheSameClassification) {
   for (int f = 0; f < s.F.rows(); ++f) {
     std::array<int, 3> c{s.F(f, 0), s.F(f, 1), s.F(f, 2)};
     if (std::any_of(c.begin(), c.end(), [](int v) { return v >= 11248 && v <= 13293; })) continue;
-    for (auto& v : c) if (auto it = merge.find(v); it != merge.end()) v = it->second;
+    for (auto& v : c)
+      if (auto it = merge.find(v); it != merge.end()) v = it->second;
     tris.push_back(c);
   }
   for (const auto& [lower, upper] : merge) V.row(upper) = 0.5 * (s.V.row(upper) + s.V.row(lower));
   Triangles F(static_cast<Eigen::Index>(tris.size()), 3);
-  for (std::size_t i = 0; i < tris.size(); ++i) F.row(static_cast<Eigen::Index>(i)) << tris[i][0], tris[i][1], tris[i][2];
+  for (std::size_t i = 0; i < tris.size(); ++i)
+    F.row(static_cast<Eigen::Index>(i)) << tris[i][0], tris[i][1], tris[i][2];
   ASSERT_TRUE(is_edge_manifold(F));
 
   std::vector<std::uint8_t> eye_sockets(static_cast<std::size_t>(V.rows()), 0);
@@ -237,20 +335,50 @@ TEST_F(IctMouth, StitchedMouthCutGivesTheSameClassification) {
   const auto cut_sides = lip_sides(cut.V, cut_adj, cut.line, s.upper_keys, cut_blocked);
 
   // Compare where the lips' key points can reach: every face vertex both surfaces keep
-  // within a mouth width of the mouth centre, but for the lip lines themselves (the
-  // stitched seam is one line of shared vertices) and the corners' immediate surround,
-  // where the two lines (the boundary, and the path that reaches it from the corner
-  // markers) differ by a vertex or two.
-  const Eigen::RowVector3d centre = 0.5 * (s.V.row(s.corners[0]) + s.V.row(s.corners[1]));
-  const double width = (s.V.row(s.corners[0]) - s.V.row(s.corners[1])).norm();
+  // within a mouth width of the mouth centre and between the corners (beyond them,
+  // either lip is a shortest path and the walls decide), but for the lip lines
+  // themselves (the stitched seam is one line of shared vertices) and the corners'
+  // immediate surround, where the two lines (the boundary from its corner vertices, and
+  // the path that reaches the seam from the corner markers) differ by a vertex or two.
+  const Eigen::RowVector3d c0 = s.V.row(s.corners[0]), c1 = s.V.row(s.corners[1]);
+  const Eigen::RowVector3d centre = 0.5 * (c0 + c1);
+  const double width = (c0 - c1).norm();
+  const auto is_mouth_region = [&](int v) {
+    const double t = (s.V.row(v) - c0).dot(c1 - c0) / (width * width);
+    return (s.V.row(v) - centre).norm() <= width && t > 0.0 && t < 1.0;
+  };
+  const auto near_corner = [&](int v) {
+    for (const int c : {s.corners[0], s.corners[1], open.upper.front(), open.upper.back()}) {
+      if ((s.V.row(v) - s.V.row(c)).norm() < 0.3) return true;
+    }
+    return false;
+  };
+  // The cut keeps to the seam: over the middle 80% of the mouth's width every path
+  // vertex is a seam vertex or one of its neighbours, never one on a lip in front of it
+  // (where plain edge length led the path, three rings down the lower lip).
+  std::set<int> seam(loop.begin(), loop.begin() + static_cast<std::ptrdiff_t>(half) + 1);
+  const auto near_seam = [&](int v) {
+    if (seam.count(v)) return true;
+    for (const int u : adj.of(static_cast<std::size_t>(v))) {
+      if (seam.count(u) || merge.count(u)) return true;
+    }
+    return false;
+  };
+  int off_seam = 0;
+  for (const int v : cut.line.upper) {
+    const int source = cut.source_vertex[static_cast<std::size_t>(v)];
+    const double t = (s.V.row(source) - c0).dot(c1 - c0) / (width * width);
+    if (t > 0.1 && t < 0.9 && !near_seam(source)) ++off_seam;
+  }
+  EXPECT_EQ(off_seam, 0);
+
   std::set<int> on_lines(open.upper.begin(), open.upper.end());
   on_lines.insert(open.lower.begin(), open.lower.end());
-  for (const int v : cut.line.upper) on_lines.insert(cut.source_vertex[static_cast<std::size_t>(v)]);
+  for (const int v : cut.line.upper)
+    on_lines.insert(cut.source_vertex[static_cast<std::size_t>(v)]);
   int compared = 0, differ = 0;
   for (int v = 0; v <= 11247; ++v) {
-    if (merge.count(v) || on_lines.count(v)) continue;
-    if ((s.V.row(v) - centre).norm() > width) continue;
-    if ((s.V.row(v) - s.V.row(s.corners[0])).norm() < 0.3 || (s.V.row(v) - s.V.row(s.corners[1])).norm() < 0.3) continue;
+    if (merge.count(v) || on_lines.count(v) || !is_mouth_region(v) || near_corner(v)) continue;
     ++compared;
     if (open_sides[static_cast<std::size_t>(v)] != cut_sides[static_cast<std::size_t>(v)]) ++differ;
   }
