@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <queue>
 #include <string>
 #include <utility>
 
@@ -210,19 +211,156 @@ int refine_inside_biharmonic(RowMatrix& R, const Vertices& X, const Triangles& F
   return fallbacks;
 }
 
+/// The jaw's rows (JawOptions): #P by #K weights, P the input vertices `vertices`.
+RowMatrix jaw_rows(const Vertices& V, const MarkerLayout& layout, const JawOptions& jaw,
+                   const std::vector<int>& vertices) {
+  const std::string who = "build_weights: ";
+  std::vector<int> keys;
+  for (const std::string& name : jaw.markers) {
+    const int k = layout.marker_index(name);
+    if (k < 0) {
+      throw InvalidInputError(who + "jaw marker '" + name + "' is not in layout '" + layout.name +
+                              "'");
+    }
+    keys.push_back(k);
+  }
+  if (keys.empty()) throw InvalidInputError(who + "jaw.markers is empty");
+  Eigen::Vector3d ends[2];
+  for (int e = 0; e < 2; ++e) {
+    const std::string& name = jaw.hinge_markers[static_cast<std::size_t>(e)];
+    const int k = layout.marker_index(name);
+    if (k < 0) {
+      throw InvalidInputError(who + "jaw hinge marker '" + name + "' is not in layout '" +
+                              layout.name + "'");
+    }
+    ends[e] = V.row(layout.markers[static_cast<std::size_t>(k)].vertex).transpose();
+  }
+  const Eigen::Vector3d axis = ends[1] - ends[0];
+  if (!(axis.norm() > 0.0) || !jaw.hinge_offset.allFinite()) {
+    throw InvalidInputError(who + "the jaw hinge markers '" + jaw.hinge_markers[0] + "' and '" +
+                            jaw.hinge_markers[1] + "' give no axis (same place or bad offset)");
+  }
+  const Eigen::Vector3d c = 0.5 * (ends[0] + ends[1]) + jaw.hinge_offset;
+  const Eigen::Vector3d u = axis.normalized().unitOrthogonal();
+  const Eigen::Vector3d v = axis.normalized().cross(u);
+  Eigen::Matrix<double, 2, 3> B;
+  B.row(0) = u.transpose();
+  B.row(1) = v.transpose();
+  const auto n = static_cast<Eigen::Index>(keys.size());
+  Eigen::Matrix<double, 2, Eigen::Dynamic> A(2, n);
+  for (Eigen::Index j = 0; j < n; ++j) {
+    const int vertex =
+        layout.markers[static_cast<std::size_t>(keys[static_cast<std::size_t>(j)])].vertex;
+    A.col(j) = B * (V.row(vertex).transpose() - c);
+  }
+  // Minimum-norm least squares: exact for markers spanning the plane, the best multiple
+  // of one marker's motion otherwise.
+  const Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> solver{Eigen::MatrixXd(A)};
+  RowMatrix rows = RowMatrix::Zero(static_cast<Eigen::Index>(vertices.size()),
+                                   static_cast<Eigen::Index>(layout.markers.size()));
+  for (std::size_t i = 0; i < vertices.size(); ++i) {
+    const Eigen::Vector2d b = B * (V.row(vertices[i]).transpose() - c);
+    const Eigen::VectorXd w = solver.solve(b);
+    for (Eigen::Index j = 0; j < n; ++j)
+      rows(static_cast<Eigen::Index>(i), keys[static_cast<std::size_t>(j)]) += w(j);
+  }
+  return rows;
+}
+
+/// JawOptions' labels for the vertices `part` (one part's input vertices): 1 where the
+/// nearest reference vertex along the part's edges is a jaw reference, else 0.
+std::vector<std::uint8_t> jaw_labels(const PolygonMesh& mesh, const JawOptions& jaw,
+                                     const std::vector<int>& part) {
+  if (jaw.jaw_reference[0] < 0 || jaw.jaw_reference[1] < jaw.jaw_reference[0] ||
+      jaw.head_reference[0] < 0 || jaw.head_reference[1] < jaw.head_reference[0] ||
+      static_cast<std::size_t>(std::max(jaw.jaw_reference[1], jaw.head_reference[1])) >=
+          mesh.vertex_count()) {
+    throw InvalidInputError(
+        "build_weights: jaw_or_still needs jaw.jaw_reference and "
+        "jaw.head_reference ranges inside the mesh, got " +
+        std::to_string(jaw.jaw_reference[0]) + "-" + std::to_string(jaw.jaw_reference[1]) +
+        " and " + std::to_string(jaw.head_reference[0]) + "-" +
+        std::to_string(jaw.head_reference[1]));
+  }
+  std::vector<int> local(mesh.vertex_count(), -1);
+  for (std::size_t i = 0; i < part.size(); ++i)
+    local[static_cast<std::size_t>(part[i])] = static_cast<int>(i);
+  std::vector<std::vector<int>> ring(part.size());
+  for (std::size_t f = 0; f + 1 < mesh.offsets.size(); ++f) {
+    const int first = mesh.offsets[f], end = mesh.offsets[f + 1];
+    for (int i = first; i < end; ++i) {
+      const int a = local[static_cast<std::size_t>(mesh.corners[static_cast<std::size_t>(i)])];
+      const int b = local[static_cast<std::size_t>(
+          mesh.corners[static_cast<std::size_t>(i + 1 < end ? i + 1 : first)])];
+      if (a < 0 || b < 0) continue;
+      ring[static_cast<std::size_t>(a)].push_back(b);
+      ring[static_cast<std::size_t>(b)].push_back(a);
+    }
+  }
+  // Each vertex's Euclidean distance to the nearest reference vertex of either kind.
+  std::vector<double> distance(part.size(), std::numeric_limits<double>::infinity());
+  std::vector<std::uint8_t> label(part.size(), 0);
+  for (std::size_t i = 0; i < part.size(); ++i) {
+    for (const auto& [range, is_jaw] : {std::pair{jaw.jaw_reference, std::uint8_t{1}},
+                                        std::pair{jaw.head_reference, std::uint8_t{0}}}) {
+      for (int r = range[0]; r <= range[1]; ++r) {
+        if (local[static_cast<std::size_t>(r)] >= 0) continue;  // the part's own vertex
+        const double d = (mesh.V.row(part[i]) - mesh.V.row(r)).norm();
+        if (d < distance[i]) distance[i] = d, label[i] = is_jaw;
+      }
+    }
+  }
+  const bool any_seed = std::any_of(distance.begin(), distance.end(),
+                                    [&](double d) { return d < jaw.seed_distance; });
+  using Entry = std::pair<double, int>;
+  std::priority_queue<Entry, std::vector<Entry>, std::greater<>> queue;
+  for (std::size_t i = 0; i < part.size(); ++i) {
+    if (any_seed && !(distance[i] < jaw.seed_distance)) {
+      distance[i] = std::numeric_limits<double>::infinity();
+    } else {
+      queue.emplace(distance[i], static_cast<int>(i));
+    }
+  }
+  while (!queue.empty()) {  // multi-source Dijkstra along the part's edges
+    const auto [d, i] = queue.top();
+    queue.pop();
+    const auto ui = static_cast<std::size_t>(i);
+    if (d > distance[ui]) continue;
+    for (const int j : ring[ui]) {
+      const auto uj = static_cast<std::size_t>(j);
+      const double next = d + (mesh.V.row(part[ui]) - mesh.V.row(part[uj])).norm();
+      if (next < distance[uj]) {
+        distance[uj] = next;
+        label[uj] = label[ui];
+        queue.emplace(next, j);
+      }
+    }
+  }
+  return label;
+}
+
 }  // namespace
 
 RigBuildOptions ict_rig_build_options(const std::string& chin_marker) {
   RigBuildOptions options;
   for (int v = 11248; v <= 14061; ++v) options.surface.excluded_vertices.push_back(v);
   options.parts = {
-      {11248, 14061, PartFollow::nearest_skin, {}},     // mouth and eye sockets
-      {14062, 17038, PartFollow::marker, chin_marker},  // gums and tongue
-      {17039, 19246, PartFollow::still, {}},            // upper teeth
-      {19247, 21450, PartFollow::marker, chin_marker},  // lower teeth
-      {21451, 24590, PartFollow::still, {}},            // eyeballs
-      {24591, 26718, PartFollow::nearest_skin, {}},     // lacrimal fluid, eye blend, lashes
+      {11248, 14061, PartFollow::nearest_skin, {}},  // mouth and eye sockets
+      {14062, 17038, PartFollow::jaw_or_still, {}},  // gums and tongue
+      {17039, 19246, PartFollow::still, {}},         // upper teeth
+      {19247, 21450, PartFollow::jaw, {}},           // lower teeth
+      {21451, 24590, PartFollow::still, {}},         // eyeballs
+      {24591, 26718, PartFollow::nearest_skin, {}},  // lacrimal fluid, eye blend, lashes
   };
+  // The chin and the lower lip's centre: with the hinge they span the jaw's plane of
+  // rotation (see JawOptions), and they lag the bone least (0.83 and 0.89 of its motion).
+  options.jaw.markers = {chin_marker, "LL_C"};
+  options.jaw.hinge_markers = {"JAW_R_BACK", "JAW_L_BACK"};
+  // The kit's jawOpen hinge on the generic neutral, (0, -0.55, 1.82) cm, from the
+  // JAW_*_BACK midpoint (0, -2.36, 5.17) cm.
+  options.jaw.hinge_offset = Eigen::Vector3d(0.0, 1.81, -3.35);
+  options.jaw.jaw_reference = {19247, 21450};
+  options.jaw.head_reference = {17039, 19246};
   return options;
 }
 
@@ -408,6 +546,36 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
     }
     return nullptr;
   };
+  // The jaw's vertices: every PartFollow::jaw vertex, and the jaw_or_still vertices
+  // that JawOptions' reference parts give to the jaw.
+  std::vector<int> jaw_index(static_cast<std::size_t>(input_count), -1);  // row of jaw
+  std::vector<int> jaw_vertices;
+  {
+    std::vector<std::vector<int>> parts(options.parts.size());
+    for (Eigen::Index v = 0; v < input_count; ++v) {
+      const int s = surface.surface_vertex[static_cast<std::size_t>(v)];
+      if (s >= 0 && !surface.is_cap_vertex(s)) continue;
+      const PartRule* rule = rule_of(v);
+      if (rule == nullptr) continue;
+      if (rule->follow == PartFollow::jaw) {
+        jaw_index[static_cast<std::size_t>(v)] = static_cast<int>(jaw_vertices.size());
+        jaw_vertices.push_back(static_cast<int>(v));
+      } else if (rule->follow == PartFollow::jaw_or_still) {
+        parts[static_cast<std::size_t>(rule - options.parts.data())].push_back(static_cast<int>(v));
+      }
+    }
+    for (const std::vector<int>& part : parts) {
+      if (part.empty()) continue;
+      const std::vector<std::uint8_t> label = jaw_labels(target, options.jaw, part);
+      for (std::size_t i = 0; i < part.size(); ++i) {
+        if (!label[i]) continue;
+        jaw_index[static_cast<std::size_t>(part[i])] = static_cast<int>(jaw_vertices.size());
+        jaw_vertices.push_back(part[i]);
+      }
+    }
+  }
+  const RowMatrix jaw =
+      jaw_vertices.empty() ? RowMatrix() : jaw_rows(target.V, layout, options.jaw, jaw_vertices);
   std::vector<Eigen::Triplet<double>> entries;
   const auto add_row = [&](Eigen::Index v, Eigen::Index s) {
     for (Eigen::Index k = 0; k < key_count; ++k) {
@@ -423,7 +591,14 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
     }
     const PartRule* rule = rule_of(v);
     const PartFollow follow = rule ? rule->follow : PartFollow::nearest_skin;
-    if (follow == PartFollow::still) {
+    if (jaw_index[u] >= 0) {
+      result.row_source[u] = RowSource::jaw;
+      const Eigen::Index r = jaw_index[u];
+      for (Eigen::Index k = 0; k < key_count; ++k) {
+        if (jaw(r, k) != 0.0)
+          entries.emplace_back(static_cast<int>(v), static_cast<int>(k), jaw(r, k));
+      }
+    } else if (follow == PartFollow::still || follow == PartFollow::jaw_or_still) {
       result.row_source[u] = RowSource::still;
     } else if (follow == PartFollow::marker) {
       result.row_source[u] = RowSource::part_marker;

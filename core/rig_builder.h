@@ -4,7 +4,9 @@
 // key-point motions to the motions of all #V vertices. Retargeting (eq. (6)) is not part
 // of W: a frame is `v = rest + W · m1` with m1 the retargeted key-point motions.
 
+#include <Eigen/Core>
 #include <Eigen/SparseCore>
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -23,6 +25,8 @@ enum class PartFollow : std::uint8_t {
   nearest_skin,  ///< the row of the nearest skin vertex (Euclidean, on the rest pose)
   marker,        ///< the one-hot row of a named marker (e.g. the chin for the lower teeth)
   still,         ///< a zero row: moves with the head only (upper teeth, eyeballs)
+  jaw,           ///< the jaw's row (RigBuildOptions::jaw): a rotation about the hinge
+  jaw_or_still,  ///< the jaw's row or a zero row, by JawOptions' reference parts
 };
 
 /// A rule for the off-skin vertices first … last (input numbering, inclusive).
@@ -31,6 +35,48 @@ struct PartRule {
   int last = -1;
   PartFollow follow = PartFollow::nearest_skin;
   std::string marker;  ///< the marker's name, for PartFollow::marker
+};
+
+/// How the vertices of PartFollow::jaw and jaw_or_still move: as points of a rigid jaw
+/// turning about a hinge axis, read from the jaw markers' motions.
+///
+/// The hinge axis runs through c along a: a is the direction from `hinge_markers[0]` to
+/// `hinge_markers[1]` and c their midpoint plus `hinge_offset`, on the rest mesh. With B
+/// (2 by 3) an orthonormal basis of the plane normal to a, a vertex p gets the weights
+/// w (one per jaw marker q_k) of minimum norm among those that minimise
+///
+///     |B (Σ_k w_k (q_k − c) − (p − c))|,
+///
+/// and 1 − Σ_k w_k goes to the hinge, which moves with the head (that share is not a
+/// column of W). When the markers turn by a small rotation ω about the axis, their
+/// motions are ω × (q_k − c) and the vertex moves by Σ_k w_k ω × (q_k − c) = ω × (p − c):
+/// to first order, the motion of a rigid jaw, so a vertex near the hinge moves less than
+/// the chin and in its own direction (with two or more markers not on one line with the
+/// axis exactly; with one marker, the best multiple of its motion).
+///
+/// On the ICT kit's jawOpen the lower teeth turn 25.3° about the x axis through
+/// (0, −0.55, 1.82) cm on the generic neutral (a rigid fit, 0.3% residual), 3.4 cm behind
+/// and 1.8 cm above the JAW_*_BACK markers' midpoint; the skin markers lag the bone
+/// (CHIN_C moves 0.83 of the bone's motion at its place, JAW_R/L 0.50, JAW_*_BACK 0.17),
+/// so the markers far from the chin make poor carriers of the jaw.
+struct JawOptions {
+  /// The markers whose motions carry the jaw's. Default {"CHIN_C"}.
+  std::vector<std::string> markers{"CHIN_C"};
+  /// Two markers on either side of the head whose line is parallel to the hinge axis.
+  /// Default {"JAW_R_BACK", "JAW_L_BACK"}.
+  std::array<std::string, 2> hinge_markers{"JAW_R_BACK", "JAW_L_BACK"};
+  /// From the hinge markers' midpoint to a point of the axis, in the mesh's units and
+  /// axes. Default zero.
+  Eigen::Vector3d hinge_offset = Eigen::Vector3d::Zero();
+  /// PartFollow::jaw_or_still: inclusive input-vertex ranges that move with the jaw
+  /// (e.g. the lower teeth) and with the head (the upper teeth). A vertex of such a part
+  /// takes the label of the reference vertex nearest along the part's edges, starting
+  /// from the part's vertices within `seed_distance` (mesh units) of a reference vertex
+  /// (Euclidean), or from every vertex when none is that near. The jaw's label gives the
+  /// jaw's row, the head's a zero row. Default none (−1, −1).
+  std::array<int, 2> jaw_reference{-1, -1};
+  std::array<int, 2> head_reference{-1, -1};
+  double seed_distance = 0.2;
 };
 
 /// Options of build_weights.
@@ -79,14 +125,32 @@ struct RigBuildOptions {
   /// Off-skin vertices: the first rule whose range holds the vertex decides; vertices no
   /// rule names follow the nearest skin vertex. Default: none.
   std::vector<PartRule> parts;
+  /// The jaw of PartFollow::jaw and jaw_or_still. Default: JawOptions' defaults.
+  JawOptions jaw;
 };
 
-/// The options for the ICT-FaceKit head (first version): mouth and eye sockets
-/// (11248–14061) left out of the surface (the mouth socket cannot be parameterized
-/// fold-free) and following the nearest skin vertex, like lacrimal fluid, eye blend,
-/// occlusion and lashes (24591–26718); gums and tongue (14062–17038) and the lower teeth
-/// (19247–21450) follow the chin marker `chin_marker`; the upper teeth (17039–19246) and
+/// The options for the ICT-FaceKit head: mouth and eye sockets (11248–14061) left out of
+/// the surface (the mouth socket cannot be parameterized fold-free) and following the
+/// nearest skin vertex, like lacrimal fluid, eye blend, occlusion and lashes
+/// (24591–26718); the lower teeth (19247–21450) turn with the jaw (PartFollow::jaw) read
+/// from `chin_marker` and LL_C about the hinge the kit's jawOpen turns about (JawOptions),
+/// and so do the lower gums and tongue, the vertices of the gums-and-tongue part
+/// (14062–17038) nearer the lower teeth than the upper along the part's edges
+/// (PartFollow::jaw_or_still); the upper gums, the upper teeth (17039–19246) and the
 /// eyeballs (21451–24590) have zero rows (they move with the head).
+///
+/// Against the kit's truth, target_a as its own actor, lower teeth relative RMS (first
+/// version: every jaw vertex one-hot on CHIN_C): jawOpen 0.389 → 0.187; the whole
+/// alex_rom_3 take (every 5th frame) 0.510 → 0.386, the gums-and-tongue part 1.33 → 0.41
+/// (the upper gums no longer follow the chin). CHIN_C alone about the hinge: 0.290 and
+/// 0.356 but the incisors rise 1.5 cm too high at jawOpen (a multiple of one marker's
+/// motion cannot turn its direction); CHIN_C and MENTOLAB: 0.191 and 0.414; affine
+/// coordinates over CHIN_C, MENTOLAB, JAW_R/L, JAW_R/L_BACK with no hinge (the rigid
+/// motion of the markers exactly): 0.443 and 0.62, because the skin markers lag the bone.
+/// The cost of LL_C, a lip marker: in lip-only shapes the lower teeth follow the lower
+/// lip; the kit's mouthClose alone (lips shut over a still jaw) moves them up to 34 mm
+/// where the truth holds them (one-hot 4.7 mm, CHIN_C alone 3.6 mm), and the take's
+/// largest lower-teeth error is 23.2 mm (one-hot 22.9, CHIN_C alone 14.2).
 RigBuildOptions ict_rig_build_options(const std::string& chin_marker = "CHIN_C");
 
 /// How a vertex's row of W was made.
@@ -96,6 +160,7 @@ enum class RowSource : std::uint8_t {
   nearest_skin,  ///< off-skin: copied from `source_vertex`
   part_marker,   ///< off-skin: a marker's one-hot row
   still,         ///< off-skin: zero row
+  jaw,           ///< off-skin: the jaw's row (JawOptions)
 };
 
 /// Wall-clock seconds per step of build_weights.

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <iostream>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -121,10 +122,19 @@ TEST_F(RigBuilder, TargetAUnitRowsInsideBeforeAndAfterSmoothing) {
 TEST_F(RigBuilder, PartsFollowTheirRules) {
   const BuildResult r = build(*target_, 0, false);
   const Eigen::Index chin = layout_->marker_index("CHIN_C");
-  for (const int v : {14062, 17038, 19247, 21450}) {
-    EXPECT_EQ(r.row_source[static_cast<std::size_t>(v)], RowSource::part_marker) << v;
-    EXPECT_EQ(r.W.row(v).nonZeros(), 1) << v;
-    EXPECT_EQ(r.W.coeff(v, chin), 1.0) << v;
+  // The lower teeth turn with the jaw, read from CHIN_C and LL_C (the gums' split is
+  // checked against the kit below); the back teeth, near the hinge, move less than the
+  // chin: their weights sum to less than one, the rest going to the still hinge.
+  const Eigen::Index lip = layout_->marker_index("LL_C");
+  for (const int v : {19247, 21450}) {
+    EXPECT_EQ(r.row_source[static_cast<std::size_t>(v)], RowSource::jaw) << v;
+    double sum = 0.0;
+    for (Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(r.W, v); it; ++it) {
+      EXPECT_TRUE(it.col() == chin || it.col() == lip) << v << " " << it.col();
+      sum += it.value();
+    }
+    EXPECT_GT(sum, 0.2) << v;
+    EXPECT_LT(sum, 0.9) << v;
   }
   for (const int v : {17039, 19246, 21451, 24590}) {
     EXPECT_EQ(r.row_source[static_cast<std::size_t>(v)], RowSource::still) << v;
@@ -213,6 +223,147 @@ TEST_F(RigBuilder, RejectsALayoutWithoutKeyTriangles) {
   EXPECT_THROW(build_weights(*target_, bare, ict_rig_build_options()), InvalidInputError);
   RigBuildOptions bad = ict_rig_build_options("NO_SUCH_MARKER");
   EXPECT_THROW(build_weights(*target_, *layout_, bad), InvalidInputError);
+}
+
+/// The sub-mesh test's figures on one expression e of the kit, with the target as its
+/// own actor and identity retargeting: the markers move by Δ_e at their vertices, the rig
+/// moves vertex v by Σ_k W(v, k) Δ_e(marker k), the truth is Δ_e(v).
+struct PartFigures {
+  double rel_rms = 0.0;  ///< sqrt(Σ|p − g|² / Σ|g|²) over the vertices
+  double max_mm = 0.0;   ///< the largest vertex error, mm (the kit is in cm)
+};
+
+Vertices rig_motion(const BuildResult& r, const MarkerLayout& layout, const Vertices& delta) {
+  Eigen::MatrixXd M(static_cast<Eigen::Index>(layout.markers.size()), 3);
+  for (std::size_t k = 0; k < layout.markers.size(); ++k)
+    M.row(static_cast<Eigen::Index>(k)) = delta.row(layout.markers[k].vertex);
+  return r.W * M;
+}
+
+PartFigures part_figures(const Vertices& motion, const Vertices& delta,
+                         const std::vector<int>& vertices) {
+  double error = 0.0, truth = 0.0;
+  PartFigures f;
+  for (const int v : vertices) {
+    const double e = (motion.row(v) - delta.row(v)).squaredNorm();
+    error += e;
+    truth += delta.row(v).squaredNorm();
+    f.max_mm = std::max(f.max_mm, 10.0 * std::sqrt(e));
+  }
+  f.rel_rms = std::sqrt(error / truth);
+  return f;
+}
+
+/// Lower-teeth vertices in front of the lower lip: the teeth vertices near the midline
+/// (|x| < 1.5 cm) with skin (input vertices 0 … 11247, on the face: z > 8 cm) within
+/// 0.25 cm in x and y, whose z is beyond the front-most such skin vertex's. A tooth seen
+/// through the open mouth has no skin over it and does not count.
+int teeth_in_front_of_lip(const Vertices& X) {
+  int count = 0;
+  for (int t = 19247; t <= 21450; ++t) {
+    if (std::abs(X(t, 0)) > 1.5) continue;
+    double front = -std::numeric_limits<double>::infinity();
+    for (int s = 0; s <= 11247; ++s) {
+      if (X(s, 2) < 8.0 || std::abs(X(s, 0) - X(t, 0)) > 0.25 || std::abs(X(s, 1) - X(t, 1)) > 0.25)
+        continue;
+      front = std::max(front, X(s, 2));
+    }
+    if (X(t, 2) > front && front > -std::numeric_limits<double>::infinity()) ++count;
+  }
+  return count;
+}
+
+// Sub-meshes (step 7): the lower teeth, lower gums and tongue turn with the jaw about its
+// hinge (JawOptions) instead of copying the chin marker's motion; the upper teeth and the
+// eyeballs stay with the head. Checked against the kit's own jaw and mouth expressions.
+TEST_F(RigBuilder, JawPartsTurnAboutTheHingeAndStayBehindTheLowerLip) {
+  const BuildResult jaw = build(*target_, 2, true);
+  RigBuildOptions chin_options = options(2, true);
+  for (PartRule& rule : chin_options.parts) {
+    if (rule.follow == PartFollow::jaw || rule.follow == PartFollow::jaw_or_still) {
+      rule.follow = PartFollow::marker;  // the first version's rule, one-hot on CHIN_C
+      rule.marker = "CHIN_C";
+    }
+  }
+  const BuildResult chin = build_weights(*target_, *layout_, chin_options);
+  std::vector<int> lower_teeth, upper_teeth, eyeballs, gums_moving, gums_still;
+  for (int v = 19247; v <= 21450; ++v) lower_teeth.push_back(v);
+  for (int v = 17039; v <= 19246; ++v) upper_teeth.push_back(v);
+  for (int v = 21451; v <= 24590; ++v) eyeballs.push_back(v);
+  const Vertices open =
+      model_->delta(static_cast<std::size_t>(model_->expression_index("jawOpen")));
+  for (int v = 14062; v <= 17038; ++v)  // the kit moves the lower gums and tongue only
+    (open.row(v).norm() > 1e-3 ? gums_moving : gums_still).push_back(v);
+  ASSERT_GT(gums_moving.size(), 1000u);
+  ASSERT_GT(gums_still.size(), 1000u);
+  // The jaw_or_still labels against the kit's split of the gums.
+  int wrong_still = 0, wrong_jaw = 0;
+  for (const int v : gums_moving)
+    wrong_jaw += jaw.row_source[static_cast<std::size_t>(v)] != RowSource::jaw;
+  for (const int v : gums_still)
+    wrong_still += jaw.row_source[static_cast<std::size_t>(v)] != RowSource::still;
+  std::cout << "gums: " << wrong_jaw << " of " << gums_moving.size()
+            << " moving vertices not on the jaw, " << wrong_still << " of " << gums_still.size()
+            << " still vertices not still\n";
+  EXPECT_LT(wrong_jaw, static_cast<int>(gums_moving.size()) / 50);
+  EXPECT_LT(wrong_still, static_cast<int>(gums_still.size()) / 8);
+  for (const int v : lower_teeth)
+    ASSERT_EQ(jaw.row_source[static_cast<std::size_t>(v)], RowSource::jaw);
+
+  for (const char* name : {"jawOpen", "jawForward", "jawLeft", "jawRight", "mouthClose"}) {
+    const Vertices delta = model_->delta(static_cast<std::size_t>(model_->expression_index(name)));
+    const Vertices by_jaw = rig_motion(jaw, *layout_, delta);
+    const Vertices by_chin = rig_motion(chin, *layout_, delta);
+    const PartFigures teeth_jaw = part_figures(by_jaw, delta, lower_teeth);
+    const PartFigures teeth_chin = part_figures(by_chin, delta, lower_teeth);
+    const PartFigures gums_jaw = part_figures(by_jaw, delta, gums_moving);
+    const PartFigures gums_chin = part_figures(by_chin, delta, gums_moving);
+    std::cout << name << ": lower teeth rel RMS " << teeth_chin.rel_rms << " -> "
+              << teeth_jaw.rel_rms << " (max " << teeth_chin.max_mm << " -> " << teeth_jaw.max_mm
+              << " mm); lower gums and tongue " << gums_chin.rel_rms << " -> " << gums_jaw.rel_rms
+              << " (max " << gums_chin.max_mm << " -> " << gums_jaw.max_mm << " mm)\n";
+    // The upper teeth and eyeballs are still in every kit expression, and so in the rig.
+    for (const std::vector<int>* still : {&upper_teeth, &eyeballs}) {
+      for (const int v : *still) {
+        ASSERT_LT(delta.row(v).norm(), 1e-4) << name << " " << v;  // the shapes' rounding
+        ASSERT_EQ(by_jaw.row(v).norm(), 0.0) << name << " " << v;
+      }
+    }
+    if (std::string(name) == "jawOpen") {
+      // Measured: lower teeth 0.389 -> 0.187, lower gums and tongue 0.470 -> 0.217.
+      EXPECT_LT(teeth_jaw.rel_rms, teeth_chin.rel_rms / 1.8);
+      EXPECT_LT(gums_jaw.rel_rms, gums_chin.rel_rms / 1.8);
+      EXPECT_LT(teeth_jaw.max_mm, 0.75 * teeth_chin.max_mm);
+      // Whole rig at jawOpen 1.0: no lower tooth in front of the lower lip's skin.
+      const Vertices X_jaw = target_->V + by_jaw;
+      const Vertices X_chin = target_->V + by_chin;
+      const Vertices X_true = target_->V + delta;
+      const int poking_jaw = teeth_in_front_of_lip(X_jaw);
+      const int poking_chin = teeth_in_front_of_lip(X_chin);
+      std::cout << "jawOpen 1.0: lower-teeth vertices in front of the lower lip: truth "
+                << teeth_in_front_of_lip(X_true) << ", one-hot chin " << poking_chin << ", jaw "
+                << poking_jaw << "\n";
+      EXPECT_EQ(poking_jaw, 0);
+      // The front lower incisors (lower teeth within 1 cm of the midline): their front-most
+      // point behind the inner lower-lip centre 5517, and where the truth puts it.
+      const auto incisor_front = [](const Vertices& X) {
+        Eigen::RowVector3d front(0.0, 0.0, -std::numeric_limits<double>::infinity());
+        for (int t = 19247; t <= 21450; ++t) {
+          if (std::abs(X(t, 0)) < 1.0 && X(t, 2) > front(2)) front = X.row(t);
+        }
+        return front;
+      };
+      const Eigen::RowVector3d front_jaw = incisor_front(X_jaw);
+      const Eigen::RowVector3d front_chin = incisor_front(X_chin);
+      const Eigen::RowVector3d front_true = incisor_front(X_true);
+      std::cout << "jawOpen 1.0: front incisor (y, z) cm: truth " << front_true(1) << ", "
+                << front_true(2) << "; one-hot chin " << front_chin(1) << ", " << front_chin(2)
+                << "; jaw " << front_jaw(1) << ", " << front_jaw(2) << "; inner lower lip 5517 z "
+                << X_jaw(5517, 2) << "\n";
+      EXPECT_LT(front_jaw(2), X_jaw(5517, 2) - 0.1);
+      EXPECT_LT((front_jaw - front_true).norm(), 0.5 * (front_chin - front_true).norm());
+    }
+  }
 }
 
 std::vector<LinearMap> method_maps(const std::vector<std::pair<int, bool>>& variants,
