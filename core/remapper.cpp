@@ -38,6 +38,7 @@ Remapper::Remapper(std::shared_ptr<const Rig> rig, const RemapperOptions& option
                             std::to_string(rig_->rigid_markers.size()) +
                             " rigid markers, at least 3 are needed for the head pose");
   }
+  kernel_ = CompiledWeights(rig_->W, rig_->rest);
 }
 
 void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
@@ -157,7 +158,7 @@ FrameResult Remapper::apply_frame(std::span<const std::uint8_t> validity, std::s
     const bool ok = m1f.allFinite();
     for (int c = 0; c < 3; ++c) motion_[3 * k + static_cast<std::size_t>(c)] = ok ? m1f[c] : 0.0f;
   }
-  apply_weights(rig.W, rig.rest, motion_, out);
+  kernel_.apply(motion_, out);
 
   if (options_.apply_head_pose) {
     // Scalar on purpose: a plain loop the compiler keeps in registers, one vertex at a time.

@@ -16,6 +16,7 @@
 #include "core/head_stabilization.h"
 #include "core/local_frame_retarget.h"
 #include "core/rig.h"
+#include "core/weight_matrix.h"
 
 namespace facerelay {
 
@@ -59,7 +60,8 @@ struct FrameResult {
 ///      m1_k = R_k m_k (Retarget::eq6) or m1_k = m_k; a motion shorter than 1e-9 of the
 ///      key mesh's size is the rounding of the rigid fit and is taken as zero, so the
 ///      neutral frame gives the rest pose bit for bit;
-///   4. out = rest + W · m1 (apply_weights, float);
+///   4. out = rest + W · m1 (float; CompiledWeights, compiled from the rig's W and rest
+///      when the Remapper is made, equal to apply_weights within float rounding);
 ///   5. with RemapperOptions::apply_head_pose, out ← R out + t.
 ///
 /// calibrate() allocates; apply() does not allocate, is deterministic (same frames in,
@@ -124,6 +126,7 @@ class Remapper {
   std::vector<Eigen::Vector3d> frame_;  ///< #K markers, then in the head frame
   std::vector<std::uint8_t> valid_;     ///< #K
   std::vector<float> motion_;           ///< 3·#K retargeted motions
+  CompiledWeights kernel_;              ///< the rig's W and rest, compiled in the constructor
 };
 
 }  // namespace facerelay

@@ -34,7 +34,6 @@ struct KernelView {
   const std::uint16_t* slice_key;
   const float* slice_weight;
   const std::uint32_t* copy_source;
-  const float* copy_offset;
 };
 
 // ---- Portable path: plain loops over the 8 lanes (GCC vectorises them to SSE2). ----
@@ -84,10 +83,7 @@ void copy_run_generic(const KernelView& k, const CompiledWeights::Run& run, floa
   for (std::uint32_t i = 0; i < run.count; ++i) {
     const std::size_t v = run.first + i;
     const std::size_t s = k.copy_source[run.index + i];
-    const float* d = k.copy_offset + 3 * static_cast<std::size_t>(run.index + i);
-    out[3 * v + 0] = out[3 * s + 0] + d[0];
-    out[3 * v + 1] = out[3 * s + 1] + d[1];
-    out[3 * v + 2] = out[3 * s + 2] + d[2];
+    for (std::size_t c = 0; c < 3; ++c) out[3 * v + c] = k.rest[3 * v + c] + (out[3 * s + c] - k.rest[3 * s + c]);
   }
 }
 
@@ -105,9 +101,9 @@ void apply_generic(const KernelView& k, const float* m, float* out) {
 #if FACERELAY_HAS_AVX2_PATH
 // ---- AVX2 + FMA path, chosen at run time (the default build targets plain x86-64). ----
 //
-// Every run is written in vertex order, and a copy stores 16 bytes per vertex (its
-// x y z and the next vertex's x, which that vertex overwrites later); only the
-// array's last vertex is stored with 12 bytes. Full compute slices and constant
+// Every run is written in vertex order, and a copy loads and stores 16 bytes per vertex
+// (its x y z and the next vertex's x: stored, it is overwritten when that vertex is
+// written, later); only the array's last vertex is stored with 12 bytes. Full compute slices and constant
 // blocks store exactly their 24 floats.
 
 #define FACERELAY_AVX2 __attribute__((target("avx2,fma")))
@@ -192,17 +188,16 @@ FACERELAY_AVX2 void copy_run_avx2(const KernelView& k, const CompiledWeights::Ru
   // The array's last vertex takes a 12-byte store; every other one 16 bytes.
   const std::uint32_t wide = run.first + run.count == k.rows ? run.count - 1 : run.count;
   const std::uint32_t* source = k.copy_source + run.index;
-  const float* d = k.copy_offset + 3 * static_cast<std::size_t>(run.index);
+  const float* r = k.rest + 3 * static_cast<std::size_t>(run.first);
   float* o = out + 3 * static_cast<std::size_t>(run.first);
   for (std::uint32_t i = 0; i < wide; ++i) {
-    const __m128 x = _mm_loadu_ps(out + 3 * static_cast<std::size_t>(source[i]));
-    _mm_storeu_ps(o + 3 * i, _mm_add_ps(x, _mm_loadu_ps(d + 3 * i)));
+    const std::size_t s = 3 * static_cast<std::size_t>(source[i]);
+    const __m128 d = _mm_sub_ps(_mm_loadu_ps(out + s), _mm_loadu_ps(k.rest + s));
+    _mm_storeu_ps(o + 3 * i, _mm_add_ps(_mm_loadu_ps(r + 3 * i), d));
   }
   for (std::uint32_t i = wide; i < run.count; ++i) {
-    const float* x = out + 3 * static_cast<std::size_t>(source[i]);
-    o[3 * i + 0] = x[0] + d[3 * i + 0];
-    o[3 * i + 1] = x[1] + d[3 * i + 1];
-    o[3 * i + 2] = x[2] + d[3 * i + 2];
+    const std::size_t s = 3 * static_cast<std::size_t>(source[i]);
+    for (std::size_t c = 0; c < 3; ++c) o[3 * i + c] = r[3 * i + c] + (out[s + c] - k.rest[s + c]);
   }
 }
 
@@ -383,12 +378,7 @@ CompiledWeights::CompiledWeights(const WeightMatrix& W, std::span<const float> r
     } else if (run.kind == RunKind::copy) {
       run.index = static_cast<std::uint32_t>(copy_source_.size());
       for (std::uint32_t u = v; u < end; ++u) {
-        const std::uint32_t s = source[u];
-        copy_source_.push_back(s);
-        for (int c = 0; c < 3; ++c) {
-          copy_offset_.push_back(static_cast<float>(static_cast<double>(rest[3 * u + c]) -
-                                                    static_cast<double>(rest[3 * s + c])));
-        }
+        copy_source_.push_back(source[u]);
       }
     } else {
       run.index = static_cast<std::uint32_t>(slice_begin_.size() - 1);
@@ -415,7 +405,7 @@ CompiledWeights::CompiledWeights(const WeightMatrix& W, std::span<const float> r
     runs_.push_back(run);
     v = end;
   }
-  copy_offset_.push_back(0.0f);  // the last offset's 16-byte load stays in bounds
+  rest_.push_back(0.0f);  // a copy's 16-byte load of the last vertex's rest stays in bounds
 }
 
 void CompiledWeights::apply(std::span<const float> motion, std::span<float> out) const {
@@ -426,8 +416,7 @@ void CompiledWeights::apply(std::span<const float> motion, std::span<float> out)
                      slice_begin_.data(),
                      slice_key_.data(),
                      slice_weight_.data(),
-                     copy_source_.data(),
-                     copy_offset_.data()};
+                     copy_source_.data()};
 #if FACERELAY_HAS_AVX2_PATH
   if (isa_ == KernelIsa::avx2_fma) {
     apply_avx2(k, motion.data(), out.data());
@@ -455,9 +444,9 @@ std::size_t CompiledWeights::touched_bytes() const {
   const std::size_t vertex = 3 * sizeof(float);
   return runs_.size() * sizeof(Run) + slice_begin_.size() * sizeof(std::uint32_t) +
          slice_key_.size() * sizeof(std::uint16_t) + slice_weight_.size() * sizeof(float) +
-         copy_source_.size() * sizeof(std::uint32_t) + copy_offset_.size() * sizeof(float) +
+         copy_source_.size() * sizeof(std::uint32_t) +
          (s.compute_vertices + s.constant_vertices) * vertex  // rest read
-         + s.copy_vertices * vertex                           // earlier outputs read
+         + 3 * s.copy_vertices * vertex  // a copy reads its rest, its source's rest and output
          + cols_ * vertex                                     // motion read
          + static_cast<std::size_t>(rows_) * vertex;          // output written
 }

@@ -65,8 +65,8 @@ enum class KernelIsa : std::uint8_t {
 ///     teeth, gums and eyeballs of the ICT head): `out = rest + w · motion[key]` (or a
 ///     copy of the rest) streamed 8 vertices at a time;
 ///   - copy: every row equals the row of an earlier vertex `s` (sockets and lashes
-///     follow their nearest skin vertex): `out[v] = out[s] + (rest[v] − rest[s])`, the
-///     offset rounded to float once at compile time.
+///     follow their nearest skin vertex): `out[v] = rest[v] + (out[s] − rest[s])`, so
+///     zero motion gives the rest position bit for bit, as on every other run.
 ///
 /// Runs shorter than 8 vertices of the constant or copy kind are folded into compute.
 ///
@@ -100,8 +100,9 @@ class CompiledWeights {
   KernelIsa isa() const { return isa_; }
 
   /// Bytes one apply reads and writes: the compiled arrays it reads (run table, slice
-  /// offsets, keys, padded weights, copy sources and offsets), the rest positions it
-  /// reads, the earlier outputs the copies read, the motion, and the output it writes.
+  /// offsets, keys, padded weights, copy sources), the rest positions it reads (a
+  /// copy's own and its source's), the earlier outputs the copies read, the motion, and
+  /// the output it writes.
   /// Padding counts. The figure a memcpy baseline should move (half read, half written).
   std::size_t touched_bytes() const;
 
@@ -130,13 +131,12 @@ class CompiledWeights {
   std::uint32_t rows_ = 0;
   std::uint32_t cols_ = 0;
   KernelIsa isa_ = KernelIsa::generic;
-  std::vector<float> rest_;                  ///< 3·#V, a copy of the rest positions
+  std::vector<float> rest_;                  ///< 3·#V + 1: the rest positions, padded
   std::vector<Run> runs_;                    ///< in vertex order, covering 0 … #V − 1
   std::vector<std::uint32_t> slice_begin_;   ///< #slices + 1 offsets into slice_key_
   std::vector<std::uint16_t> slice_key_;     ///< each slice's keys, ascending
   std::vector<float> slice_weight_;          ///< 8 per slice key: lane l = row first + l
-  std::vector<std::uint32_t> copy_source_;   ///< #copies: the vertex whose output is copied
-  std::vector<float> copy_offset_;           ///< 3·#copies + 1: rest[v] − rest[s], padded
+  std::vector<std::uint32_t> copy_source_;   ///< #copies: the vertex whose motion is copied
 };
 
 }  // namespace facerelay

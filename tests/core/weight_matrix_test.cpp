@@ -224,6 +224,10 @@ TEST(CompiledWeights, IsDeterministicAndIgnoresTheOldOutput) {
   compiled.apply(motion, a);
   compiled.apply(motion, b);
   EXPECT_EQ(std::memcmp(a.data(), b.data(), a.size() * sizeof(float)), 0);
+  // Zero motion gives the rest positions bit for bit (the Remapper's neutral frame).
+  const std::vector<float> still(3 * 39, 0.0f);
+  compiled.apply(still, a);
+  EXPECT_EQ(std::memcmp(a.data(), rest.data(), a.size() * sizeof(float)), 0);
 }
 
 TEST(CompiledWeights, ConstantRowsRoundLikeTheCsrKernel) {
