@@ -355,7 +355,9 @@ TEST_F(IctMouth, StitchedMouthCutGivesTheSameClassification) {
   };
   // The cut keeps to the seam: over the middle 80% of the mouth's width every path
   // vertex is a seam vertex or one of its neighbours, never one on a lip in front of it
-  // (where plain edge length led the path, three rings down the lower lip).
+  // (where plain edge length led the path, three rings down the lower lip). It takes the
+  // seam strip's lower edge, the crease where the lower lip turns into the strip: the
+  // seam itself, midway between arcs about 1.1 cm apart, is almost flat (9 degrees).
   std::set<int> seam(loop.begin(), loop.begin() + static_cast<std::ptrdiff_t>(half) + 1);
   const auto near_seam = [&](int v) {
     if (seam.count(v)) return true;
