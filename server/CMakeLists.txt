@@ -7,6 +7,8 @@ find_package(spdlog REQUIRED)
 add_library(facerelay_server
   core_remap_stage.cpp
   daemon.cpp
+  metrics.cpp
+  metrics_endpoint.cpp
   options.cpp
   rate_limiter.cpp
   registry_store.cpp

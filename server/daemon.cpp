@@ -108,6 +108,7 @@ struct Server::MarkerSample {
   v1::Timecode timecode;
   std::vector<float> positions;        // #M by 3
   std::vector<std::uint8_t> validity;  // #M
+  std::chrono::steady_clock::time_point ingest_time;
 };
 
 // Per-source ingest state, under the ingest lock.
@@ -194,6 +195,10 @@ class Server::Session : public std::enable_shared_from_this<Session> {
       const tcp::endpoint peer = self->socket_.remote_endpoint(ec);
       self->peer_ = ec ? std::string("unknown peer")
                        : peer.address().to_string() + ":" + std::to_string(peer.port());
+      {
+        std::lock_guard lock(self->name_mutex_);
+        self->peer_label_ = self->peer_;
+      }
       spdlog::info("session {}: connected", self->peer_);
       self->do_read();
     });
@@ -206,15 +211,19 @@ class Server::Session : public std::enable_shared_from_this<Session> {
 
   // Thread-safe: queues a serialized frame envelope, dropping the oldest when full.
   void deliver(std::shared_ptr<const std::string> frame) {
-    asio::post(socket_.get_executor(), [self = shared_from_this(), frame = std::move(frame)] {
-      if (self->is_stopped_) return;
-      if (self->frames_.size() >= self->queue_depth_) {
-        self->frames_.pop_front();
-        self->frames_dropped_.fetch_add(1, std::memory_order_relaxed);
-      }
-      self->frames_.push_back(std::move(frame));
-      if (!self->is_writing_) self->do_write();
-    });
+    const auto queued_at = std::chrono::steady_clock::now();
+    asio::post(socket_.get_executor(),
+               [self = shared_from_this(), frame = std::move(frame), queued_at] {
+                 if (self->is_stopped_) return;
+                 if (self->frames_.size() >= self->queue_depth_) {
+                   self->frames_.pop_front();
+                   self->frames_dropped_.fetch_add(1, std::memory_order_relaxed);
+                   self->server_.subscriber_queue_drops_.fetch_add(1, std::memory_order_relaxed);
+                 }
+                 self->frames_.push_back({std::move(frame), queued_at});
+                 self->queued_.store(self->frames_.size(), std::memory_order_relaxed);
+                 if (!self->is_writing_) self->do_write();
+               });
   }
 
   // Thread-safe: sends a reply (never dropped).
@@ -239,6 +248,16 @@ class Server::Session : public std::enable_shared_from_this<Session> {
     stats.set_queue_depth(static_cast<std::uint32_t>(queue_depth_));
     return stats;
   }
+
+  // The labels of this subscriber's metrics, `subscriber="...",client="..."`.
+  std::string metric_labels() const {
+    std::lock_guard lock(name_mutex_);
+    return MetricsText::label("subscriber", peer_label_) + "," +
+           MetricsText::label("client", client_name_);
+  }
+
+  // Frames waiting in the queue now.
+  std::size_t queued() const { return queued_.load(std::memory_order_relaxed); }
 
  private:
   void do_read() {
@@ -373,12 +392,15 @@ class Server::Session : public std::enable_shared_from_this<Session> {
   void do_write() {
     std::shared_ptr<const std::string> next;
     bool is_frame = false;
+    std::chrono::steady_clock::time_point queued_at;
     if (!control_.empty()) {
       next = std::move(control_.front());
       control_.pop_front();
     } else if (!frames_.empty()) {
-      next = std::move(frames_.front());
+      next = std::move(frames_.front().bytes);
+      queued_at = frames_.front().queued_at;
       frames_.pop_front();
+      queued_.store(frames_.size(), std::memory_order_relaxed);
       is_frame = true;
     } else {
       is_writing_ = false;
@@ -388,9 +410,13 @@ class Server::Session : public std::enable_shared_from_this<Session> {
     const asio::const_buffer buffer = asio::buffer(*next);
     asio::async_write(
         socket_, buffer,
-        [self = shared_from_this(), next = std::move(next), is_frame](error_code ec, std::size_t) {
+        [self = shared_from_this(), next = std::move(next), is_frame, queued_at](error_code ec,
+                                                                                  std::size_t) {
           if (ec) return self->fail(ec, "write");
-          if (is_frame) self->frames_sent_.fetch_add(1, std::memory_order_relaxed);
+          if (is_frame) {
+            self->frames_sent_.fetch_add(1, std::memory_order_relaxed);
+            self->server_.write_latency_.observe(std::chrono::steady_clock::now() - queued_at);
+          }
           self->do_write();
         });
   }
@@ -412,6 +438,7 @@ class Server::Session : public std::enable_shared_from_this<Session> {
     subscribed_.clear();
     control_.clear();
     frames_.clear();
+    queued_.store(0, std::memory_order_relaxed);
     error_code ignored;
     socket_.shutdown(tcp::socket::shutdown_both, ignored);
     socket_.close(ignored);
@@ -423,7 +450,11 @@ class Server::Session : public std::enable_shared_from_this<Session> {
   std::vector<char> read_buffer_;
   wire::DelimitedDecoder decoder_;
   std::deque<std::shared_ptr<const std::string>> control_;
-  std::deque<std::shared_ptr<const std::string>> frames_;
+  struct QueuedFrame {
+    std::shared_ptr<const std::string> bytes;
+    std::chrono::steady_clock::time_point queued_at;
+  };
+  std::deque<QueuedFrame> frames_;
   const std::size_t queue_depth_;
   bool is_writing_ = false;
   bool is_stopped_ = false;
@@ -433,8 +464,10 @@ class Server::Session : public std::enable_shared_from_this<Session> {
   std::atomic<bool> is_subscriber_{false};
   std::atomic<std::uint64_t> frames_sent_{0};
   std::atomic<std::uint64_t> frames_dropped_{0};
+  std::atomic<std::size_t> queued_{0};
   mutable std::mutex name_mutex_;
   std::string client_name_;
+  std::string peer_label_;
 };
 
 // ---------------------------------------------------------------------------------------
@@ -466,6 +499,10 @@ Server::Server(ServerOptions options, RemapStageFactory factory)
   udp_socket_.bind(udp_endpoint);
   udp_port_ = udp_socket_.local_endpoint().port();
 
+  metrics_ = std::make_unique<MetricsEndpoint>(
+      io_, tcp::endpoint(address, options_.metrics_port), [this] { return metrics_text(); });
+  metrics_port_ = metrics_->port();
+
   for (std::size_t i = 0; i < static_cast<std::size_t>(BadInput::kCount); ++i) {
     log_limiters_.emplace_back(5, std::chrono::seconds(1));
   }
@@ -473,8 +510,9 @@ Server::Server(ServerOptions options, RemapStageFactory factory)
     store_.emplace(options_.state_directory);
     restore_registry();
   }
-  spdlog::info("{}: TCP {}:{}, UDP {}:{}, {} worker thread(s)", kServerName, options_.bind_address,
-               tcp_port_, options_.bind_address, udp_port_, options_.worker_threads);
+  spdlog::info("{}: TCP {}:{}, UDP {}:{}, metrics http://{}:{}/metrics, {} worker thread(s)",
+               kServerName, options_.bind_address, tcp_port_, options_.bind_address, udp_port_,
+               options_.bind_address, metrics_port_, options_.worker_threads);
 }
 
 Server::~Server() = default;
@@ -485,6 +523,7 @@ void Server::run(std::function<void()> on_serving) {
     do_await_signal();
     do_accept();
     do_receive();
+    metrics_->start();
     if (on_serving) on_serving();
   });
   std::vector<std::thread> threads;
@@ -505,6 +544,7 @@ void Server::stop() {
     acceptor_.close(ignored);
     udp_socket_.close(ignored);
     signals_.cancel(ignored);
+    metrics_->stop();
     std::vector<std::shared_ptr<Session>> sessions;
     {
       std::lock_guard lock(sessions_mutex_);
@@ -685,6 +725,7 @@ std::shared_ptr<const Server::MarkerSample> Server::checked_sample(const v1::Mar
   sample->sequence = frame.sequence();
   sample->capture_time_ns = frame.capture_time_ns();
   sample->timecode = frame.timecode();
+  sample->ingest_time = std::chrono::steady_clock::now();
   return sample;
 }
 
@@ -749,6 +790,7 @@ void Server::gather_markers(Rig& rig, const MarkerSample& sample) {
 void Server::process(Rig& rig, const MarkerSample& sample) {
   gather_markers(rig, sample);
   const auto started = std::chrono::steady_clock::now();
+  queue_latency_.observe(started - sample.ingest_time);
   FrameOutput output;
   try {
     output = rig.stage->apply(rig.markers, rig.validity, rig.vertices);
@@ -759,6 +801,7 @@ void Server::process(Rig& rig, const MarkerSample& sample) {
   }
   const auto elapsed = std::chrono::duration_cast<std::chrono::nanoseconds>(
       std::chrono::steady_clock::now() - started);
+  apply_latency_.observe(elapsed);
   {
     std::lock_guard lock(rig.apply_times_mutex);
     if (rig.apply_times_ns.size() < kApplyTimeHistory) {
@@ -782,7 +825,11 @@ void Server::process(Rig& rig, const MarkerSample& sample) {
     if (subscription.session_lifetime.expired()) continue;
     std::shared_ptr<const std::string>& bytes =
         subscription.encoding == v1::VERTEX_ENCODING_DELTA_INT16 ? delta_int16 : float32;
-    if (!bytes) bytes = encode(rig, sample, output, subscription.encoding);
+    if (!bytes) {
+      const auto encode_started = std::chrono::steady_clock::now();
+      bytes = encode(rig, sample, output, subscription.encoding);
+      encode_latency_.observe(std::chrono::steady_clock::now() - encode_started);
+    }
     subscription.deliver(bytes);
   }
   rig.snapshot.clear();
@@ -1294,6 +1341,88 @@ void Server::persist_next_rig_id(std::uint32_t next_rig_id) {
   } catch (const std::exception& e) {
     spdlog::error("{}: {}", kServerName, e.what());
   }
+}
+
+std::string Server::metrics_text() const {
+  MetricsText m;
+  m.family("facerelay_uptime_seconds", "gauge", "Seconds since the daemon started.");
+  m.sample("facerelay_uptime_seconds", "",
+           std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time_).count());
+
+  m.family("facerelay_marker_frames_received_total", "counter",
+           "Marker frames received per source that matched its description.");
+  {
+    std::lock_guard lock(ingest_mutex_);
+    for (const auto& [id, source] : sources_) {
+      m.sample("facerelay_marker_frames_received_total",
+               MetricsText::label("source_id", std::to_string(id)),
+               static_cast<double>(source.frames_received));
+    }
+  }
+
+  m.family("facerelay_drops_total", "counter",
+           "Inputs dropped (or, for nan_positions, markers ignored) by reason, and frames a "
+           "full subscriber queue dropped (reason subscriber_queue).");
+  for (std::size_t i = 0; i < static_cast<std::size_t>(BadInput::kCount); ++i) {
+    const auto reason = static_cast<BadInput>(i);
+    m.sample("facerelay_drops_total", MetricsText::label("reason", bad_input_name(reason)),
+             static_cast<double>(bad_input_count(reason)));
+  }
+  m.sample("facerelay_drops_total", MetricsText::label("reason", "subscriber_queue"),
+           static_cast<double>(subscriber_queue_drops_.load(std::memory_order_relaxed)));
+
+  m.family("facerelay_vertex_frames_total", "counter", "Vertex frames produced per rig.");
+  {
+    std::lock_guard lock(registry_mutex_);
+    for (const auto& [id, rig] : rigs_) {
+      m.sample("facerelay_vertex_frames_total",
+               MetricsText::label("rig_id", std::to_string(id)) + "," +
+                   MetricsText::label("rig", rig->name),
+               static_cast<double>(rig->frames_applied.load(std::memory_order_relaxed)));
+    }
+  }
+
+  std::vector<std::shared_ptr<Session>> subscribers;
+  {
+    std::lock_guard lock(sessions_mutex_);
+    for (const auto& weak : sessions_) {
+      if (auto session = weak.lock(); session && session->is_subscriber())
+        subscribers.push_back(std::move(session));
+    }
+  }
+  std::vector<std::pair<std::string, v1::SubscriberStats>> rows;
+  for (const auto& session : subscribers) rows.emplace_back(session->metric_labels(), session->stats());
+  m.family("facerelay_subscriber_frames_sent_total", "counter",
+           "Vertex frames written to each subscriber's socket.");
+  for (const auto& [labels, stats] : rows) {
+    m.sample("facerelay_subscriber_frames_sent_total", labels,
+             static_cast<double>(stats.frames_sent()));
+  }
+  m.family("facerelay_subscriber_frames_dropped_total", "counter",
+           "Vertex frames dropped from each subscriber's full queue (oldest first).");
+  for (const auto& [labels, stats] : rows) {
+    m.sample("facerelay_subscriber_frames_dropped_total", labels,
+             static_cast<double>(stats.frames_dropped()));
+  }
+  m.family("facerelay_subscriber_queue_frames", "gauge",
+           "Vertex frames waiting in each subscriber's queue: its lag.");
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    m.sample("facerelay_subscriber_queue_frames", rows[i].first,
+             static_cast<double>(subscribers[i]->queued()));
+  }
+
+  m.family("facerelay_stage_latency_seconds", "histogram",
+           "Per-frame latency by stage: queue (ingest to apply start), apply, encode (one "
+           "encoding of a vertex frame), write (handed to a subscriber to written to its socket).");
+  m.histogram("facerelay_stage_latency_seconds", MetricsText::label("stage", "queue"),
+              queue_latency_);
+  m.histogram("facerelay_stage_latency_seconds", MetricsText::label("stage", "apply"),
+              apply_latency_);
+  m.histogram("facerelay_stage_latency_seconds", MetricsText::label("stage", "encode"),
+              encode_latency_);
+  m.histogram("facerelay_stage_latency_seconds", MetricsText::label("stage", "write"),
+              write_latency_);
+  return m.text();
 }
 
 v1::GetStatsResult Server::stats() const {

@@ -47,6 +47,8 @@
 #include "proto/facerelay.pb.h"
 #include "proto/wire/fragmentation.h"
 #include "proto/wire/sequence_tracker.h"
+#include "server/metrics.h"
+#include "server/metrics_endpoint.h"
 #include "server/options.h"
 #include "server/rate_limiter.h"
 #include "server/registry_store.h"
@@ -100,7 +102,7 @@ class Server {
   /// The ports actually bound (the ephemeral ones when 0 was asked for).
   std::uint16_t udp_port() const { return udp_port_; }
   std::uint16_t tcp_port() const { return tcp_port_; }
-  /// The HTTP metrics port; 0 while the metrics endpoint is not served.
+  /// The HTTP port of `GET /metrics`.
   std::uint16_t metrics_port() const { return metrics_port_; }
 
   /// How many inputs were dropped for `reason` since the start.
@@ -108,6 +110,17 @@ class Server {
 
   /// The counters a `GetStats` request returns. Thread-safe.
   v1::GetStatsResult stats() const;
+
+  /// What `GET /metrics` answers, Prometheus text format 0.0.4. Thread-safe. Families:
+  /// facerelay_uptime_seconds (gauge); facerelay_marker_frames_received_total{source_id};
+  /// facerelay_vertex_frames_total{rig_id,rig} (frames applied);
+  /// facerelay_drops_total{reason} (every `bad_input_name`, and "subscriber_queue");
+  /// facerelay_subscriber_frames_sent_total, facerelay_subscriber_frames_dropped_total
+  /// and facerelay_subscriber_queue_frames (gauge), each {subscriber,client};
+  /// facerelay_stage_latency_seconds{stage} (histogram; stage "queue": ingest to apply
+  /// start, "apply", "encode": one encoding of a vertex frame, "write": handed to a
+  /// subscriber to written to its socket).
+  std::string metrics_text() const;
 
  private:
   class Session;
@@ -175,6 +188,12 @@ class Server {
   std::uint16_t udp_port_ = 0;
   std::uint16_t tcp_port_ = 0;
   std::uint16_t metrics_port_ = 0;
+  std::unique_ptr<MetricsEndpoint> metrics_;
+  LatencyHistogram queue_latency_;
+  LatencyHistogram apply_latency_;
+  LatencyHistogram encode_latency_;
+  LatencyHistogram write_latency_;
+  std::atomic<std::uint64_t> subscriber_queue_drops_{0};
   bool is_stopping_ = false;  // on strand_
 
   mutable std::mutex sessions_mutex_;

@@ -33,7 +33,7 @@ struct ServerOptions {
   /// subscribers. Key `tcp_port`, flag `--tcp-port`. Default 7401.
   std::uint16_t tcp_port = 7401;
   /// HTTP port of the metrics endpoint. Key `metrics_port`, flag `--metrics-port`.
-  /// Default 7402. (Parsed and validated; the endpoint itself is not served yet.)
+  /// Default 7402. Serves `GET /metrics` in Prometheus' text format.
   std::uint16_t metrics_port = 7402;
   /// Directory of the daemon's state: the rig registry (rig file copies, ids, names,
   /// bindings, calibrations; layout in server/registry_store.h) is saved there and

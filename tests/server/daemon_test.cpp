@@ -18,6 +18,8 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <set>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <tuple>
@@ -671,6 +673,166 @@ TEST_F(ServerTest, ARigThatThrowsIsCountedAndTheOthersGoOn) {
   }
   EXPECT_TRUE(eventually([&] { return server_->bad_input_count(BadInput::kApplyFailed) == 3; }));
   std::filesystem::remove(throwing_path);
+}
+
+// One HTTP exchange with the metrics endpoint: sends `request` verbatim, reads to EOF.
+std::string http_exchange(asio::io_context& io, std::uint16_t port, const std::string& request) {
+  tcp::socket socket(io);
+  socket.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port));
+  asio::write(socket, asio::buffer(request));
+  std::string response;
+  std::array<char, 16 * 1024> buffer;
+  for (;;) {
+    pollfd fd{socket.native_handle(), POLLIN, 0};
+    if (::poll(&fd, 1, 5000) <= 0) break;
+    boost::system::error_code ec;
+    const std::size_t n = socket.read_some(asio::buffer(buffer), ec);
+    response.append(buffer.data(), n);
+    if (ec) break;
+  }
+  return response;
+}
+
+std::string http_get(asio::io_context& io, std::uint16_t port, const std::string& target) {
+  return http_exchange(io, port,
+                       "GET " + target + " HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n");
+}
+
+// The samples of a text exposition, `name{labels}` -> value; fails on a malformed line.
+std::map<std::string, double> parse_exposition(const std::string& response) {
+  std::map<std::string, double> samples;
+  const std::size_t body = response.find("\r\n\r\n");
+  EXPECT_NE(body, std::string::npos);
+  std::istringstream lines(response.substr(body + 4));
+  std::set<std::string> typed;
+  for (std::string line; std::getline(lines, line);) {
+    if (line.rfind("# HELP ", 0) == 0) continue;
+    if (line.rfind("# TYPE ", 0) == 0) {
+      std::istringstream fields(line.substr(7));
+      std::string name, type;
+      fields >> name >> type;
+      EXPECT_TRUE(type == "counter" || type == "gauge" || type == "histogram") << line;
+      if (type == "counter") {
+        EXPECT_TRUE(name.ends_with("_total")) << line;
+      }
+      EXPECT_TRUE(typed.insert(name).second) << "family typed twice: " << line;
+      continue;
+    }
+    const std::size_t space = line.rfind(' ');
+    EXPECT_NE(space, std::string::npos) << line;
+    if (space == std::string::npos) continue;
+    const std::string key = line.substr(0, space);
+    EXPECT_EQ(key.rfind("facerelay_", 0), 0u) << line;
+    samples[key] = std::stod(line.substr(space + 1));
+  }
+  return samples;
+}
+
+TEST_F(ServerTest, MetricsCountWhatWasSentAndServeOnlyMetrics) {
+  Client control(io_, server_->tcp_port());
+  control.hello("control");
+  const std::uint32_t rig_id = set_up_rig(control);
+  Client reader(io_, server_->tcp_port());
+  reader.hello("metrics-reader");
+  ASSERT_EQ(subscribe(reader, rig_id, v1::VERTEX_ENCODING_FLOAT32).status(), v1::STATUS_CODE_OK);
+  constexpr std::uint64_t kFrames = 40;
+  for (std::uint64_t k = 1; k <= kFrames; ++k) {
+    send_udp(frame(k + 1, k));
+    const std::optional<v1::Envelope> received = reader.receive();
+    ASSERT_TRUE(received && received->has_vertex_frame()) << "frame " << k;
+  }
+  v1::MarkerFrame wrong = frame(500, 1);
+  wrong.set_marker_count(3);
+  send_udp(wrong);
+  send_udp(frame(2, 1));  // stale: older than one already applied
+  send_udp(std::string("\xff\xff not a datagram"));
+  ASSERT_TRUE(eventually([&] { return server_->bad_input_count(BadInput::kStaleFrame) == 1; }));
+
+  const std::string rig = "rig_id=\"" + std::to_string(rig_id) + "\",rig=\"target_a\"";
+  std::map<std::string, double> samples;
+  std::string reader_labels;
+  // A frame's sent count is taken when its write completes, just after the reader has it.
+  ASSERT_TRUE(eventually([&] {
+    const std::string response = http_get(io_, server_->metrics_port(), "/metrics");
+    EXPECT_EQ(response.rfind("HTTP/1.1 200", 0), 0u) << response.substr(0, 200);
+    EXPECT_NE(response.find("text/plain; version=0.0.4"), std::string::npos);
+    samples = parse_exposition(response);
+    for (const auto& [key, value] : samples) {
+      if (key.starts_with("facerelay_subscriber_frames_sent_total{") &&
+          key.find("client=\"metrics-reader\"") != std::string::npos) {
+        reader_labels = key.substr(key.find('{'));
+      }
+    }
+    return !reader_labels.empty() &&
+           samples["facerelay_subscriber_frames_sent_total" + reader_labels] == kFrames;
+  }));
+  // The calibration frame, the N frames and the stale one were received; the stale one
+  // and the wrong-count one are dropped before any rig.
+  EXPECT_EQ(samples["facerelay_marker_frames_received_total{source_id=\"7\"}"], kFrames + 2);
+  EXPECT_EQ(samples["facerelay_vertex_frames_total{" + rig + "}"], kFrames + 1);
+  EXPECT_EQ(samples["facerelay_subscriber_frames_dropped_total" + reader_labels], 0);
+  EXPECT_EQ(samples["facerelay_subscriber_queue_frames" + reader_labels], 0);
+  for (std::size_t i = 0; i < static_cast<std::size_t>(BadInput::kCount); ++i) {
+    const auto reason = static_cast<BadInput>(i);
+    const std::string key = "facerelay_drops_total{reason=\"" +
+                            std::string(facerelay::server::bad_input_name(reason)) + "\"}";
+    ASSERT_EQ(samples.count(key), 1u) << key;
+    EXPECT_EQ(samples[key], static_cast<double>(server_->bad_input_count(reason))) << key;
+  }
+  EXPECT_EQ(samples["facerelay_drops_total{reason=\"wrong_marker_count\"}"], 1);
+  EXPECT_EQ(samples["facerelay_drops_total{reason=\"stale_frame\"}"], 1);
+  EXPECT_EQ(samples["facerelay_drops_total{reason=\"malformed_datagram\"}"], 1);
+  EXPECT_EQ(samples.count("facerelay_drops_total{reason=\"subscriber_queue\"}"), 1u);
+  EXPECT_GT(samples["facerelay_uptime_seconds"], 0);
+  // Histograms: cumulative buckets ending in +Inf == _count; apply and queue count every
+  // applied frame, encode every one with a subscriber, write every frame sent.
+  const std::map<std::string, double> expected_counts = {
+      {"queue", kFrames + 1}, {"apply", kFrames + 1}, {"encode", kFrames}, {"write", kFrames}};
+  for (const auto& [stage, count] : expected_counts) {
+    const std::string prefix = "facerelay_stage_latency_seconds_bucket{stage=\"" + stage + "\",le=\"";
+    double previous = 0;
+    std::size_t buckets = 0;
+    for (const auto& [key, value] : samples) {
+      if (key.rfind(prefix, 0) != 0) continue;
+      ++buckets;
+      if (key.ends_with("le=\"+Inf\"}")) continue;  // map order is by text, not by bound
+      EXPECT_LE(value, samples[prefix + "+Inf\"}"]) << key;
+      previous = std::max(previous, value);
+    }
+    EXPECT_EQ(buckets, facerelay::server::LatencyHistogram::kBoundsSeconds.size() + 1) << stage;
+    const std::string labels = "{stage=\"" + stage + "\"}";
+    EXPECT_EQ(samples["facerelay_stage_latency_seconds_count" + labels], count) << stage;
+    EXPECT_EQ(samples[prefix + "+Inf\"}"], count) << stage;
+    EXPECT_GT(samples["facerelay_stage_latency_seconds_sum" + labels], 0) << stage;
+  }
+
+  EXPECT_EQ(http_get(io_, server_->metrics_port(), "/other").rfind("HTTP/1.1 404", 0), 0u);
+  EXPECT_EQ(http_exchange(io_, server_->metrics_port(), "NOT HTTP AT ALL\r\n\r\n")
+                .rfind("HTTP/1.1 400", 0),
+            0u);
+  EXPECT_EQ(http_exchange(io_, server_->metrics_port(),
+                          "POST /metrics HTTP/1.1\r\nHost: x\r\nContent-Length: 0\r\n"
+                          "Connection: close\r\n\r\n")
+                .rfind("HTTP/1.1 405", 0),
+            0u);
+}
+
+TEST(LatencyHistogram, BucketsAreCumulativeWithSumAndCount) {
+  facerelay::server::LatencyHistogram h;
+  h.observe(3us);    // <= 5 us
+  h.observe(5us);    // <= 5 us (bounds are inclusive)
+  h.observe(7us);    // <= 10 us
+  h.observe(2s);     // +Inf only
+  h.observe(-1us);   // counted as 0
+  std::string text;
+  h.write(text, "x", "a=\"b\"");
+  EXPECT_NE(text.find("x_bucket{a=\"b\",le=\"5e-06\"} 3\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("x_bucket{a=\"b\",le=\"1e-05\"} 4\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("x_bucket{a=\"b\",le=\"0.1\"} 4\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("x_bucket{a=\"b\",le=\"+Inf\"} 5\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("x_sum{a=\"b\"} 2.000015\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("x_count{a=\"b\"} 5\n"), std::string::npos) << text;
+  EXPECT_EQ(facerelay::server::MetricsText::label("l", "a\"b\\c\nd"), "l=\"a\\\"b\\\\c\\nd\"");
 }
 
 TEST_F(ServerTest, StopsWithAClientStillConnected) {
