@@ -67,7 +67,8 @@ void check_points(const char* function, const Vertices& P, double min_angle) {
   }
   for (Eigen::Index i = 0; i < P.rows(); ++i) {
     for (Eigen::Index j = i + 1; j < P.rows(); ++j) {
-      const double angle = angular_distance(row(P, static_cast<int>(i)), row(P, static_cast<int>(j)));
+      const double angle =
+          angular_distance(row(P, static_cast<int>(i)), row(P, static_cast<int>(j)));
       if (angle < min_angle) {
         throw InvalidInputError(who + "points " + std::to_string(i) + " and " + std::to_string(j) +
                                 " coincide on the sphere (" + format_angle(angle) +
@@ -92,8 +93,7 @@ std::array<int, 4> initial_simplex(const char* function, const Vertices& P) {
   const int a = 0;
   const int b = argmax([&](int i) { return (row(P, i) - row(P, a)).norm(); }).first;
   const Vector3d ab = row(P, b) - row(P, a);
-  const auto [c, c_score] =
-      argmax([&](int i) { return ab.cross(row(P, i) - row(P, a)).norm(); });
+  const auto [c, c_score] = argmax([&](int i) { return ab.cross(row(P, i) - row(P, a)).norm(); });
   const auto [d, d_score] =
       argmax([&](int i) { return std::abs(orient(row(P, a), row(P, b), row(P, c), row(P, i))); });
   // All points on one circle of the sphere (coplanar): the triangulation is not defined.
@@ -137,7 +137,7 @@ std::vector<Face> lip_strip(const Vertices& K, const MouthMarkers& mouth) {
   while (i < m - 1 || j < n - 1) {
     const bool advance_upper =
         j == n - 1 || (i < m - 1 && angular_distance(row(K, u[i + 1]), row(K, l[j])) <
-                                         angular_distance(row(K, l[j + 1]), row(K, u[i])));
+                                        angular_distance(row(K, l[j + 1]), row(K, u[i])));
     if (advance_upper) {
       add(u[i], u[i + 1], l[j]);
       ++i;
@@ -321,8 +321,8 @@ Triangles automatic_key_mesh(const Vertices& K, const MouthMarkers& mouth,
   std::map<Edge, std::size_t> owner;
   for (std::size_t t = 0; t < count; ++t) {
     for (int j = 0; j < 3; ++j) {
-      owner[{hull(static_cast<Eigen::Index>(t), j), hull(static_cast<Eigen::Index>(t), (j + 1) % 3)}] =
-          t;
+      owner[{hull(static_cast<Eigen::Index>(t), j),
+             hull(static_cast<Eigen::Index>(t), (j + 1) % 3)}] = t;
     }
   }
   std::vector<std::uint8_t> dropped(count, 0);

@@ -62,8 +62,7 @@ void expect_delaunay(const Vertices& P, const Triangles& T) {
         spherical_circumcircle(row(P, T(t, 0)), row(P, T(t, 1)), row(P, T(t, 2)));
     for (Eigen::Index i = 0; i < P.rows(); ++i) {
       if (i == T(t, 0) || i == T(t, 1) || i == T(t, 2)) continue;
-      EXPECT_GE(angular_distance(circle.centre, row(P, static_cast<int>(i))),
-                circle.radius - 1e-12)
+      EXPECT_GE(angular_distance(circle.centre, row(P, static_cast<int>(i))), circle.radius - 1e-12)
           << "point " << i << " inside the circumcircle of triangle " << t;
     }
   }
@@ -122,8 +121,7 @@ TEST(SphericalDelaunay, RandomPointsAreEmptyCircleAndClosed) {
     double area = 0.0;
     for (Eigen::Index t = 0; t < T.rows(); ++t) {
       // A clockwise triangle (all points in one hemisphere) covers the far side.
-      const double e =
-          spherical_triangle_area(row(P, T(t, 0)), row(P, T(t, 1)), row(P, T(t, 2)));
+      const double e = spherical_triangle_area(row(P, T(t, 0)), row(P, T(t, 1)), row(P, T(t, 2)));
       area += e > 0.0 ? e : 4 * M_PI + e;
     }
     EXPECT_NEAR(area, 4 * M_PI, 1e-9) << n;  // outward, no overlap, no gap
@@ -145,8 +143,7 @@ TEST(SphericalDelaunay, PointsInOneHemisphereCloseTheHullClockwise) {
   for (Eigen::Index t = 0; t < T.rows(); ++t) {
     const SphericalCircle c =
         spherical_circumcircle(row(P, T(t, 0)), row(P, T(t, 1)), row(P, T(t, 2)));
-    const bool is_cw =
-        row(P, T(t, 0)).dot(row(P, T(t, 1)).cross(row(P, T(t, 2)))) < 0.0;
+    const bool is_cw = row(P, T(t, 0)).dot(row(P, T(t, 1)).cross(row(P, T(t, 2)))) < 0.0;
     EXPECT_EQ(is_cw, c.radius > M_PI / 2) << t;
     clockwise += is_cw;
   }
@@ -174,8 +171,7 @@ TEST(SphericalDelaunay, RejectsDegenerateInput) {
     coincident.row(3) = coincident.row(0);
     spherical_delaunay(coincident);
   } catch (const InvalidInputError& e) {
-    EXPECT_NE(std::string(e.what()).find("points 0 and 3 coincide"), std::string::npos)
-        << e.what();
+    EXPECT_NE(std::string(e.what()).find("points 0 and 3 coincide"), std::string::npos) << e.what();
   }
 }
 
@@ -226,10 +222,9 @@ TEST(AutomaticKeyMesh, PrunesTheBackAndTheTriangleAcrossTheMouth) {
   for (Eigen::Index t = 0; t < T.rows(); ++t) {
     area += spherical_triangle_area(row(K, T(t, 0)), row(K, T(t, 1)), row(K, T(t, 2)));
   }
-  const double square = spherical_triangle_area(lifted(-0.2, -0.2), lifted(0.2, -0.2),
-                                                lifted(0.2, 0.2)) +
-                        spherical_triangle_area(lifted(-0.2, -0.2), lifted(0.2, 0.2),
-                                                lifted(-0.2, 0.2));
+  const double square =
+      spherical_triangle_area(lifted(-0.2, -0.2), lifted(0.2, -0.2), lifted(0.2, 0.2)) +
+      spherical_triangle_area(lifted(-0.2, -0.2), lifted(0.2, 0.2), lifted(-0.2, 0.2));
   EXPECT_LT(area, square);
   EXPECT_GT(area, 0.95 * square);
   EXPECT_NO_THROW(KeyMeshLocator(K, T));
@@ -307,8 +302,8 @@ class AutomaticKeyMeshOnTargetA : public ::testing::Test {
       ++boundary_degree[edge.first];
       ++boundary_degree[edge.second];
     }
-    const auto euler = static_cast<int>(used.size()) - static_cast<int>(edges.size()) +
-                       static_cast<int>(T.rows());
+    const auto euler =
+        static_cast<int>(used.size()) - static_cast<int>(edges.size()) + static_cast<int>(T.rows());
     EXPECT_EQ(euler, 1) << layout.name;
     for (const auto& [vertex, degree] : boundary_degree) {
       EXPECT_EQ(degree, 2) << layout.markers[static_cast<std::size_t>(vertex)].name;
@@ -332,7 +327,8 @@ class AutomaticKeyMeshOnTargetA : public ::testing::Test {
             << layout.markers[static_cast<std::size_t>(lip[i + 1])].name;
       }
     }
-    const std::set<int> upper_set(upper.begin(), upper.end()), lower_set(lower.begin(), lower.end());
+    const std::set<int> upper_set(upper.begin(), upper.end()),
+        lower_set(lower.begin(), lower.end());
     int mouth_triangles = 0;
     for (Eigen::Index t = 0; t < T.rows(); ++t) {
       bool has_upper = false, has_lower = false, off_mouth = false;
@@ -340,8 +336,8 @@ class AutomaticKeyMeshOnTargetA : public ::testing::Test {
         const int k = T(t, j);
         has_upper = has_upper || upper_set.count(k);
         has_lower = has_lower || lower_set.count(k);
-        off_mouth = off_mouth || (!upper_set.count(k) && !lower_set.count(k) && k != left &&
-                                  k != right);
+        off_mouth =
+            off_mouth || (!upper_set.count(k) && !lower_set.count(k) && k != left && k != right);
       }
       EXPECT_FALSE(has_upper && has_lower && off_mouth) << "triangle " << t;
       mouth_triangles += has_upper && has_lower;
@@ -401,9 +397,10 @@ TEST_F(AutomaticKeyMeshOnTargetA, Animface41CoversTheFace) {
 
 // The whole rig path with the automatic key mesh written into the layout, as build_weights
 // would use it, against the hand-made key mesh on the same frames.
-TEST_F(AutomaticKeyMeshOnTargetA, Ict39RigScoresLikeTheHandMadeMeshOnAlexRom3) {
+TEST_F(AutomaticKeyMeshOnTargetA, Ict39RigScoresLikeTheHandMadeMeshOnAlexRom3JawOpen) {
   MarkerLayout automatic = *ict39_;
-  automatic.key_triangles = key_triangle_names(*ict39_, automatic_key_mesh(key_points(*ict39_), *ict39_));
+  automatic.key_triangles =
+      key_triangle_names(*ict39_, automatic_key_mesh(key_points(*ict39_), *ict39_));
   const RigBuildOptions options = ict_rig_build_options();
   const BuildResult hand = build_weights(*target_, *ict39_, options);
   const BuildResult made = build_weights(*target_, automatic, options);
@@ -413,7 +410,8 @@ TEST_F(AutomaticKeyMeshOnTargetA, Ict39RigScoresLikeTheHandMadeMeshOnAlexRom3) {
   const Take take = read_live_link_csv(test::data_path("takes/arkit/alex_rom_3.csv"));
   const std::vector<LinearMap> maps = {{"hand_made", Eigen::MatrixXd(hand.W)},
                                        {"automatic", Eigen::MatrixXd(made.W)}};
-  EvaluationOptions evaluation;
+  EvaluationOptions evaluation;  // 300 frames around the take's widest jawOpen (2273)
+  evaluation.first_frame = 2100;
   evaluation.frame_count = 300;
   const std::vector<Accuracy> results =
       evaluate_linear_maps(model, *ict39_, actor, target_->V, take, maps, evaluation);
