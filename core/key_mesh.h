@@ -110,7 +110,10 @@ struct KeyMeshOptions {
 /// shorter diagonal, as the hand-made mesh zigzags UL_R, LL_R, UL_C, LL_C, …. The strip is
 /// used only when it tiles the same polygon (same area, counter-clockwise, edges matching
 /// the neighbours), i.e. when the Delaunay triangulation holds the lip contour (it does on
-/// target_a with ict39 and animface41; the contour is not forced in). A triangle with
+/// target_a with ict39 and animface41; the contour is not forced in). On the whole of
+/// alex_rom_3 → target_a with ict39 (build_weights' defaults) the strip scores 0.416 narrow
+/// rel RMS and a lip-gap p95 of 3.63 mm, Delaunay's fan 0.432 and 13.4 mm, the hand-made
+/// mesh 0.409 and 2.43 mm. A triangle with
 /// markers of both lips and a third corner off the mouth (a nose or chin marker) is
 /// dropped: both lips would share that marker's motion, which the masks cannot separate.
 ///
