@@ -30,6 +30,9 @@ struct KernelView {
   const float* rest;
   const CompiledWeights::Run* runs;
   std::size_t run_count;
+  std::size_t slice_count;
+  const std::uint32_t* slice_first;
+  const std::uint8_t* slice_lanes;
   const std::uint32_t* slice_begin;
   const std::uint16_t* slice_key;
   const float* slice_weight;
@@ -38,9 +41,8 @@ struct KernelView {
 
 // ---- Portable path: plain loops over the 8 lanes (GCC vectorises them to SSE2). ----
 
-void compute_run_generic(const KernelView& k, const CompiledWeights::Run& run, const float* m,
-                         float* out) {
-  for (std::uint32_t done = 0, s = run.index; done < run.count; done += kLanes, ++s) {
+void compute_slices_generic(const KernelView& k, const float* m, float* out) {
+  for (std::size_t s = 0; s < k.slice_count; ++s) {
     float ax[kLanes] = {}, ay[kLanes] = {}, az[kLanes] = {};
     for (std::uint32_t j = k.slice_begin[s]; j < k.slice_begin[s + 1]; ++j) {
       const float* w = k.slice_weight + kLanes * j;
@@ -52,9 +54,8 @@ void compute_run_generic(const KernelView& k, const CompiledWeights::Run& run, c
         az[l] += w[l] * mz;
       }
     }
-    const std::uint32_t n = std::min(kLanes, run.count - done);
-    const std::size_t v = run.first + done;
-    for (std::uint32_t l = 0; l < n; ++l) {
+    const std::size_t v = k.slice_first[s];
+    for (std::uint32_t l = 0; l < k.slice_lanes[s]; ++l) {
       out[3 * (v + l) + 0] = k.rest[3 * (v + l) + 0] + ax[l];
       out[3 * (v + l) + 1] = k.rest[3 * (v + l) + 1] + ay[l];
       out[3 * (v + l) + 2] = k.rest[3 * (v + l) + 2] + az[l];
@@ -88,10 +89,11 @@ void copy_run_generic(const KernelView& k, const CompiledWeights::Run& run, floa
 }
 
 void apply_generic(const KernelView& k, const float* m, float* out) {
+  compute_slices_generic(k, m, out);
   for (std::size_t r = 0; r < k.run_count; ++r) {
     const CompiledWeights::Run& run = k.runs[r];
     switch (run.kind) {
-      case CompiledWeights::RunKind::compute: compute_run_generic(k, run, m, out); break;
+      case CompiledWeights::RunKind::compute: break;
       case CompiledWeights::RunKind::constant: constant_run_generic(k, run, m, out); break;
       case CompiledWeights::RunKind::copy: copy_run_generic(k, run, out); break;
     }
@@ -101,9 +103,10 @@ void apply_generic(const KernelView& k, const float* m, float* out) {
 #if FACERELAY_HAS_AVX2_PATH
 // ---- AVX2 + FMA path, chosen at run time (the default build targets plain x86-64). ----
 //
-// Every run is written in vertex order, and a copy loads and stores 16 bytes per vertex
-// (its x y z and the next vertex's x: stored, it is overwritten when that vertex is
-// written, later); only the array's last vertex is stored with 12 bytes. Full compute slices and constant
+// The compute slices come first, then the constant runs, then the copies (whose sources
+// are never copies). A copy loads and stores 16 bytes per vertex (its x y z and the next
+// vertex's x: stored, it is overwritten when that vertex, the next of the same run, is
+// written); only a run's last vertex is stored with 12 bytes. Full compute slices and constant
 // blocks store exactly their 24 floats.
 
 #define FACERELAY_AVX2 __attribute__((target("avx2,fma")))
@@ -120,20 +123,41 @@ FACERELAY_AVX2 inline void interleave_xyz(__m256 x, __m256 y, __m256 z, __m256& 
   o2 = _mm256_blend_ps(_mm256_blend_ps(yp, zp, 0x92), xp, 0x24);
 }
 
-FACERELAY_AVX2 void compute_run_avx2(const KernelView& k, const CompiledWeights::Run& run,
-                                     const float* m, float* out) {
-  for (std::uint32_t done = 0, s = run.index; done < run.count; done += kLanes, ++s) {
-    __m256 ax = _mm256_setzero_ps(), ay = _mm256_setzero_ps(), az = _mm256_setzero_ps();
-    for (std::uint32_t j = k.slice_begin[s]; j < k.slice_begin[s + 1]; ++j) {
-      const __m256 w = _mm256_loadu_ps(k.slice_weight + kLanes * j);
-      const float* mk = m + 3 * static_cast<std::uint32_t>(k.slice_key[j]);
-      ax = _mm256_fmadd_ps(w, _mm256_broadcast_ss(mk + 0), ax);
-      ay = _mm256_fmadd_ps(w, _mm256_broadcast_ss(mk + 1), ay);
-      az = _mm256_fmadd_ps(w, _mm256_broadcast_ss(mk + 2), az);
+FACERELAY_AVX2 void compute_slices_avx2(const KernelView& k, const float* m, float* out) {
+  const __m256 zero = _mm256_setzero_ps();
+  for (std::size_t s = 0; s < k.slice_count; ++s) {
+    // Two keys per step into two sets of accumulators: six independent FMA chains.
+    const std::uint32_t b = k.slice_begin[s], e = k.slice_begin[s + 1];
+    const std::uint16_t* key = k.slice_key + b;
+    const float* w = k.slice_weight + kLanes * b;
+    const std::uint32_t n = e - b;
+    __m256 ax = zero, ay = zero, az = zero, bx = zero, by = zero, bz = zero;
+    std::uint32_t j = 0;
+    for (; j + 2 <= n; j += 2) {
+      const __m256 w0 = _mm256_loadu_ps(w + kLanes * j);
+      const __m256 w1 = _mm256_loadu_ps(w + kLanes * (j + 1));
+      const float* m0 = m + 3 * static_cast<std::uint32_t>(key[j]);
+      const float* m1 = m + 3 * static_cast<std::uint32_t>(key[j + 1]);
+      ax = _mm256_fmadd_ps(w0, _mm256_broadcast_ss(m0 + 0), ax);
+      ay = _mm256_fmadd_ps(w0, _mm256_broadcast_ss(m0 + 1), ay);
+      az = _mm256_fmadd_ps(w0, _mm256_broadcast_ss(m0 + 2), az);
+      bx = _mm256_fmadd_ps(w1, _mm256_broadcast_ss(m1 + 0), bx);
+      by = _mm256_fmadd_ps(w1, _mm256_broadcast_ss(m1 + 1), by);
+      bz = _mm256_fmadd_ps(w1, _mm256_broadcast_ss(m1 + 2), bz);
     }
-    const std::size_t v = run.first + done;
-    const std::uint32_t n = std::min(kLanes, run.count - done);
-    if (n == kLanes) {
+    if (j < n) {
+      const __m256 w0 = _mm256_loadu_ps(w + kLanes * j);
+      const float* m0 = m + 3 * static_cast<std::uint32_t>(key[j]);
+      ax = _mm256_fmadd_ps(w0, _mm256_broadcast_ss(m0 + 0), ax);
+      ay = _mm256_fmadd_ps(w0, _mm256_broadcast_ss(m0 + 1), ay);
+      az = _mm256_fmadd_ps(w0, _mm256_broadcast_ss(m0 + 2), az);
+    }
+    ax = _mm256_add_ps(ax, bx);
+    ay = _mm256_add_ps(ay, by);
+    az = _mm256_add_ps(az, bz);
+    const std::size_t v = k.slice_first[s];
+    const std::uint32_t lanes = k.slice_lanes[s];
+    if (lanes == kLanes) {
       __m256 o0, o1, o2;
       interleave_xyz(ax, ay, az, o0, o1, o2);
       const float* r = k.rest + 3 * v;
@@ -146,7 +170,7 @@ FACERELAY_AVX2 void compute_run_avx2(const KernelView& k, const CompiledWeights:
       _mm256_store_ps(tx, ax);
       _mm256_store_ps(ty, ay);
       _mm256_store_ps(tz, az);
-      for (std::uint32_t l = 0; l < n; ++l) {
+      for (std::uint32_t l = 0; l < lanes; ++l) {
         out[3 * (v + l) + 0] = k.rest[3 * (v + l) + 0] + tx[l];
         out[3 * (v + l) + 1] = k.rest[3 * (v + l) + 1] + ty[l];
         out[3 * (v + l) + 2] = k.rest[3 * (v + l) + 2] + tz[l];
@@ -185,8 +209,9 @@ FACERELAY_AVX2 void constant_run_avx2(const KernelView& k, const CompiledWeights
 
 FACERELAY_AVX2 void copy_run_avx2(const KernelView& k, const CompiledWeights::Run& run,
                                   float* out) {
-  // The array's last vertex takes a 12-byte store; every other one 16 bytes.
-  const std::uint32_t wide = run.first + run.count == k.rows ? run.count - 1 : run.count;
+  // The run's last vertex takes a 12-byte store (what follows may be written already);
+  // every other one 16 bytes.
+  const std::uint32_t wide = run.count - 1;
   const std::uint32_t* source = k.copy_source + run.index;
   const float* r = k.rest + 3 * static_cast<std::size_t>(run.first);
   float* o = out + 3 * static_cast<std::size_t>(run.first);
@@ -202,10 +227,11 @@ FACERELAY_AVX2 void copy_run_avx2(const KernelView& k, const CompiledWeights::Ru
 }
 
 FACERELAY_AVX2 void apply_avx2(const KernelView& k, const float* m, float* out) {
+  compute_slices_avx2(k, m, out);
   for (std::size_t r = 0; r < k.run_count; ++r) {
     const CompiledWeights::Run& run = k.runs[r];
     switch (run.kind) {
-      case CompiledWeights::RunKind::compute: compute_run_avx2(k, run, m, out); break;
+      case CompiledWeights::RunKind::compute: break;
       case CompiledWeights::RunKind::constant: constant_run_avx2(k, run, m, out); break;
       case CompiledWeights::RunKind::copy: copy_run_avx2(k, run, out); break;
     }
@@ -362,6 +388,12 @@ CompiledWeights::CompiledWeights(const WeightMatrix& W, std::span<const float> r
     v = end;
   }
 
+  struct Slice {
+    std::uint32_t first;
+    std::uint32_t lanes;
+    std::vector<std::uint16_t> keys;
+  };
+  std::vector<Slice> slices;
   slice_begin_.push_back(0);
   for (std::uint32_t v = 0; v < V;) {
     std::uint32_t end = v + 1;
@@ -381,29 +413,38 @@ CompiledWeights::CompiledWeights(const WeightMatrix& W, std::span<const float> r
         copy_source_.push_back(source[u]);
       }
     } else {
-      run.index = static_cast<std::uint32_t>(slice_begin_.size() - 1);
-      std::vector<std::uint16_t> keys;
       for (std::uint32_t s = v; s < end; s += kLanes) {
-        const std::uint32_t n = std::min(kLanes, end - s);
-        keys.clear();
-        for (std::uint32_t i = W.row_offsets[s]; i < W.row_offsets[s + n]; ++i) keys.push_back(W.key[i]);
-        std::sort(keys.begin(), keys.end());
-        keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
-        const std::size_t base = slice_key_.size();
-        slice_key_.insert(slice_key_.end(), keys.begin(), keys.end());
-        slice_weight_.resize(kLanes * slice_key_.size(), 0.0f);
-        for (std::uint32_t l = 0; l < n; ++l) {
-          for (std::uint32_t i = W.row_offsets[s + l]; i < W.row_offsets[s + l + 1]; ++i) {
-            const std::size_t j =
-                base + static_cast<std::size_t>(std::lower_bound(keys.begin(), keys.end(), W.key[i]) - keys.begin());
-            slice_weight_[kLanes * j + l] += W.weight[i];
-          }
-        }
-        slice_begin_.push_back(static_cast<std::uint32_t>(slice_key_.size()));
+        Slice slice{s, std::min(kLanes, end - s), {}};
+        for (std::uint32_t i = W.row_offsets[s]; i < W.row_offsets[s + slice.lanes]; ++i)
+          slice.keys.push_back(W.key[i]);
+        std::sort(slice.keys.begin(), slice.keys.end());
+        slice.keys.erase(std::unique(slice.keys.begin(), slice.keys.end()), slice.keys.end());
+        slices.push_back(std::move(slice));
       }
     }
     runs_.push_back(run);
     v = end;
+  }
+  // Slices in order of key count (then vertex), so the key loop's trip count repeats
+  // and its exit branch predicts; each writes its own 8 vertices, so order is free.
+  std::stable_sort(slices.begin(), slices.end(), [](const Slice& a, const Slice& b) {
+    return a.keys.size() < b.keys.size();
+  });
+  for (const Slice& slice : slices) {
+    const std::size_t base = slice_key_.size();
+    slice_first_.push_back(slice.first);
+    slice_lanes_.push_back(static_cast<std::uint8_t>(slice.lanes));
+    slice_key_.insert(slice_key_.end(), slice.keys.begin(), slice.keys.end());
+    slice_weight_.resize(kLanes * slice_key_.size(), 0.0f);
+    for (std::uint32_t l = 0; l < slice.lanes; ++l) {
+      const std::uint32_t row = slice.first + l;
+      for (std::uint32_t i = W.row_offsets[row]; i < W.row_offsets[row + 1]; ++i) {
+        const auto at = std::lower_bound(slice.keys.begin(), slice.keys.end(), W.key[i]);
+        const std::size_t j = base + static_cast<std::size_t>(at - slice.keys.begin());
+        slice_weight_[kLanes * j + l] += W.weight[i];
+      }
+    }
+    slice_begin_.push_back(static_cast<std::uint32_t>(slice_key_.size()));
   }
   rest_.push_back(0.0f);  // a copy's 16-byte load of the last vertex's rest stays in bounds
 }
@@ -413,6 +454,9 @@ void CompiledWeights::apply(std::span<const float> motion, std::span<float> out)
                      rest_.data(),
                      runs_.data(),
                      runs_.size(),
+                     slice_first_.size(),
+                     slice_first_.data(),
+                     slice_lanes_.data(),
                      slice_begin_.data(),
                      slice_key_.data(),
                      slice_weight_.data(),
@@ -443,6 +487,7 @@ std::size_t CompiledWeights::touched_bytes() const {
   const Stats s = stats();
   const std::size_t vertex = 3 * sizeof(float);
   return runs_.size() * sizeof(Run) + slice_begin_.size() * sizeof(std::uint32_t) +
+         slice_first_.size() * sizeof(std::uint32_t) + slice_lanes_.size() +
          slice_key_.size() * sizeof(std::uint16_t) + slice_weight_.size() * sizeof(float) +
          copy_source_.size() * sizeof(std::uint32_t) +
          (s.compute_vertices + s.constant_vertices) * vertex  // rest read

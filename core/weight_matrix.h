@@ -59,8 +59,9 @@ enum class KernelIsa : std::uint8_t {
 ///     output order is fixed): each slice holds the sorted union of its rows' key
 ///     points, and for each of those keys its 8 weights contiguously (zero where a row
 ///     lacks the key), so one vector load feeds 8 lanes; three accumulators (x, y, z)
-///     take `w · broadcast(motion[key])` per key, are transposed to x y z per vertex and
-///     added to the rest positions;
+///     take `w · broadcast(motion[key])` per key (two keys per step into two sets,
+///     summed at the end), are transposed to x y z per vertex and added to the rest
+///     positions. Slices run in order of key count, so the key loop's trip count repeats;
 ///   - constant: every row is empty, or the same single key with the same weight (the
 ///     teeth, gums and eyeballs of the ICT head): `out = rest + w · motion[key]` (or a
 ///     copy of the rest) streamed 8 vertices at a time;
@@ -70,8 +71,8 @@ enum class KernelIsa : std::uint8_t {
 ///
 /// Runs shorter than 8 vertices of the constant or copy kind are folded into compute.
 ///
-/// Numerics: compute rows sum their keys in ascending key order (with FMA on the
-/// avx2_fma path) and then add the rest position; constant rows round exactly as
+/// Numerics: compute rows sum their keys in ascending key order (generic) or as two
+/// interleaved partial sums with FMA (avx2_fma), then add the rest position; constant rows round exactly as
 /// apply_weights does. Against the exact (double) value, every coordinate is within
 /// `(n_v + 4) · 2⁻²⁴ · (|rest[v]| + |rest[s]| + |rest[v] − rest[s]| + Σ_k |W(v,k)| |motion[k]|)`
 /// (n_v the row's entries, s the copied row's vertex, s = v for other rows), which is
@@ -123,7 +124,7 @@ class CompiledWeights {
     std::uint16_t key = 0;      ///< constant: the key (unused when weight is 0)
     std::uint32_t first = 0;    ///< first vertex
     std::uint32_t count = 0;    ///< vertices
-    std::uint32_t index = 0;    ///< compute: first slice; copy: first copy entry
+    std::uint32_t index = 0;    ///< copy: first copy entry
     float weight = 0.0f;        ///< constant: the weight, 0 for a copy of the rest
   };
 
@@ -133,6 +134,8 @@ class CompiledWeights {
   KernelIsa isa_ = KernelIsa::generic;
   std::vector<float> rest_;                  ///< 3·#V + 1: the rest positions, padded
   std::vector<Run> runs_;                    ///< in vertex order, covering 0 … #V − 1
+  std::vector<std::uint32_t> slice_first_;   ///< #slices: first vertex (slices by key count)
+  std::vector<std::uint8_t> slice_lanes_;    ///< #slices: vertices, 8 but at a run's end
   std::vector<std::uint32_t> slice_begin_;   ///< #slices + 1 offsets into slice_key_
   std::vector<std::uint16_t> slice_key_;     ///< each slice's keys, ascending
   std::vector<float> slice_weight_;          ///< 8 per slice key: lane l = row first + l
