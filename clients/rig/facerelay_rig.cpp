@@ -566,8 +566,8 @@ const char* retarget_name(Retarget r) { return r == Retarget::eq6 ? "eq6" : "ide
 /// One line of eval's report: a linear map, on the perturbed markers or the clean
 /// reference, exactly (m = markers − actor neutral) or through its own Remapper.
 struct Scorer {
-  std::string name;                  ///< the JSON "method"
-  std::size_t map = 0;               ///< index into the maps
+  std::string name;     ///< the JSON "method"
+  std::size_t map = 0;  ///< index into the maps
   Retarget retarget = Retarget::identity;
   bool is_perturbed = true;          ///< false: the clean reference of --compare-clean
   std::optional<Remapper> remapper;  ///< the runtime path; empty on the exact path
@@ -579,9 +579,9 @@ struct Scorer {
 struct PerturbationMeasure {
   double noise_sum_squares = 0.0;  ///< Σ |p − pose · c|² over valid samples, cm²
   std::size_t valid_samples = 0;
-  std::size_t samples = 0;            ///< marker samples of the scored frames
-  double max_translation_mm = 0.0;    ///< largest |component| of the pivot's travel
-  double max_rotation_deg = 0.0;      ///< largest |yaw|, |pitch| or |roll|
+  std::size_t samples = 0;          ///< marker samples of the scored frames
+  double max_translation_mm = 0.0;  ///< largest |component| of the pivot's travel
+  double max_rotation_deg = 0.0;    ///< largest |yaw|, |pitch| or |roll|
 
   double noise_rms_mm() const {
     return valid_samples ? 10.0 * std::sqrt(noise_sum_squares / (3.0 * valid_samples)) : 0.0;
@@ -628,12 +628,12 @@ struct PoseError {
 };
 
 int run_eval(const std::vector<std::string>& args) {
-  const Options options = parse_options(
-      args,
-      {"--rig", "--kit", "--layout", "--actor", "--target", "--take", "--json", "--frames",
-       "--noise-mm", "--dropout-rate", "--seed", "--retarget", "--head-translation-mm",
-       "--head-rotation-deg", "--target-scale"},
-      {"--head-motion", "--compare-clean"});
+  const Options options =
+      parse_options(args,
+                    {"--rig", "--kit", "--layout", "--actor", "--target", "--take", "--json",
+                     "--frames", "--noise-mm", "--dropout-rate", "--seed", "--retarget",
+                     "--head-translation-mm", "--head-rotation-deg", "--target-scale"},
+                    {"--head-motion", "--compare-clean"});
   const fs::path rig_path = options.required("eval", "--rig");
   const fs::path kit_path = options.required("eval", "--kit");
   const fs::path layout_path = options.required("eval", "--layout");
@@ -661,7 +661,8 @@ int run_eval(const std::vector<std::string>& args) {
     synth_options.seed = parse_count("--seed", options.values.at("--seed"));
   if (options.has("--head-motion")) synth_options.head_motion = HeadMotion::Synthetic;
   for (const auto& [name, bound] :
-       {std::pair<std::string, double*>{"--head-translation-mm", &synth_options.head_translation_mm},
+       {std::pair<std::string, double*>{"--head-translation-mm",
+                                        &synth_options.head_translation_mm},
         std::pair<std::string, double*>{"--head-rotation-deg", &synth_options.head_rotation_deg}}) {
     if (!options.has(name)) continue;
     *bound = parse_number(name, options.values.at(name));
@@ -807,8 +808,8 @@ int run_eval(const std::vector<std::string>& args) {
         std::string name = maps[i].method;
         if (retarget_choice == RetargetChoice::both) name += std::string("_") + retarget_name(r);
         if (!perturbed) name += "_clean";
-        Scorer scorer{name, i, r, perturbed, std::nullopt,
-                      AccuracyAccumulator(target_rows, accuracy)};
+        Scorer scorer{
+            name, i, r, perturbed, std::nullopt, AccuracyAccumulator(target_rows, accuracy)};
         if (is_runtime) {
           RemapperOptions remapper_options;
           remapper_options.retarget = r;
@@ -919,7 +920,9 @@ int run_eval(const std::vector<std::string>& args) {
   for (std::size_t s = 0; s < scorers.size(); ++s) {
     std::string extra = std::string("\"retarget\":\"") + retarget_name(scorers[s].retarget) +
                         "\",\"markers\":\"" +
-                        (!is_perturbed ? "exact" : scorers[s].is_perturbed ? "perturbed" : "clean") +
+                        (!is_perturbed             ? "exact"
+                         : scorers[s].is_perturbed ? "perturbed"
+                                                   : "clean") +
                         "\"";
     if (const auto c = clean_of(s); c && scorers[s].is_perturbed) {
       const Accuracy& a = results[s];
@@ -928,8 +931,9 @@ int run_eval(const std::vector<std::string>& args) {
       std::snprintf(line, sizeof line,
                     ",\"ratio_to_clean\":{\"rel_rms_narrow\":%.6g,\"rel_rms_skin\":%.6g,"
                     "\"p95_mm\":%.6g,\"lip_gap_p95_mm\":%.6g}",
-                    ratio(a.rel_rms_narrow, b.rel_rms_narrow), ratio(a.rel_rms_skin, b.rel_rms_skin),
-                    ratio(a.p95_mm, b.p95_mm), ratio(a.lip_gap_p95_mm, b.lip_gap_p95_mm));
+                    ratio(a.rel_rms_narrow, b.rel_rms_narrow),
+                    ratio(a.rel_rms_skin, b.rel_rms_skin), ratio(a.p95_mm, b.p95_mm),
+                    ratio(a.lip_gap_p95_mm, b.lip_gap_p95_mm));
       extra += line;
     }
     json += "  " + json_object(results[s], scorers[s].name, extra) +
@@ -951,7 +955,7 @@ int run_eval(const std::vector<std::string>& args) {
         "target + A·Σ w Δ\n",
         (*target_scale)[0], (*target_scale)[1], (*target_scale)[2]);
   }
-  const std::string retarget_text = retarget_choice == RetargetChoice::both ? "eq6 and identity"
+  const std::string retarget_text = retarget_choice == RetargetChoice::both  ? "eq6 and identity"
                                     : retarget_choice == RetargetChoice::eq6 ? "eq6"
                                                                              : "identity";
   if (is_runtime) {
@@ -980,8 +984,8 @@ int run_eval(const std::vector<std::string>& args) {
     std::printf(
         "  head fit     fitted vs true pose (method's Remapper), rotation rms %.3f / max %.3f "
         "deg, pivot rms %.3f / max %.3f mm",
-        perturbed_pose_error.rms_deg(), perturbed_pose_error.max_deg,
-        perturbed_pose_error.rms_mm(), perturbed_pose_error.max_mm);
+        perturbed_pose_error.rms_deg(), perturbed_pose_error.max_deg, perturbed_pose_error.rms_mm(),
+        perturbed_pose_error.max_mm);
     if (clean_pose_error.frames) {
       std::printf("; on the clean markers (true pose still) %.3f / %.3f deg, %.3f / %.3f mm",
                   clean_pose_error.rms_deg(), clean_pose_error.max_deg, clean_pose_error.rms_mm(),
@@ -1029,9 +1033,8 @@ int run_eval(const std::vector<std::string>& args) {
         std::printf(
             "  eq. (6)      %s on / off: narrow %.4f / %.4f, skin %.4f / %.4f, p95 %.3f / %.3f "
             "mm, lip gap p95 %.3f / %.3f mm\n",
-            maps[scorers[s].map].method.c_str(), a.rel_rms_narrow, b.rel_rms_narrow,
-            a.rel_rms_skin, b.rel_rms_skin, a.p95_mm, b.p95_mm, a.lip_gap_p95_mm,
-            b.lip_gap_p95_mm);
+            maps[scorers[s].map].method.c_str(), a.rel_rms_narrow, b.rel_rms_narrow, a.rel_rms_skin,
+            b.rel_rms_skin, a.p95_mm, b.p95_mm, a.lip_gap_p95_mm, b.lip_gap_p95_mm);
       }
     }
   }

@@ -271,8 +271,8 @@ TEST_F(RigCli, EvalOnAScaledTargetReportsEq6OnAndOff) {
   }
 
   const fs::path json = dir_ / "eval_scaled.json";
-  const CliRun r = run(
-      eval_args(json, "--frames 300 --target-scale 1.15,0.9,1.05 --retarget both", scaled_rig));
+  const CliRun r =
+      run(eval_args(json, "--frames 300 --target-scale 1.15,0.9,1.05 --retarget both", scaled_rig));
   ASSERT_EQ(r.status, 0) << r.err;
   std::cout << r.out;
   auto objects = eval_objects(json);
