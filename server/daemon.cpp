@@ -411,7 +411,7 @@ class Server::Session : public std::enable_shared_from_this<Session> {
     asio::async_write(
         socket_, buffer,
         [self = shared_from_this(), next = std::move(next), is_frame, queued_at](error_code ec,
-                                                                                  std::size_t) {
+                                                                                 std::size_t) {
           if (ec) return self->fail(ec, "write");
           if (is_frame) {
             self->frames_sent_.fetch_add(1, std::memory_order_relaxed);
@@ -499,8 +499,8 @@ Server::Server(ServerOptions options, RemapStageFactory factory)
   udp_socket_.bind(udp_endpoint);
   udp_port_ = udp_socket_.local_endpoint().port();
 
-  metrics_ = std::make_unique<MetricsEndpoint>(
-      io_, tcp::endpoint(address, options_.metrics_port), [this] { return metrics_text(); });
+  metrics_ = std::make_unique<MetricsEndpoint>(io_, tcp::endpoint(address, options_.metrics_port),
+                                               [this] { return metrics_text(); });
   metrics_port_ = metrics_->port();
 
   for (std::size_t i = 0; i < static_cast<std::size_t>(BadInput::kCount); ++i) {
@@ -952,9 +952,9 @@ void Server::register_rig(const v1::RegisterRigRequest& request, v1::Reply& repl
         store_->copy_rig_file(id, path);
       }
     } else if (is_upload) {
-      temporary = std::filesystem::temp_directory_path() /
-                  ("facerelayd-upload-" + std::to_string(::getpid()) + "-" + std::to_string(id) +
-                   ".rig");
+      temporary =
+          std::filesystem::temp_directory_path() /
+          ("facerelayd-upload-" + std::to_string(::getpid()) + "-" + std::to_string(id) + ".rig");
       write_file_atomically(temporary, uploaded);
       load_path = temporary;
     }
@@ -1059,8 +1059,7 @@ void Server::unregister_rig(const v1::UnregisterRigRequest& request, v1::Reply& 
     }
   }
   spdlog::info("rig {} '{}': unregistered", rig->id, rig->name);
-  set_status(reply, v1::STATUS_CODE_OK,
-             "unregister_rig: rig " + std::to_string(rig->id) + saved);
+  set_status(reply, v1::STATUS_CODE_OK, "unregister_rig: rig " + std::to_string(rig->id) + saved);
 }
 
 void Server::list_rigs(v1::Reply& reply) const {
@@ -1226,7 +1225,8 @@ bool Server::calibrate_actor(const std::shared_ptr<Session>& session,
           state::v1::Calibration& c = *r.mutable_calibration();
           c.Clear();
           c.set_source_id(sample->description->source_id);
-          for (const std::string& name : sample->description->marker_names) c.add_marker_names(name);
+          for (const std::string& name : sample->description->marker_names)
+            c.add_marker_names(name);
           for (float x : sample->positions) c.add_positions(x);
           c.set_validity(std::string(sample->validity.begin(), sample->validity.end()));
         });
@@ -1258,10 +1258,10 @@ std::shared_ptr<const Server::MarkerSample> Server::calibration_sample(
   const auto marker_count = static_cast<std::size_t>(calibration.marker_names_size());
   if (static_cast<std::size_t>(calibration.positions_size()) != 3 * marker_count ||
       calibration.validity().size() != marker_count) {
-    throw std::invalid_argument(
-        "the saved neutral has " + std::to_string(calibration.positions_size()) +
-        " coordinates and " + std::to_string(calibration.validity().size()) +
-        " validity bytes for " + std::to_string(marker_count) + " markers");
+    throw std::invalid_argument("the saved neutral has " +
+                                std::to_string(calibration.positions_size()) + " coordinates and " +
+                                std::to_string(calibration.validity().size()) +
+                                " validity bytes for " + std::to_string(marker_count) + " markers");
   }
   auto description = std::make_shared<Description>();
   description->source_id = calibration.source_id();
@@ -1279,8 +1279,8 @@ void Server::restore_registry() {
   next_rig_id_ = stored.next_rig_id;
   saved_next_rig_id_ = stored.next_rig_id;
   for (state::v1::RigRecord& record : stored.rigs) {
-    const std::filesystem::path file = store_->rig_file_path(record.rig_id()).parent_path() /
-                                       record.rig_file();
+    const std::filesystem::path file =
+        store_->rig_file_path(record.rig_id()).parent_path() / record.rig_file();
     const std::string what =
         "state directory: rig " + std::to_string(record.rig_id()) + " '" + record.name() + "'";
     std::unique_ptr<RemapStage> stage;
@@ -1315,8 +1315,7 @@ void Server::restore_registry() {
   }
 }
 
-std::string Server::persist(Rig& rig,
-                            const std::function<void(state::v1::RigRecord&)>& change) {
+std::string Server::persist(Rig& rig, const std::function<void(state::v1::RigRecord&)>& change) {
   if (!store_) return {};
   std::lock_guard lock(rig.record_mutex);
   if (rig.is_removed) return {};
@@ -1391,7 +1390,8 @@ std::string Server::metrics_text() const {
     }
   }
   std::vector<std::pair<std::string, v1::SubscriberStats>> rows;
-  for (const auto& session : subscribers) rows.emplace_back(session->metric_labels(), session->stats());
+  for (const auto& session : subscribers)
+    rows.emplace_back(session->metric_labels(), session->stats());
   m.family("facerelay_subscriber_frames_sent_total", "counter",
            "Vertex frames written to each subscriber's socket.");
   for (const auto& [labels, stats] : rows) {

@@ -20,9 +20,9 @@
 // re-applied. A file that does not load is logged and skipped. Without a state
 // directory nothing is persisted.
 //
-// Errors. Construction (binding the sockets, reading the state directory) throws; afterwards nothing a peer sends
-// throws: bad input is counted per `BadInput` reason and logged at a rate limit, and a
-// request that cannot be served is answered with a status and a message.
+// Errors. Construction (binding the sockets, reading the state directory) throws; afterwards
+// nothing a peer sends throws: bad input is counted per `BadInput` reason and logged at a rate
+// limit, and a request that cannot be served is answered with a status and a message.
 
 #include <array>
 #include <atomic>

@@ -42,7 +42,8 @@ int main(int argc, char* argv[]) {
     facerelay::server::Server server(options, facerelay::server::core_remap_stage_factory());
     server.run([&server] {
       std::printf("facerelayd listening udp=%u tcp=%u metrics=%u\n",
-                  static_cast<unsigned>(server.udp_port()), static_cast<unsigned>(server.tcp_port()),
+                  static_cast<unsigned>(server.udp_port()),
+                  static_cast<unsigned>(server.tcp_port()),
                   static_cast<unsigned>(server.metrics_port()));
       std::fflush(stdout);
     });

@@ -48,8 +48,9 @@ class MetricsEndpoint::Session : public std::enable_shared_from_this<Session> {
     parser_->body_limit(kBodyLimit);
     parser_->header_limit(kHeaderLimit);
     stream_.expires_after(kIdleTimeout);
-    http::async_read(stream_, buffer_, *parser_,
-                     [self = shared_from_this()](error_code ec, std::size_t) { self->on_read(ec); });
+    http::async_read(
+        stream_, buffer_, *parser_,
+        [self = shared_from_this()](error_code ec, std::size_t) { self->on_read(ec); });
   }
 
   void on_read(error_code ec) {
@@ -157,7 +158,8 @@ void MetricsEndpoint::stop() {
 
 void MetricsEndpoint::do_accept() {
   acceptor_.async_accept(
-      asio::make_strand(io_), asio::bind_executor(strand_, [this](error_code ec, tcp::socket socket) {
+      asio::make_strand(io_),
+      asio::bind_executor(strand_, [this](error_code ec, tcp::socket socket) {
         if (ec == asio::error::operation_aborted || is_stopping_) return;
         if (ec) {
           spdlog::warn("metrics: accept: {}", ec.message());

@@ -46,8 +46,8 @@ std::uint32_t read_u32(std::string_view bytes, std::size_t at) {
 }
 
 std::uint32_t checksum(std::string_view bytes) {
-  return crc32(std::span<const std::byte>(reinterpret_cast<const std::byte*>(bytes.data()),
-                                          bytes.size()));
+  return crc32(
+      std::span<const std::byte>(reinterpret_cast<const std::byte*>(bytes.data()), bytes.size()));
 }
 
 // Closes a descriptor on every path out of write_file_atomically.
@@ -103,9 +103,9 @@ std::uint32_t parse_rig_id(const std::string& stem) {
 void write_file_atomically(const fs::path& path, std::string_view bytes) {
   static std::atomic<std::uint64_t> counter{0};
   const fs::path folder = path.parent_path().empty() ? fs::path(".") : path.parent_path();
-  const fs::path temp = folder / (path.filename().string() + "." + std::to_string(::getpid()) +
-                                  "-" + std::to_string(counter.fetch_add(1)) +
-                                  std::string(kTempSuffix));
+  const fs::path temp =
+      folder / (path.filename().string() + "." + std::to_string(::getpid()) + "-" +
+                std::to_string(counter.fetch_add(1)) + std::string(kTempSuffix));
   const auto fail = [&](const std::string& what) {
     const std::string reason = system_reason();
     std::error_code ignored;
@@ -128,8 +128,8 @@ void write_file_atomically(const fs::path& path, std::string_view bytes) {
   if (::rename(temp.c_str(), path.c_str()) != 0) fail("rename");
   FileDescriptor dir(::open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC));
   if (dir.get() < 0 || ::fsync(dir.get()) != 0) {
-    throw IoError("write_file_atomically: '" + path.string() + "': fsync of the folder: " +
-                  system_reason());
+    throw IoError("write_file_atomically: '" + path.string() +
+                  "': fsync of the folder: " + system_reason());
   }
 }
 
@@ -171,8 +171,8 @@ RegistryStore::RegistryStore(fs::path directory)
   std::error_code ec;
   fs::create_directories(rigs_directory_, ec);
   if (ec) {
-    throw IoError("RegistryStore: cannot create '" + rigs_directory_.string() + "': " +
-                  ec.message());
+    throw IoError("RegistryStore: cannot create '" + rigs_directory_.string() +
+                  "': " + ec.message());
   }
 }
 

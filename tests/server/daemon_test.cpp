@@ -694,8 +694,8 @@ std::string http_exchange(asio::io_context& io, std::uint16_t port, const std::s
 }
 
 std::string http_get(asio::io_context& io, std::uint16_t port, const std::string& target) {
-  return http_exchange(io, port,
-                       "GET " + target + " HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n");
+  return http_exchange(
+      io, port, "GET " + target + " HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n");
 }
 
 // The samples of a text exposition, `name{labels}` -> value; fails on a malformed line.
@@ -789,7 +789,8 @@ TEST_F(ServerTest, MetricsCountWhatWasSentAndServeOnlyMetrics) {
   const std::map<std::string, double> expected_counts = {
       {"queue", kFrames + 1}, {"apply", kFrames + 1}, {"encode", kFrames}, {"write", kFrames}};
   for (const auto& [stage, count] : expected_counts) {
-    const std::string prefix = "facerelay_stage_latency_seconds_bucket{stage=\"" + stage + "\",le=\"";
+    const std::string prefix =
+        "facerelay_stage_latency_seconds_bucket{stage=\"" + stage + "\",le=\"";
     double previous = 0;
     std::size_t buckets = 0;
     for (const auto& [key, value] : samples) {
@@ -819,11 +820,11 @@ TEST_F(ServerTest, MetricsCountWhatWasSentAndServeOnlyMetrics) {
 
 TEST(LatencyHistogram, BucketsAreCumulativeWithSumAndCount) {
   facerelay::server::LatencyHistogram h;
-  h.observe(3us);    // <= 5 us
-  h.observe(5us);    // <= 5 us (bounds are inclusive)
-  h.observe(7us);    // <= 10 us
-  h.observe(2s);     // +Inf only
-  h.observe(-1us);   // counted as 0
+  h.observe(3us);   // <= 5 us
+  h.observe(5us);   // <= 5 us (bounds are inclusive)
+  h.observe(7us);   // <= 10 us
+  h.observe(2s);    // +Inf only
+  h.observe(-1us);  // counted as 0
   std::string text;
   h.write(text, "x", "a=\"b\"");
   EXPECT_NE(text.find("x_bucket{a=\"b\",le=\"5e-06\"} 3\n"), std::string::npos) << text;
@@ -999,8 +1000,8 @@ class PersistenceTest : public ::testing::Test {
     const std::optional<v1::Envelope> received = subscriber.receive();
     ASSERT_TRUE(received && received->has_vertex_frame());
     EXPECT_EQ(received->vertex_frame().rig_id(), rig_id);
-    EXPECT_TRUE(same_bits(decoded_vertices(received->vertex_frame()),
-                          expected_vertices(3, vertex_count)));
+    EXPECT_TRUE(
+        same_bits(decoded_vertices(received->vertex_frame()), expected_vertices(3, vertex_count)));
   }
 
   std::filesystem::path state_;
@@ -1055,8 +1056,7 @@ TEST_F(PersistenceTest, ACorruptFileIsSkippedAndTheRestLoads) {
     control.hello("control");
     std::tie(id_a, id_b) = set_up_two_rigs(*server, control);
   }
-  const std::filesystem::path record =
-      state_ / "rigs" / (std::to_string(id_a) + ".record");
+  const std::filesystem::path record = state_ / "rigs" / (std::to_string(id_a) + ".record");
   ASSERT_TRUE(std::filesystem::exists(record));
   std::filesystem::resize_file(record, std::filesystem::file_size(record) - 2);
   RunningServer server(state_);
