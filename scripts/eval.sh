@@ -55,7 +55,9 @@ run_eval() {
   local rig=$1 target=$2 name=$3 take_file=$4
   shift 4
   echo
-  echo "\$ facerelay-rig eval --rig $rig --target $target --take $take_file $* --json $out/$name.json"
+  echo "\$ $rig_tool eval --rig $out/$rig.rig --kit $kit --layout $layout" \
+    "--actor $kit/identities/actor.obj --target $kit/identities/$target.obj" \
+    "--take $take_file --json $out/$name.json $*"
   "$rig_tool" eval --rig "$out/$rig.rig" --kit "$kit" --layout "$layout" \
     --actor "$kit/identities/actor.obj" --target "$kit/identities/$target.obj" \
     --take "$take_file" --json "$out/$name.json" "$@"
