@@ -21,8 +21,8 @@
 namespace facerelay {
 namespace {
 
-constexpr std::uint32_t kLanes = 8;         // vertices per compute slice
-constexpr std::uint32_t kShortestRun = 8;   // shorter constant/copy runs become compute
+constexpr std::uint32_t kLanes = 8;        // vertices per compute slice
+constexpr std::uint32_t kShortestRun = 8;  // shorter constant/copy runs become compute
 
 /// Raw pointers into a CompiledWeights, for the kernels below.
 struct KernelView {
@@ -84,7 +84,8 @@ void copy_run_generic(const KernelView& k, const CompiledWeights::Run& run, floa
   for (std::uint32_t i = 0; i < run.count; ++i) {
     const std::size_t v = run.first + i;
     const std::size_t s = k.copy_source[run.index + i];
-    for (std::size_t c = 0; c < 3; ++c) out[3 * v + c] = k.rest[3 * v + c] + (out[3 * s + c] - k.rest[3 * s + c]);
+    for (std::size_t c = 0; c < 3; ++c)
+      out[3 * v + c] = k.rest[3 * v + c] + (out[3 * s + c] - k.rest[3 * s + c]);
   }
 }
 
@@ -93,9 +94,14 @@ void apply_generic(const KernelView& k, const float* m, float* out) {
   for (std::size_t r = 0; r < k.run_count; ++r) {
     const CompiledWeights::Run& run = k.runs[r];
     switch (run.kind) {
-      case CompiledWeights::RunKind::compute: break;
-      case CompiledWeights::RunKind::constant: constant_run_generic(k, run, m, out); break;
-      case CompiledWeights::RunKind::copy: copy_run_generic(k, run, out); break;
+      case CompiledWeights::RunKind::compute:
+        break;
+      case CompiledWeights::RunKind::constant:
+        constant_run_generic(k, run, m, out);
+        break;
+      case CompiledWeights::RunKind::copy:
+        copy_run_generic(k, run, out);
+        break;
     }
   }
 }
@@ -231,9 +237,14 @@ FACERELAY_AVX2 void apply_avx2(const KernelView& k, const float* m, float* out) 
   for (std::size_t r = 0; r < k.run_count; ++r) {
     const CompiledWeights::Run& run = k.runs[r];
     switch (run.kind) {
-      case CompiledWeights::RunKind::compute: break;
-      case CompiledWeights::RunKind::constant: constant_run_avx2(k, run, m, out); break;
-      case CompiledWeights::RunKind::copy: copy_run_avx2(k, run, out); break;
+      case CompiledWeights::RunKind::compute:
+        break;
+      case CompiledWeights::RunKind::constant:
+        constant_run_avx2(k, run, m, out);
+        break;
+      case CompiledWeights::RunKind::copy:
+        copy_run_avx2(k, run, out);
+        break;
     }
   }
 }
@@ -360,7 +371,8 @@ CompiledWeights::CompiledWeights(const WeightMatrix& W, std::span<const float> r
       continue;
     }
     row.clear();
-    for (std::uint32_t i = b; i < e; ++i) row.emplace_back(W.key[i], std::bit_cast<std::uint32_t>(W.weight[i]));
+    for (std::uint32_t i = b; i < e; ++i)
+      row.emplace_back(W.key[i], std::bit_cast<std::uint32_t>(W.weight[i]));
     const auto [it, inserted] = first_row.emplace(row, v);
     if (!inserted) {
       kind[v] = RunKind::copy;
@@ -427,9 +439,8 @@ CompiledWeights::CompiledWeights(const WeightMatrix& W, std::span<const float> r
   }
   // Slices in order of key count (then vertex), so the key loop's trip count repeats
   // and its exit branch predicts; each writes its own 8 vertices, so order is free.
-  std::stable_sort(slices.begin(), slices.end(), [](const Slice& a, const Slice& b) {
-    return a.keys.size() < b.keys.size();
-  });
+  std::stable_sort(slices.begin(), slices.end(),
+                   [](const Slice& a, const Slice& b) { return a.keys.size() < b.keys.size(); });
   for (const Slice& slice : slices) {
     const std::size_t base = slice_key_.size();
     slice_first_.push_back(slice.first);
@@ -492,8 +503,8 @@ std::size_t CompiledWeights::touched_bytes() const {
          copy_source_.size() * sizeof(std::uint32_t) +
          (s.compute_vertices + s.constant_vertices) * vertex  // rest read
          + 3 * s.copy_vertices * vertex  // a copy reads its rest, its source's rest and output
-         + cols_ * vertex                                     // motion read
-         + static_cast<std::size_t>(rows_) * vertex;          // output written
+         + cols_ * vertex                // motion read
+         + static_cast<std::size_t>(rows_) * vertex;  // output written
 }
 
 }  // namespace facerelay

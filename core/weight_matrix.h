@@ -17,11 +17,11 @@ namespace facerelay {
 /// W in compressed sparse rows with float weights: the layout the per-frame kernel
 /// reads once, front to back. Row v holds the key points that move vertex v.
 struct WeightMatrix {
-  std::uint32_t rows = 0;             ///< #V, the rig's vertex count
-  std::uint32_t cols = 0;             ///< #K, the key-point count
+  std::uint32_t rows = 0;                     ///< #V, the rig's vertex count
+  std::uint32_t cols = 0;                     ///< #K, the key-point count
   std::vector<std::uint32_t> row_offsets{0};  ///< #V + 1
-  std::vector<std::uint16_t> key;     ///< column (key point) of each entry
-  std::vector<float> weight;          ///< value of each entry
+  std::vector<std::uint16_t> key;             ///< column (key point) of each entry
+  std::vector<float> weight;                  ///< value of each entry
 
   std::size_t nonzeros() const { return weight.size(); }
   friend bool operator==(const WeightMatrix&, const WeightMatrix&) = default;
@@ -45,9 +45,9 @@ void apply_weights(const WeightMatrix& W, std::span<const float> rest,
 
 /// Which instruction set CompiledWeights::apply runs on.
 enum class KernelIsa : std::uint8_t {
-  best,     ///< avx2_fma when the CPU has AVX2 and FMA (checked at run time), else generic
-  generic,  ///< portable C++ (SSE2 on x86-64): multiply, then add
-  avx2_fma, ///< AVX2 with fused multiply-add (x86-64 only; falls back to generic elsewhere)
+  best,      ///< avx2_fma when the CPU has AVX2 and FMA (checked at run time), else generic
+  generic,   ///< portable C++ (SSE2 on x86-64): multiply, then add
+  avx2_fma,  ///< AVX2 with fused multiply-add (x86-64 only; falls back to generic elsewhere)
 };
 
 /// The per-frame kernel's fast form of `out = rest + W · motion`, derived from the
@@ -72,8 +72,8 @@ enum class KernelIsa : std::uint8_t {
 /// Runs shorter than 8 vertices of the constant or copy kind are folded into compute.
 ///
 /// Numerics: compute rows sum their keys in ascending key order (generic) or as two
-/// interleaved partial sums with FMA (avx2_fma), then add the rest position; constant rows round exactly as
-/// apply_weights does. Against the exact (double) value, every coordinate is within
+/// interleaved partial sums with FMA (avx2_fma), then add the rest position; constant rows round
+/// exactly as apply_weights does. Against the exact (double) value, every coordinate is within
 /// `(n_v + 4) · 2⁻²⁴ · (|rest[v]| + |rest[s]| + |rest[v] − rest[s]| + Σ_k |W(v,k)| |motion[k]|)`
 /// (n_v the row's entries, s the copied row's vertex, s = v for other rows), which is
 /// the float rounding bound of the CSR kernel with room for the copy's two extra
@@ -121,25 +121,25 @@ class CompiledWeights {
   enum class RunKind : std::uint8_t { compute, constant, copy };
   struct Run {
     RunKind kind = RunKind::compute;
-    std::uint16_t key = 0;      ///< constant: the key (unused when weight is 0)
-    std::uint32_t first = 0;    ///< first vertex
-    std::uint32_t count = 0;    ///< vertices
-    std::uint32_t index = 0;    ///< copy: first copy entry
-    float weight = 0.0f;        ///< constant: the weight, 0 for a copy of the rest
+    std::uint16_t key = 0;    ///< constant: the key (unused when weight is 0)
+    std::uint32_t first = 0;  ///< first vertex
+    std::uint32_t count = 0;  ///< vertices
+    std::uint32_t index = 0;  ///< copy: first copy entry
+    float weight = 0.0f;      ///< constant: the weight, 0 for a copy of the rest
   };
 
  private:
   std::uint32_t rows_ = 0;
   std::uint32_t cols_ = 0;
   KernelIsa isa_ = KernelIsa::generic;
-  std::vector<float> rest_;                  ///< 3·#V + 1: the rest positions, padded
-  std::vector<Run> runs_;                    ///< in vertex order, covering 0 … #V − 1
-  std::vector<std::uint32_t> slice_first_;   ///< #slices: first vertex (slices by key count)
-  std::vector<std::uint8_t> slice_lanes_;    ///< #slices: vertices, 8 but at a run's end
-  std::vector<std::uint32_t> slice_begin_;   ///< #slices + 1 offsets into slice_key_
-  std::vector<std::uint16_t> slice_key_;     ///< each slice's keys, ascending
-  std::vector<float> slice_weight_;          ///< 8 per slice key: lane l = row first + l
-  std::vector<std::uint32_t> copy_source_;   ///< #copies: the vertex whose motion is copied
+  std::vector<float> rest_;                 ///< 3·#V + 1: the rest positions, padded
+  std::vector<Run> runs_;                   ///< in vertex order, covering 0 … #V − 1
+  std::vector<std::uint32_t> slice_first_;  ///< #slices: first vertex (slices by key count)
+  std::vector<std::uint8_t> slice_lanes_;   ///< #slices: vertices, 8 but at a run's end
+  std::vector<std::uint32_t> slice_begin_;  ///< #slices + 1 offsets into slice_key_
+  std::vector<std::uint16_t> slice_key_;    ///< each slice's keys, ascending
+  std::vector<float> slice_weight_;         ///< 8 per slice key: lane l = row first + l
+  std::vector<std::uint32_t> copy_source_;  ///< #copies: the vertex whose motion is copied
 };
 
 }  // namespace facerelay

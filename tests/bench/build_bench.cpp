@@ -30,12 +30,12 @@ namespace {
 
 using facerelay::PolygonMesh;
 
-/// One level of flat quad subdivision of the faces whose corners are all `eligible`: an n-gon becomes n quads (corner, edge midpoint, face centre, edge
-/// midpoint), positions are averages, so the surface does not move. Every other face
-/// and vertex is kept as is, with its index; new vertices are appended after the
-/// existing ones (so the layout's marker vertices and the ICT part ranges keep their
-/// meaning). An edge shared by a subdivided face and a kept face would be a T-junction;
-/// on the ICT head every such edge lies between the skin and the sockets, which
+/// One level of flat quad subdivision of the faces whose corners are all `eligible`: an n-gon
+/// becomes n quads (corner, edge midpoint, face centre, edge midpoint), positions are averages, so
+/// the surface does not move. Every other face and vertex is kept as is, with its index; new
+/// vertices are appended after the existing ones (so the layout's marker vertices and the ICT part
+/// ranges keep their meaning). An edge shared by a subdivided face and a kept face would be a
+/// T-junction; on the ICT head every such edge lies between the skin and the sockets, which
 /// ict_rig_build_options leaves out of the surface.
 /// \param eligible     #V flags: the vertices whose faces may be split
 /// \param eligible_out the result's flags (the new vertices are eligible), for the next level
@@ -55,14 +55,17 @@ PolygonMesh subdivide(const PolygonMesh& mesh, const std::vector<char>& eligible
     const std::pair<int, int> key = std::minmax(a, b);
     const auto it = midpoint.find(key);
     if (it != midpoint.end()) return it->second;
-    const int m = add_point((points[static_cast<std::size_t>(a)] + points[static_cast<std::size_t>(b)]) / 2.0);
+    const int m = add_point(
+        (points[static_cast<std::size_t>(a)] + points[static_cast<std::size_t>(b)]) / 2.0);
     midpoint.emplace(key, m);
     return m;
   };
   PolygonMesh result;
   for (std::size_t f = 0; f < mesh.face_count(); ++f) {
     const std::span<const int> face = mesh.face(f);
-    const bool split = std::all_of(face.begin(), face.end(), [&](int v) { return eligible[static_cast<std::size_t>(v)] != 0; });
+    const bool split = std::all_of(face.begin(), face.end(), [&](int v) {
+      return eligible[static_cast<std::size_t>(v)] != 0;
+    });
     if (!split) {
       result.add_face(face);
       continue;
@@ -78,7 +81,8 @@ PolygonMesh subdivide(const PolygonMesh& mesh, const std::vector<char>& eligible
     }
   }
   result.V.resize(static_cast<Eigen::Index>(points.size()), 3);
-  for (std::size_t i = 0; i < points.size(); ++i) result.V.row(static_cast<Eigen::Index>(i)) = points[i];
+  for (std::size_t i = 0; i < points.size(); ++i)
+    result.V.row(static_cast<Eigen::Index>(i)) = points[i];
   return result;
 }
 
@@ -144,9 +148,7 @@ void run(benchmark::State& state, const PolygonMesh& mesh, const char* label) {
 void BM_IctHead(benchmark::State& state) { run(state, inputs().head, "ict_head"); }
 BENCHMARK(BM_IctHead)->Name("BuildWeights/ict_head")->Unit(benchmark::kMillisecond)->Iterations(1);
 
-void BM_IctHead200k(benchmark::State& state) {
-  run(state, inputs().head_200k, "ict_head_200k");
-}
+void BM_IctHead200k(benchmark::State& state) { run(state, inputs().head_200k, "ict_head_200k"); }
 BENCHMARK(BM_IctHead200k)
     ->Name("BuildWeights/ict_head_200k")
     ->Unit(benchmark::kMillisecond)

@@ -45,10 +45,12 @@ TEST(WeightMatrix, CompiledKernelEqualsSparseProduct) {
   apply_weights(compiled, rest, motion, out);
 
   const Eigen::MatrixXd M =
-      Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>>(motion.data(), cols, 3)
+      Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>>(motion.data(),
+                                                                                 cols, 3)
           .cast<double>();
   const Eigen::MatrixXd R =
-      Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>>(rest.data(), rows, 3)
+      Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, 3, Eigen::RowMajor>>(rest.data(), rows,
+                                                                                 3)
           .cast<double>();
   const Eigen::MatrixXd expected = R + W * M;
   for (int v = 0; v < rows; ++v) {
@@ -172,7 +174,8 @@ void expect_within_rounding(const WeightMatrix& W, const std::vector<float>& res
     }
   }
   EXPECT_EQ(failures, 0) << what;
-  ::testing::Test::RecordProperty(std::string(what) + "_worst_error_over_bound", std::to_string(worst));
+  ::testing::Test::RecordProperty(std::string(what) + "_worst_error_over_bound",
+                                  std::to_string(worst));
 }
 
 std::vector<float> random_floats(std::size_t n, float scale, unsigned seed) {
@@ -274,8 +277,11 @@ TEST(CompiledWeights, IctHeadRigWithinRounding) {
       EXPECT_EQ(s.compute_vertices + s.constant_vertices + s.copy_vertices, rig.vertex_count);
       EXPECT_GT(s.constant_vertices, 5000u);
       EXPECT_GT(s.copy_vertices, 4000u);
-      std::printf("ICT head: %u compute, %u constant, %u copy vertices; %u slices, %u slice keys; %zu bytes touched\n",
-                  s.compute_vertices, s.constant_vertices, s.copy_vertices, s.slices, s.slice_keys, compiled.touched_bytes());
+      std::printf(
+          "ICT head: %u compute, %u constant, %u copy vertices; %u slices, %u slice keys; %zu "
+          "bytes touched\n",
+          s.compute_vertices, s.constant_vertices, s.copy_vertices, s.slices, s.slice_keys,
+          compiled.touched_bytes());
       RecordProperty("slices", std::to_string(s.slices));
       RecordProperty("slice_keys", std::to_string(s.slice_keys));
       RecordProperty("touched_bytes", std::to_string(compiled.touched_bytes()));
