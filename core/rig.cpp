@@ -124,8 +124,8 @@ Rig make_rig(const PolygonMesh& target, const MarkerLayout& layout, const BuildR
   } catch (const InvalidInputError& e) {
     fail("make_rig", e.what());
   }
-  if (layout.key_triangles.empty())
-    fail("make_rig", "layout '" + layout.name + "' has no key triangles");
+  if (build.key_triangles.rows() == 0)
+    fail("make_rig", "the build of layout '" + layout.name + "' has no key triangles");
   if (static_cast<std::size_t>(build.W.rows()) != V ||
       static_cast<std::size_t>(build.W.cols()) != K) {
     fail("make_rig", "W is " + std::to_string(build.W.rows()) + " by " +
@@ -142,12 +142,7 @@ Rig make_rig(const PolygonMesh& target, const MarkerLayout& layout, const BuildR
     rig.key_rest.row(static_cast<Eigen::Index>(k)) = target.V.row(layout.markers[k].vertex);
   }
   rig.rigid_markers = layout.indices(layout.rigid);
-  const std::vector<std::array<int, 3>> triangles = layout.key_triangle_indices();
-  rig.key_triangles.resize(static_cast<Eigen::Index>(triangles.size()), 3);
-  for (std::size_t t = 0; t < triangles.size(); ++t) {
-    for (int c = 0; c < 3; ++c)
-      rig.key_triangles(static_cast<Eigen::Index>(t), c) = triangles[t][c];
-  }
+  rig.key_triangles = build.key_triangles;
   rig.rest.resize(3 * V);
   for (std::size_t v = 0; v < V; ++v) {
     for (int c = 0; c < 3; ++c) {

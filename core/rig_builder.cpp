@@ -225,6 +225,18 @@ RowMatrix jaw_rows(const Vertices& V, const MarkerLayout& layout, const JawOptio
     keys.push_back(k);
   }
   if (keys.empty()) throw InvalidInputError(who + "jaw.markers is empty");
+  RowMatrix rows = RowMatrix::Zero(static_cast<Eigen::Index>(vertices.size()),
+                                   static_cast<Eigen::Index>(layout.markers.size()));
+  if (jaw.hinge_markers.empty()) {
+    for (Eigen::Index i = 0; i < rows.rows(); ++i) {
+      for (const int k : keys) rows(i, k) += 1.0 / static_cast<double>(keys.size());
+    }
+    return rows;
+  }
+  if (jaw.hinge_markers.size() != 2) {
+    throw InvalidInputError(who + "jaw.hinge_markers names " +
+                            std::to_string(jaw.hinge_markers.size()) + " markers, want 2 or none");
+  }
   Eigen::Vector3d ends[2];
   for (int e = 0; e < 2; ++e) {
     const std::string& name = jaw.hinge_markers[static_cast<std::size_t>(e)];
@@ -256,8 +268,6 @@ RowMatrix jaw_rows(const Vertices& V, const MarkerLayout& layout, const JawOptio
   // Minimum-norm least squares: exact for markers spanning the plane, the best multiple
   // of one marker's motion otherwise.
   const Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> solver{Eigen::MatrixXd(A)};
-  RowMatrix rows = RowMatrix::Zero(static_cast<Eigen::Index>(vertices.size()),
-                                   static_cast<Eigen::Index>(layout.markers.size()));
   for (std::size_t i = 0; i < vertices.size(); ++i) {
     const Eigen::Vector2d b = B * (V.row(vertices[i]).transpose() - c);
     const Eigen::VectorXd w = solver.solve(b);
@@ -369,9 +379,6 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
   const std::string who = "build_weights: ";
   const Clock::time_point start = Clock::now();
   layout.check(target.vertex_count());
-  if (layout.key_triangles.empty()) {
-    throw InvalidInputError(who + "layout '" + layout.name + "' has no key_triangles");
-  }
   if (options.smoothing_iterations < 0) {
     throw InvalidInputError(who + "smoothing_iterations " +
                             std::to_string(options.smoothing_iterations) + " must be >= 0");
@@ -411,12 +418,19 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
             .surface_vertex[static_cast<std::size_t>(marker_vertices[static_cast<std::size_t>(k)])];
     K.row(k) = sphere.sphere.row(key_vertex[static_cast<std::size_t>(k)]);
   }
-  const auto key_triangles = layout.key_triangle_indices();
-  Triangles T(static_cast<Eigen::Index>(key_triangles.size()), 3);
-  for (std::size_t t = 0; t < key_triangles.size(); ++t) {
-    for (int c = 0; c < 3; ++c)
-      T(static_cast<Eigen::Index>(t), c) = key_triangles[t][static_cast<std::size_t>(c)];
+  Triangles T;
+  if (layout.key_triangles.empty()) {
+    // No key mesh given: the markers on the sphere, Delaunay, pruned to the face.
+    T = automatic_key_mesh(K, layout, options.key_mesh);
+  } else {
+    const auto key_triangles = layout.key_triangle_indices();
+    T.resize(static_cast<Eigen::Index>(key_triangles.size()), 3);
+    for (std::size_t t = 0; t < key_triangles.size(); ++t) {
+      for (int c = 0; c < 3; ++c)
+        T(static_cast<Eigen::Index>(t), c) = key_triangles[t][static_cast<std::size_t>(c)];
+    }
   }
+  result.key_triangles = T;
   const KeyMeshLocator locator(K, T);
   const std::vector<BandWeights> band = transition_band(sphere.sphere, locator, options.band);
   const Eigen::Index surface_count = surface.V.rows();

@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "core/key_mesh.h"
 #include "core/lip_line.h"
 #include "core/marker_layout.h"
 #include "core/mesh.h"
@@ -63,8 +64,10 @@ struct JawOptions {
   /// The markers whose motions carry the jaw's. Default {"CHIN_C"}.
   std::vector<std::string> markers{"CHIN_C"};
   /// Two markers on either side of the head whose line is parallel to the hinge axis.
-  /// Default {"JAW_R_BACK", "JAW_L_BACK"}.
-  std::array<std::string, 2> hinge_markers{"JAW_R_BACK", "JAW_L_BACK"};
+  /// Default {"JAW_R_BACK", "JAW_L_BACK"}. Empty: the layout has no such markers (the
+  /// optical animface41), and every jaw vertex moves with the mean of `markers`' motions
+  /// (a translation with them).
+  std::vector<std::string> hinge_markers{"JAW_R_BACK", "JAW_L_BACK"};
   /// From the hinge markers' midpoint to a point of the axis, in the mesh's units and
   /// axes. Default zero.
   Eigen::Vector3d hinge_offset = Eigen::Vector3d::Zero();
@@ -86,6 +89,8 @@ struct RigBuildOptions {
   SurfacePreparationOptions surface;
   /// Step 1's solver. Default: preconditioned, tolerance 1e-9.
   SphericalParameterizationOptions sphere;
+  /// The automatic key mesh's options, used when the layout has no key_triangles.
+  KeyMeshOptions key_mesh;
   /// Eq. (5)'s band. Default: d_ext = two mean key edge angles (TransitionBandOptions'
   /// own default is one), arc-projection weights. On alex_rom_3 → target_a (2 smoothing
   /// sweeps, lip masks) d_ext of 0.5 / 1 / 2 / 3 key edges scores 0.478 / 0.445 / 0.422 /
@@ -187,6 +192,9 @@ struct BuildResult {
   /// #V_input by 3: each skin vertex's point on the unit sphere (step 1); NaN rows off
   /// the skin (excluded vertices, other parts). For inspection.
   Vertices sphere;
+  /// #T by 3 marker indices, CCW from outside: the layout's key mesh, or
+  /// automatic_key_mesh's when the layout has none.
+  Triangles key_triangles;
   int folded = 0;             ///< folded triangles of the parameterization
   int sphere_iterations = 0;  ///< spherical_parameterization's sweeps
   int mask_fallbacks = 0;     ///< rows the lip masks emptied (see options)
@@ -197,16 +205,17 @@ struct BuildResult {
 /// 1. prepare_surface(target, marker vertices, options.surface);
 /// 2. spherical_parameterization of it (eq. (1)–(2)), fold-free;
 /// 3. the key points are the marker vertices on the sphere, the key mesh the layout's
-///    key_triangles (KeyMeshLocator);
+///    key_triangles, or when it has none automatic_key_mesh of the key points on the
+///    sphere (spherical Delaunay pruned to the face); KeyMeshLocator;
 /// 4. transition_band: eq. (4) inside the key mesh, eq. (5) in the band, else unmoved;
 /// 5. lip masks (options.apply_lip_masks): open_mouth_lip_line on the skin triangles,
 ///    lip_sides from the upper-lip markers, masks as the option says;
 /// 6. smoothing (options.smoothing_iterations), then options.biharmonic_inside;
 /// 7. marker vertices get one-hot rows; off-skin vertices follow options.parts.
 /// \param target the rig's mesh, #V_input vertices
-/// \param layout markers on target's topology, with key_triangles
-/// \throw InvalidInputError naming the function: a layout that does not fit the mesh or
-///        has no key triangles, a negative smoothing_iterations, a part rule naming an
+/// \param layout markers on target's topology, with or without key_triangles
+/// \throw InvalidInputError naming the function: a layout that does not fit the mesh, a
+///        negative smoothing_iterations, a part rule naming an
 ///        unknown marker; and whatever prepare_surface, KeyMeshLocator, transition_band
 ///        and open_mouth_lip_line throw.
 /// \throw SolverError when the parameterization fails (spherical_parameterization) or

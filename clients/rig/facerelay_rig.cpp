@@ -81,6 +81,11 @@ build options (defaults in brackets):
   --scale SX,SY,SZ          build on the mesh scaled by diag(SX, SY, SZ) about the centre of
                             its bounding box (a target of known proportions for eval's
                             --target-scale) [none]
+  --jaw-markers A,B         the markers that carry the lower teeth, gums and tongue
+                            [CHIN_C,LL_C with --ict]
+  --jaw-hinge A,B|none      two markers whose line is parallel to the jaw's hinge, or none:
+                            the jaw parts translate with the jaw markers' mean (a layout
+                            without jaw-back markers, e.g. animface41) [JAW_R_BACK,JAW_L_BACK]
 
 inspect writes, with per-vertex colours: sphere.ply (the parameterized positions, off-skin
   vertices at the centre), classes.ply (inside green, band edge orange, band corner
@@ -194,7 +199,8 @@ double seconds_since(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }
 
-const std::vector<std::string> kBuildValued = {"--band-width-key-edges", "--smoothing", "--scale"};
+const std::vector<std::string> kBuildValued = {"--band-width-key-edges", "--smoothing", "--scale",
+                                               "--jaw-markers", "--jaw-hinge"};
 const std::vector<std::string> kBuildFlags = {"--ict", "--no-lip-masks"};
 
 /// The build options of a command line, checked before any file is read.
@@ -204,7 +210,24 @@ struct BuildChoices {
   std::optional<int> smoothing;
   bool has_lip_masks = true;
   std::optional<Eigen::Vector3d> scale;  ///< --scale: the mesh scaled by scaled_identity first
+  std::optional<std::vector<std::string>> jaw_markers;  ///< --jaw-markers
+  std::optional<std::vector<std::string>> jaw_hinge;    ///< --jaw-hinge (empty: none)
 };
+
+/// "A,B,C" as {"A", "B", "C"}; "none" as {}.
+std::vector<std::string> parse_names(const std::string& option, const std::string& text) {
+  std::vector<std::string> names;
+  if (text == "none") return names;
+  std::size_t begin = 0;
+  while (true) {
+    const std::size_t end = text.find(',', begin);
+    names.push_back(text.substr(begin, end == std::string::npos ? end : end - begin));
+    if (names.back().empty())
+      throw UsageError("option " + option + " has an empty marker name in '" + text + "'");
+    if (end == std::string::npos) return names;
+    begin = end + 1;
+  }
+}
 
 Eigen::Vector3d parse_scale(const std::string& option, const std::string& text);
 
@@ -224,6 +247,15 @@ BuildChoices build_choices(const Options& options) {
   }
   c.has_lip_masks = !options.has("--no-lip-masks");
   if (options.has("--scale")) c.scale = parse_scale("--scale", options.values.at("--scale"));
+  if (options.has("--jaw-markers")) {
+    c.jaw_markers = parse_names("--jaw-markers", options.values.at("--jaw-markers"));
+    if (c.jaw_markers->empty()) throw UsageError("option --jaw-markers needs at least one marker");
+  }
+  if (options.has("--jaw-hinge")) {
+    c.jaw_hinge = parse_names("--jaw-hinge", options.values.at("--jaw-hinge"));
+    if (c.jaw_hinge->size() != 0 && c.jaw_hinge->size() != 2)
+      throw UsageError("option --jaw-hinge takes two markers A,B or 'none'");
+  }
   return c;
 }
 
@@ -245,6 +277,8 @@ RigBuildOptions build_options(const BuildChoices& c, std::size_t vertex_count,
   }
   if (c.smoothing) o.smoothing_iterations = *c.smoothing;
   o.apply_lip_masks = c.has_lip_masks;
+  if (c.jaw_markers) o.jaw.markers = *c.jaw_markers;
+  if (c.jaw_hinge) o.jaw.hinge_markers = *c.jaw_hinge;
   char line[160];
   std::snprintf(line, sizeof line, "; band %g key edges, smoothing %d, lip masks %s",
                 o.band.width_in_key_edges, o.smoothing_iterations,
@@ -256,7 +290,7 @@ RigBuildOptions build_options(const BuildChoices& c, std::size_t vertex_count,
 /// Prints fold count, vertex classes, rows and build time per step.
 void print_build_summary(const BuildResult& r) {
   std::size_t inside = 0, band_edge = 0, band_corner = 0, unmoved = 0, off_skin = 0;
-  std::size_t markers = 0, nearest = 0, part_marker = 0, still = 0, upper = 0, lower = 0;
+  std::size_t markers = 0, nearest = 0, part_marker = 0, still = 0, jaw = 0, upper = 0, lower = 0;
   for (std::size_t v = 0; v < r.vertex_class.size(); ++v) {
     const RowSource source = r.row_source[v];
     const bool on_skin = source == RowSource::skin || source == RowSource::marker;
@@ -282,6 +316,7 @@ void print_build_summary(const BuildResult& r) {
     nearest += source == RowSource::nearest_skin;
     part_marker += source == RowSource::part_marker;
     still += source == RowSource::still;
+    jaw += source == RowSource::jaw;
     if (r.lip_reached[v]) (r.lip_side[v] == LipSide::Lower ? lower : upper) += 1;
   }
   const RigBuildTimings& t = r.timings;
@@ -292,8 +327,8 @@ void print_build_summary(const BuildResult& r) {
       inside, band_edge, band_corner, unmoved, off_skin);
   std::printf(
       "  rows         %zu markers one-hot; off the skin: %zu nearest skin, %zu a part's "
-      "marker, %zu still\n",
-      markers, nearest, part_marker, still);
+      "marker, %zu the jaw, %zu still\n",
+      markers, nearest, part_marker, jaw, still);
   std::printf("  lips         %zu upper, %zu lower; %d mask fallbacks\n", upper, lower,
               r.mask_fallbacks);
   std::printf(
@@ -335,8 +370,9 @@ int run_build(const std::vector<std::string>& args) {
     std::printf("  scaled       by diag(%g, %g, %g) about its bounding-box centre (--scale)\n",
                 (*choices.scale)[0], (*choices.scale)[1], (*choices.scale)[2]);
   }
-  std::printf("  layout       %s: %zu markers, %zu key triangles\n", layout.name.c_str(),
-              layout.markers.size(), layout.key_triangles.size());
+  std::printf("  layout       %s: %zu markers, %zu key triangles%s\n", layout.name.c_str(),
+              layout.markers.size(), static_cast<std::size_t>(result.key_triangles.rows()),
+              layout.key_triangles.empty() ? " (automatic: spherical Delaunay, pruned)" : "");
   std::printf("  options      %s\n", description.c_str());
   print_build_summary(result);
   std::printf("  io time      read %.3f s, compile and write %.3f s (%ju bytes)\n", read_s, write_s,

@@ -19,6 +19,7 @@
 #include "core/marker_layout.h"
 #include "core/mesh_topology.h"
 #include "core/obj.h"
+#include "core/rig.h"
 #include "test_data.h"
 
 namespace facerelay {
@@ -217,12 +218,38 @@ TEST_F(RigBuilder, BiharmonicInsideChangesOnlyInsideRowsAndKeepsUnitRowsAndMasks
   }
 }
 
-TEST_F(RigBuilder, RejectsALayoutWithoutKeyTriangles) {
-  MarkerLayout bare = *layout_;
-  bare.key_triangles.clear();
-  EXPECT_THROW(build_weights(*target_, bare, ict_rig_build_options()), InvalidInputError);
+TEST_F(RigBuilder, RejectsAnUnknownPartMarker) {
   RigBuildOptions bad = ict_rig_build_options("NO_SUCH_MARKER");
   EXPECT_THROW(build_weights(*target_, *layout_, bad), InvalidInputError);
+  RigBuildOptions bad_hinge = ict_rig_build_options();
+  bad_hinge.jaw.hinge_markers = {"JAW_R_BACK"};
+  EXPECT_THROW(build_weights(*target_, *layout_, bad_hinge), InvalidInputError);
+}
+
+// The optical layout: no key mesh (the automatic one is built on the sphere), no jaw-back
+// markers (the jaw parts translate with the chin).
+TEST_F(RigBuilder, AnimFaceLayoutGetsTheAutomaticKeyMeshAndAHingelessJaw) {
+  const MarkerLayout layout =
+      read_marker_layout(test::ict_kit() / "markers/animface41.json");
+  ASSERT_TRUE(layout.key_triangles.empty());
+  RigBuildOptions o = ict_rig_build_options();
+  o.jaw.markers = {"Chin"};
+  o.jaw.hinge_markers.clear();
+  const BuildResult r = build_weights(*target_, layout, o);
+  EXPECT_EQ(r.folded, 0);
+  ASSERT_GT(r.key_triangles.rows(), 40);
+  const int chin = layout.marker_index("Chin");
+  int jaw_rows = 0;
+  for (std::size_t v = 0; v < r.row_source.size(); ++v) {
+    if (r.row_source[v] != RowSource::jaw) continue;
+    ++jaw_rows;
+    const auto row = static_cast<Eigen::Index>(v);
+    EXPECT_DOUBLE_EQ(r.W.coeff(row, chin), 1.0) << v;
+    EXPECT_DOUBLE_EQ(r.W.row(row).sum(), 1.0) << v;
+  }
+  EXPECT_GE(jaw_rows, 21450 - 19247 + 1);  // at least the lower teeth
+  const Rig rig = make_rig(*target_, layout, r, "target_a");
+  EXPECT_TRUE(rig.key_triangles == r.key_triangles);
 }
 
 /// The sub-mesh test's figures on one expression e of the kit, with the target as its
