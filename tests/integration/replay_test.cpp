@@ -42,6 +42,7 @@
 #include "clients/render/vertex_cache.h"
 #include "core/c3d.h"
 #include "core/live_link_csv.h"
+#include "core/remapper.h"
 #include "core/rig.h"
 #include "core/rig_file.h"
 #include "core/take.h"
@@ -209,8 +210,8 @@ bool eventually(Condition condition, std::chrono::milliseconds timeout = 5s) {
 struct RigData {
   std::string name;
   fs::path rig_file;
-  fs::path reference;       // facerelay-rig apply's FRVC of the take
-  std::vector<float> rest;  // the rig's rest pose (3 V)
+  std::vector<std::vector<float>> reference;  // the offline remap of every frame (3 V)
+  std::vector<float> rest;                    // the rig's rest pose (3 V)
 };
 
 class ReplayTest : public ::testing::Test {
@@ -220,8 +221,8 @@ class ReplayTest : public ::testing::Test {
     const fs::path kit = test::ict_kit();
     const fs::path layout = kit / "markers/ict39.json";
     // The two rigs, built at once (two cores).
-    rigs_ = {{"target_a", dir_ / "target_a.rig", dir_ / "ref_target_a.frvc", {}},
-             {"target_b", dir_ / "target_b.rig", dir_ / "ref_target_b.frvc", {}}};
+    rigs_ = {{"target_a", dir_ / "target_a.rig", {}, {}},
+             {"target_b", dir_ / "target_b.rig", {}, {}}};
     {
       std::vector<std::unique_ptr<Child>> builds;
       for (const RigData& rig : rigs_) {
@@ -262,24 +263,46 @@ class ReplayTest : public ::testing::Test {
       setup_error_ = "facerelay-kit synth failed";
       return;
     }
-    frame_count_ = read_c3d(take_).frame_count();
-    // The offline reference of each rig.
-    std::vector<std::unique_ptr<Child>> applies;
+    // The offline reference of each rig: core's Remapper on the take, calibrated on the
+    // same frame, as `facerelay-rig apply` runs it (double markers in the take's unit,
+    // lost frames holding the previous output).
+    const Take take = read_c3d(take_);
     for (RigData& rig : rigs_) {
-      rig.rest = read_rig(rig.rig_file).rest;
-      applies.push_back(std::make_unique<Child>(
-          std::vector<std::string>{FACERELAY_RIG_EXE, "apply", "--rig", rig.rig_file.string(),
-                                   "--take", take_.string(), "--neutral-frame",
-                                   std::to_string(kNeutralFrame), "--out", rig.reference.string()},
-          dir_ / ("apply_" + rig.name + ".out"), dir_ / ("apply_" + rig.name + ".err")));
-    }
-    for (auto& a : applies) {
-      const std::optional<int> status = a->wait_for(60s);
-      if (!status || *status != 0) {
-        setup_error_ = "facerelay-rig apply failed: " + a->describe();
-        return;
+      auto compiled = std::make_shared<const Rig>(read_rig(rig.rig_file));
+      rig.rest = compiled->rest;
+      const std::size_t K = compiled->marker_count();
+      std::vector<int> column(K);
+      for (std::size_t k = 0; k < K; ++k) {
+        column[k] = take.marker_index(compiled->marker_names[k]);
+        if (column[k] < 0) {
+          setup_error_ = "the take lacks marker " + compiled->marker_names[k];
+          return;
+        }
+      }
+      std::vector<Eigen::Vector3d> markers(K);
+      std::vector<std::uint8_t> validity(K);
+      const auto load_frame = [&](std::size_t f) {
+        std::size_t valid = 0;
+        for (std::size_t k = 0; k < K; ++k) {
+          const auto m = static_cast<std::size_t>(column[k]);
+          validity[k] = take.is_valid(f, m) ? 1 : 0;
+          markers[k] = validity[k]
+                           ? take.position(f, m)
+                           : Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+          valid += validity[k];
+        }
+        return valid;
+      };
+      Remapper remapper(compiled);
+      load_frame(kNeutralFrame);
+      remapper.calibrate(markers, validity);
+      std::vector<float> out(compiled->rest);
+      for (std::size_t f = 0; f < take.frame_count(); ++f) {
+        if (take.frame_valid[f] != 0 && load_frame(f) > 0) remapper.apply(markers, validity, out);
+        rig.reference.push_back(out);
       }
     }
+    frame_count_ = take.frame_count();
   }
 
   void SetUp() override {
@@ -305,8 +328,9 @@ class ReplayTest : public ::testing::Test {
   void start_daemon() {
     static int run = 0;
     const std::string name = "daemon_" + std::to_string(++run);
-    const std::vector<std::string> base = {FACERELAYD_EXE, "--worker-threads", "2", "--log-level",
-                                           "warning"};
+    const std::vector<std::string> base = {
+        FACERELAYD_EXE, "--worker-threads", "2",      "--subscriber-queue-depth",
+        "32",           "--log-level",      "warning"};
     const std::regex listening(R"(facerelayd listening udp=(\d+) tcp=(\d+) metrics=(\d+))");
     if (prints_ports_ != 0) {
       std::vector<std::string> argv = base;
@@ -426,31 +450,31 @@ class ReplayTest : public ::testing::Test {
 
     const fs::path received = dir_ / (name + ".frvc");
     const render::VertexCacheHeader got = render::read_vertex_cache_header(received);
-    const render::VertexCacheHeader want = render::read_vertex_cache_header(rig.reference);
-    ASSERT_EQ(got.frame_count, want.frame_count);
-    ASSERT_EQ(got.vertex_count, want.vertex_count);
+    ASSERT_EQ(got.frame_count, rig.reference.size());
+    ASSERT_EQ(got.vertex_count, rig.rest.size() / 3);
     std::size_t differing_frames = 0;
     double worst_excess = -std::numeric_limits<double>::infinity();
     for (std::uint32_t k = 0; k < got.frame_count; ++k) {
       const Vertices a = render::read_vertex_cache_frame(received, k);
-      const Vertices b = render::read_vertex_cache_frame(rig.reference, k);
+      const std::vector<float>& b = rig.reference[k];
       if (!is_int16) {
-        if (std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) !=
-            0)
-          ++differing_frames;
+        bool is_same = true;
+        for (std::size_t i = 0; i < b.size(); ++i) {
+          const float x = static_cast<float>(a.data()[i]);
+          if (std::memcmp(&x, &b[i], sizeof x) != 0) is_same = false;
+        }
+        if (!is_same) ++differing_frames;
         continue;
       }
-      double max_delta = 0.0;
-      for (Eigen::Index i = 0; i < b.size(); ++i)
-        max_delta = std::max(max_delta,
-                             std::abs(static_cast<double>(static_cast<float>(b.data()[i]) -
-                                                          rig.rest[static_cast<std::size_t>(i)])));
-      const double scale = static_cast<double>(static_cast<float>(max_delta) / 32767.0f);
+      float max_delta = 0.0f;
+      for (std::size_t i = 0; i < b.size(); ++i)
+        max_delta = std::max(max_delta, std::abs(b[i] - rig.rest[i]));
+      const double scale = static_cast<double>(max_delta / 32767.0f);
       bool is_within = true;
-      for (Eigen::Index i = 0; i < b.size(); ++i) {
+      for (std::size_t i = 0; i < b.size(); ++i) {
         // Float rounding of rest + scale q comes on top of scale / 2 (vertex_encoding.h).
-        const double bound = scale / 2 * (1 + 1e-5) + 2.4e-7 * std::abs(b.data()[i]);
-        const double error = std::abs(a.data()[i] - b.data()[i]);
+        const double bound = scale / 2 * (1 + 1e-5) + 2.4e-7 * std::abs(b[i]);
+        const double error = std::abs(a.data()[i] - static_cast<double>(b[i]));
         worst_excess = std::max(worst_excess, error - bound);
         if (error > bound) is_within = false;
       }
@@ -475,7 +499,8 @@ class ReplayTest : public ::testing::Test {
         subs.emplace_back(&start_sub(rig, encoding, name), name);
       }
     }
-    Child& replay = spawn(replay_args(transport, source_id), "replay_" + tag);
+    // Half speed, deeper queues: four subscribers write 320 kB per frame each on a shared machine.
+    Child& replay = spawn(replay_args(transport, source_id, {"--speed", "0.5"}), "replay_" + tag);
     const std::optional<int> status = replay.wait_for(30s);
     ASSERT_EQ(status, std::optional<int>(0)) << replay.describe();
     std::cout << replay.out();
