@@ -26,6 +26,7 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <limits>
 #include <optional>
 #include <span>
 #include <stdexcept>
@@ -256,17 +257,18 @@ int run(const std::vector<std::string>& args) {
       options.has("--decimation")
           ? std::max<std::uint64_t>(1, parse_count("--decimation", options.value("--decimation")))
           : 1;
-  const std::optional<std::uint64_t> frames_wanted =
-      options.has("--frames") ? std::optional(parse_count("--frames", options.value("--frames")))
-                              : std::nullopt;
-  const std::optional<double> duration_s =
-      options.has("--duration")
-          ? std::optional(parse_seconds("--duration", options.value("--duration")))
-          : std::nullopt;
-  const std::optional<double> idle_s =
-      options.has("--idle-timeout")
-          ? std::optional(parse_seconds("--idle-timeout", options.value("--idle-timeout")))
-          : std::nullopt;
+  // 0 frames and infinite seconds: no such limit.
+  const std::uint64_t frames_wanted =
+      options.has("--frames") ? parse_count("--frames", options.value("--frames")) : 0;
+  if (options.has("--frames") && frames_wanted == 0)
+    throw UsageError("option --frames needs at least 1");
+  constexpr double kForever = std::numeric_limits<double>::infinity();
+  const double duration_s =
+      options.has("--duration") ? parse_seconds("--duration", options.value("--duration"))
+                                : kForever;
+  const double idle_s = options.has("--idle-timeout")
+                            ? parse_seconds("--idle-timeout", options.value("--idle-timeout"))
+                            : kForever;
   const double wait_s =
       options.has("--wait") ? parse_seconds("--wait", options.value("--wait")) : 0.0;
   if (options.has("--write-obj") && options.has("--write-ply"))
@@ -349,11 +351,11 @@ int run(const std::vector<std::string>& args) {
   while (!is_done) {
     if (g_stop) break;
     const Clock::time_point now = Clock::now();
-    if (duration_s && now - start >= std::chrono::duration<double>(*duration_s)) {
+    if (now - start >= std::chrono::duration<double>(duration_s)) {
       stop_reason = "duration";
       break;
     }
-    if (idle_s && now - last_frame_at >= std::chrono::duration<double>(*idle_s)) {
+    if (now - last_frame_at >= std::chrono::duration<double>(idle_s)) {
       stop_reason = "idle";
       break;
     }
@@ -421,9 +423,9 @@ int run(const std::vector<std::string>& args) {
       }
     }
     ++s.frames;
-    if (frames_wanted) {
+    if (frames_wanted > 0) {
       is_done = std::all_of(rigs.begin(), rigs.end(),
-                            [&](const auto& r) { return r.second.frames >= *frames_wanted; });
+                            [&](const auto& r) { return r.second.frames >= frames_wanted; });
       if (is_done) stop_reason = "frames";
     }
   }
@@ -476,7 +478,7 @@ int run(const std::vector<std::string>& args) {
       r["frvc"] = s.frvc->path().string();
     }
     json["rigs"].push_back(r);
-    if (frames_wanted && s.frames < *frames_wanted) has_enough = false;
+    if (s.frames < frames_wanted) has_enough = false;
   }
   std::printf("facerelay-sub: stopped by %s after %.3f s%s\n", stop_reason.c_str(), elapsed_s,
               server_dropped ? (", the daemon dropped " + std::to_string(*server_dropped) +
