@@ -32,9 +32,6 @@
 #include <thread>
 #include <vector>
 
-#include <boost/asio/io_context.hpp>
-#include <boost/asio/ip/tcp.hpp>
-#include <boost/asio/ip/udp.hpp>
 
 #include "clients/lib/client.h"
 #include "clients/lib/marker_source.h"
@@ -170,18 +167,6 @@ std::uint64_t vm_rss_kib(pid_t pid) {
   return 0;
 }
 
-std::uint16_t unused_port_tcp() {
-  boost::asio::io_context io;
-  boost::asio::ip::tcp::acceptor a(io, {boost::asio::ip::make_address("127.0.0.1"), 0});
-  return a.local_endpoint().port();
-}
-
-std::uint16_t unused_port_udp() {
-  boost::asio::io_context io;
-  boost::asio::ip::udp::socket s(io, {boost::asio::ip::make_address("127.0.0.1"), 0});
-  return s.local_endpoint().port();
-}
-
 const v1::SourceStats* source_stats(const v1::GetStatsResult& stats, std::uint32_t id) {
   for (const v1::SourceStats& s : stats.sources()) {
     if (s.source_id() == id) return &s;
@@ -312,6 +297,12 @@ class ReplayTest : public ::testing::Test {
   }
 
   void TearDown() override {
+    stop_daemon();
+    children_.clear();  // kills whatever still runs
+  }
+
+  // SIGINT, as an operator's Ctrl-C: the daemon must stop cleanly.
+  void stop_daemon() {
     control_.reset();
     if (daemon_ && daemon_->is_running()) {
       daemon_->signal(SIGINT);
@@ -319,43 +310,24 @@ class ReplayTest : public ::testing::Test {
       EXPECT_EQ(status, std::optional<int>(0)) << "facerelayd did not stop cleanly on SIGINT\n"
                                                << daemon_->describe();
     }
-    children_.clear();  // kills whatever still runs
     daemon_.reset();
   }
 
-  // facerelayd on ephemeral ports, learnt from its "listening" line; a daemon that does
-  // not print it gets free ports chosen here, and is ready when it accepts a client.
-  void start_daemon() {
+  // facerelayd on ephemeral ports, learnt from its "listening" line; with a state
+  // directory when `state` is not empty.
+  void start_daemon(const fs::path& state = {}) {
     static int run = 0;
     const std::string name = "daemon_" + std::to_string(++run);
-    const std::vector<std::string> base = {
-        FACERELAYD_EXE, "--worker-threads", "2",      "--subscriber-queue-depth",
-        "32",           "--log-level",      "warning"};
+    std::vector<std::string> argv = {FACERELAYD_EXE, "--worker-threads", "2",
+                                     "--subscriber-queue-depth", "32", "--log-level", "warning",
+                                     "--udp-port", "0", "--tcp-port", "0", "--metrics-port", "0"};
+    if (!state.empty()) argv.insert(argv.end(), {"--state-directory", state.string()});
+    daemon_ = std::make_unique<Child>(argv, dir_ / (name + ".out"), dir_ / (name + ".err"));
     const std::regex listening(R"(facerelayd listening udp=(\d+) tcp=(\d+) metrics=(\d+))");
-    if (prints_ports_ != 0) {
-      std::vector<std::string> argv = base;
-      argv.insert(argv.end(), {"--udp-port", "0", "--tcp-port", "0", "--metrics-port", "0"});
-      daemon_ = std::make_unique<Child>(argv, dir_ / (name + ".out"), dir_ / (name + ".err"));
-      if (const auto m = daemon_->await_output(listening, prints_ports_ > 0 ? 10s : 3s)) {
-        prints_ports_ = 1;
-        udp_port_ = static_cast<std::uint16_t>(std::stoi((*m)[1]));
-        tcp_port_ = static_cast<std::uint16_t>(std::stoi((*m)[2]));
-      } else {
-        ASSERT_LT(prints_ports_, 1) << "facerelayd printed no listening line\n"
-                                    << daemon_->describe();
-        prints_ports_ = 0;
-        daemon_.reset();
-      }
-    }
-    if (prints_ports_ == 0) {
-      udp_port_ = unused_port_udp();
-      tcp_port_ = unused_port_tcp();
-      std::vector<std::string> argv = base;
-      argv.insert(argv.end(),
-                  {"--udp-port", std::to_string(udp_port_), "--tcp-port", std::to_string(tcp_port_),
-                   "--metrics-port", std::to_string(unused_port_tcp())});
-      daemon_ = std::make_unique<Child>(argv, dir_ / (name + ".out"), dir_ / (name + ".err"));
-    }
+    const auto m = daemon_->await_output(listening, 10s);
+    ASSERT_TRUE(m) << "facerelayd printed no listening line\n" << daemon_->describe();
+    udp_port_ = static_cast<std::uint16_t>(std::stoi((*m)[1]));
+    tcp_port_ = static_cast<std::uint16_t>(std::stoi((*m)[2]));
     ASSERT_TRUE(eventually(
         [&] {
           try {
@@ -528,7 +500,6 @@ class ReplayTest : public ::testing::Test {
   static fs::path take_;
   static std::size_t frame_count_;
   static std::string setup_error_;
-  static int prints_ports_;  // -1 unknown, 0 no, 1 yes
 
   std::unique_ptr<Child> daemon_;
   std::vector<std::unique_ptr<Child>> children_;
@@ -543,7 +514,6 @@ fs::path ReplayTest::slice_csv_;
 fs::path ReplayTest::take_;
 std::size_t ReplayTest::frame_count_ = 0;
 std::string ReplayTest::setup_error_;
-int ReplayTest::prints_ports_ = -1;
 
 TEST_F(ReplayTest, UdpReplayReachesTwoSubscribersPerRigFrameForFrame) {
   replay_to_two_subscribers_per_rig("--udp", 21);
@@ -687,6 +657,40 @@ TEST_F(ReplayTest, BadInputIsCountedOrAnsweredAndTheStreamGoesOn) {
   EXPECT_EQ(control_->call(r).status(), v1::STATUS_CODE_NOT_FOUND);
   ASSERT_TRUE(good_frame_arrives(15));
   EXPECT_EQ(control_->list_rigs().size(), 2u);
+}
+
+TEST_F(ReplayTest, ARestartedDaemonKeepsItsRegistryAndStreamingResumes) {
+  constexpr std::uint32_t kSource = 24;
+  const fs::path state = dir_ / "state_restart";
+  fs::remove_all(state);
+  stop_daemon();
+  start_daemon(state);
+  // First run: register, calibrate and bind through a replay of a few frames.
+  Child& first = spawn(replay_args("--udp", kSource, {"--frame-count", "10"}), "replay_restart_1");
+  ASSERT_EQ(first.wait_for(30s), std::optional<int>(0)) << first.describe();
+  const std::vector<v1::RigInfo> before = control_->list_rigs();
+  ASSERT_EQ(before.size(), rigs_.size());
+
+  stop_daemon();
+  start_daemon(state);
+  const std::vector<v1::RigInfo> after = control_->list_rigs();
+  ASSERT_EQ(after.size(), before.size());
+  for (std::size_t i = 0; i < after.size(); ++i) {
+    EXPECT_EQ(after[i].rig_id(), before[i].rig_id());
+    EXPECT_EQ(after[i].name(), before[i].name());
+    EXPECT_EQ(after[i].vertex_count(), before[i].vertex_count());
+    EXPECT_TRUE(after[i].is_calibrated()) << after[i].name();
+    EXPECT_EQ(after[i].source_id(), kSource) << after[i].name();
+  }
+  // Second run: the source only streams (no register, calibrate or bind); the restored
+  // calibration and binding give the same frames as the offline reference.
+  const std::string name = "restart_target_a_float32";
+  Child& sub = start_sub(rigs_[0], "float32", name);
+  Child& second = spawn({FACERELAY_REPLAY_EXE, "--take", take_.string(), "--udp", udp_address(),
+                         "--source-id", std::to_string(kSource), "--speed", "0.5"},
+                        "replay_restart_2");
+  ASSERT_EQ(second.wait_for(30s), std::optional<int>(0)) << second.describe();
+  check_sub(sub, rigs_[0], name, false);
 }
 
 }  // namespace
