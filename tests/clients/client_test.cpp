@@ -123,6 +123,7 @@ class ClientTest : public ::testing::Test {
     options.bind_address = "127.0.0.1";
     options.udp_port = 0;
     options.tcp_port = 0;
+    options.metrics_port = 0;
     options.worker_threads = 2;
     options.subscriber_queue_depth = 8;
     server_ = std::make_unique<server::Server>(options, test::load_test_rig);
