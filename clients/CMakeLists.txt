@@ -1,4 +1,5 @@
-# Command-line tools. They use facerelay::core and (later) the client library.
+# Command-line tools, all built into build/clients/. They use facerelay::core; replay and
+# sub also the client library (lib/).
 add_subdirectory(lib)
 add_subdirectory(replay)
 add_subdirectory(sub)
