@@ -92,15 +92,16 @@ DeltaInt16Encoding encode_delta_int16(std::span<const float> positions, std::spa
 
   DeltaInt16Encoding result;
   // Differences in double are exact for float inputs of similar magnitude and never
-  // overflow, so the largest one is the true D.
+  // overflow, so the largest one is the true D. `poison` stays 0 unless a difference is
+  // infinite or NaN (x · 0 is NaN for those): one branch-free pass the compiler vectorizes.
   double max_delta = 0.0;
+  double poison = 0.0;
   for (std::size_t i = 0; i < positions.size(); ++i) {
     const double delta = static_cast<double>(positions[i]) - static_cast<double>(rest[i]);
-    if (!std::isfinite(delta))
-      result.is_finite = false;
-    else
-      max_delta = std::max(max_delta, std::abs(delta));
+    poison += delta * 0.0;
+    max_delta = std::max(max_delta, std::abs(delta));
   }
+  result.is_finite = poison == 0.0;
   result.max_delta = static_cast<float>(max_delta);
   if (!result.is_finite) {
     // Quantizing against an unknown scale is meaningless; zeros keep the payload
@@ -121,10 +122,14 @@ DeltaInt16Encoding encode_delta_int16(std::span<const float> positions, std::spa
     scale = std::nextafter(scale, std::numeric_limits<float>::infinity());
   }
   const double inverse = 1.0 / static_cast<double>(scale);
+  // Round to nearest, ties to even, as std::nearbyint in the default rounding mode, but
+  // inline and vectorizable: adding and subtracting 1.5 · 2^52 leaves x rounded to an
+  // integer for |x| < 2^51 (here |x| <= 32767 + 1).
+  constexpr double kRound = 6755399441055744.0;  // 1.5 · 2^52
   for (std::size_t i = 0; i < positions.size(); ++i) {
     const double delta = static_cast<double>(positions[i]) - static_cast<double>(rest[i]);
-    const double q = std::clamp(std::nearbyint(delta * inverse), -kInt16Max, kInt16Max);
-    store_i16(payload.data() + 2 * i, static_cast<std::int16_t>(q));
+    const double q = std::min(std::max((delta * inverse + kRound) - kRound, -kInt16Max), kInt16Max);
+    store_i16(payload.data() + 2 * i, static_cast<std::int16_t>(static_cast<int>(q)));
   }
   result.scale = scale;
   result.error_bound = scale / 2.0f;
