@@ -1,13 +1,18 @@
 # Command-line tools, all built into build/clients/. They use facerelay::core; replay and
 # sub also the client library (lib/).
+# The tools' shared command-line parser.
+add_library(facerelay_cli common/command_line.cpp)
+add_library(facerelay::cli ALIAS facerelay_cli)
+target_include_directories(facerelay_cli PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(facerelay_cli PRIVATE facerelay::warnings)
 add_subdirectory(lib)
 add_subdirectory(replay)
 add_subdirectory(sub)
 add_executable(facerelay-kit kit/facerelay_kit.cpp)
-target_link_libraries(facerelay-kit PRIVATE facerelay::core facerelay::warnings)
+target_link_libraries(facerelay-kit PRIVATE facerelay::cli facerelay::core facerelay::warnings)
 target_compile_definitions(facerelay-kit PRIVATE FACERELAY_DATA_DIR="${FACERELAY_DATA_DIR}")
 add_executable(facerelay-rig rig/facerelay_rig.cpp)
-target_link_libraries(facerelay-rig PRIVATE facerelay::core facerelay::warnings)
+target_link_libraries(facerelay-rig PRIVATE facerelay::cli facerelay::core facerelay::warnings)
 
 # facerelay-render: PNG pictures of meshes, on a small rasterizer library (libpng).
 find_package(PNG REQUIRED)

@@ -20,6 +20,7 @@
 #include <string_view>
 #include <vector>
 
+#include "clients/common/command_line.h"
 #include "core/c3d.h"
 #include "core/errors.h"
 #include "core/face_kit.h"
@@ -31,6 +32,12 @@
 #include "core/trc.h"
 
 namespace {
+
+using facerelay::cli::Options;
+using facerelay::cli::parse_count;
+using facerelay::cli::parse_number;
+using facerelay::cli::parse_options;
+using facerelay::cli::UsageError;
 
 namespace fs = std::filesystem;
 using namespace facerelay;
@@ -58,12 +65,6 @@ synth options (defaults in brackets):
   --rate HZ                 output frame rate; the take's own frames when not given
   --seed N                  seed of noise, dropouts and synthetic motion [1]
 )";
-
-/// A command line that cannot be run: printed with the usage, exit status 2.
-class UsageError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
 
 enum class Format { C3d, Trc, Csv };
 
@@ -116,55 +117,9 @@ void write_marker_take(const fs::path& path, Format format, const Take& take) {
   }
 }
 
-double parse_number(const std::string& option, const std::string& text) {
-  double value = 0.0;
-  const char* end = text.data() + text.size();
-  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
-  if (ec != std::errc() || ptr != end) {
-    throw UsageError("option " + option + " needs a number, got '" + text + "'");
-  }
-  return value;
-}
-
-std::uint64_t parse_seed(const std::string& text) {
-  std::uint64_t value = 0;
-  const char* end = text.data() + text.size();
-  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
-  if (ec != std::errc() || ptr != end) {
-    throw UsageError("option --seed needs a non-negative integer, got '" + text + "'");
-  }
-  return value;
-}
-
-/// `--name value` and `--name=value` pairs; every name must be in `known`.
-std::map<std::string, std::string> parse_options(const std::vector<std::string>& args,
-                                                 const std::vector<std::string>& known) {
-  std::map<std::string, std::string> options;
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    std::string name = args[i];
-    std::optional<std::string> value;
-    if (name.rfind("--", 0) != 0) throw UsageError("unexpected argument '" + name + "'");
-    if (const auto eq = name.find('='); eq != std::string::npos) {
-      value = name.substr(eq + 1);
-      name = name.substr(0, eq);
-    }
-    if (std::find(known.begin(), known.end(), name) == known.end()) {
-      throw UsageError("unknown option '" + name + "'");
-    }
-    if (!value) {
-      if (i + 1 >= args.size()) throw UsageError("option " + name + " needs a value");
-      value = args[++i];
-    }
-    if (options.count(name)) throw UsageError("option " + name + " given twice");
-    options[name] = *value;
-  }
-  return options;
-}
-
-std::string required(const std::map<std::string, std::string>& options, const std::string& name) {
-  const auto it = options.find(name);
-  if (it == options.end()) throw UsageError("synth needs " + name);
-  return it->second;
+std::string required(const Options& options, const std::string& name) {
+  if (!options.has(name)) throw UsageError("synth needs " + name);
+  return options.value(name);
 }
 
 double seconds_since(std::chrono::steady_clock::time_point start) {
@@ -175,39 +130,40 @@ int run_synth(const std::vector<std::string>& args) {
   const auto options =
       parse_options(args, {"--kit", "--layout", "--actor", "--take", "--out", "--noise-mm",
                            "--head-motion", "--head-translation-mm", "--head-rotation-deg",
-                           "--dropout-rate", "--dropout-burst", "--rate", "--seed"});
+                           "--dropout-rate", "--dropout-burst", "--rate", "--seed"},
+                    {}, {});
   const fs::path layout_path = required(options, "--layout");
   const fs::path actor_path = required(options, "--actor");
   const fs::path take_path = required(options, "--take");
   const fs::path out_path = required(options, "--out");
-  const fs::path kit = options.count("--kit") ? fs::path(options.at("--kit"))
+  const fs::path kit = options.has("--kit") ? fs::path(options.value("--kit"))
                                               : fs::path(FACERELAY_DATA_DIR "/ict-facekit");
   SynthOptions synth_options;
-  if (options.count("--noise-mm"))
-    synth_options.noise_mm = parse_number("--noise-mm", options.at("--noise-mm"));
-  if (options.count("--head-translation-mm")) {
+  if (options.has("--noise-mm"))
+    synth_options.noise_mm = parse_number("--noise-mm", options.value("--noise-mm"));
+  if (options.has("--head-translation-mm")) {
     synth_options.head_translation_mm =
-        parse_number("--head-translation-mm", options.at("--head-translation-mm"));
+        parse_number("--head-translation-mm", options.value("--head-translation-mm"));
   }
-  if (options.count("--head-rotation-deg")) {
+  if (options.has("--head-rotation-deg")) {
     synth_options.head_rotation_deg =
-        parse_number("--head-rotation-deg", options.at("--head-rotation-deg"));
+        parse_number("--head-rotation-deg", options.value("--head-rotation-deg"));
   }
-  if (options.count("--dropout-rate")) {
-    synth_options.dropout_rate = parse_number("--dropout-rate", options.at("--dropout-rate"));
+  if (options.has("--dropout-rate")) {
+    synth_options.dropout_rate = parse_number("--dropout-rate", options.value("--dropout-rate"));
   }
-  if (options.count("--dropout-burst")) {
+  if (options.has("--dropout-burst")) {
     synth_options.dropout_burst_frames =
-        parse_number("--dropout-burst", options.at("--dropout-burst"));
+        parse_number("--dropout-burst", options.value("--dropout-burst"));
   }
-  if (options.count("--rate")) {
-    synth_options.rate_hz = parse_number("--rate", options.at("--rate"));
+  if (options.has("--rate")) {
+    synth_options.rate_hz = parse_number("--rate", options.value("--rate"));
     if (!(synth_options.rate_hz > 0.0)) throw UsageError("option --rate needs a positive rate");
   }
-  if (options.count("--seed")) synth_options.seed = parse_seed(options.at("--seed"));
+  if (options.has("--seed")) synth_options.seed = parse_count("--seed", options.value("--seed"));
   std::string motion = "none";
-  if (options.count("--head-motion")) {
-    motion = options.at("--head-motion");
+  if (options.has("--head-motion")) {
+    motion = options.value("--head-motion");
     if (motion == "none") {
       synth_options.head_motion = HeadMotion::None;
     } else if (motion == "take") {

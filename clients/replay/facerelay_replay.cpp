@@ -32,6 +32,7 @@
 #include <thread>
 #include <vector>
 
+#include "clients/common/command_line.h"
 #include "clients/lib/client.h"
 #include "clients/lib/marker_source.h"
 #include "clients/lib/take_frames.h"
@@ -46,6 +47,13 @@
 #include "core/trc.h"
 
 namespace {
+
+using facerelay::cli::Options;
+using facerelay::cli::parse_count;
+using facerelay::cli::parse_number;
+using facerelay::cli::parse_options;
+using facerelay::cli::parse_seconds;
+using facerelay::cli::UsageError;
 
 namespace fs = std::filesystem;
 namespace v1 = facerelay::v1;
@@ -90,77 +98,8 @@ control, on a TCP connection before streaming:
   --calibrate-frame N       calibrate the actor on frame N of the take (sent in the request)
 )";
 
-class UsageError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
-
 volatile sig_atomic_t g_stop = 0;
 extern "C" void on_signal(int) { g_stop = 1; }
-
-/// Parsed `--name value`, `--name=value`, repeatable options and flags.
-struct Options {
-  std::map<std::string, std::vector<std::string>> values;
-  std::vector<std::string> flags;
-
-  bool has(const std::string& name) const {
-    return values.count(name) || std::find(flags.begin(), flags.end(), name) != flags.end();
-  }
-  const std::string& value(const std::string& name) const { return values.at(name).front(); }
-};
-
-Options parse_options(const std::vector<std::string>& args, const std::vector<std::string>& known,
-                      const std::vector<std::string>& repeatable,
-                      const std::vector<std::string>& flags) {
-  Options options;
-  const auto contains = [](const std::vector<std::string>& v, const std::string& s) {
-    return std::find(v.begin(), v.end(), s) != v.end();
-  };
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    std::string name = args[i];
-    std::optional<std::string> value;
-    if (name.rfind("--", 0) != 0) throw UsageError("unexpected argument '" + name + "'");
-    if (const auto eq = name.find('='); eq != std::string::npos) {
-      value = name.substr(eq + 1);
-      name = name.substr(0, eq);
-    }
-    if (contains(flags, name)) {
-      if (value) throw UsageError("option " + name + " takes no value");
-      options.flags.push_back(name);
-      continue;
-    }
-    if (!contains(known, name) && !contains(repeatable, name))
-      throw UsageError("unknown option '" + name + "'");
-    if (!value) {
-      if (i + 1 >= args.size()) throw UsageError("option " + name + " needs a value");
-      value = args[++i];
-    }
-    if (options.values.count(name) && !contains(repeatable, name))
-      throw UsageError("option " + name + " given twice");
-    options.values[name].push_back(*value);
-  }
-  return options;
-}
-
-double parse_number(const std::string& option, const std::string& text) {
-  double value = 0.0;
-  const char* end = text.data() + text.size();
-  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
-  if (ec != std::errc() || ptr != end) {
-    throw UsageError("option " + option + " needs a number, got '" + text + "'");
-  }
-  return value;
-}
-
-std::uint64_t parse_count(const std::string& option, const std::string& text) {
-  std::uint64_t value = 0;
-  const char* end = text.data() + text.size();
-  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
-  if (ec != std::errc() || ptr != end) {
-    throw UsageError("option " + option + " needs a non-negative integer, got '" + text + "'");
-  }
-  return value;
-}
 
 std::pair<std::string, std::uint16_t> host_port(const std::string& option,
                                                 const std::string& text) {

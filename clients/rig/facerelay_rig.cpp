@@ -33,6 +33,7 @@
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 
+#include "clients/common/command_line.h"
 #include "core/accuracy.h"
 #include "core/c3d.h"
 #include "core/errors.h"
@@ -120,11 +121,9 @@ apply calibrates on frame --neutral-frame [0] and writes every frame to an FRVC 
 
 constexpr std::size_t kIctVertexCount = 26719;
 
-/// A command line that cannot be run: printed with the usage, exit status 2.
-class UsageError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
+using facerelay::cli::parse_count;
+using facerelay::cli::parse_number;
+using facerelay::cli::UsageError;
 
 /// Parsed `--name value`, `--name=value` and flags.
 struct Options {
@@ -173,26 +172,6 @@ Options parse_options(const std::vector<std::string>& args, const std::vector<st
     }
   }
   return options;
-}
-
-double parse_number(const std::string& option, const std::string& text) {
-  double value = 0.0;
-  const char* end = text.data() + text.size();
-  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
-  if (ec != std::errc() || ptr != end || !std::isfinite(value)) {
-    throw UsageError("option " + option + " needs a number, got '" + text + "'");
-  }
-  return value;
-}
-
-std::uint64_t parse_count(const std::string& option, const std::string& text) {
-  std::uint64_t value = 0;
-  const char* end = text.data() + text.size();
-  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
-  if (ec != std::errc() || ptr != end) {
-    throw UsageError("option " + option + " needs a non-negative integer, got '" + text + "'");
-  }
-  return value;
 }
 
 double seconds_since(Clock::time_point start) {
