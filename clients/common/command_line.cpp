@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
+#include <exception>
+#include <iostream>
 #include <optional>
 #include <system_error>
 
@@ -87,6 +90,25 @@ std::uint64_t parse_count(const std::string& option, const std::string& text) {
   if (ec != std::errc() || ptr != end)
     throw UsageError("option " + option + " needs a non-negative integer, got '" + text + "'");
   return value;
+}
+
+int tool_main(const char* program, const char* usage, int argc, char** argv,
+              const std::function<int(const std::vector<std::string>&)>& run) {
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);
+  const std::vector<std::string> args(argv + 1, argv + argc);
+  try {
+    if (!args.empty() && (args[0] == "-h" || args[0] == "--help" || args[0] == "help")) {
+      std::cout << usage;
+      return 0;
+    }
+    return run(args);
+  } catch (const UsageError& e) {
+    std::cerr << program << ": " << e.what() << "\n" << usage;
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << program << ": " << e.what() << "\n";
+    return 1;
+  }
 }
 
 }  // namespace facerelay::cli

@@ -438,19 +438,5 @@ int run(const std::vector<std::string>& args) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::setvbuf(stdout, nullptr, _IOLBF, 0);
-  const std::vector<std::string> args(argv + 1, argv + argc);
-  try {
-    if (!args.empty() && (args[0] == "-h" || args[0] == "--help" || args[0] == "help")) {
-      std::cout << kUsage;
-      return 0;
-    }
-    return run(args);
-  } catch (const UsageError& e) {
-    std::cerr << "facerelay-sub: " << e.what() << "\n" << kUsage;
-    return 2;
-  } catch (const std::exception& e) {
-    std::cerr << "facerelay-sub: " << e.what() << "\n";
-    return 1;
-  }
+  return facerelay::cli::tool_main("facerelay-sub", kUsage, argc, argv, run);
 }
