@@ -60,14 +60,12 @@ bool operator==(const Rig& a, const Rig& b);
 std::string rig_build_options_summary(const RigBuildOptions& options);
 
 /// Assembles a rig: marker names, vertices and rigid markers from `layout`, the key
-/// triangles build_weights used (the layout's or the automatic ones); rest positions from `target` (float for the kernel, the key points' in
-/// double); W compiled by weight_matrix(build.W); metadata from `build` (with
-/// `options_summary` as its text).
-/// \param target the mesh build_weights was given, #V vertices
-/// \param layout the layout build_weights was given (#K markers)
-/// \param build  build_weights(target, layout, …)
-/// \param name   the rig's name (free text)
-/// \throw InvalidInputError naming make_rig when W is not #V by #K, the layout does not
+/// triangles build_weights used (the layout's or the automatic ones); rest positions from `target`
+/// (float for the kernel, the key points' in double); W compiled by weight_matrix(build.W);
+/// metadata from `build` (with `options_summary` as its text). \param target the mesh build_weights
+/// was given, #V vertices \param layout the layout build_weights was given (#K markers) \param
+/// build  build_weights(target, layout, …) \param name   the rig's name (free text) \throw
+/// InvalidInputError naming make_rig when W is not #V by #K, the layout does not
 ///        fit the mesh (MarkerLayout::check) or the build has no key triangles.
 Rig make_rig(const PolygonMesh& target, const MarkerLayout& layout, const BuildResult& build,
              std::string name = {}, std::string options_summary = {});

@@ -23,9 +23,7 @@ bool Options::has(const std::string& name) const {
   return values.count(name) != 0 || contains(flags, name);
 }
 
-const std::string& Options::value(const std::string& name) const {
-  return values.at(name).front();
-}
+const std::string& Options::value(const std::string& name) const { return values.at(name).front(); }
 
 std::vector<std::string> Options::all(const std::string& name) const {
   const auto it = values.find(name);

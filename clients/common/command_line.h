@@ -47,8 +47,8 @@ double parse_seconds(const std::string& option, const std::string& text);
 std::uint64_t parse_count(const std::string& option, const std::string& text);
 
 /// A tool's `main`: with `-h`, `--help` or `help` first, prints `usage` and returns 0;
-/// else returns `run(arguments)`, the program name excluded. A UsageError prints "<program>: <message>"
-/// and `usage` to stderr and returns 2; any other exception "<program>: <message>", 1.
+/// else returns `run(arguments)`, the program name excluded. A UsageError prints "<program>:
+/// <message>" and `usage` to stderr and returns 2; any other exception "<program>: <message>", 1.
 /// stdout is line-buffered, so a tool's progress lines reach a pipe as they are printed.
 int tool_main(const char* program, const char* usage, int argc, char** argv,
               const std::function<int(const std::vector<std::string>&)>& run);

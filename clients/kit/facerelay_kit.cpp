@@ -128,16 +128,17 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
 
 int run_synth(const std::vector<std::string>& args) {
   const auto options =
-      parse_options(args, {"--kit", "--layout", "--actor", "--take", "--out", "--noise-mm",
-                           "--head-motion", "--head-translation-mm", "--head-rotation-deg",
-                           "--dropout-rate", "--dropout-burst", "--rate", "--seed"},
+      parse_options(args,
+                    {"--kit", "--layout", "--actor", "--take", "--out", "--noise-mm",
+                     "--head-motion", "--head-translation-mm", "--head-rotation-deg",
+                     "--dropout-rate", "--dropout-burst", "--rate", "--seed"},
                     {}, {});
   const fs::path layout_path = required(options, "--layout");
   const fs::path actor_path = required(options, "--actor");
   const fs::path take_path = required(options, "--take");
   const fs::path out_path = required(options, "--out");
   const fs::path kit = options.has("--kit") ? fs::path(options.value("--kit"))
-                                              : fs::path(FACERELAY_DATA_DIR "/ict-facekit");
+                                            : fs::path(FACERELAY_DATA_DIR "/ict-facekit");
   SynthOptions synth_options;
   if (options.has("--noise-mm"))
     synth_options.noise_mm = parse_number("--noise-mm", options.value("--noise-mm"));

@@ -24,9 +24,9 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <memory>
-#include <limits>
 #include <optional>
 #include <span>
 #include <stdexcept>
@@ -203,8 +203,8 @@ int run(const std::vector<std::string>& args) {
   if (options.has("--frames") && frames_wanted == 0)
     throw UsageError("option --frames needs at least 1");
   constexpr double kForever = std::numeric_limits<double>::infinity();
-  const double duration_s =
-      options.has("--duration") ? parse_seconds("--duration", options.value("--duration"))
+  const double duration_s = options.has("--duration")
+                                ? parse_seconds("--duration", options.value("--duration"))
                                 : kForever;
   const double idle_s = options.has("--idle-timeout")
                             ? parse_seconds("--idle-timeout", options.value("--idle-timeout"))

@@ -229,8 +229,7 @@ TEST_F(RigBuilder, RejectsAnUnknownPartMarker) {
 // The optical layout: no key mesh (the automatic one is built on the sphere), no jaw-back
 // markers (the jaw parts translate with the chin).
 TEST_F(RigBuilder, AnimFaceLayoutGetsTheAutomaticKeyMeshAndAHingelessJaw) {
-  const MarkerLayout layout =
-      read_marker_layout(test::ict_kit() / "markers/animface41.json");
+  const MarkerLayout layout = read_marker_layout(test::ict_kit() / "markers/animface41.json");
   ASSERT_TRUE(layout.key_triangles.empty());
   RigBuildOptions o = ict_rig_build_options();
   o.jaw.markers = {"Chin"};

@@ -32,7 +32,6 @@
 #include <thread>
 #include <vector>
 
-
 #include "clients/lib/client.h"
 #include "clients/lib/marker_source.h"
 #include "clients/lib/take_frames.h"
@@ -318,9 +317,19 @@ class ReplayTest : public ::testing::Test {
   void start_daemon(const fs::path& state = {}) {
     static int run = 0;
     const std::string name = "daemon_" + std::to_string(++run);
-    std::vector<std::string> argv = {FACERELAYD_EXE, "--worker-threads", "2",
-                                     "--subscriber-queue-depth", "32", "--log-level", "warning",
-                                     "--udp-port", "0", "--tcp-port", "0", "--metrics-port", "0"};
+    std::vector<std::string> argv = {FACERELAYD_EXE,
+                                     "--worker-threads",
+                                     "2",
+                                     "--subscriber-queue-depth",
+                                     "32",
+                                     "--log-level",
+                                     "warning",
+                                     "--udp-port",
+                                     "0",
+                                     "--tcp-port",
+                                     "0",
+                                     "--metrics-port",
+                                     "0"};
     if (!state.empty()) argv.insert(argv.end(), {"--state-directory", state.string()});
     daemon_ = std::make_unique<Child>(argv, dir_ / (name + ".out"), dir_ / (name + ".err"));
     const std::regex listening(R"(facerelayd listening udp=(\d+) tcp=(\d+) metrics=(\d+))");
