@@ -42,6 +42,7 @@
 #include "server/daemon.h"
 #include "server/options.h"
 #include "tests/server/test_remap_stage.h"
+#include "test_data.h"
 
 namespace {
 
@@ -217,7 +218,7 @@ class ServerTest : public ::testing::Test {
  protected:
   void SetUp() override {
     spdlog::set_level(spdlog::level::warn);
-    rig_path_ = std::filesystem::path(::testing::TempDir()) / "facerelay_server_test_rig.txt";
+    rig_path_ = facerelay::test::scratch_dir("facerelay_daemon_test") / "facerelay_server_test_rig.txt";
     std::ofstream rig(rig_path_);
     rig << "vertices " << kVertexCount << "\nmarkers";
     for (const std::string& m : kRigMarkers) rig << ' ' << m;
@@ -650,7 +651,7 @@ TEST_F(ServerTest, ARigThatThrowsIsCountedAndTheOthersGoOn) {
   control.hello("control");
   const std::uint32_t good = set_up_rig(control);
   const std::filesystem::path throwing_path =
-      std::filesystem::path(::testing::TempDir()) / "facerelay_server_test_throwing_rig.txt";
+      facerelay::test::scratch_dir("facerelay_daemon_test") / "facerelay_server_test_throwing_rig.txt";
   std::ofstream(throwing_path) << "vertices 10\nmarkers a b\nthrow_on_apply 1\n";
   v1::Request request;
   request.mutable_register_rig()->set_name("throwing");
@@ -909,8 +910,8 @@ class PersistenceTest : public ::testing::Test {
   void SetUp() override {
     spdlog::set_level(spdlog::level::off);
     const std::string test = ::testing::UnitTest::GetInstance()->current_test_info()->name();
-    state_ = std::filesystem::path(::testing::TempDir()) / ("facerelay_state_" + test);
-    rig_path_ = std::filesystem::path(::testing::TempDir()) / ("facerelay_rig_" + test + ".txt");
+    state_ = facerelay::test::scratch_dir("facerelay_daemon_test") / ("facerelay_state_" + test);
+    rig_path_ = facerelay::test::scratch_dir("facerelay_daemon_test") / ("facerelay_rig_" + test + ".txt");
     std::filesystem::remove_all(state_);
     std::ofstream(rig_path_) << test_rig_text(kVertexCount);
     udp_.open(udp::v4());

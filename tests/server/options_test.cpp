@@ -11,6 +11,7 @@
 
 #include "server/options.h"
 #include "server/rate_limiter.h"
+#include "test_data.h"
 
 namespace {
 
@@ -22,7 +23,7 @@ using facerelay::server::ServerOptions;
 using namespace std::chrono_literals;
 
 std::filesystem::path write_config(const std::string& name, const std::string& text) {
-  const std::filesystem::path path = std::filesystem::path(::testing::TempDir()) / name;
+  const std::filesystem::path path = facerelay::test::scratch_dir("facerelay_options_test") / name;
   std::ofstream(path) << text;
   return path;
 }
