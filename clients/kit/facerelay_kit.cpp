@@ -305,24 +305,14 @@ int run_summary(const std::vector<std::string>& args) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  const std::vector<std::string> all(argv + 1, argv + argc);
-  try {
-    if (all.empty()) throw UsageError("no command");
-    const std::string& command = all[0];
-    const std::vector<std::string> args(all.begin() + 1, all.end());
-    if (command == "-h" || command == "--help" || command == "help") {
-      std::cout << kUsage;
-      return 0;
-    }
-    if (command == "synth") return run_synth(args);
-    if (command == "convert") return run_convert(args);
-    if (command == "summary") return run_summary(args);
-    throw UsageError("unknown command '" + command + "'");
-  } catch (const UsageError& e) {
-    std::cerr << "facerelay-kit: " << e.what() << "\n" << kUsage;
-    return 2;
-  } catch (const std::exception& e) {
-    std::cerr << "facerelay-kit: " << e.what() << "\n";
-    return 1;
-  }
+  return facerelay::cli::tool_main(
+      "facerelay-kit", kUsage, argc, argv, [](const std::vector<std::string>& all) {
+        if (all.empty()) throw UsageError("no command");
+        const std::string& command = all[0];
+        const std::vector<std::string> args(all.begin() + 1, all.end());
+        if (command == "synth") return run_synth(args);
+        if (command == "convert") return run_convert(args);
+        if (command == "summary") return run_summary(args);
+        throw UsageError("unknown command '" + command + "'");
+      });
 }

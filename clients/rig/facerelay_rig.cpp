@@ -1264,25 +1264,15 @@ int run_apply(const std::vector<std::string>& args) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  const std::vector<std::string> all(argv + 1, argv + argc);
-  try {
-    if (all.empty()) throw UsageError("no command");
-    const std::string& command = all[0];
-    const std::vector<std::string> args(all.begin() + 1, all.end());
-    if (command == "-h" || command == "--help" || command == "help") {
-      std::cout << kUsage;
-      return 0;
-    }
-    if (command == "build") return run_build(args);
-    if (command == "inspect") return run_inspect(args);
-    if (command == "eval") return run_eval(args);
-    if (command == "apply") return run_apply(args);
-    throw UsageError("unknown command '" + command + "'");
-  } catch (const UsageError& e) {
-    std::cerr << "facerelay-rig: " << e.what() << "\n" << kUsage;
-    return 2;
-  } catch (const std::exception& e) {
-    std::cerr << "facerelay-rig: " << e.what() << "\n";
-    return 1;
-  }
+  return facerelay::cli::tool_main(
+      "facerelay-rig", kUsage, argc, argv, [](const std::vector<std::string>& all) {
+        if (all.empty()) throw UsageError("no command");
+        const std::string& command = all[0];
+        const std::vector<std::string> args(all.begin() + 1, all.end());
+        if (command == "build") return run_build(args);
+        if (command == "inspect") return run_inspect(args);
+        if (command == "eval") return run_eval(args);
+        if (command == "apply") return run_apply(args);
+        throw UsageError("unknown command '" + command + "'");
+      });
 }
