@@ -61,7 +61,8 @@ struct FrameResult {
 ///      key mesh's size is the rounding of the rigid fit and is taken as zero, so the
 ///      neutral frame gives the rest pose bit for bit;
 ///   4. out = rest + W · m1 (float; CompiledWeights, compiled from the rig's W and rest
-///      when the Remapper is made, equal to apply_weights within float rounding);
+///      when the Remapper is made, equal to apply_weights within float rounding), then
+///      out += U · (Q · m1), the rig's example correction (nothing when it has none);
 ///   5. with RemapperOptions::apply_head_pose, out ← R out + t.
 ///
 /// calibrate() allocates; apply() does not allocate, is deterministic (same frames in,
@@ -126,6 +127,7 @@ class Remapper {
   std::vector<Eigen::Vector3d> frame_;  ///< #K markers, then in the head frame
   std::vector<std::uint8_t> valid_;     ///< #K
   std::vector<float> motion_;           ///< 3·#K retargeted motions
+  std::vector<float> correction_z_;     ///< the correction's rank: z = Q · m1
   CompiledWeights kernel_;              ///< the rig's W and rest, compiled in the constructor
 };
 

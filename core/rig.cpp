@@ -83,6 +83,7 @@ void Rig::check(const std::string& what) const {
     }
     if (!std::isfinite(W.weight[e])) fail(what, "W entry " + std::to_string(e) + " is not finite");
   }
+  correction.check(what, vertex_count, static_cast<std::uint32_t>(K));
 }
 
 bool operator==(const RigMetadata& a, const RigMetadata& b) {
@@ -99,7 +100,7 @@ bool operator==(const Rig& a, const Rig& b) {
          a.marker_vertices == b.marker_vertices && a.rigid_markers == b.rigid_markers &&
          same_matrix(a.key_triangles, b.key_triangles) && a.vertex_count == b.vertex_count &&
          a.rest == b.rest && same_matrix(a.key_rest, b.key_rest) && a.W == b.W &&
-         a.metadata == b.metadata;
+         a.correction == b.correction && a.metadata == b.metadata;
 }
 
 std::string rig_build_options_summary(const RigBuildOptions& options) {

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "core/example_correction.h"
 #include "core/marker_layout.h"
 #include "core/mesh.h"
 #include "core/rig_builder.h"
@@ -43,6 +44,9 @@ struct Rig {
   std::vector<float> rest;                ///< 3·#V: the target's rest positions, x y z per vertex
   Vertices key_rest;                      ///< #K by 3: the rest positions of the key points
   WeightMatrix W;                         ///< #V by #K, the kernel's form
+  /// Added after W: out += U · (Q · m1), learnt from the target's example poses
+  /// (example_correction.h); empty (rank 0) for the paper's method alone.
+  ExampleCorrection correction;
   std::optional<RigMetadata> metadata;    ///< empty when not known
 
   std::size_t marker_count() const { return marker_names.size(); }

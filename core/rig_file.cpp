@@ -179,6 +179,26 @@ std::vector<std::byte> encode(const Rig& rig) {
     for (const float w : rig.W.weight) s.f32(w);
     section(payload, tag("WMAT"), std::move(s));
   }
+  if (!rig.correction.empty()) {
+    const ExampleCorrection& c = rig.correction;
+    Encoder s;
+    s.u32(c.rank);
+    s.u32(c.marker_count);
+    s.u32(c.example_count);
+    s.f64(c.ridge);
+    s.f64(c.training_error_without);
+    s.f64(c.training_error_with);
+    s.count(c.projection.size());
+    for (const float x : c.projection) s.f32(x);
+    s.count(c.runs.size());
+    for (const ExampleCorrection::Run& run : c.runs) {
+      s.u32(run.first);
+      s.u32(run.count);
+    }
+    s.count(c.basis.size());
+    for (const float x : c.basis) s.f32(x);
+    section(payload, tag("EXCR"), std::move(s));
+  }
   if (rig.metadata) {
     const RigMetadata& m = *rig.metadata;
     const RigBuildTimings& t = m.timings;
@@ -245,6 +265,23 @@ void decode_section(const Tag& t, Decoder& d, Rig& rig, bool& has_vertex_count) 
     for (std::uint16_t& k : rig.W.key) k = d.u16();
     rig.W.weight.resize(nnz);
     for (float& w : rig.W.weight) w = d.f32();
+  } else if (t == tag("EXCR")) {
+    ExampleCorrection& c = rig.correction;
+    c.rank = d.u32();
+    c.marker_count = d.u32();
+    c.example_count = d.u32();
+    c.ridge = d.f64();
+    c.training_error_without = d.f64();
+    c.training_error_with = d.f64();
+    c.projection.resize(d.count(4));
+    for (float& x : c.projection) x = d.f32();
+    c.runs.resize(d.count(8));
+    for (ExampleCorrection::Run& run : c.runs) {
+      run.first = d.u32();
+      run.count = d.u32();
+    }
+    c.basis.resize(d.count(4));
+    for (float& x : c.basis) x = d.f32();
   } else if (t == tag("META")) {
     RigMetadata m;
     m.folded = d.i32();
@@ -258,7 +295,7 @@ void decode_section(const Tag& t, Decoder& d, Rig& rig, bool& has_vertex_count) 
     m.options = d.str();
     rig.metadata = std::move(m);
   } else {
-    return;  // a section of a later writer of version 1: skipped
+    return;  // a section of a later writer of this version: skipped
   }
   d.expect_end();
 }
@@ -276,9 +313,9 @@ Rig decode(std::span<const std::byte> file, const std::string& where) {
   }
   Decoder header(file.subspan(4, 12), what);
   const std::uint32_t version = header.u32();
-  if (version != rig_file_version) {
+  if (version < 1 || version > rig_file_version) {
     throw InvalidInputError(what + ": format version " + std::to_string(version) +
-                            " is not supported (this build reads version " +
+                            " is not supported (this build reads versions 1 to " +
                             std::to_string(rig_file_version) + ")");
   }
   const std::uint64_t payload_bytes = header.u64();

@@ -88,6 +88,16 @@ build options (defaults in brackets):
                             the jaw parts translate with the jaw markers' mean (a layout
                             without jaw-back markers, e.g. animface41) [JAW_R_BACK,JAW_L_BACK]
 
+example correction (build only; beyond the paper, see example_correction.h):
+  --examples DIR            learn a correction from the target's example poses: every
+                            *.obj in DIR (vertices only, the mesh's vertex order), e.g. its
+                            expression shapes; each example's motion is the OBJ minus the
+                            examples' neutral (scaled with the mesh under --scale) [none]
+  --examples-neutral N.obj  the pose the examples move from [the mesh]; for the ICT kit's
+                            identity-independent shapes, its generic_neutral_mesh.obj
+  --correction-rank N       basis shapes kept [16]
+  --correction-ridge X      ridge of the marker-to-example regression, relative [0.01]
+
 inspect writes, with per-vertex colours: sphere.ply (the parameterized positions, off-skin
   vertices at the centre), classes.ply (inside green, band edge orange, band corner
   magenta, unmoved grey), weight_<KEY>.ply per key point (or only --key NAME), lips.ply
@@ -181,6 +191,75 @@ double seconds_since(Clock::time_point start) {
 const std::vector<std::string> kBuildValued = {"--band-width-key-edges", "--smoothing", "--scale",
                                                "--jaw-markers", "--jaw-hinge"};
 const std::vector<std::string> kBuildFlags = {"--ict", "--no-lip-masks"};
+const std::vector<std::string> kCorrectionValued = {"--examples", "--examples-neutral",
+                                                    "--correction-rank", "--correction-ridge"};
+
+/// The example correction's options of a build command line.
+struct CorrectionChoices {
+  std::optional<fs::path> examples;  ///< --examples DIR
+  std::optional<fs::path> neutral;   ///< --examples-neutral (default: the mesh)
+  ExampleCorrectionOptions fit;
+};
+
+CorrectionChoices correction_choices(const Options& options) {
+  CorrectionChoices c;
+  if (options.has("--examples")) c.examples = options.values.at("--examples");
+  for (const char* option : {"--examples-neutral", "--correction-rank", "--correction-ridge"}) {
+    if (options.has(option) && !c.examples) {
+      throw UsageError(std::string("option ") + option + " needs --examples");
+    }
+  }
+  if (options.has("--examples-neutral")) c.neutral = options.values.at("--examples-neutral");
+  if (options.has("--correction-rank")) {
+    const std::uint64_t n = parse_count("--correction-rank", options.values.at("--correction-rank"));
+    if (n == 0 || n > 1024) throw UsageError("option --correction-rank takes 1 to 1024");
+    c.fit.rank = static_cast<std::uint32_t>(n);
+  }
+  if (options.has("--correction-ridge")) {
+    const double x = parse_number("--correction-ridge", options.values.at("--correction-ridge"));
+    if (!(x > 0.0)) throw UsageError("option --correction-ridge needs a positive number");
+    c.fit.ridge = x;
+  }
+  return c;
+}
+
+/// The example motions of --examples: each *.obj of the folder (by name) minus the
+/// neutral, scaled by `scale` when given. Prints nothing; names the offending file.
+std::vector<Vertices> read_example_motions(const CorrectionChoices& c, const Vertices& mesh_rest,
+                                           const std::optional<Eigen::Vector3d>& scale,
+                                           std::vector<std::string>& names) {
+  if (!fs::is_directory(*c.examples)) {
+    throw InvalidInputError("build: --examples " + c.examples->string() + " is not a folder");
+  }
+  std::vector<fs::path> files;
+  for (const fs::directory_entry& entry : fs::directory_iterator(*c.examples)) {
+    if (entry.is_regular_file() && entry.path().extension() == ".obj") files.push_back(entry.path());
+  }
+  std::sort(files.begin(), files.end());
+  if (files.empty()) {
+    throw InvalidInputError("build: --examples " + c.examples->string() + " holds no .obj file");
+  }
+  const Vertices neutral = c.neutral ? read_obj_vertices(*c.neutral) : mesh_rest;
+  if (neutral.rows() != mesh_rest.rows()) {
+    throw InvalidInputError("build: --examples-neutral " + c.neutral->string() + " has " +
+                            std::to_string(neutral.rows()) + " vertices, the mesh " +
+                            std::to_string(mesh_rest.rows()));
+  }
+  std::vector<Vertices> motions;
+  for (const fs::path& file : files) {
+    Vertices d = read_obj_vertices(file);
+    if (d.rows() != neutral.rows()) {
+      throw InvalidInputError("build: example " + file.string() + " has " +
+                              std::to_string(d.rows()) + " vertices, the mesh " +
+                              std::to_string(neutral.rows()));
+    }
+    d -= neutral;
+    if (scale) d = d * scale->asDiagonal();
+    motions.push_back(std::move(d));
+    names.push_back(file.stem().string());
+  }
+  return motions;
+}
 
 /// The build options of a command line, checked before any file is read.
 struct BuildChoices {
@@ -322,11 +401,13 @@ void print_build_summary(const BuildResult& r) {
 int run_build(const std::vector<std::string>& args) {
   std::vector<std::string> valued = {"--mesh", "--layout", "--out"};
   valued.insert(valued.end(), kBuildValued.begin(), kBuildValued.end());
+  valued.insert(valued.end(), kCorrectionValued.begin(), kCorrectionValued.end());
   const Options options = parse_options(args, valued, kBuildFlags);
   const fs::path mesh_path = options.required("build", "--mesh");
   const fs::path layout_path = options.required("build", "--layout");
   const fs::path out_path = options.required("build", "--out");
   const BuildChoices choices = build_choices(options);
+  const CorrectionChoices correction = correction_choices(options);
 
   Clock::time_point start = Clock::now();
   PolygonMesh mesh = read_obj(mesh_path);
@@ -337,8 +418,17 @@ int run_build(const std::vector<std::string>& args) {
   const RigBuildOptions build = build_options(choices, mesh.vertex_count(), description);
   const BuildResult result = build_weights(mesh, layout, build);
   start = Clock::now();
-  const Rig rig =
+  Rig rig =
       make_rig(mesh, layout, result, mesh_path.stem().string(), rig_build_options_summary(build));
+  std::vector<std::string> example_names;
+  double fit_s = 0.0;
+  if (correction.examples) {
+    const Clock::time_point fit_start = Clock::now();
+    const std::vector<Vertices> motions =
+        read_example_motions(correction, mesh.V, choices.scale, example_names);
+    rig.correction = fit_example_correction(rig.W, rig.marker_vertices, motions, correction.fit);
+    fit_s = seconds_since(fit_start);
+  }
   if (out_path.has_parent_path()) fs::create_directories(out_path.parent_path());
   write_rig(out_path, rig);
   const double write_s = seconds_since(start);
@@ -354,6 +444,13 @@ int run_build(const std::vector<std::string>& args) {
               layout.key_triangles.empty() ? " (automatic: spherical Delaunay, pruned)" : "");
   std::printf("  options      %s\n", description.c_str());
   print_build_summary(result);
+  if (correction.examples) {
+    std::printf("  correction   %s (%s .. %s); fit %.3f s\n",
+                example_correction_summary(rig.correction).c_str(), example_names.front().c_str(),
+                example_names.back().c_str(), fit_s);
+  } else {
+    std::printf("  correction   none (no --examples: the paper's method alone)\n");
+  }
   std::printf("  io time      read %.3f s, compile and write %.3f s (%ju bytes)\n", read_s, write_s,
               static_cast<std::uintmax_t>(fs::file_size(out_path)));
   return 0;
@@ -516,6 +613,7 @@ int run_inspect(const std::vector<std::string>& args) {
     std::printf("  rig file     built with: %s; %d folded, %d sphere iterations, total %.3f s\n",
                 m.options.c_str(), m.folded, m.sphere_iterations, m.timings.total);
   }
+  std::printf("  correction   %s\n", example_correction_summary(rig.correction).c_str());
   std::printf("  rebuilt      %s\n", description.c_str());
   print_build_summary(result);
   std::printf("  vs rig file  max |W_rebuilt - W_file| = %.3g%s\n", max_difference,
@@ -770,7 +868,7 @@ int run_eval(const std::vector<std::string>& args) {
   if (!is_runtime) {
     for (std::size_t i = 0; i < maps.size(); ++i) {
       const Eigen::MatrixXd top = maps[i].W.topRows(S);
-      if ((top.array() != 0.0).count() < top.size() / 5) {
+      if (i == 0 || (top.array() != 0.0).count() < top.size() / 5) {  // the method: always
         sparse[i] = top.sparseView();
         is_sparse[i] = 1;
       } else {
@@ -813,6 +911,7 @@ int run_eval(const std::vector<std::string>& args) {
     }
     auto copy = std::make_shared<Rig>(*rig);
     copy->W = weight_matrix(Eigen::SparseMatrix<double, Eigen::RowMajor>(map.W.sparseView()));
+    copy->correction = {};  // a baseline is its weights alone
     map_rigs.push_back(copy);
   }
   std::vector<Scorer> scorers;
@@ -842,6 +941,7 @@ int run_eval(const std::vector<std::string>& args) {
   std::vector<Eigen::Vector3d> frame(K), clean_frame(K);
   std::vector<std::uint8_t> validity(K), clean_validity(K);
   std::vector<float> out(3 * static_cast<std::size_t>(rig->vertex_count));
+  std::vector<float> correction_motion(3 * K), correction_z(rig->correction.rank);
   Eigen::Matrix<double, Eigen::Dynamic, 3> motion(K, 3);
   Vertices true_rows(S, 3), predicted(S, 3);
   Eigen::VectorXd true_flat(3 * S);
@@ -908,6 +1008,20 @@ int run_eval(const std::vector<std::string>& args) {
       } else if (is_sparse[i]) {
         predicted.noalias() = sparse[i] * motion;
         predicted += target_rows;
+        if (i == 0 && !rig->correction.empty()) {
+          // The method's example correction, as the runtime adds it (float, after W).
+          for (std::size_t k = 0; k < K; ++k) {
+            for (int c = 0; c < 3; ++c) {
+              correction_motion[3 * k + static_cast<std::size_t>(c)] =
+                  static_cast<float>(motion(static_cast<Eigen::Index>(k), c));
+            }
+          }
+          std::fill(out.begin(), out.end(), 0.0f);
+          rig->correction.apply(correction_motion, correction_z, out);
+          for (Eigen::Index v = 0; v < S; ++v) {
+            for (int c = 0; c < 3; ++c) predicted(v, c) += out[static_cast<std::size_t>(3 * v + c)];
+          }
+        }
       } else {
         // Row-by-row dot products: a blocked product would repack #S by #K every frame.
         predicted.noalias() = dense[i].lazyProduct(motion);
@@ -964,6 +1078,8 @@ int run_eval(const std::vector<std::string>& args) {
   std::printf("eval %s on %s: actor %s, target %s\n", rig_path.filename().string().c_str(),
               take_path.filename().string().c_str(), actor_path.filename().string().c_str(),
               target_path.filename().string().c_str());
+  std::printf("  correction   method: %s; baselines: none\n",
+              example_correction_summary(rig->correction).c_str());
   if (target_scale) {
     std::printf(
         "  target       scaled by A = diag(%g, %g, %g) about its bounding-box centre; truth "

@@ -162,9 +162,9 @@ TEST_F(RigFile, WrongMagicIsRejected) {
 }
 
 TEST_F(RigFile, FutureVersionIsNamed) {
-  const auto path = edited("future.frrg", [](std::vector<char>& b) { b[4] = 2; });
+  const auto path = edited("future.frrg", [](std::vector<char>& b) { b[4] = 3; });
   const std::string message = read_error(path);
-  EXPECT_NE(message.find("format version 2 is not supported"), std::string::npos) << message;
+  EXPECT_NE(message.find("format version 3 is not supported"), std::string::npos) << message;
 }
 
 TEST_F(RigFile, MissingFileIsAnIoError) {

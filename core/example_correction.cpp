@@ -1,0 +1,343 @@
+#include "core/example_correction.h"
+
+#include <Eigen/Dense>
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "core/cpu_features.h"
+#include "core/errors.h"
+
+#if (defined(__x86_64__) || defined(__i386__)) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#define FACERELAY_HAS_AVX2_PATH 1
+#else
+#define FACERELAY_HAS_AVX2_PATH 0
+#endif
+
+namespace facerelay {
+namespace {
+
+constexpr std::uint32_t kBlock = ExampleCorrection::block_rows;
+/// Runs of kept vertices closer than this are merged into one.
+constexpr std::uint32_t kMergeGap = 8;
+
+std::size_t blocks_of(const ExampleCorrection::Run& run) {
+  return (3 * static_cast<std::size_t>(run.count) + kBlock - 1) / kBlock;
+}
+
+/// z = Q · motion, in a fixed order.
+void project(const ExampleCorrection& c, std::span<const float> motion, std::span<float> z) {
+  const std::size_t cols = 3 * static_cast<std::size_t>(c.marker_count);
+  for (std::uint32_t j = 0; j < c.rank; ++j) {
+    const float* q = c.projection.data() + j * cols;
+    float s = 0.0f;
+    for (std::size_t i = 0; i < cols; ++i) s += q[i] * motion[i];
+    z[j] = s;
+  }
+}
+
+void apply_generic(const ExampleCorrection& c, std::span<const float> z, std::span<float> out) {
+  const float* basis = c.basis.data();
+  for (const ExampleCorrection::Run& run : c.runs) {
+    float* o = out.data() + 3 * static_cast<std::size_t>(run.first);
+    const std::size_t rows = 3 * static_cast<std::size_t>(run.count);
+    for (std::size_t first = 0; first < rows; first += kBlock, basis += kBlock * c.rank) {
+      float acc[kBlock] = {};
+      for (std::uint32_t j = 0; j < c.rank; ++j) {
+        const float zj = z[j];
+        const float* u = basis + kBlock * j;
+        for (std::uint32_t l = 0; l < kBlock; ++l) acc[l] += u[l] * zj;
+      }
+      const std::size_t n = std::min<std::size_t>(kBlock, rows - first);
+      for (std::size_t l = 0; l < n; ++l) o[first + l] += acc[l];
+    }
+  }
+}
+
+#if FACERELAY_HAS_AVX2_PATH
+#define FACERELAY_AVX2 __attribute__((target("avx2,fma")))
+
+FACERELAY_AVX2 void apply_avx2(const ExampleCorrection& c, std::span<const float> z,
+                               std::span<float> out) {
+  const float* basis = c.basis.data();
+  for (const ExampleCorrection::Run& run : c.runs) {
+    float* o = out.data() + 3 * static_cast<std::size_t>(run.first);
+    const std::size_t rows = 3 * static_cast<std::size_t>(run.count);
+    for (std::size_t first = 0; first < rows; first += kBlock, basis += kBlock * c.rank) {
+      __m256 a0 = _mm256_setzero_ps();
+      __m256 a1 = _mm256_setzero_ps();
+      __m256 a2 = _mm256_setzero_ps();
+      __m256 a3 = _mm256_setzero_ps();
+      for (std::uint32_t j = 0; j < c.rank; ++j) {
+        const __m256 zj = _mm256_broadcast_ss(&z[j]);
+        const float* u = basis + kBlock * j;
+        a0 = _mm256_fmadd_ps(_mm256_loadu_ps(u), zj, a0);
+        a1 = _mm256_fmadd_ps(_mm256_loadu_ps(u + 8), zj, a1);
+        a2 = _mm256_fmadd_ps(_mm256_loadu_ps(u + 16), zj, a2);
+        a3 = _mm256_fmadd_ps(_mm256_loadu_ps(u + 24), zj, a3);
+      }
+      float* p = o + first;
+      if (rows - first >= kBlock) {
+        _mm256_storeu_ps(p, _mm256_add_ps(_mm256_loadu_ps(p), a0));
+        _mm256_storeu_ps(p + 8, _mm256_add_ps(_mm256_loadu_ps(p + 8), a1));
+        _mm256_storeu_ps(p + 16, _mm256_add_ps(_mm256_loadu_ps(p + 16), a2));
+        _mm256_storeu_ps(p + 24, _mm256_add_ps(_mm256_loadu_ps(p + 24), a3));
+      } else {
+        alignas(32) float acc[kBlock];
+        _mm256_store_ps(acc, a0);
+        _mm256_store_ps(acc + 8, a1);
+        _mm256_store_ps(acc + 16, a2);
+        _mm256_store_ps(acc + 24, a3);
+        for (std::size_t l = 0; l < rows - first; ++l) p[l] += acc[l];
+      }
+    }
+  }
+}
+#endif
+
+std::string fit_error(const std::string& detail) {
+  return "fit_example_correction: " + detail;
+}
+
+}  // namespace
+
+std::size_t ExampleCorrection::vertex_count() const {
+  std::size_t n = 0;
+  for (const Run& run : runs) n += run.count;
+  return n;
+}
+
+std::size_t ExampleCorrection::block_count() const {
+  std::size_t n = 0;
+  for (const Run& run : runs) n += blocks_of(run);
+  return n;
+}
+
+std::size_t ExampleCorrection::touched_bytes() const {
+  if (empty()) return 0;
+  return sizeof(float) * (projection.size() + 3 * static_cast<std::size_t>(marker_count) +
+                          basis.size() + 2 * 3 * vertex_count());
+}
+
+void ExampleCorrection::apply(std::span<const float> motion, std::span<float> z,
+                              std::span<float> out, KernelIsa isa) const {
+  if (empty()) return;
+  project(*this, motion, z);
+#if FACERELAY_HAS_AVX2_PATH
+  static const bool has_avx2 = cpu_has_avx2_fma();
+  if (isa != KernelIsa::generic && has_avx2) {
+    apply_avx2(*this, z, out);
+    return;
+  }
+#else
+  (void)isa;
+#endif
+  apply_generic(*this, z, out);
+}
+
+void ExampleCorrection::check(const std::string& what, std::uint32_t rig_vertices,
+                              std::uint32_t rig_markers) const {
+  const auto fail = [&](const std::string& detail) {
+    throw InvalidInputError(what + ": example correction: " + detail);
+  };
+  if (rank == 0) {
+    if (marker_count != 0 || !projection.empty() || !runs.empty() || !basis.empty()) {
+      fail("rank 0 with data");
+    }
+    return;
+  }
+  if (marker_count != rig_markers) {
+    fail("made for " + std::to_string(marker_count) + " markers, the rig has " +
+         std::to_string(rig_markers));
+  }
+  if (projection.size() != static_cast<std::size_t>(rank) * 3 * marker_count) {
+    fail("projection of " + std::to_string(projection.size()) + " values, want " +
+         std::to_string(static_cast<std::size_t>(rank) * 3 * marker_count));
+  }
+  std::uint64_t next = 0;
+  for (std::size_t i = 0; i < runs.size(); ++i) {
+    const Run& run = runs[i];
+    if (run.count == 0) fail("run " + std::to_string(i) + " is empty");
+    if (run.first < next) fail("run " + std::to_string(i) + " overlaps or precedes the one before");
+    next = static_cast<std::uint64_t>(run.first) + run.count;
+    if (next > rig_vertices) {
+      fail("run " + std::to_string(i) + " ends at vertex " + std::to_string(next) + ", the rig has " +
+           std::to_string(rig_vertices));
+    }
+  }
+  if (basis.size() != block_count() * kBlock * rank) {
+    fail("basis of " + std::to_string(basis.size()) + " values, want " +
+         std::to_string(block_count() * kBlock * rank));
+  }
+  const auto finite = [](const std::vector<float>& v) {
+    return std::all_of(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
+  };
+  if (!finite(projection)) fail("a projection value is not finite");
+  if (!finite(basis)) fail("a basis value is not finite");
+}
+
+ExampleCorrection fit_example_correction(const WeightMatrix& W,
+                                         std::span<const int> marker_vertices,
+                                         std::span<const Vertices> example_motions,
+                                         const ExampleCorrectionOptions& options) {
+  const std::size_t V = W.rows;
+  const std::size_t K = marker_vertices.size();
+  const std::size_t E = example_motions.size();
+  if (E == 0) throw InvalidInputError(fit_error("no example"));
+  if (K != W.cols) {
+    throw InvalidInputError(fit_error(std::to_string(K) + " marker vertices for weights of " +
+                                      std::to_string(W.cols) + " columns"));
+  }
+  if (options.rank == 0) throw InvalidInputError(fit_error("rank 0"));
+  if (!(options.ridge > 0.0 && std::isfinite(options.ridge))) {
+    throw InvalidInputError(fit_error("ridge " + std::to_string(options.ridge) +
+                                      " (want positive and finite)"));
+  }
+  if (!(options.vertex_tolerance >= 0.0 && options.vertex_tolerance < 1.0)) {
+    throw InvalidInputError(fit_error("vertex tolerance " +
+                                      std::to_string(options.vertex_tolerance) +
+                                      " (want within [0, 1))"));
+  }
+  for (std::size_t k = 0; k < K; ++k) {
+    if (marker_vertices[k] < 0 || static_cast<std::size_t>(marker_vertices[k]) >= V) {
+      throw InvalidInputError(fit_error("marker " + std::to_string(k) + " on vertex " +
+                                        std::to_string(marker_vertices[k]) + ", the rig has " +
+                                        std::to_string(V)));
+    }
+  }
+  for (std::size_t e = 0; e < E; ++e) {
+    const Vertices& d = example_motions[e];
+    if (static_cast<std::size_t>(d.rows()) != V) {
+      throw InvalidInputError(fit_error("example " + std::to_string(e) + " has " +
+                                        std::to_string(d.rows()) + " vertices, the rig " +
+                                        std::to_string(V)));
+    }
+    if (!d.allFinite()) {
+      throw InvalidInputError(fit_error("example " + std::to_string(e) + " is not finite"));
+    }
+  }
+
+  // M (3K × E): the examples at the markers; R (3V × E): what W leaves of them.
+  Eigen::MatrixXd M(3 * K, E);
+  Eigen::MatrixXd R(3 * V, E);
+  double example_energy = 0.0;
+  for (std::size_t e = 0; e < E; ++e) {
+    const Vertices& d = example_motions[e];
+    const auto col = static_cast<Eigen::Index>(e);
+    for (std::size_t k = 0; k < K; ++k) {
+      for (int c = 0; c < 3; ++c) M(static_cast<Eigen::Index>(3 * k + c), col) = d(marker_vertices[k], c);
+    }
+    for (std::size_t v = 0; v < V; ++v) {
+      Eigen::Vector3d p = Eigen::Vector3d::Zero();
+      for (std::uint32_t i = W.row_offsets[v]; i < W.row_offsets[v + 1]; ++i) {
+        const std::size_t k = W.key[i];
+        p += static_cast<double>(W.weight[i]) *
+             M.block<3, 1>(static_cast<Eigen::Index>(3 * k), col);
+      }
+      for (int c = 0; c < 3; ++c) {
+        R(static_cast<Eigen::Index>(3 * v + c), col) = d(static_cast<Eigen::Index>(v), c) - p[c];
+      }
+    }
+    example_energy += d.squaredNorm();
+  }
+  const Eigen::MatrixXd MtM = M.transpose() * M;
+  const double mean_energy = MtM.trace() / static_cast<double>(E);
+  if (!(mean_energy > 0.0)) {
+    throw InvalidInputError(fit_error("no example moves a marker: nothing to learn from"));
+  }
+  const double lambda = options.ridge * mean_energy;
+  const Eigen::MatrixXd P =
+      (MtM + lambda * Eigen::MatrixXd::Identity(static_cast<Eigen::Index>(E),
+                                                static_cast<Eigen::Index>(E)))
+          .ldlt()
+          .solve(M.transpose());
+
+  // The thin SVD of R (3V × E, E small) through the eigen-decomposition of its Gram
+  // matrix RᵀR = V Σ² Vᵀ: U Σ = R V. Squaring halves the digits, so singular values
+  // below 1e-6 of the first are left out (they are rounding, far below any rank used).
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> gram(R.transpose() * R);
+  if (gram.info() != Eigen::Success) {
+    throw InvalidInputError(fit_error("the residuals' eigen-decomposition did not converge"));
+  }
+  const Eigen::Index n = gram.eigenvalues().size();
+  Eigen::VectorXd sigma(n);
+  Eigen::MatrixXd right(n, n);  // columns: right singular vectors, largest first
+  for (Eigen::Index i = 0; i < n; ++i) {
+    sigma[i] = std::sqrt(std::max(gram.eigenvalues()[n - 1 - i], 0.0));
+    right.col(i) = gram.eigenvectors().col(n - 1 - i);
+  }
+  Eigen::Index r = 0;
+  while (r < n && r < static_cast<Eigen::Index>(options.rank) && sigma[r] > 1e-6 * sigma[0]) {
+    ++r;
+  }
+
+  ExampleCorrection out;
+  out.example_count = static_cast<std::uint32_t>(E);
+  out.ridge = options.ridge;
+  out.training_error_without = std::sqrt(R.squaredNorm() / std::max(example_energy, 1e-300));
+  if (r == 0) {  // W reproduces every example exactly: nothing to correct
+    out.training_error_with = out.training_error_without;
+    return out;
+  }
+  const Eigen::MatrixXd U = R * right.leftCols(r);              // 3V × r: U_r Σ_r
+  const Eigen::MatrixXd Q = right.leftCols(r).transpose() * P;  // r × 3K: V_rᵀ P
+  out.training_error_with = std::sqrt((R - U * (Q * M)).squaredNorm() / example_energy);
+
+  // The vertices the correction moves, as runs.
+  std::vector<double> row_norm(V);
+  double largest = 0.0;
+  for (std::size_t v = 0; v < V; ++v) {
+    row_norm[v] = U.middleRows(static_cast<Eigen::Index>(3 * v), 3).norm();
+    largest = std::max(largest, row_norm[v]);
+  }
+  for (std::size_t v = 0; v < V; ++v) {
+    if (!(row_norm[v] > options.vertex_tolerance * largest)) continue;
+    const auto vertex = static_cast<std::uint32_t>(v);
+    if (!out.runs.empty() && vertex - (out.runs.back().first + out.runs.back().count) < kMergeGap) {
+      out.runs.back().count = vertex - out.runs.back().first + 1;
+    } else {
+      out.runs.push_back({vertex, 1});
+    }
+  }
+
+  out.rank = static_cast<std::uint32_t>(r);
+  out.marker_count = static_cast<std::uint32_t>(K);
+  out.projection.resize(static_cast<std::size_t>(r) * 3 * K);
+  for (Eigen::Index j = 0; j < r; ++j) {
+    for (std::size_t i = 0; i < 3 * K; ++i) {
+      out.projection[static_cast<std::size_t>(j) * 3 * K + i] =
+          static_cast<float>(Q(j, static_cast<Eigen::Index>(i)));
+    }
+  }
+  out.basis.assign(out.block_count() * kBlock * out.rank, 0.0f);
+  std::size_t block = 0;
+  for (const ExampleCorrection::Run& run : out.runs) {
+    const std::size_t rows = 3 * static_cast<std::size_t>(run.count);
+    const std::size_t first_row = 3 * static_cast<std::size_t>(run.first);
+    for (std::size_t b = 0; b * kBlock < rows; ++b, ++block) {
+      float* dst = out.basis.data() + block * kBlock * out.rank;
+      for (Eigen::Index j = 0; j < r; ++j) {
+        for (std::size_t l = 0; l < kBlock && b * kBlock + l < rows; ++l) {
+          dst[static_cast<std::size_t>(j) * kBlock + l] =
+              static_cast<float>(U(static_cast<Eigen::Index>(first_row + b * kBlock + l), j));
+        }
+      }
+    }
+  }
+  return out;
+}
+
+std::string example_correction_summary(const ExampleCorrection& c) {
+  if (c.empty()) return "none";
+  char text[256];
+  std::snprintf(text, sizeof text,
+                "rank %u over %zu vertices (%zu runs) from %u examples (ridge %g): training "
+                "error %.4f -> %.4f",
+                c.rank, c.vertex_count(), c.runs.size(), c.example_count, c.ridge,
+                c.training_error_without, c.training_error_with);
+  return text;
+}
+
+}  // namespace facerelay

@@ -1,0 +1,134 @@
+#pragma once
+// The example-based correction: a low-rank linear term added to a rig's output,
+// learnt from example poses of the target (its expression shapes) so that the rig
+// reproduces what the paper's interpolation between markers cannot. This goes beyond
+// Yao et al. (2009), as SPEC.md's accuracy target requires ("the last millimetres need
+// more than the paper's interpolation"): markers only sample the face, and motion
+// between them (an upper eyelid when ict39 has no marker on it, the inner lips) is not
+// an interpolation of theirs. Production rigs usually carry such shapes (ARKit's 52
+// blendshapes, FACS shapes); where a target has none, the rig has no correction and is
+// the paper's method alone.
+//
+// The correction is linear in the (retargeted) key-point motions m1, so it is applied
+// like the weights, after them: out += U · (Q · m1), with U #V×r and Q r×3#K.
+
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/mesh.h"
+#include "core/weight_matrix.h"
+
+namespace facerelay {
+
+/// How fit_example_correction() learns the correction.
+struct ExampleCorrectionOptions {
+  /// r, the most basis shapes kept (the residuals' leading singular vectors); the cost per
+  /// frame is about r multiply-adds per output coordinate of the vertices it moves.
+  /// CLI: --correction-rank.
+  std::uint32_t rank = 16;
+  /// λ of the ridge regression from marker motions to example weights, relative to the
+  /// mean squared marker motion of one example (tr(MᵀM) / #E): larger trusts the
+  /// markers' small signals less (steadier under noise), smaller reproduces the
+  /// examples more exactly. CLI: --correction-ridge.
+  double ridge = 0.01;
+  /// A vertex is left out (not moved by the correction) when the norm of its three
+  /// basis rows is at most this fraction of the largest vertex's.
+  double vertex_tolerance = 1e-4;
+};
+
+/// A fitted correction in the form its kernel runs (stored as is in a rig file).
+///
+/// The vertices it moves are cut into runs of consecutive vertices; a run's 3·count
+/// output coordinates are cut into blocks of 32 (the last one zero-padded), and each
+/// block stores its r basis columns contiguously: block b of a run holds
+/// basis[offset + 32·(r·b + j) + l] = U(row 32·b + l of the run, j).
+struct ExampleCorrection {
+  /// A run of consecutive vertices the correction moves.
+  struct Run {
+    std::uint32_t first = 0;  ///< first vertex
+    std::uint32_t count = 0;  ///< vertices
+    friend bool operator==(const Run&, const Run&) = default;
+  };
+  /// Output coordinates per basis block.
+  static constexpr std::uint32_t block_rows = 32;
+
+  std::uint32_t rank = 0;          ///< r; 0 for no correction (every other field empty)
+  std::uint32_t marker_count = 0;  ///< #K: the projection has 3·#K columns
+  std::vector<float> projection;   ///< r × 3·#K, row-major: z = Q · m1
+  std::vector<Run> runs;           ///< ascending, disjoint, non-empty
+  std::vector<float> basis;        ///< Σ_runs ⌈3·count / 32⌉ blocks of r × 32 floats
+
+  // What the fit measured (reported by the tools; not read by the kernel).
+  std::uint32_t example_count = 0;  ///< #E examples fitted
+  double ridge = 0.0;               ///< ExampleCorrectionOptions::ridge used
+  /// Relative RMS error of the rig on its own examples, over every vertex of every
+  /// example (sqrt(Σ|p − d|² / Σ|d|²)), without and with the correction.
+  double training_error_without = 0.0;
+  double training_error_with = 0.0;
+
+  bool empty() const { return rank == 0; }
+  /// Vertices the correction moves (Σ of the runs' counts).
+  std::size_t vertex_count() const;
+  /// Basis blocks (of 32 × r floats) over all runs.
+  std::size_t block_count() const;
+  /// Bytes one apply() reads and writes: the projection, the motion, the basis, and the
+  /// output coordinates it reads and writes back.
+  std::size_t touched_bytes() const;
+
+  /// Adds the correction of key-point motions `motion` to `out`:
+  ///
+  ///     z = Q · motion,   out[3·v + c] += Σ_j U(3·v + c, j) · z_j   for the runs' vertices,
+  ///
+  /// other coordinates untouched. No allocation; deterministic (a fixed order of
+  /// operations per path; the generic and AVX2 paths may differ in the last bits).
+  /// An empty correction does nothing.
+  /// \pre motion.size() == 3 · marker_count, z.size() >= rank (scratch), out covers every
+  ///      run's vertices (3 floats each) and does not overlap the other arguments.
+  void apply(std::span<const float> motion, std::span<float> z, std::span<float> out,
+             KernelIsa isa = KernelIsa::best) const;
+
+  /// Checks the sizes and values every consumer relies on against a rig of
+  /// `vertex_count` vertices and `marker_count` markers: runs ascending, disjoint, within
+  /// the vertices; projection r × 3·#K and basis the runs' blocks; every value finite.
+  /// \throw InvalidInputError naming `what` and the broken field.
+  void check(const std::string& what, std::uint32_t vertex_count,
+             std::uint32_t marker_count) const;
+
+  friend bool operator==(const ExampleCorrection&, const ExampleCorrection&) = default;
+};
+
+/// Learns the correction for a rig of weights W (#V by #K) whose markers sit on
+/// `marker_vertices`, from #E example motions d_e (#V by 3: an example pose minus the
+/// rig's rest, in the rig's units and vertex order). With m_e the example's motion at the
+/// markers (3·#K), the rig's own answer W·m_e and the residual r_e = d_e − W·m_e (3·#V):
+///
+///     M = [m_1 … m_E],  R = [r_1 … r_E],  λ = ridge · tr(MᵀM) / E,
+///     P = (MᵀM + λ I)⁻¹ Mᵀ            (E × 3#K: ridge regression of example weights),
+///     R ≈ U_r Σ_r V_rᵀ                (thin SVD of R, the r leading singular values
+///                                      above 1e-6 of the first),
+///     correction(m1) = (U_r Σ_r) · (V_rᵀ P) · m1.
+///
+/// So an example's markers reproduce the example up to the ridge and the rank; a
+/// combination of examples (a linear face model's frame) is reproduced the same way.
+/// Basis rows of vertices under the vertex tolerance are dropped; runs separated by
+/// fewer than 8 vertices are merged (the vertices between move by their small rows).
+/// \param W the rig's weights, #V by #K
+/// \param marker_vertices #K vertex indices of the markers (the rig's marker_vertices)
+/// \param example_motions #E, each #V by 3
+/// \throw InvalidInputError naming fit_example_correction when there is no example, an
+///        example is not #V by 3 or not finite, a marker vertex is out of range, #K is
+///        not W's, the rank is 0, the ridge is not positive and finite, the vertex
+///        tolerance is not in [0, 1), or every example is still at the markers (M = 0).
+ExampleCorrection fit_example_correction(const WeightMatrix& W,
+                                         std::span<const int> marker_vertices,
+                                         std::span<const Vertices> example_motions,
+                                         const ExampleCorrectionOptions& options = {});
+
+/// One line for tools and logs, e.g. "rank 16 over 20,152 vertices from 53 examples
+/// (ridge 0.01): training error 0.412 -> 0.087", or "none".
+std::string example_correction_summary(const ExampleCorrection& correction);
+
+}  // namespace facerelay
