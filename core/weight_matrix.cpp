@@ -4,6 +4,7 @@
 #include <bit>
 #include <cmath>
 #include <cstring>
+#include <iterator>
 #include <limits>
 #include <map>
 #include <string>
@@ -23,6 +24,7 @@ namespace {
 
 constexpr std::uint32_t kLanes = 8;        // vertices per compute slice
 constexpr std::uint32_t kShortestRun = 8;  // shorter constant/copy runs become compute
+constexpr std::uint32_t kMaxGroup = 4;     // slices per group (3 accumulators each)
 
 /// Raw pointers into a CompiledWeights, for the kernels below.
 struct KernelView {
@@ -30,10 +32,11 @@ struct KernelView {
   const float* rest;
   const CompiledWeights::Run* runs;
   std::size_t run_count;
-  std::size_t slice_count;
+  std::size_t group_count;
   const std::uint32_t* slice_first;
   const std::uint8_t* slice_lanes;
-  const std::uint32_t* slice_begin;
+  const std::uint8_t* group_size;
+  const std::uint32_t* group_begin;
   const std::uint16_t* slice_key;
   const float* slice_weight;
   const std::uint32_t* copy_source;
@@ -42,24 +45,31 @@ struct KernelView {
 // ---- Portable path: plain loops over the 8 lanes (GCC vectorises them to SSE2). ----
 
 void compute_slices_generic(const KernelView& k, const float* m, float* out) {
-  for (std::size_t s = 0; s < k.slice_count; ++s) {
-    float ax[kLanes] = {}, ay[kLanes] = {}, az[kLanes] = {};
-    for (std::uint32_t j = k.slice_begin[s]; j < k.slice_begin[s + 1]; ++j) {
-      const float* w = k.slice_weight + kLanes * j;
-      const float* mk = m + 3 * static_cast<std::uint32_t>(k.slice_key[j]);
-      const float mx = mk[0], my = mk[1], mz = mk[2];
-      for (std::uint32_t l = 0; l < kLanes; ++l) {
-        ax[l] += w[l] * mx;
-        ay[l] += w[l] * my;
-        az[l] += w[l] * mz;
+  std::size_t s = 0;  // the group's first slice
+  const float* w = k.slice_weight;
+  for (std::size_t g = 0; g < k.group_count; ++g) {
+    const std::uint32_t size = k.group_size[g];
+    const std::uint32_t b = k.group_begin[g], e = k.group_begin[g + 1];
+    for (std::uint32_t i = 0; i < size; ++i, ++s) {
+      float ax[kLanes] = {}, ay[kLanes] = {}, az[kLanes] = {};
+      for (std::uint32_t j = b; j < e; ++j) {
+        const float* wj = w + kLanes * (size * (j - b) + i);
+        const float* mk = m + 3 * static_cast<std::uint32_t>(k.slice_key[j]);
+        const float mx = mk[0], my = mk[1], mz = mk[2];
+        for (std::uint32_t l = 0; l < kLanes; ++l) {
+          ax[l] += wj[l] * mx;
+          ay[l] += wj[l] * my;
+          az[l] += wj[l] * mz;
+        }
+      }
+      const std::size_t v = k.slice_first[s];
+      for (std::uint32_t l = 0; l < k.slice_lanes[s]; ++l) {
+        out[3 * (v + l) + 0] = k.rest[3 * (v + l) + 0] + ax[l];
+        out[3 * (v + l) + 1] = k.rest[3 * (v + l) + 1] + ay[l];
+        out[3 * (v + l) + 2] = k.rest[3 * (v + l) + 2] + az[l];
       }
     }
-    const std::size_t v = k.slice_first[s];
-    for (std::uint32_t l = 0; l < k.slice_lanes[s]; ++l) {
-      out[3 * (v + l) + 0] = k.rest[3 * (v + l) + 0] + ax[l];
-      out[3 * (v + l) + 1] = k.rest[3 * (v + l) + 1] + ay[l];
-      out[3 * (v + l) + 2] = k.rest[3 * (v + l) + 2] + az[l];
-    }
+    w += kLanes * size * (e - b);
   }
 }
 
@@ -129,59 +139,123 @@ FACERELAY_AVX2 inline void interleave_xyz(__m256 x, __m256 y, __m256 z, __m256& 
   o2 = _mm256_blend_ps(_mm256_blend_ps(yp, zp, 0x92), xp, 0x24);
 }
 
-FACERELAY_AVX2 void compute_slices_avx2(const KernelView& k, const float* m, float* out) {
+/// One slice's x, y and z sums, 8 lanes each.
+struct Sums {
+  __m256 x, y, z;
+};
+
+FACERELAY_AVX2 inline Sums zero_sums() {
   const __m256 zero = _mm256_setzero_ps();
-  for (std::size_t s = 0; s < k.slice_count; ++s) {
-    // Two keys per step into two sets of accumulators: six independent FMA chains.
-    const std::uint32_t b = k.slice_begin[s], e = k.slice_begin[s + 1];
-    const std::uint16_t* key = k.slice_key + b;
-    const float* w = k.slice_weight + kLanes * b;
-    const std::uint32_t n = e - b;
-    __m256 ax = zero, ay = zero, az = zero, bx = zero, by = zero, bz = zero;
-    std::uint32_t j = 0;
+  return {zero, zero, zero};
+}
+
+/// A key's motion, each coordinate broadcast to 8 lanes.
+FACERELAY_AVX2 inline Sums broadcast_motion(const float* m, std::uint16_t key) {
+  const float* mk = m + 3 * static_cast<std::uint32_t>(key);
+  return {_mm256_broadcast_ss(mk + 0), _mm256_broadcast_ss(mk + 1), _mm256_broadcast_ss(mk + 2)};
+}
+
+/// a += w · b for the 8 weights at w.
+FACERELAY_AVX2 inline void add_key(Sums& a, const float* w, const Sums& b) {
+  const __m256 wv = _mm256_loadu_ps(w);
+  a.x = _mm256_fmadd_ps(wv, b.x, a.x);
+  a.y = _mm256_fmadd_ps(wv, b.y, a.y);
+  a.z = _mm256_fmadd_ps(wv, b.z, a.z);
+}
+
+FACERELAY_AVX2 inline Sums add_sums(const Sums& a, const Sums& b) {
+  return {_mm256_add_ps(a.x, b.x), _mm256_add_ps(a.y, b.y), _mm256_add_ps(a.z, b.z)};
+}
+
+/// out = rest + a for slice s's vertices.
+FACERELAY_AVX2 inline void store_slice(const KernelView& k, std::size_t s, const Sums& a,
+                                       float* out) {
+  const std::size_t v = k.slice_first[s];
+  const std::uint32_t lanes = k.slice_lanes[s];
+  if (lanes == kLanes) {
+    __m256 o0, o1, o2;
+    interleave_xyz(a.x, a.y, a.z, o0, o1, o2);
+    const float* r = k.rest + 3 * v;
+    float* o = out + 3 * v;
+    _mm256_storeu_ps(o + 0, _mm256_add_ps(_mm256_loadu_ps(r + 0), o0));
+    _mm256_storeu_ps(o + 8, _mm256_add_ps(_mm256_loadu_ps(r + 8), o1));
+    _mm256_storeu_ps(o + 16, _mm256_add_ps(_mm256_loadu_ps(r + 16), o2));
+  } else {
+    alignas(32) float tx[kLanes], ty[kLanes], tz[kLanes];
+    _mm256_store_ps(tx, a.x);
+    _mm256_store_ps(ty, a.y);
+    _mm256_store_ps(tz, a.z);
+    for (std::uint32_t l = 0; l < lanes; ++l) {
+      out[3 * (v + l) + 0] = k.rest[3 * (v + l) + 0] + tx[l];
+      out[3 * (v + l) + 1] = k.rest[3 * (v + l) + 1] + ty[l];
+      out[3 * (v + l) + 2] = k.rest[3 * (v + l) + 2] + tz[l];
+    }
+  }
+}
+
+/// A group of `size` slices (1 … 4) from slice s, key-major: each key's motion is broadcast
+/// once for all of them. The sums are named variables (an array would live in memory).
+/// Groups of one or two slices take two keys per step into two sets of sums, so at
+/// least six FMA chains are in flight; larger groups have nine or twelve with one.
+template <std::uint32_t kSize>
+FACERELAY_AVX2 void compute_group_avx2(const KernelView& k, std::size_t s, const std::uint16_t* key,
+                                       std::uint32_t n, const float* w, const float* m,
+                                       float* out) {
+  constexpr std::uint32_t stride = kLanes * kSize;  // floats per group key
+  Sums a0 = zero_sums(), a1 = zero_sums(), a2 = zero_sums(), a3 = zero_sums();
+  std::uint32_t j = 0;
+  if constexpr (kSize <= 2) {
+    // Two keys per step: slice 0 into a0 and a2, slice 1 into a1 and a3.
     for (; j + 2 <= n; j += 2) {
-      const __m256 w0 = _mm256_loadu_ps(w + kLanes * j);
-      const __m256 w1 = _mm256_loadu_ps(w + kLanes * (j + 1));
-      const float* m0 = m + 3 * static_cast<std::uint32_t>(key[j]);
-      const float* m1 = m + 3 * static_cast<std::uint32_t>(key[j + 1]);
-      ax = _mm256_fmadd_ps(w0, _mm256_broadcast_ss(m0 + 0), ax);
-      ay = _mm256_fmadd_ps(w0, _mm256_broadcast_ss(m0 + 1), ay);
-      az = _mm256_fmadd_ps(w0, _mm256_broadcast_ss(m0 + 2), az);
-      bx = _mm256_fmadd_ps(w1, _mm256_broadcast_ss(m1 + 0), bx);
-      by = _mm256_fmadd_ps(w1, _mm256_broadcast_ss(m1 + 1), by);
-      bz = _mm256_fmadd_ps(w1, _mm256_broadcast_ss(m1 + 2), bz);
+      const Sums b0 = broadcast_motion(m, key[j]);
+      add_key(a0, w + stride * j, b0);
+      if constexpr (kSize == 2) add_key(a1, w + stride * j + kLanes, b0);
+      const Sums b1 = broadcast_motion(m, key[j + 1]);
+      add_key(a2, w + stride * (j + 1), b1);
+      if constexpr (kSize == 2) add_key(a3, w + stride * (j + 1) + kLanes, b1);
     }
-    if (j < n) {
-      const __m256 w0 = _mm256_loadu_ps(w + kLanes * j);
-      const float* m0 = m + 3 * static_cast<std::uint32_t>(key[j]);
-      ax = _mm256_fmadd_ps(w0, _mm256_broadcast_ss(m0 + 0), ax);
-      ay = _mm256_fmadd_ps(w0, _mm256_broadcast_ss(m0 + 1), ay);
-      az = _mm256_fmadd_ps(w0, _mm256_broadcast_ss(m0 + 2), az);
+  }
+  for (; j < n; ++j) {
+    const Sums b = broadcast_motion(m, key[j]);
+    add_key(a0, w + stride * j, b);
+    if constexpr (kSize >= 2) add_key(a1, w + stride * j + kLanes, b);
+    if constexpr (kSize >= 3) add_key(a2, w + stride * j + 2 * kLanes, b);
+    if constexpr (kSize >= 4) add_key(a3, w + stride * j + 3 * kLanes, b);
+  }
+  if constexpr (kSize <= 2) {
+    store_slice(k, s, add_sums(a0, a2), out);
+    if constexpr (kSize == 2) store_slice(k, s + 1, add_sums(a1, a3), out);
+  } else {
+    store_slice(k, s, a0, out);
+    store_slice(k, s + 1, a1, out);
+    store_slice(k, s + 2, a2, out);
+    if constexpr (kSize == 4) store_slice(k, s + 3, a3, out);
+  }
+}
+
+FACERELAY_AVX2 void compute_slices_avx2(const KernelView& k, const float* m, float* out) {
+  std::size_t s = 0;  // the group's first slice
+  const float* w = k.slice_weight;
+  for (std::size_t g = 0; g < k.group_count; ++g) {
+    const std::uint32_t size = k.group_size[g];
+    const std::uint32_t b = k.group_begin[g], n = k.group_begin[g + 1] - b;
+    const std::uint16_t* key = k.slice_key + b;
+    switch (size) {
+      case 1:
+        compute_group_avx2<1>(k, s, key, n, w, m, out);
+        break;
+      case 2:
+        compute_group_avx2<2>(k, s, key, n, w, m, out);
+        break;
+      case 3:
+        compute_group_avx2<3>(k, s, key, n, w, m, out);
+        break;
+      default:
+        compute_group_avx2<4>(k, s, key, n, w, m, out);
+        break;
     }
-    ax = _mm256_add_ps(ax, bx);
-    ay = _mm256_add_ps(ay, by);
-    az = _mm256_add_ps(az, bz);
-    const std::size_t v = k.slice_first[s];
-    const std::uint32_t lanes = k.slice_lanes[s];
-    if (lanes == kLanes) {
-      __m256 o0, o1, o2;
-      interleave_xyz(ax, ay, az, o0, o1, o2);
-      const float* r = k.rest + 3 * v;
-      float* o = out + 3 * v;
-      _mm256_storeu_ps(o + 0, _mm256_add_ps(_mm256_loadu_ps(r + 0), o0));
-      _mm256_storeu_ps(o + 8, _mm256_add_ps(_mm256_loadu_ps(r + 8), o1));
-      _mm256_storeu_ps(o + 16, _mm256_add_ps(_mm256_loadu_ps(r + 16), o2));
-    } else {
-      alignas(32) float tx[kLanes], ty[kLanes], tz[kLanes];
-      _mm256_store_ps(tx, ax);
-      _mm256_store_ps(ty, ay);
-      _mm256_store_ps(tz, az);
-      for (std::uint32_t l = 0; l < lanes; ++l) {
-        out[3 * (v + l) + 0] = k.rest[3 * (v + l) + 0] + tx[l];
-        out[3 * (v + l) + 1] = k.rest[3 * (v + l) + 1] + ty[l];
-        out[3 * (v + l) + 2] = k.rest[3 * (v + l) + 2] + tz[l];
-      }
-    }
+    s += size;
+    w += kLanes * size * n;
   }
 }
 
@@ -259,6 +333,87 @@ bool cpu_has_avx2_fma() { return false; }
 
 /// A row's entries as (key, weight bits), for finding equal rows.
 using RowKey = std::vector<std::pair<std::uint16_t, std::uint32_t>>;
+
+/// Up to 8 consecutive compute rows and the sorted union of their keys.
+struct Slice {
+  std::uint32_t first;
+  std::uint32_t lanes;
+  std::vector<std::uint16_t> keys;
+};
+
+/// |a ∪ b| of two ascending key lists.
+std::size_t union_size(const std::vector<std::uint16_t>& a, const std::vector<std::uint16_t>& b) {
+  std::size_t n = 0, i = 0, j = 0;
+  while (i < a.size() && j < b.size()) {
+    const std::uint16_t x = a[i], y = b[j];
+    i += x <= y;
+    j += y <= x;
+    ++n;
+  }
+  return n + (a.size() - i) + (b.size() - j);
+}
+
+/// The relative time of one key of a group of 1 … kMaxGroup slices (the AVX2 kernel's, one
+/// slice's key = 1): the motion broadcasts are shared, the weight loads and FMAs are not.
+constexpr double kGroupKeyCost[kMaxGroup + 1] = {0.0, 1.0, 1.6, 2.1, 2.6};
+/// How many of the next slices (by key count) a group looks at for a partner.
+constexpr std::size_t kPartnerWindow = 64;
+
+/// The slices (indices) in groups of 1 … kMaxGroup, greedily: largest key sets first,
+/// each takes the partner among the next kPartnerWindow whose keys add the fewest to
+/// the group's, while the shared broadcasts save more than the partner's extra zero
+/// weights cost (kGroupKeyCost). Deterministic: ties go to the earlier slice.
+std::vector<std::vector<std::uint32_t>> group_slices(const std::vector<Slice>& slices) {
+  const std::size_t S = slices.size();
+  std::vector<std::uint32_t> order(S);
+  for (std::uint32_t i = 0; i < S; ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) {
+    return slices[a].keys.size() > slices[b].keys.size();
+  });
+  // The slices not yet in a group, as a doubly linked list over positions in `order`.
+  std::vector<std::size_t> next(S + 1), prev(S + 1);
+  for (std::size_t p = 0; p <= S; ++p) {
+    next[p] = p + 1;
+    prev[p] = p == 0 ? S : p - 1;
+  }
+  std::size_t head = 0;  // first position still free (S: none)
+  auto take = [&](std::size_t p) {
+    if (p == head) head = next[p];
+    if (prev[p] != S) next[prev[p]] = next[p];
+    if (next[p] < S) prev[next[p]] = prev[p];
+  };
+  std::vector<std::vector<std::uint32_t>> groups;
+  std::vector<std::uint16_t> keys, merged;
+  while (head < S) {
+    const std::size_t p = head;
+    take(p);
+    std::vector<std::uint32_t> group{order[p]};
+    keys = slices[order[p]].keys;
+    while (group.size() < kMaxGroup) {
+      std::size_t best = S, best_union = 0, seen = 0;
+      for (std::size_t q = head; q < S && seen < kPartnerWindow; q = next[q], ++seen) {
+        const std::size_t u = union_size(keys, slices[order[q]].keys);
+        if (best == S || u < best_union) {
+          best = q;
+          best_union = u;
+        }
+      }
+      if (best == S) break;
+      const std::size_t g = group.size();
+      const double alone = kGroupKeyCost[g] * static_cast<double>(keys.size()) +
+                           kGroupKeyCost[1] * static_cast<double>(slices[order[best]].keys.size());
+      if (kGroupKeyCost[g + 1] * static_cast<double>(best_union) >= alone) break;
+      take(best);
+      group.push_back(order[best]);
+      const std::vector<std::uint16_t>& add = slices[order[best]].keys;
+      merged.clear();
+      std::set_union(keys.begin(), keys.end(), add.begin(), add.end(), std::back_inserter(merged));
+      keys.swap(merged);
+    }
+    groups.push_back(std::move(group));
+  }
+  return groups;
+}
 
 }  // namespace
 
@@ -400,13 +555,7 @@ CompiledWeights::CompiledWeights(const WeightMatrix& W, std::span<const float> r
     v = end;
   }
 
-  struct Slice {
-    std::uint32_t first;
-    std::uint32_t lanes;
-    std::vector<std::uint16_t> keys;
-  };
   std::vector<Slice> slices;
-  slice_begin_.push_back(0);
   for (std::uint32_t v = 0; v < V;) {
     std::uint32_t end = v + 1;
     while (end < V && same_run(v, end)) ++end;
@@ -437,25 +586,48 @@ CompiledWeights::CompiledWeights(const WeightMatrix& W, std::span<const float> r
     runs_.push_back(run);
     v = end;
   }
-  // Slices in order of key count (then vertex), so the key loop's trip count repeats
-  // and its exit branch predicts; each writes its own 8 vertices, so order is free.
-  std::stable_sort(slices.begin(), slices.end(),
-                   [](const Slice& a, const Slice& b) { return a.keys.size() < b.keys.size(); });
-  for (const Slice& slice : slices) {
-    const std::size_t base = slice_key_.size();
-    slice_first_.push_back(slice.first);
-    slice_lanes_.push_back(static_cast<std::uint8_t>(slice.lanes));
-    slice_key_.insert(slice_key_.end(), slice.keys.begin(), slice.keys.end());
-    slice_weight_.resize(kLanes * slice_key_.size(), 0.0f);
-    for (std::uint32_t l = 0; l < slice.lanes; ++l) {
-      const std::uint32_t row = slice.first + l;
-      for (std::uint32_t i = W.row_offsets[row]; i < W.row_offsets[row + 1]; ++i) {
-        const auto at = std::lower_bound(slice.keys.begin(), slice.keys.end(), W.key[i]);
-        const std::size_t j = base + static_cast<std::size_t>(at - slice.keys.begin());
-        slice_weight_[kLanes * j + l] += W.weight[i];
+  // Groups in order of size and key count (then their first slice), so the dispatch on
+  // the size and the key loop's trip count repeat and their branches predict; each slice
+  // writes its own vertices, so the order is free.
+  std::vector<std::vector<std::uint32_t>> groups = group_slices(slices);
+  std::vector<std::vector<std::uint16_t>> group_keys(groups.size());
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    for (std::uint32_t i : groups[g]) {
+      const std::vector<std::uint16_t>& add = slices[i].keys;
+      std::vector<std::uint16_t> merged;
+      std::set_union(group_keys[g].begin(), group_keys[g].end(), add.begin(), add.end(),
+                     std::back_inserter(merged));
+      group_keys[g].swap(merged);
+    }
+  }
+  std::vector<std::size_t> group_order(groups.size());
+  for (std::size_t g = 0; g < groups.size(); ++g) group_order[g] = g;
+  std::stable_sort(group_order.begin(), group_order.end(), [&](std::size_t a, std::size_t b) {
+    if (groups[a].size() != groups[b].size()) return groups[a].size() < groups[b].size();
+    return group_keys[a].size() < group_keys[b].size();
+  });
+  group_begin_.push_back(0);
+  for (std::size_t g : group_order) {
+    const std::vector<std::uint16_t>& keys = group_keys[g];
+    const std::size_t size = groups[g].size();
+    const std::size_t base = slice_weight_.size();
+    group_size_.push_back(static_cast<std::uint8_t>(size));
+    slice_key_.insert(slice_key_.end(), keys.begin(), keys.end());
+    slice_weight_.resize(base + kLanes * size * keys.size(), 0.0f);
+    for (std::size_t i = 0; i < size; ++i) {
+      const Slice& slice = slices[groups[g][i]];
+      slice_first_.push_back(slice.first);
+      slice_lanes_.push_back(static_cast<std::uint8_t>(slice.lanes));
+      for (std::uint32_t l = 0; l < slice.lanes; ++l) {
+        const std::uint32_t row = slice.first + l;
+        for (std::uint32_t e = W.row_offsets[row]; e < W.row_offsets[row + 1]; ++e) {
+          const auto at = std::lower_bound(keys.begin(), keys.end(), W.key[e]);
+          const std::size_t j = static_cast<std::size_t>(at - keys.begin());
+          slice_weight_[base + kLanes * (size * j + i) + l] += W.weight[e];
+        }
       }
     }
-    slice_begin_.push_back(static_cast<std::uint32_t>(slice_key_.size()));
+    group_begin_.push_back(static_cast<std::uint32_t>(slice_key_.size()));
   }
   rest_.push_back(0.0f);  // a copy's 16-byte load of the last vertex's rest stays in bounds
 }
@@ -465,10 +637,11 @@ void CompiledWeights::apply(std::span<const float> motion, std::span<float> out)
                      rest_.data(),
                      runs_.data(),
                      runs_.size(),
-                     slice_first_.size(),
+                     group_size_.size(),
                      slice_first_.data(),
                      slice_lanes_.data(),
-                     slice_begin_.data(),
+                     group_size_.data(),
+                     group_begin_.data(),
                      slice_key_.data(),
                      slice_weight_.data(),
                      copy_source_.data()};
@@ -488,8 +661,9 @@ CompiledWeights::Stats CompiledWeights::stats() const {
     if (run.kind == RunKind::constant) s.constant_vertices += run.count;
     if (run.kind == RunKind::copy) s.copy_vertices += run.count;
   }
-  s.slices = static_cast<std::uint32_t>(slice_begin_.size() - 1);
-  s.slice_keys = static_cast<std::uint32_t>(slice_key_.size());
+  s.slices = static_cast<std::uint32_t>(slice_first_.size());
+  s.groups = static_cast<std::uint32_t>(group_size_.size());
+  s.slice_keys = static_cast<std::uint32_t>(slice_weight_.size() / kLanes);
   s.runs = static_cast<std::uint32_t>(runs_.size());
   return s;
 }
@@ -497,10 +671,10 @@ CompiledWeights::Stats CompiledWeights::stats() const {
 std::size_t CompiledWeights::touched_bytes() const {
   const Stats s = stats();
   const std::size_t vertex = 3 * sizeof(float);
-  return runs_.size() * sizeof(Run) + slice_begin_.size() * sizeof(std::uint32_t) +
-         slice_first_.size() * sizeof(std::uint32_t) + slice_lanes_.size() +
-         slice_key_.size() * sizeof(std::uint16_t) + slice_weight_.size() * sizeof(float) +
-         copy_source_.size() * sizeof(std::uint32_t) +
+  return runs_.size() * sizeof(Run) + group_size_.size() +
+         group_begin_.size() * sizeof(std::uint32_t) + slice_first_.size() * sizeof(std::uint32_t) +
+         slice_lanes_.size() + slice_key_.size() * sizeof(std::uint16_t) +
+         slice_weight_.size() * sizeof(float) + copy_source_.size() * sizeof(std::uint32_t) +
          (s.compute_vertices + s.constant_vertices) * vertex  // rest read
          + 3 * s.copy_vertices * vertex  // a copy reads its rest, its source's rest and output
          + cols_ * vertex                // motion read

@@ -56,12 +56,18 @@ enum class KernelIsa : std::uint8_t {
 /// vertex order, of one kind each:
 ///
 ///   - compute: slices of 8 consecutive vertices (SELL-8 without σ-sorting, since the
-///     output order is fixed): each slice holds the sorted union of its rows' key
-///     points, and for each of those keys its 8 weights contiguously (zero where a row
-///     lacks the key), so one vector load feeds 8 lanes; three accumulators (x, y, z)
-///     take `w · broadcast(motion[key])` per key (two keys per step into two sets,
-///     summed at the end), are transposed to x y z per vertex and added to the rest
-///     positions. Slices run in order of key count, so the key loop's trip count repeats;
+///     output order is fixed), run in groups of 1 to 4 slices with nearly the same key
+///     points (anywhere in the mesh: each slice writes only its own vertices). A group
+///     holds the sorted union of its rows' key points, and for each of those keys 8
+///     weights per slice contiguously (zero where a row lacks the key), so one vector
+///     load feeds 8 lanes and one broadcast of a key's motion feeds every slice of the
+///     group (the broadcasts, not the multiplies, bound the kernel); three accumulators
+///     (x, y, z) per slice take `w · broadcast(motion[key])` per key (groups of one or
+///     two slices: two keys per step into two sets, summed at the end), are transposed
+///     to x y z per vertex and added to the rest positions. Slices are grouped greedily
+///     (largest key sets first) where a partner's extra zero weights cost less than the
+///     broadcasts it shares; groups run in order of size and key count, so the key
+///     loop's trip count repeats;
 ///   - constant: every row is empty, or the same single key with the same weight (the
 ///     teeth, gums and eyeballs of the ICT head): `out = rest + w · motion[key]` (or a
 ///     copy of the rest) streamed 8 vertices at a time;
@@ -71,8 +77,9 @@ enum class KernelIsa : std::uint8_t {
 ///
 /// Runs shorter than 8 vertices of the constant or copy kind are folded into compute.
 ///
-/// Numerics: compute rows sum their keys in ascending key order (generic) or as two
-/// interleaved partial sums with FMA (avx2_fma), then add the rest position; constant rows round
+/// Numerics: compute rows sum their group's keys in ascending key order (generic) or with
+/// FMA as two interleaved partial sums (groups of one or two slices) or one (larger groups)
+/// (avx2_fma), then add the rest position (a zero weight adds an exact zero); constant rows round
 /// exactly as apply_weights does. Against the exact (double) value, every coordinate is within
 /// `(n_v + 4) · 2⁻²⁴ · (|rest[v]| + |rest[s]| + |rest[v] − rest[s]| + Σ_k |W(v,k)| |motion[k]|)`
 /// (n_v the row's entries, s the copied row's vertex, s = v for other rows), which is
@@ -83,7 +90,7 @@ class CompiledWeights {
  public:
   CompiledWeights() = default;
   /// Compiles W for the rest positions `rest` (3·#V floats, x y z per vertex).
-  /// 	hrow InvalidInputError when rest.size() != 3 · W.rows or W is malformed
+  /// \throw InvalidInputError when rest.size() != 3 · W.rows or W is malformed
   ///        (row offsets not increasing, a key not below W.cols).
   CompiledWeights(const WeightMatrix& W, std::span<const float> rest,
                   KernelIsa isa = KernelIsa::best);
@@ -101,7 +108,7 @@ class CompiledWeights {
   KernelIsa isa() const { return isa_; }
 
   /// Bytes one apply reads and writes: the compiled arrays it reads (run table, slice
-  /// offsets, keys, padded weights, copy sources), the rest positions it reads (a
+  /// and group tables, keys, padded weights, copy sources), the rest positions it reads (a
   /// copy's own and its source's), the earlier outputs the copies read, the motion, and
   /// the output it writes.
   /// Padding counts. The figure a memcpy baseline should move (half read, half written).
@@ -113,7 +120,8 @@ class CompiledWeights {
     std::uint32_t constant_vertices = 0;
     std::uint32_t copy_vertices = 0;
     std::uint32_t slices = 0;
-    std::uint32_t slice_keys = 0;  ///< Σ over slices of its key count (8 weights each)
+    std::uint32_t groups = 0;      ///< groups of slices that share one key list
+    std::uint32_t slice_keys = 0;  ///< Σ over slices of its group's key count (8 weights each)
     std::uint32_t runs = 0;
   };
   Stats stats() const;
@@ -134,11 +142,12 @@ class CompiledWeights {
   KernelIsa isa_ = KernelIsa::generic;
   std::vector<float> rest_;                 ///< 3·#V + 1: the rest positions, padded
   std::vector<Run> runs_;                   ///< in vertex order, covering 0 … #V − 1
-  std::vector<std::uint32_t> slice_first_;  ///< #slices: first vertex (slices by key count)
+  std::vector<std::uint32_t> slice_first_;  ///< #slices: first vertex, a group's slices in a row
   std::vector<std::uint8_t> slice_lanes_;   ///< #slices: vertices, 8 but at a run's end
-  std::vector<std::uint32_t> slice_begin_;  ///< #slices + 1 offsets into slice_key_
-  std::vector<std::uint16_t> slice_key_;    ///< each slice's keys, ascending
-  std::vector<float> slice_weight_;         ///< 8 per slice key: lane l = row first + l
+  std::vector<std::uint8_t> group_size_;    ///< #groups: its slices, 1 … 4 (groups by size, keys)
+  std::vector<std::uint32_t> group_begin_;  ///< #groups + 1 offsets into slice_key_
+  std::vector<std::uint16_t> slice_key_;    ///< each group's keys (its slices' union), ascending
+  std::vector<float> slice_weight_;         ///< per group key, 8 per slice: lane l = row first + l
   std::vector<std::uint32_t> copy_source_;  ///< #copies: the vertex whose motion is copied
 };
 
