@@ -39,6 +39,7 @@ struct KernelView {
   const std::uint32_t* group_begin;
   const std::uint16_t* slice_key;
   const float* slice_weight;
+  const float* slice_rest;
   const std::uint32_t* copy_source;
 };
 
@@ -51,7 +52,13 @@ void compute_slices_generic(const KernelView& k, const float* m, float* out) {
     const std::uint32_t size = k.group_size[g];
     const std::uint32_t b = k.group_begin[g], e = k.group_begin[g + 1];
     for (std::uint32_t i = 0; i < size; ++i, ++s) {
-      float ax[kLanes] = {}, ay[kLanes] = {}, az[kLanes] = {};
+      float ax[kLanes], ay[kLanes], az[kLanes];
+      const float* r = k.slice_rest + 3 * kLanes * s;
+      for (std::uint32_t l = 0; l < kLanes; ++l) {
+        ax[l] = r[l];
+        ay[l] = r[kLanes + l];
+        az[l] = r[2 * kLanes + l];
+      }
       for (std::uint32_t j = b; j < e; ++j) {
         const float* wj = w + kLanes * (size * (j - b) + i);
         const float* mk = m + 3 * static_cast<std::uint32_t>(k.slice_key[j]);
@@ -64,9 +71,9 @@ void compute_slices_generic(const KernelView& k, const float* m, float* out) {
       }
       const std::size_t v = k.slice_first[s];
       for (std::uint32_t l = 0; l < k.slice_lanes[s]; ++l) {
-        out[3 * (v + l) + 0] = k.rest[3 * (v + l) + 0] + ax[l];
-        out[3 * (v + l) + 1] = k.rest[3 * (v + l) + 1] + ay[l];
-        out[3 * (v + l) + 2] = k.rest[3 * (v + l) + 2] + az[l];
+        out[3 * (v + l) + 0] = ax[l];
+        out[3 * (v + l) + 1] = ay[l];
+        out[3 * (v + l) + 2] = az[l];
       }
     }
     w += kLanes * size * (e - b);
@@ -149,6 +156,12 @@ FACERELAY_AVX2 inline Sums zero_sums() {
   return {zero, zero, zero};
 }
 
+/// Slice s's rest positions, the sums' start.
+FACERELAY_AVX2 inline Sums rest_sums(const KernelView& k, std::size_t s) {
+  const float* r = k.slice_rest + 3 * kLanes * s;
+  return {_mm256_loadu_ps(r), _mm256_loadu_ps(r + kLanes), _mm256_loadu_ps(r + 2 * kLanes)};
+}
+
 /// A key's motion, each coordinate broadcast to 8 lanes.
 FACERELAY_AVX2 inline Sums broadcast_motion(const float* m, std::uint16_t key) {
   const float* mk = m + 3 * static_cast<std::uint32_t>(key);
@@ -167,28 +180,27 @@ FACERELAY_AVX2 inline Sums add_sums(const Sums& a, const Sums& b) {
   return {_mm256_add_ps(a.x, b.x), _mm256_add_ps(a.y, b.y), _mm256_add_ps(a.z, b.z)};
 }
 
-/// out = rest + a for slice s's vertices.
+/// Slice s's vertices from its sums (rest positions included).
 FACERELAY_AVX2 inline void store_slice(const KernelView& k, std::size_t s, const Sums& a,
                                        float* out) {
   const std::size_t v = k.slice_first[s];
   const std::uint32_t lanes = k.slice_lanes[s];
+  float* o = out + 3 * v;
   if (lanes == kLanes) {
     __m256 o0, o1, o2;
     interleave_xyz(a.x, a.y, a.z, o0, o1, o2);
-    const float* r = k.rest + 3 * v;
-    float* o = out + 3 * v;
-    _mm256_storeu_ps(o + 0, _mm256_add_ps(_mm256_loadu_ps(r + 0), o0));
-    _mm256_storeu_ps(o + 8, _mm256_add_ps(_mm256_loadu_ps(r + 8), o1));
-    _mm256_storeu_ps(o + 16, _mm256_add_ps(_mm256_loadu_ps(r + 16), o2));
+    _mm256_storeu_ps(o + 0, o0);
+    _mm256_storeu_ps(o + 8, o1);
+    _mm256_storeu_ps(o + 16, o2);
   } else {
-    alignas(32) float tx[kLanes], ty[kLanes], tz[kLanes];
-    _mm256_store_ps(tx, a.x);
-    _mm256_store_ps(ty, a.y);
-    _mm256_store_ps(tz, a.z);
+    alignas(32) float t[3 * kLanes];
+    _mm256_store_ps(t, a.x);
+    _mm256_store_ps(t + kLanes, a.y);
+    _mm256_store_ps(t + 2 * kLanes, a.z);
     for (std::uint32_t l = 0; l < lanes; ++l) {
-      out[3 * (v + l) + 0] = k.rest[3 * (v + l) + 0] + tx[l];
-      out[3 * (v + l) + 1] = k.rest[3 * (v + l) + 1] + ty[l];
-      out[3 * (v + l) + 2] = k.rest[3 * (v + l) + 2] + tz[l];
+      o[3 * l + 0] = t[l];
+      o[3 * l + 1] = t[kLanes + l];
+      o[3 * l + 2] = t[2 * kLanes + l];
     }
   }
 }
@@ -202,7 +214,11 @@ FACERELAY_AVX2 void compute_group_avx2(const KernelView& k, std::size_t s, const
                                        std::uint32_t n, const float* w, const float* m,
                                        float* out) {
   constexpr std::uint32_t stride = kLanes * kSize;  // floats per group key
-  Sums a0 = zero_sums(), a1 = zero_sums(), a2 = zero_sums(), a3 = zero_sums();
+  // Each slice's first set of sums starts at its rest positions (the second, at zero).
+  Sums a0 = rest_sums(k, s), a1 = zero_sums(), a2 = zero_sums(), a3 = zero_sums();
+  if constexpr (kSize >= 2) a1 = rest_sums(k, s + 1);
+  if constexpr (kSize >= 3) a2 = rest_sums(k, s + 2);
+  if constexpr (kSize >= 4) a3 = rest_sums(k, s + 3);
   std::uint32_t j = 0;
   if constexpr (kSize <= 2) {
     // Two keys per step: slice 0 into a0 and a2, slice 1 into a1 and a3.
@@ -618,6 +634,12 @@ CompiledWeights::CompiledWeights(const WeightMatrix& W, std::span<const float> r
       const Slice& slice = slices[groups[g][i]];
       slice_first_.push_back(slice.first);
       slice_lanes_.push_back(static_cast<std::uint8_t>(slice.lanes));
+      const std::size_t r = slice_rest_.size();
+      slice_rest_.resize(r + 3 * kLanes, 0.0f);
+      for (std::uint32_t l = 0; l < slice.lanes; ++l) {
+        for (std::uint32_t c = 0; c < 3; ++c)
+          slice_rest_[r + kLanes * c + l] = rest[3 * static_cast<std::size_t>(slice.first + l) + c];
+      }
       for (std::uint32_t l = 0; l < slice.lanes; ++l) {
         const std::uint32_t row = slice.first + l;
         for (std::uint32_t e = W.row_offsets[row]; e < W.row_offsets[row + 1]; ++e) {
@@ -644,6 +666,7 @@ void CompiledWeights::apply(std::span<const float> motion, std::span<float> out)
                      group_begin_.data(),
                      slice_key_.data(),
                      slice_weight_.data(),
+                     slice_rest_.data(),
                      copy_source_.data()};
 #if FACERELAY_HAS_AVX2_PATH
   if (isa_ == KernelIsa::avx2_fma) {
@@ -674,8 +697,9 @@ std::size_t CompiledWeights::touched_bytes() const {
   return runs_.size() * sizeof(Run) + group_size_.size() +
          group_begin_.size() * sizeof(std::uint32_t) + slice_first_.size() * sizeof(std::uint32_t) +
          slice_lanes_.size() + slice_key_.size() * sizeof(std::uint16_t) +
-         slice_weight_.size() * sizeof(float) + copy_source_.size() * sizeof(std::uint32_t) +
-         (s.compute_vertices + s.constant_vertices) * vertex  // rest read
+         slice_weight_.size() * sizeof(float) + slice_rest_.size() * sizeof(float) +
+         copy_source_.size() * sizeof(std::uint32_t) +
+         s.constant_vertices * vertex    // rest read (compute rows read slice_rest_)
          + 3 * s.copy_vertices * vertex  // a copy reads its rest, its source's rest and output
          + cols_ * vertex                // motion read
          + static_cast<std::size_t>(rows_) * vertex;  // output written

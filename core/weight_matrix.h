@@ -62,9 +62,10 @@ enum class KernelIsa : std::uint8_t {
 ///     weights per slice contiguously (zero where a row lacks the key), so one vector
 ///     load feeds 8 lanes and one broadcast of a key's motion feeds every slice of the
 ///     group (the broadcasts, not the multiplies, bound the kernel); three accumulators
-///     (x, y, z) per slice take `w · broadcast(motion[key])` per key (groups of one or
-///     two slices: two keys per step into two sets, summed at the end), are transposed
-///     to x y z per vertex and added to the rest positions. Slices are grouped greedily
+///     (x, y, z) per slice start at its rest positions (stored per slice, x y z of 8
+///     lanes) and take `w · broadcast(motion[key])` per key (groups of one or two
+///     slices: two keys per step into two sets, summed at the end), and are transposed
+///     to x y z per vertex. Slices are grouped greedily
 ///     (largest key sets first) where a partner's extra zero weights cost less than the
 ///     broadcasts it shares; groups run in order of size and key count, so the key
 ///     loop's trip count repeats;
@@ -77,10 +78,12 @@ enum class KernelIsa : std::uint8_t {
 ///
 /// Runs shorter than 8 vertices of the constant or copy kind are folded into compute.
 ///
-/// Numerics: compute rows sum their group's keys in ascending key order (generic) or with
-/// FMA as two interleaved partial sums (groups of one or two slices) or one (larger groups)
-/// (avx2_fma), then add the rest position (a zero weight adds an exact zero); constant rows round
-/// exactly as apply_weights does. Against the exact (double) value, every coordinate is within
+/// Numerics: compute rows add their group's keys to the rest position in ascending key
+/// order (generic, as apply_weights does) or with FMA as two interleaved partial sums, one
+/// from the rest position and one from zero, added at the end (groups of one or two
+/// slices), or one from the rest position (larger groups) (avx2_fma); a zero weight adds
+/// an exact zero. Constant rows round exactly as apply_weights does. Against the exact
+/// (double) value, every coordinate is within
 /// `(n_v + 4) · 2⁻²⁴ · (|rest[v]| + |rest[s]| + |rest[v] − rest[s]| + Σ_k |W(v,k)| |motion[k]|)`
 /// (n_v the row's entries, s the copied row's vertex, s = v for other rows), which is
 /// the float rounding bound of the CSR kernel with room for the copy's two extra
@@ -108,10 +111,10 @@ class CompiledWeights {
   KernelIsa isa() const { return isa_; }
 
   /// Bytes one apply reads and writes: the compiled arrays it reads (run table, slice
-  /// and group tables, keys, padded weights, copy sources), the rest positions it reads (a
-  /// copy's own and its source's), the earlier outputs the copies read, the motion, and
-  /// the output it writes.
-  /// Padding counts. The figure a memcpy baseline should move (half read, half written).
+  /// and group tables, keys, padded weights, the compute slices' rest positions, copy
+  /// sources), the rest positions it reads (constant rows', a copy's own and its source's), the
+  /// earlier outputs the copies read, the motion, and the output it writes. Padding counts. The
+  /// figure a memcpy baseline should move (half read, half written).
   std::size_t touched_bytes() const;
 
   /// Counts per kind, for tests and benchmarks.
@@ -140,14 +143,15 @@ class CompiledWeights {
   std::uint32_t rows_ = 0;
   std::uint32_t cols_ = 0;
   KernelIsa isa_ = KernelIsa::generic;
-  std::vector<float> rest_;                 ///< 3·#V + 1: the rest positions, padded
-  std::vector<Run> runs_;                   ///< in vertex order, covering 0 … #V − 1
+  std::vector<float> rest_;  ///< 3·#V + 1: the rest positions, padded (constant and copy rows)
+  std::vector<Run> runs_;    ///< in vertex order, covering 0 … #V − 1
   std::vector<std::uint32_t> slice_first_;  ///< #slices: first vertex, a group's slices in a row
   std::vector<std::uint8_t> slice_lanes_;   ///< #slices: vertices, 8 but at a run's end
   std::vector<std::uint8_t> group_size_;    ///< #groups: its slices, 1 … 4 (groups by size, keys)
   std::vector<std::uint32_t> group_begin_;  ///< #groups + 1 offsets into slice_key_
   std::vector<std::uint16_t> slice_key_;    ///< each group's keys (its slices' union), ascending
   std::vector<float> slice_weight_;         ///< per group key, 8 per slice: lane l = row first + l
+  std::vector<float> slice_rest_;  ///< 24 per slice: rest x, y, z of its 8 lanes (0 past its end)
   std::vector<std::uint32_t> copy_source_;  ///< #copies: the vertex whose motion is copied
 };
 
