@@ -142,7 +142,7 @@ void ExampleCorrection::check(const std::string& what, std::uint32_t rig_vertice
   const auto fail = [&](const std::string& detail) {
     throw InvalidInputError(what + ": example correction: " + detail);
   };
-  if (rank == 0) {
+  if (rank == 0 && marker_model.empty()) {
     if (marker_count != 0 || !projection.empty() || !runs.empty() || !basis.empty()) {
       fail("rank 0 with data");
     }
@@ -174,6 +174,12 @@ void ExampleCorrection::check(const std::string& what, std::uint32_t rig_vertice
   const auto finite = [](const std::vector<float>& v) {
     return std::all_of(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
   };
+  const std::size_t coordinates = 3 * static_cast<std::size_t>(marker_count);
+  if (marker_model.size() != coordinates * coordinates) {
+    fail("marker model of " + std::to_string(marker_model.size()) + " values, want " +
+         std::to_string(coordinates * coordinates));
+  }
+  if (!finite(marker_model)) fail("a marker model value is not finite");
   if (!finite(projection)) fail("a projection value is not finite");
   if (!finite(basis)) fail("a basis value is not finite");
 }
@@ -277,7 +283,16 @@ ExampleCorrection fit_example_correction(const WeightMatrix& W,
   out.example_count = static_cast<std::uint32_t>(E);
   out.ridge = options.ridge;
   out.training_error_without = std::sqrt(R.squaredNorm() / std::max(example_energy, 1e-300));
-  if (r == 0) {  // W reproduces every example exactly: nothing to correct
+  out.marker_count = static_cast<std::uint32_t>(K);
+  const Eigen::MatrixXd Pi = M * P;  // 3K × 3K
+  out.marker_model.resize(9 * K * K);
+  for (std::size_t i = 0; i < 3 * K; ++i) {
+    for (std::size_t j = 0; j < 3 * K; ++j) {
+      out.marker_model[i * 3 * K + j] =
+          static_cast<float>(Pi(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)));
+    }
+  }
+  if (r == 0) {  // W reproduces every example exactly: no vertex to correct
     out.training_error_with = out.training_error_without;
     return out;
   }
@@ -303,7 +318,6 @@ ExampleCorrection fit_example_correction(const WeightMatrix& W,
   }
 
   out.rank = static_cast<std::uint32_t>(r);
-  out.marker_count = static_cast<std::uint32_t>(K);
   out.projection.resize(static_cast<std::size_t>(r) * 3 * K);
   for (Eigen::Index j = 0; j < r; ++j) {
     for (std::size_t i = 0; i < 3 * K; ++i) {

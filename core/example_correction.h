@@ -55,11 +55,17 @@ struct ExampleCorrection {
   /// Output coordinates per basis block.
   static constexpr std::uint32_t block_rows = 32;
 
-  std::uint32_t rank = 0;          ///< r; 0 for no correction (every other field empty)
+  std::uint32_t rank = 0;          ///< r; 0 for no vertex correction (projection, runs and
+                                   ///< basis empty; the marker model may remain)
   std::uint32_t marker_count = 0;  ///< #K: the projection has 3·#K columns
   std::vector<float> projection;   ///< r × 3·#K, row-major: z = Q · m1
   std::vector<Run> runs;           ///< ascending, disjoint, non-empty
   std::vector<float> basis;        ///< Σ_runs ⌈3·count / 32⌉ blocks of r × 32 floats
+  /// Π = M P, 3·#K × 3·#K row-major: the part of a marker motion the examples explain,
+  /// Π m = the markers' motion of the ridge-fitted example weights P m. The runtime's
+  /// expression-aware head fit predicts the markers' expression motion with it, so
+  /// that markers moved by an expression do not pass for head motion.
+  std::vector<float> marker_model;
 
   // What the fit measured (reported by the tools; not read by the kernel).
   std::uint32_t example_count = 0;  ///< #E examples fitted
@@ -92,7 +98,8 @@ struct ExampleCorrection {
 
   /// Checks the sizes and values every consumer relies on against a rig of
   /// `vertex_count` vertices and `marker_count` markers: runs ascending, disjoint, within
-  /// the vertices; projection r × 3·#K and basis the runs' blocks; every value finite.
+  /// the vertices; projection r × 3·#K, basis the runs' blocks and the marker model
+  /// 3·#K × 3·#K; every value finite.
   /// \throw InvalidInputError naming `what` and the broken field.
   void check(const std::string& what, std::uint32_t vertex_count,
              std::uint32_t marker_count) const;

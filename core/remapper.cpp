@@ -1,5 +1,8 @@
 #include "core/remapper.h"
 
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -38,7 +41,19 @@ Remapper::Remapper(std::shared_ptr<const Rig> rig, const RemapperOptions& option
                             std::to_string(rig_->rigid_markers.size()) +
                             " rigid markers, at least 3 are needed for the head pose");
   }
+  if (options_.head_fit_passes < 0) {
+    throw InvalidInputError("Remapper: head_fit_passes " +
+                            std::to_string(options_.head_fit_passes) + " (want 0 or more)");
+  }
   kernel_ = CompiledWeights(rig_->W, rig_->rest);
+  const std::vector<float>& model = rig_->correction.marker_model;
+  if (options_.expression_aware_head_fit && !model.empty() && options_.head_fit_passes > 0) {
+    const auto n = static_cast<Eigen::Index>(3 * rig_->marker_count());
+    marker_model_ =
+        Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+            model.data(), n, n)
+            .cast<double>();
+  }
 }
 
 void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
@@ -85,7 +100,36 @@ void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
   }
   const double floor = 1e-9 * rms_radius(rig.key_rest);
 
+  // The expression-aware head fit's pose update G (see apply_frame), about the neutral's
+  // centroid; left empty (no refinement) when the examples can mimic a rigid motion.
+  Eigen::Matrix<double, 6, Eigen::Dynamic> G;
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  if (marker_model_.size() > 0) {
+    for (const Eigen::Vector3d& p : n) centroid += p;
+    centroid /= static_cast<double>(K);
+    const auto rows = static_cast<Eigen::Index>(3 * K);
+    Eigen::Matrix<double, Eigen::Dynamic, 6> B(rows, 6);
+    for (std::size_t k = 0; k < K; ++k) {
+      const Eigen::Vector3d a = n[k] - centroid;
+      Eigen::Matrix3d cross;
+      cross << 0.0, -a.z(), a.y(), a.z(), 0.0, -a.x(), -a.y(), a.x(), 0.0;
+      B.block<3, 3>(static_cast<Eigen::Index>(3 * k), 0) = -cross;
+      B.block<3, 3>(static_cast<Eigen::Index>(3 * k), 3) = Eigen::Matrix3d::Identity();
+    }
+    const Eigen::MatrixXd residual =
+        Eigen::MatrixXd::Identity(rows, rows) - marker_model_;  // I − Π
+    const Eigen::Matrix<double, 6, Eigen::Dynamic> BtZ = B.transpose() * residual;
+    const Eigen::Matrix<double, 6, 6> normal = BtZ * B;
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eigen(
+        0.5 * (normal + normal.transpose()));
+    if (eigen.eigenvalues()[0] > 1e-6 * eigen.eigenvalues()[5]) {
+      G = normal.ldlt().solve(BtZ);
+    }
+  }
+
   neutral_ = std::move(n);
+  pose_update_ = std::move(G);
+  centroid_ = centroid;
   R_ = std::move(R);
   stabilizer_.emplace(std::move(stabilizer));
   filler_.emplace(std::move(filler));
@@ -94,6 +138,9 @@ void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
   valid_.assign(K, 0);
   motion_.assign(3 * K, 0.0f);
   correction_z_.assign(rig_->correction.rank, 0.0f);
+  captured_.assign(K, Eigen::Vector3d::Zero());
+  fit_motion_.setZero(static_cast<Eigen::Index>(3 * K));
+  explained_.setZero(static_cast<Eigen::Index>(3 * K));
 }
 
 FrameResult Remapper::apply(std::span<const Eigen::Vector3d> markers,
@@ -147,8 +194,51 @@ FrameResult Remapper::apply_frame(std::span<const std::uint8_t> validity, std::s
   FrameResult result;
   result.head_pose = stabilizer_->stabilize(frame_, valid_);
   result.head_fit_ok = stabilizer_->last_fit_succeeded();
+  const bool refine = pose_update_.size() > 0 && result.head_fit_ok;
+  if (refine) captured_.assign(frame_.begin(), frame_.end());
   stabilizer_->to_head_frame(frame_, frame_);
   result.filled = static_cast<int>(filler_->fill(frame_, valid_));
+  if (refine) {
+    // Joint head pose and expression fit (Gauss–Newton on the small rigid increment of
+    // the head frame): the head-frame motion d = y − n is modelled as
+    //   d ≈ B p + M w,  B_k = [−[n_k − c]× | I], p = (ω, τ),
+    // with the expressions' part M w of ridge P and projector Π = M P; eliminating w
+    // gives p = G d, G = (Bᵀ(I − Π)B)⁻¹ Bᵀ(I − Π) (made by calibrate). Each pass moves
+    // the head frame by p and, for the markers that are missing, takes the model's
+    // prediction n + Π d in place of the neighbour fill.
+    Eigen::Matrix3d R = result.head_pose.R;
+    Eigen::Vector3d t = result.head_pose.t;
+    for (int pass = 0; pass < options_.head_fit_passes; ++pass) {
+      for (std::size_t k = 0; k < K; ++k) {
+        fit_motion_.segment<3>(static_cast<Eigen::Index>(3 * k)) = frame_[k] - neutral_[k];
+      }
+      const Vector6d p = pose_update_ * fit_motion_;
+      const Eigen::Vector3d omega = p.head<3>();
+      const double angle = omega.norm();
+      const Eigen::Matrix3d dR =
+          angle > 0.0 ? Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix()
+                      : Eigen::Matrix3d::Identity();
+      // y = c + dR (q − c) + τ in the old head frame: x = R y + t.
+      const Eigen::Vector3d dt = centroid_ + p.tail<3>() - dR * centroid_;
+      t = R * dt + t;
+      R = R * dR;
+      for (std::size_t k = 0; k < K; ++k) {
+        if (valid_[k]) frame_[k] = R.transpose() * (captured_[k] - t);
+      }
+      for (std::size_t k = 0; k < K; ++k) {
+        fit_motion_.segment<3>(static_cast<Eigen::Index>(3 * k)) = frame_[k] - neutral_[k];
+      }
+      explained_.noalias() = marker_model_ * fit_motion_;
+      for (std::size_t k = 0; k < K; ++k) {
+        if (!valid_[k]) {
+          frame_[k] = neutral_[k] + explained_.segment<3>(static_cast<Eigen::Index>(3 * k));
+        }
+      }
+    }
+    result.head_pose.R = R;
+    result.head_pose.t = t;
+  }
+
 
   for (std::size_t k = 0; k < K; ++k) {
     Eigen::Vector3d m = frame_[k] - neutral_[k];

@@ -38,6 +38,15 @@ struct RemapperOptions {
   /// by the head pose, `v ↦ R v + t`, with the pose (neutral → current, capture
   /// coordinates) applied in the rig's coordinates as is.
   bool apply_head_pose = false;
+  /// Default true: when the rig has an example correction (and so a marker model Π,
+  /// example_correction.h), the head pose is refined on every valid marker, not only the
+  /// rigid ones, jointly with the expressions: the head-frame marker motion is modelled
+  /// as a small rigid motion plus the examples' motion, and the rigid part is removed
+  /// (Gauss–Newton, `head_fit_passes` times); missing markers take the model's
+  /// prediction. Markers that expressions move (a brow raise moves the forehead markers
+  /// ict39 lists as rigid) then no longer pass for head motion.
+  bool expression_aware_head_fit = true;
+  int head_fit_passes = 3;  ///< Gauss–Newton passes of the expression-aware fit
   GapFillOptions gap_fill;                 ///< the GapFiller's rings (key-mesh neighbours)
   RigidFitOptions rigid_fit;               ///< the HeadStabilizer's fit
   LocalFrameRetargetOptions local_frames;  ///< eq. (6)'s frames (Retarget::eq6)
@@ -55,7 +64,10 @@ struct FrameResult {
 ///   1. stabilise: fit the pose P = (R, t) of the rigid markers neutral → current
 ///      (HeadStabilizer), and map the markers to the head frame, x ← Rᵀ (x − t);
 ///   2. fill the markers that are flagged invalid or not finite (GapFiller, key-mesh
-///      rings), so a NaN never reaches the output;
+///      rings), so a NaN never reaches the output; with the rig's marker model
+///      (RemapperOptions::expression_aware_head_fit), refine the pose jointly with the
+///      examples' expression motion on every valid marker, and fill the missing markers
+///      from the model;
 ///   3. key-point motions m_k = x_k − n_k (n the actor's neutral), retargeted
 ///      m1_k = R_k m_k (Retarget::eq6) or m1_k = m_k; a motion shorter than 1e-9 of the
 ///      key mesh's size is the rounding of the rigid fit and is taken as zero, so the
@@ -128,6 +140,14 @@ class Remapper {
   std::vector<std::uint8_t> valid_;     ///< #K
   std::vector<float> motion_;           ///< 3·#K retargeted motions
   std::vector<float> correction_z_;     ///< the correction's rank: z = Q · m1
+  // The expression-aware head fit (empty when the rig has no marker model or it is off).
+  Eigen::MatrixXd marker_model_;             ///< Π, 3·#K square
+  std::vector<Eigen::Vector3d> captured_;    ///< #K markers as captured
+  using Vector6d = Eigen::Matrix<double, 6, 1>;
+  Eigen::Matrix<double, 6, Eigen::Dynamic> pose_update_;  ///< G, 6 × 3·#K (calibrate)
+  Eigen::Vector3d centroid_ = Eigen::Vector3d::Zero();   ///< the actor neutral's centroid
+  Eigen::VectorXd fit_motion_;               ///< 3·#K
+  Eigen::VectorXd explained_;                ///< 3·#K, Π m
   CompiledWeights kernel_;              ///< the rig's W and rest, compiled in the constructor
 };
 

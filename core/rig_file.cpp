@@ -179,7 +179,7 @@ std::vector<std::byte> encode(const Rig& rig) {
     for (const float w : rig.W.weight) s.f32(w);
     section(payload, tag("WMAT"), std::move(s));
   }
-  if (!rig.correction.empty()) {
+  if (!rig.correction.empty() || !rig.correction.marker_model.empty()) {
     const ExampleCorrection& c = rig.correction;
     Encoder s;
     s.u32(c.rank);
@@ -197,6 +197,8 @@ std::vector<std::byte> encode(const Rig& rig) {
     }
     s.count(c.basis.size());
     for (const float x : c.basis) s.f32(x);
+    s.count(c.marker_model.size());
+    for (const float x : c.marker_model) s.f32(x);
     section(payload, tag("EXCR"), std::move(s));
   }
   if (rig.metadata) {
@@ -282,6 +284,8 @@ void decode_section(const Tag& t, Decoder& d, Rig& rig, bool& has_vertex_count) 
     }
     c.basis.resize(d.count(4));
     for (float& x : c.basis) x = d.f32();
+    c.marker_model.resize(d.count(4));
+    for (float& x : c.marker_model) x = d.f32();
   } else if (t == tag("META")) {
     RigMetadata m;
     m.folded = d.i32();

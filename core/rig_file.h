@@ -16,7 +16,7 @@
 // timings (float64), the options text. Version 2 adds EXCR (optional, the example
 // correction): rank, #K, examples (uint32), ridge and the two training errors (float64),
 // the projection (count, float32s), the runs (count, then first and count uint32 each),
-// the basis (count, float32s). A version-1 file is read as a rig without correction; a
+// the basis (count, float32s), the marker model (count, float32s). A version-1 file is read as a rig without correction; a
 // version-1 reader refuses version 2, so no reader drops a correction unseen. Readers
 // skip sections with unknown tags.
 

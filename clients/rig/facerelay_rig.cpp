@@ -911,7 +911,12 @@ int run_eval(const std::vector<std::string>& args) {
     }
     auto copy = std::make_shared<Rig>(*rig);
     copy->W = weight_matrix(Eigen::SparseMatrix<double, Eigen::RowMajor>(map.W.sparseView()));
-    copy->correction = {};  // a baseline is its weights alone
+    // A baseline is its weights alone, with the same runtime: the rig's marker model
+    // (the expression-aware head fit) stays, the vertex correction goes.
+    ExampleCorrection model_only;
+    model_only.marker_count = rig->correction.marker_count;
+    model_only.marker_model = rig->correction.marker_model;
+    copy->correction = std::move(model_only);
     map_rigs.push_back(copy);
   }
   std::vector<Scorer> scorers;
@@ -1078,8 +1083,11 @@ int run_eval(const std::vector<std::string>& args) {
   std::printf("eval %s on %s: actor %s, target %s\n", rig_path.filename().string().c_str(),
               take_path.filename().string().c_str(), actor_path.filename().string().c_str(),
               target_path.filename().string().c_str());
-  std::printf("  correction   method: %s; baselines: none\n",
-              example_correction_summary(rig->correction).c_str());
+  std::printf("  correction   method: %s; baselines: none%s\n",
+              example_correction_summary(rig->correction).c_str(),
+              rig->correction.marker_model.empty() || !is_runtime
+                  ? ""
+                  : " (the same expression-aware head fit as the method)");
   if (target_scale) {
     std::printf(
         "  target       scaled by A = diag(%g, %g, %g) about its bounding-box centre; truth "
