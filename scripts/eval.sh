@@ -7,6 +7,9 @@
 #   scripts/eval.sh [report...]      reports, in this order when none is named:
 #     target_a     actor -> target_a, exact markers (the clean figures)
 #     target_b     actor -> target_b, exact markers
+#     paper        target_a and target_b without the example correction: the paper's
+#                  method alone (every other report's rig learns the correction from the
+#                  kit's 53 expression shapes, --examples; see core/example_correction.h)
 #     robustness   target_a with 0.5 mm marker noise, synthetic head motion within 2 mm
 #                  and 5 deg, 2% dropouts, beside the clean markers through the same
 #                  runtime on the same frames (--compare-clean): perturbed / clean
@@ -15,6 +18,7 @@
 #     random       200 random four-expression frames (4 of the 51 driving ARKit channels
 #                  at uniform random weights, seeded), actor -> target_a
 #     variants     target_a rigs of 0, 2 and 5 smoothing sweeps, with and without lip masks
+#                  (the paper's method alone)
 #
 # Environment: FACERELAY_BUILD (build folder, default build; configured and built with
 # scripts/setup.sh when it is build), FACERELAY_OUT (rigs, JSON and takes, default out/eval).
@@ -36,8 +40,12 @@ take=data/takes/arkit/alex_rom_3.csv
 scale=1.15,0.9,1.05
 mkdir -p "$out"
 
+# The target's example poses for the correction: the kit's expression shapes, whose
+# deltas from the generic neutral apply to any identity.
+examples=(--examples "$kit/expressions" --examples-neutral "$kit/generic_neutral_mesh.obj")
+
 reports=("$@")
-[ ${#reports[@]} -gt 0 ] || reports=(target_a target_b robustness scaled random)
+[ ${#reports[@]} -gt 0 ] || reports=(target_a target_b paper robustness scaled random)
 
 # build_rig NAME MESH [build options...]: out/NAME.rig, built once per run of the script.
 declare -A built=()
@@ -88,24 +96,30 @@ random_take() {
 for report in "${reports[@]}"; do
   case $report in
     target_a)
-      build_rig target_a "$kit/identities/target_a.obj"
+      build_rig target_a "$kit/identities/target_a.obj" "${examples[@]}"
       run_eval target_a target_a target_a "$take"
       ;;
     target_b)
-      build_rig target_b "$kit/identities/target_b.obj"
+      build_rig target_b "$kit/identities/target_b.obj" "${examples[@]}"
       run_eval target_b target_b target_b "$take"
       ;;
+    paper)
+      build_rig target_a_paper "$kit/identities/target_a.obj"
+      run_eval target_a_paper target_a paper_target_a "$take"
+      build_rig target_b_paper "$kit/identities/target_b.obj"
+      run_eval target_b_paper target_b paper_target_b "$take"
+      ;;
     robustness)
-      build_rig target_a "$kit/identities/target_a.obj"
+      build_rig target_a "$kit/identities/target_a.obj" "${examples[@]}"
       run_eval target_a target_a robustness "$take" --noise-mm 0.5 --head-translation-mm 2 \
         --head-rotation-deg 5 --dropout-rate 0.02 --seed 1 --compare-clean
       ;;
     scaled)
-      build_rig target_a_scaled "$kit/identities/target_a.obj" --scale "$scale"
+      build_rig target_a_scaled "$kit/identities/target_a.obj" --scale "$scale" "${examples[@]}"
       run_eval target_a_scaled target_a scaled "$take" --target-scale "$scale" --retarget both
       ;;
     random)
-      build_rig target_a "$kit/identities/target_a.obj"
+      build_rig target_a "$kit/identities/target_a.obj" "${examples[@]}"
       random_take
       run_eval target_a target_a random "$out/random_four_expressions.csv"
       ;;
@@ -119,8 +133,8 @@ for report in "${reports[@]}"; do
       done
       ;;
     *)
-      echo "eval.sh: unknown report '$report' (target_a, target_b, robustness, scaled, random," \
-        "variants)" >&2
+      echo "eval.sh: unknown report '$report' (target_a, target_b, paper, robustness, scaled," \
+        "random, variants)" >&2
       exit 2
       ;;
   esac

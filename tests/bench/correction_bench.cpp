@@ -1,0 +1,216 @@
+// Google Benchmark: the per-frame cost of the example correction on the full ICT head rig
+// (target_a, ict39, ict_rig_build_options(), the correction learnt from the kit's 53
+// expression shapes at the default rank 16 and ridge 0.01), against the same rig
+// without it and against memcpy of the bytes each kernel touches, in one run.
+//
+//   Remapper/paper                   Remapper::apply on the rig without correction
+//   Remapper/corrected               the same rig with its correction and the
+//                                    expression-aware head fit (the shipped runtime)
+//   Remapper/corrected_rigid_fit     the correction with the head fit on the rigid
+//                                    markers only (expression_aware_head_fit = false)
+//   ExampleCorrection                ExampleCorrection::apply alone (AVX2 when present)
+//   ExampleCorrection/generic        the portable path
+//   MemcpyCorrectionTouchedBytes     memcpy of half of ExampleCorrection::touched_bytes()
+//   Kernels                          CompiledWeights::apply then ExampleCorrection::apply:
+//                                    the whole linear part of a frame
+//   MemcpyKernelsTouchedBytes        memcpy of half the two kernels' touched bytes
+//
+// Frames cycle through 32 precomputed ones: the actor's markers under jawOpen and a few
+// other expressions at random weights, moved by a random head pose, one marker dropped
+// in every fourth frame (as apply_bench).
+
+#include <benchmark/benchmark.h>
+
+#include <Eigen/Geometry>
+#include <cstring>
+#include <memory>
+#include <random>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "core/example_correction.h"
+#include "core/face_model.h"
+#include "core/marker_layout.h"
+#include "core/obj.h"
+#include "core/remapper.h"
+#include "core/rig.h"
+#include "core/rig_builder.h"
+#include "core/weight_matrix.h"
+#include "test_data.h"
+
+namespace {
+
+using facerelay::Rig;
+using Markers = std::vector<Eigen::Vector3d>;
+
+struct Fixture {
+  std::shared_ptr<const Rig> paper;      ///< the rig without correction
+  std::shared_ptr<const Rig> corrected;  ///< the same with its example correction
+  Markers neutral;
+  std::vector<Markers> frames;
+  std::vector<std::vector<std::uint8_t>> validity;
+};
+
+const Fixture& fixture() {
+  static const Fixture f = [] {
+    Fixture f;
+    const facerelay::PolygonMesh target =
+        facerelay::read_obj(facerelay::test::ict_kit() / "identities/target_a.obj");
+    const facerelay::MarkerLayout layout =
+        facerelay::read_marker_layout(facerelay::test::ict_kit() / "markers/ict39.json");
+    const facerelay::BuildResult build =
+        facerelay::build_weights(target, layout, facerelay::ict_rig_build_options());
+    Rig rig = facerelay::make_rig(target, layout, build, "target_a");
+    f.paper = std::make_shared<const Rig>(rig);
+
+    const facerelay::FaceModel model(facerelay::test::ict_kit());
+    std::vector<facerelay::Vertices> examples;
+    for (std::size_t e = 0; e < model.expression_count(); ++e) examples.push_back(model.delta(e));
+    rig.correction = facerelay::fit_example_correction(rig.W, rig.marker_vertices, examples);
+    f.corrected = std::make_shared<const Rig>(std::move(rig));
+
+    const facerelay::Vertices actor =
+        facerelay::read_obj_vertices(facerelay::test::ict_kit() / "identities/actor.obj");
+    std::vector<int> vertices;
+    for (const facerelay::LayoutMarker& m : layout.markers) {
+      vertices.push_back(m.vertex);
+      f.neutral.push_back(actor.row(m.vertex).transpose());
+    }
+    std::mt19937 rng(1);
+    std::uniform_real_distribution<double> unit(0.0, 1.0);
+    std::normal_distribution<double> normal(0.0, 1.0);
+    const std::vector<std::string> names{"jawOpen", "mouthSmile_L", "browInnerUp_L", "eyeBlink_R"};
+    for (int i = 0; i < 32; ++i) {
+      std::vector<double> w(model.expression_count(), 0.0);
+      for (const std::string& name : names) {
+        const int e = model.expression_index(name);
+        if (e < 0) throw std::runtime_error("correction_bench: no expression " + name);
+        w[static_cast<std::size_t>(e)] = unit(rng);
+      }
+      facerelay::Vertices at;
+      model.evaluate_at(actor, w, vertices, at);
+      const Eigen::Vector3d axis =
+          Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+      const Eigen::Matrix3d R = Eigen::AngleAxisd(0.3 * normal(rng), axis).toRotationMatrix();
+      const Eigen::Vector3d t(normal(rng), normal(rng), normal(rng));
+      Markers frame;
+      for (Eigen::Index k = 0; k < at.rows(); ++k) frame.push_back(R * at.row(k).transpose() + t);
+      std::vector<std::uint8_t> valid(frame.size(), 1);
+      if (i % 4 == 3) valid[static_cast<std::size_t>(i) % valid.size()] = 0;
+      f.frames.push_back(std::move(frame));
+      f.validity.push_back(std::move(valid));
+    }
+    return f;
+  }();
+  return f;
+}
+
+void remapper_apply(benchmark::State& state, const std::shared_ptr<const Rig>& rig,
+                    bool expression_aware_head_fit) {
+  const Fixture& f = fixture();
+  facerelay::RemapperOptions options;
+  options.expression_aware_head_fit = expression_aware_head_fit;
+  facerelay::Remapper remapper(rig, options);
+  remapper.calibrate(f.neutral);
+  std::vector<float> out(rig->rest.size());
+  std::size_t i = 0;
+  for (auto _ : state) {
+    const facerelay::FrameResult r =
+        remapper.apply(std::span<const Eigen::Vector3d>(f.frames[i]), f.validity[i], out);
+    benchmark::DoNotOptimize(r);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+    i = (i + 1) % f.frames.size();
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.counters["correction_rank"] = rig->correction.rank;
+}
+
+void BM_RemapperPaper(benchmark::State& state) { remapper_apply(state, fixture().paper, true); }
+BENCHMARK(BM_RemapperPaper)->Name("Remapper/paper");
+
+void BM_RemapperCorrected(benchmark::State& state) {
+  remapper_apply(state, fixture().corrected, true);
+}
+BENCHMARK(BM_RemapperCorrected)->Name("Remapper/corrected");
+
+void BM_RemapperCorrectedRigidFit(benchmark::State& state) {
+  remapper_apply(state, fixture().corrected, false);
+}
+BENCHMARK(BM_RemapperCorrectedRigidFit)->Name("Remapper/corrected_rigid_fit");
+
+void correction_apply(benchmark::State& state, facerelay::KernelIsa isa) {
+  const facerelay::ExampleCorrection& c = fixture().corrected->correction;
+  std::vector<float> motion(3 * c.marker_count, 0.1f);
+  std::vector<float> z(c.rank);
+  std::vector<float> out(fixture().corrected->rest);
+  for (auto _ : state) {
+    c.apply(motion, z, out, isa);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * c.touched_bytes()));
+  state.counters["touched_bytes"] = static_cast<double>(c.touched_bytes());
+  state.counters["vertices"] = static_cast<double>(c.vertex_count());
+  state.counters["rank"] = c.rank;
+}
+
+void BM_ExampleCorrection(benchmark::State& state) {
+  correction_apply(state, facerelay::KernelIsa::best);
+}
+BENCHMARK(BM_ExampleCorrection)->Name("ExampleCorrection");
+
+void BM_ExampleCorrectionGeneric(benchmark::State& state) {
+  correction_apply(state, facerelay::KernelIsa::generic);
+}
+BENCHMARK(BM_ExampleCorrectionGeneric)->Name("ExampleCorrection/generic");
+
+/// memcpy of `bytes / 2` from one buffer to another: reads and writes `bytes` in all.
+void memcpy_half(benchmark::State& state, std::size_t bytes) {
+  const std::size_t half = bytes / 2;
+  std::vector<char> from(half, 1), to(half, 0);
+  for (auto _ : state) {
+    std::memcpy(to.data(), from.data(), half);
+    benchmark::DoNotOptimize(to.data());
+    benchmark::ClobberMemory();
+  }
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * bytes));
+  state.counters["touched_bytes"] = static_cast<double>(bytes);
+}
+
+void BM_MemcpyCorrectionTouchedBytes(benchmark::State& state) {
+  memcpy_half(state, fixture().corrected->correction.touched_bytes());
+}
+BENCHMARK(BM_MemcpyCorrectionTouchedBytes)->Name("MemcpyCorrectionTouchedBytes");
+
+void BM_Kernels(benchmark::State& state) {
+  const Rig& rig = *fixture().corrected;
+  const facerelay::CompiledWeights compiled(rig.W, rig.rest);
+  std::vector<float> motion(3 * rig.marker_count(), 0.1f);
+  std::vector<float> z(rig.correction.rank);
+  std::vector<float> out(rig.rest.size());
+  for (auto _ : state) {
+    compiled.apply(motion, out);
+    rig.correction.apply(motion, z, out);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  const std::size_t bytes = compiled.touched_bytes() + rig.correction.touched_bytes();
+  state.SetItemsProcessed(state.iterations());
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * bytes));
+  state.counters["touched_bytes"] = static_cast<double>(bytes);
+}
+BENCHMARK(BM_Kernels)->Name("Kernels");
+
+void BM_MemcpyKernelsTouchedBytes(benchmark::State& state) {
+  const Rig& rig = *fixture().corrected;
+  const facerelay::CompiledWeights compiled(rig.W, rig.rest);
+  memcpy_half(state, compiled.touched_bytes() + rig.correction.touched_bytes());
+}
+BENCHMARK(BM_MemcpyKernelsTouchedBytes)->Name("MemcpyKernelsTouchedBytes");
+
+}  // namespace
+
+BENCHMARK_MAIN();
