@@ -251,6 +251,77 @@ TEST(CompiledWeights, ConstantRowsRoundLikeTheCsrKernel) {
   }
 }
 
+/// Compute slices whose key sets repeat, so CompiledWeights groups them: 64 slices of
+/// one key set (16 groups of 4), slices whose keys are a subset of another's, odd and even
+/// key counts (the two-keys-per-step loops' tails), and compute runs that end in partial
+/// slices (3 and 5 rows) between constant runs.
+Eigen::SparseMatrix<double, Eigen::RowMajor> grouped_weights(int cols, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> w(-0.2, 1.0);
+  std::vector<std::vector<std::pair<int, double>>> rows;
+  auto slices = [&](int n, const std::vector<int>& keys) {
+    for (int r = 0; r < 8 * n; ++r) {
+      std::vector<std::pair<int, double>> row;
+      for (int k : keys)
+        if (row.size() < 2 || (rng() % 4) != 0) row.emplace_back(k, w(rng));
+      rows.push_back(std::move(row));
+    }
+  };
+  auto partial = [&](int n, const std::vector<int>& keys) {
+    for (int r = 0; r < n; ++r) {
+      std::vector<std::pair<int, double>> row;
+      for (int k : keys) row.emplace_back(k, w(rng));
+      rows.push_back(std::move(row));
+    }
+  };
+  auto constant = [&](int n) {
+    for (int r = 0; r < n; ++r) rows.push_back({{1, 0.5}});
+  };
+  slices(64, {0, 2, 3, 5, 8, 9, 11, 12, 14});  // 9 keys: odd
+  slices(5, {2, 3, 5, 8});                     // a subset of the first set
+  slices(6, {1, 4, 6, 7, 10, 13});             // 6 keys: even
+  partial(3, {1, 4, 6, 7, 10, 13});            // a compute run ending in 3 rows
+  constant(12);
+  slices(3, {0, 15, 16});
+  partial(5, {0, 15, 16, 17, 18});  // 5 rows
+  constant(9);
+  slices(7, {19, 20, 21, 22, 23, 24, 25});
+  partial(3, {19, 20, 21});  // the last rows: a partial slice at the mesh's end
+  Eigen::SparseMatrix<double, Eigen::RowMajor> W(static_cast<Eigen::Index>(rows.size()), cols);
+  std::vector<Eigen::Triplet<double>> t;
+  for (std::size_t r = 0; r < rows.size(); ++r)
+    for (const auto& [k, v] : rows[r]) t.emplace_back(static_cast<int>(r), k, v);
+  W.setFromTriplets(t.begin(), t.end());
+  return W;
+}
+
+TEST(CompiledWeights, GroupsOfSlicesWithinRoundingOnEveryPath) {
+  const int cols = 26;
+  const WeightMatrix W = weight_matrix(grouped_weights(cols, 4));
+  const std::vector<float> rest = random_floats(3 * W.rows, 10.0f, 7);
+  const std::vector<float> motion = random_floats(3 * cols, 1.0f, 8);
+  const CompiledWeights::Stats s = CompiledWeights(W, rest, KernelIsa::generic).stats();
+  EXPECT_EQ(s.constant_vertices, 21u);
+  EXPECT_EQ(s.copy_vertices, 0u);
+  EXPECT_EQ(s.slices, 64u + 5u + 7u + 3u + 1u + 7u + 1u);
+  // The 64 slices of one key set alone make 16 groups of 4; the rest can only add groups.
+  EXPECT_GE(s.groups, 16u + 1u);
+  EXPECT_LT(s.groups, s.slices / 2);
+  for (KernelIsa isa : {KernelIsa::generic, KernelIsa::avx2_fma}) {
+    const CompiledWeights compiled(W, rest, isa);
+    EXPECT_EQ(compiled.stats().groups, s.groups);  // the layout is the same on every path
+    std::vector<float> out(rest.size(), std::nanf(""));
+    compiled.apply(motion, out);
+    expect_within_rounding(
+        W, rest, motion, out,
+        compiled.isa() == KernelIsa::generic ? "grouped generic" : "grouped avx2_fma");
+    // Zero motion gives the rest positions bit for bit on every path.
+    const std::vector<float> still(3 * cols, 0.0f);
+    compiled.apply(still, out);
+    EXPECT_EQ(std::memcmp(out.data(), rest.data(), out.size() * sizeof(float)), 0);
+  }
+}
+
 TEST(CompiledWeights, RejectsMismatchedInput) {
   const WeightMatrix W = weight_matrix(random_weights(10, 4, 1));
   EXPECT_THROW(CompiledWeights(W, std::vector<float>(29)), InvalidInputError);
