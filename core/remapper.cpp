@@ -104,7 +104,22 @@ void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
   // centroid; left empty (no refinement) when the examples can mimic a rigid motion.
   Eigen::Matrix<double, 6, Eigen::Dynamic> G;
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  Eigen::MatrixXd actor_model;
   if (marker_model_.size() > 0) {
+    // The model in the actor's space: Π is the target's (its examples at its markers);
+    // with eq. (6) the actor's motion is R⁻¹ of the target's, so Π_actor = R⁻¹ Π R with
+    // R = diag(R_1 … R_K).
+    actor_model = marker_model_;
+    if (options_.retarget == Retarget::eq6) {
+      for (std::size_t k = 0; k < K; ++k) {
+        const auto i = static_cast<Eigen::Index>(3 * k);
+        actor_model.middleRows(i, 3) = R[k].inverse() * actor_model.middleRows(i, 3);
+      }
+      for (std::size_t k = 0; k < K; ++k) {
+        const auto i = static_cast<Eigen::Index>(3 * k);
+        actor_model.middleCols(i, 3) = actor_model.middleCols(i, 3) * R[k];
+      }
+    }
     for (const Eigen::Vector3d& p : n) centroid += p;
     centroid /= static_cast<double>(K);
     const auto rows = static_cast<Eigen::Index>(3 * K);
@@ -117,7 +132,7 @@ void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
       B.block<3, 3>(static_cast<Eigen::Index>(3 * k), 3) = Eigen::Matrix3d::Identity();
     }
     const Eigen::MatrixXd residual =
-        Eigen::MatrixXd::Identity(rows, rows) - marker_model_;  // I − Π
+        Eigen::MatrixXd::Identity(rows, rows) - actor_model;  // I − Π
     const Eigen::Matrix<double, 6, Eigen::Dynamic> BtZ = B.transpose() * residual;
     const Eigen::Matrix<double, 6, 6> normal = BtZ * B;
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eigen(
@@ -129,6 +144,7 @@ void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
 
   neutral_ = std::move(n);
   pose_update_ = std::move(G);
+  actor_model_ = std::move(actor_model);
   centroid_ = centroid;
   R_ = std::move(R);
   stabilizer_.emplace(std::move(stabilizer));
@@ -228,7 +244,7 @@ FrameResult Remapper::apply_frame(std::span<const std::uint8_t> validity, std::s
       for (std::size_t k = 0; k < K; ++k) {
         fit_motion_.segment<3>(static_cast<Eigen::Index>(3 * k)) = frame_[k] - neutral_[k];
       }
-      explained_.noalias() = marker_model_ * fit_motion_;
+      explained_.noalias() = actor_model_ * fit_motion_;
       for (std::size_t k = 0; k < K; ++k) {
         if (!valid_[k]) {
           frame_[k] = neutral_[k] + explained_.segment<3>(static_cast<Eigen::Index>(3 * k));

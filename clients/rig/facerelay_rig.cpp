@@ -69,6 +69,7 @@ constexpr const char* kUsage = R"(usage:
                         [--head-motion] [--head-translation-mm T] [--head-rotation-deg D]
                         [--dropout-rate R] [--seed N] [--compare-clean]
                         [--retarget identity|eq6|both] [--target-scale SX,SY,SZ]
+                        [--rigid-head-fit]
   facerelay-rig apply   --rig R.rig --take T.{c3d,trc} --out X.frvc [--neutral-frame N]
                         [--apply-head-pose] [--obj-every N DIR] [--mesh M.obj]
                         [--rig-units cm|mm|m] [--retarget identity|eq6]
@@ -115,6 +116,8 @@ eval scores the rig ("method") and the baselines nearest, rbf and biharmonic on 
                             --head-motion [10]
   --head-rotation-deg D     bound of the synthetic yaw, pitch and roll; implies
                             --head-motion [10]
+  --rigid-head-fit          on the runtime path, fit the head pose on the layout's rigid
+                            markers only, not jointly with the rig's expression model
   --compare-clean           also score every method on the clean markers (same frames,
                             same runtime; named NAME_clean) and print perturbed / clean
   --retarget both           every method with eq. (6) on and off in one run, named
@@ -746,7 +749,7 @@ int run_eval(const std::vector<std::string>& args) {
                     {"--rig", "--kit", "--layout", "--actor", "--target", "--take", "--json",
                      "--frames", "--noise-mm", "--dropout-rate", "--seed", "--retarget",
                      "--head-translation-mm", "--head-rotation-deg", "--target-scale"},
-                    {"--head-motion", "--compare-clean"});
+                    {"--head-motion", "--compare-clean", "--rigid-head-fit"});
   const fs::path rig_path = options.required("eval", "--rig");
   const fs::path kit_path = options.required("eval", "--kit");
   const fs::path layout_path = options.required("eval", "--layout");
@@ -932,6 +935,7 @@ int run_eval(const std::vector<std::string>& args) {
         if (is_runtime) {
           RemapperOptions remapper_options;
           remapper_options.retarget = r;
+          remapper_options.expression_aware_head_fit = !options.has("--rigid-head-fit");
           scorer.remapper.emplace(map_rigs[i], remapper_options);
           scorer.remapper->calibrate(neutral);
         }
