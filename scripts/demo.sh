@@ -32,8 +32,11 @@ for target in target_a target_b; do
   rig=$out/$target.rig
   if [ ! -s "$rig" ] || [ "$rig" -ot "$kit/identities/$target.obj" ] ||
      [ "$rig" -ot "$layout" ] || [ "$rig" -ot "$bin/facerelay-rig" ]; then
+    # With the kit's expression shapes as the target's example poses: the example
+    # correction and the expression-aware head fit (core/example_correction.h).
     "$bin/facerelay-rig" build --mesh "$kit/identities/$target.obj" --layout "$layout" \
-      --out "$rig"
+      --out "$rig" --examples "$kit/expressions" \
+      --examples-neutral "$kit/generic_neutral_mesh.obj"
   fi
 done
 

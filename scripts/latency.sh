@@ -39,10 +39,12 @@ build_rig() {  # name mesh [build options]
       >/dev/null
   fi
 }
-build_rig target_a "$kit/identities/target_a.obj"
-build_rig target_b "$kit/identities/target_b.obj"
-build_rig actor "$kit/identities/actor.obj"
-build_rig target_a_scaled "$kit/identities/target_a.obj" --scale 1.15,0.9,1.05
+# The shipped rigs: with the example correction learnt from the kit's expression shapes.
+examples=(--examples "$kit/expressions" --examples-neutral "$kit/generic_neutral_mesh.obj")
+build_rig target_a "$kit/identities/target_a.obj" "${examples[@]}"
+build_rig target_b "$kit/identities/target_b.obj" "${examples[@]}"
+build_rig actor "$kit/identities/actor.obj" "${examples[@]}"
+build_rig target_a_scaled "$kit/identities/target_a.obj" --scale 1.15,0.9,1.05 "${examples[@]}"
 rigs=(target_a target_b actor target_a_scaled)
 
 pids=()
