@@ -41,6 +41,7 @@ struct KernelView {
   const float* slice_weight;
   const float* slice_rest;
   const std::uint32_t* copy_source;
+  const float* copy_rest;
 };
 
 // ---- Portable path: plain loops over the 8 lanes (GCC vectorises them to SSE2). ----
@@ -101,8 +102,8 @@ void copy_run_generic(const KernelView& k, const CompiledWeights::Run& run, floa
   for (std::uint32_t i = 0; i < run.count; ++i) {
     const std::size_t v = run.first + i;
     const std::size_t s = k.copy_source[run.index + i];
-    for (std::size_t c = 0; c < 3; ++c)
-      out[3 * v + c] = k.rest[3 * v + c] + (out[3 * s + c] - k.rest[3 * s + c]);
+    const float* r = k.copy_rest + 8 * (static_cast<std::size_t>(run.index) + i);
+    for (std::size_t c = 0; c < 3; ++c) out[3 * v + c] = r[c] + (out[3 * s + c] - r[4 + c]);
   }
 }
 
@@ -308,17 +309,21 @@ FACERELAY_AVX2 void copy_run_avx2(const KernelView& k, const CompiledWeights::Ru
   // The run's last vertex takes a 12-byte store (what follows may be written already);
   // every other one 16 bytes.
   const std::uint32_t wide = run.count - 1;
+  // One 32-byte load brings the copy's rest and its source's (copy_rest_), so a copy
+  // loads three times (source, rests, source output) instead of four.
   const std::uint32_t* source = k.copy_source + run.index;
-  const float* r = k.rest + 3 * static_cast<std::size_t>(run.first);
+  const float* r = k.copy_rest + 8 * static_cast<std::size_t>(run.index);
   float* o = out + 3 * static_cast<std::size_t>(run.first);
   for (std::uint32_t i = 0; i < wide; ++i) {
     const std::size_t s = 3 * static_cast<std::size_t>(source[i]);
-    const __m128 d = _mm_sub_ps(_mm_loadu_ps(out + s), _mm_loadu_ps(k.rest + s));
-    _mm_storeu_ps(o + 3 * i, _mm_add_ps(_mm_loadu_ps(r + 3 * i), d));
+    const __m256 rests = _mm256_loadu_ps(r + 8 * i);
+    const __m128 d = _mm_sub_ps(_mm_loadu_ps(out + s), _mm256_extractf128_ps(rests, 1));
+    _mm_storeu_ps(o + 3 * i, _mm_add_ps(_mm256_castps256_ps128(rests), d));
   }
   for (std::uint32_t i = wide; i < run.count; ++i) {
     const std::size_t s = 3 * static_cast<std::size_t>(source[i]);
-    for (std::size_t c = 0; c < 3; ++c) o[3 * i + c] = r[3 * i + c] + (out[s + c] - k.rest[s + c]);
+    for (std::size_t c = 0; c < 3; ++c)
+      o[3 * i + c] = r[8 * i + c] + (out[s + c] - r[8 * i + 4 + c]);
   }
 }
 
@@ -588,6 +593,11 @@ CompiledWeights::CompiledWeights(const WeightMatrix& W, std::span<const float> r
       run.index = static_cast<std::uint32_t>(copy_source_.size());
       for (std::uint32_t u = v; u < end; ++u) {
         copy_source_.push_back(source[u]);
+        for (std::uint32_t c = 0; c < 3; ++c) copy_rest_.push_back(rest[3 * std::size_t{u} + c]);
+        copy_rest_.push_back(0.0f);
+        for (std::uint32_t c = 0; c < 3; ++c)
+          copy_rest_.push_back(rest[3 * std::size_t{source[u]} + c]);
+        copy_rest_.push_back(0.0f);
       }
     } else {
       for (std::uint32_t s = v; s < end; s += kLanes) {
@@ -651,7 +661,6 @@ CompiledWeights::CompiledWeights(const WeightMatrix& W, std::span<const float> r
     }
     group_begin_.push_back(static_cast<std::uint32_t>(slice_key_.size()));
   }
-  rest_.push_back(0.0f);  // a copy's 16-byte load of the last vertex's rest stays in bounds
 }
 
 void CompiledWeights::apply(std::span<const float> motion, std::span<float> out) const {
@@ -667,7 +676,8 @@ void CompiledWeights::apply(std::span<const float> motion, std::span<float> out)
                      slice_key_.data(),
                      slice_weight_.data(),
                      slice_rest_.data(),
-                     copy_source_.data()};
+                     copy_source_.data(),
+                     copy_rest_.data()};
 #if FACERELAY_HAS_AVX2_PATH
   if (isa_ == KernelIsa::avx2_fma) {
     apply_avx2(k, motion.data(), out.data());
@@ -698,10 +708,10 @@ std::size_t CompiledWeights::touched_bytes() const {
          group_begin_.size() * sizeof(std::uint32_t) + slice_first_.size() * sizeof(std::uint32_t) +
          slice_lanes_.size() + slice_key_.size() * sizeof(std::uint16_t) +
          slice_weight_.size() * sizeof(float) + slice_rest_.size() * sizeof(float) +
-         copy_source_.size() * sizeof(std::uint32_t) +
-         s.constant_vertices * vertex    // rest read (compute rows read slice_rest_)
-         + 3 * s.copy_vertices * vertex  // a copy reads its rest, its source's rest and output
-         + cols_ * vertex                // motion read
+         copy_source_.size() * sizeof(std::uint32_t) + copy_rest_.size() * sizeof(float) +
+         s.constant_vertices * vertex  // rest read (compute and copy rows read their own copy)
+         + s.copy_vertices * vertex    // the copies' sources' outputs read
+         + cols_ * vertex              // motion read
          + static_cast<std::size_t>(rows_) * vertex;  // output written
 }
 

@@ -112,8 +112,8 @@ class CompiledWeights {
 
   /// Bytes one apply reads and writes: the compiled arrays it reads (run table, slice
   /// and group tables, keys, padded weights, the compute slices' rest positions, copy
-  /// sources), the rest positions it reads (constant rows', a copy's own and its source's), the
-  /// earlier outputs the copies read, the motion, and the output it writes. Padding counts. The
+  /// sources and their rest positions), the constant rows' rest positions, the earlier
+  /// outputs the copies read, the motion, and the output it writes. Padding counts. The
   /// figure a memcpy baseline should move (half read, half written).
   std::size_t touched_bytes() const;
 
@@ -143,7 +143,7 @@ class CompiledWeights {
   std::uint32_t rows_ = 0;
   std::uint32_t cols_ = 0;
   KernelIsa isa_ = KernelIsa::generic;
-  std::vector<float> rest_;  ///< 3·#V + 1: the rest positions, padded (constant and copy rows)
+  std::vector<float> rest_;  ///< 3·#V: the rest positions (read for the constant rows)
   std::vector<Run> runs_;    ///< in vertex order, covering 0 … #V − 1
   std::vector<std::uint32_t> slice_first_;  ///< #slices: first vertex, a group's slices in a row
   std::vector<std::uint8_t> slice_lanes_;   ///< #slices: vertices, 8 but at a run's end
@@ -153,6 +153,7 @@ class CompiledWeights {
   std::vector<float> slice_weight_;         ///< per group key, 8 per slice: lane l = row first + l
   std::vector<float> slice_rest_;  ///< 24 per slice: rest x, y, z of its 8 lanes (0 past its end)
   std::vector<std::uint32_t> copy_source_;  ///< #copies: the vertex whose motion is copied
+  std::vector<float> copy_rest_;  ///< 8 per copy: its rest x y z, 0, its source's rest x y z, 0
 };
 
 }  // namespace facerelay
