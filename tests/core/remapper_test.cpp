@@ -9,11 +9,14 @@
 #include <limits>
 #include <memory>
 #include <random>
+#include <span>
 #include <stdexcept>
+#include <utility>
 #include <vector>
 
 #include "allocation_counter.h"
 #include "core/errors.h"
+#include "core/example_correction.h"
 #include "core/face_model.h"
 #include "core/marker_layout.h"
 #include "core/obj.h"
@@ -320,6 +323,179 @@ TEST_F(RemapperTest, ActorJawOpenOpensTheTargetsMouth) {
               << " cm, remapped " << gap << " cm, true " << true_gap << " cm\n";
     EXPECT_GT(gap - rest_gap, 0.5 * (true_gap - rest_gap));
   }
+}
+
+/// target_a's rig with the example correction (and so the marker model) fitted on the
+/// model's 53 expressions with the ridge `ridge`.
+std::shared_ptr<const Rig> fitted_rig(const Rig& rig, const FaceModel& model, double ridge) {
+  std::vector<Vertices> examples;
+  for (std::size_t e = 0; e < model.expression_count(); ++e) examples.push_back(model.delta(e));
+  ExampleCorrectionOptions options;
+  options.ridge = ridge;
+  Rig out = rig;
+  out.correction = fit_example_correction(out.W, out.marker_vertices, examples, options);
+  return std::make_shared<const Rig>(std::move(out));
+}
+
+/// fitted_rig with the default options, made on first use and kept for the program.
+std::shared_ptr<const Rig> corrected_rig(const Rig& rig, const FaceModel& model) {
+  static const std::shared_ptr<const Rig> corrected =
+      fitted_rig(rig, model, ExampleCorrectionOptions{}.ridge);
+  return corrected;
+}
+
+/// The angle of R_a R_bᵀ, in degrees.
+double angle_degrees(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
+  return Eigen::AngleAxisd(a * b.transpose()).angle() * 180.0 / std::acos(-1.0);
+}
+
+/// The actor's markers under browInnerUp_L, browInnerUp_R and jawOpen at weight 1, and
+/// target_a under the same weights (the truth the rig should give).
+struct ExpressionFrame {
+  Markers markers;
+  Vertices truth;
+};
+
+ExpressionFrame brow_and_jaw(const FaceModel& model, const Vertices& actor, const Vertices& target,
+                             const std::vector<int>& marker_vertices) {
+  std::vector<double> weights(model.expression_count(), 0.0);
+  for (const char* name : {"browInnerUp_L", "browInnerUp_R", "jawOpen"}) {
+    const int e = model.expression_index(name);
+    EXPECT_GE(e, 0) << name;
+    if (e >= 0) weights[std::size_t(e)] = 1.0;
+  }
+  ExpressionFrame frame;
+  Vertices at_markers;
+  model.evaluate_at(actor, weights, marker_vertices, at_markers);
+  for (Eigen::Index k = 0; k < at_markers.rows(); ++k) {
+    frame.markers.push_back(at_markers.row(k).transpose());
+  }
+  model.evaluate(target, weights, frame.truth);
+  return frame;
+}
+
+/// A head motion of 4° about a tilted axis and 2 mm (the data is in cm).
+RigidTransform small_head_motion() {
+  RigidTransform pose;
+  pose.R =
+      Eigen::AngleAxisd(4.0 * std::acos(-1.0) / 180.0, Eigen::Vector3d(0.3, 1.0, 0.2).normalized())
+          .toRotationMatrix();
+  pose.t = 0.2 * Eigen::Vector3d(0.6, -0.48, 0.64);
+  return pose;
+}
+
+/// RMS distance of out from truth over the face's vertices 0–6705.
+double face_rms(std::span<const float> out, const Vertices& truth) {
+  constexpr std::size_t face_vertices = 6706;
+  double s = 0.0;
+  for (std::size_t v = 0; v < face_vertices; ++v) {
+    for (int c = 0; c < 3; ++c) {
+      const double d = out[3 * v + std::size_t(c)] - truth(Eigen::Index(v), c);
+      s += d * d;
+    }
+  }
+  return std::sqrt(s / double(face_vertices));
+}
+
+/// The head pose the Remapper on `rig` finds for `frame`, and its output.
+struct PoseFit {
+  FrameResult result;
+  std::vector<float> out;
+};
+
+// A brow raise moves the forehead markers ict39 lists as rigid: the rigid markers alone
+// take part of it for head motion; the fit with the marker model does not. With the
+// default ridge (0.01) Π = M P shrinks the examples' marker motion a little, and the pose
+// keeps about 0.05° and 0.14 mm of it (the Gauss–Newton has converged by then: more passes
+// change it by under 1e-6 mm); with a ridge of 1e-4 the pose is nearly exact.
+TEST_F(RemapperTest, ExpressionAwareHeadFitFindsThePoseUnderAnExpression) {
+  const ExpressionFrame expression = brow_and_jaw(*model_, *actor_, target_->V, vertices_);
+  const RigidTransform pose = small_head_motion();
+  const Markers frame = moved(expression.markers, pose);
+  const auto fit = [&](const std::shared_ptr<const Rig>& rig, bool expression_aware) {
+    RemapperOptions options;
+    options.expression_aware_head_fit = expression_aware;
+    Remapper remapper(rig, options);
+    remapper.calibrate(neutral_);
+    PoseFit fit{{}, output()};
+    fit.result = remapper.apply(std::span<const Eigen::Vector3d>(frame), {}, fit.out);
+    EXPECT_TRUE(fit.result.head_fit_ok);
+    return fit;
+  };
+  const auto report = [&](const char* what, const PoseFit& f) {
+    std::cout << what << ": head pose error " << angle_degrees(f.result.head_pose.R, pose.R)
+              << " deg, " << 10.0 * (f.result.head_pose.t - pose.t).norm() << " mm; face RMS "
+              << 10.0 * face_rms(f.out, expression.truth) << " mm\n";
+  };
+
+  const std::shared_ptr<const Rig> rig = corrected_rig(*rig_, *model_);
+  const PoseFit aware = fit(rig, true), plain = fit(rig, false);
+  report("browInnerUp + jawOpen, expression-aware", aware);
+  report("browInnerUp + jawOpen, rigid markers only", plain);
+  const double aware_angle = angle_degrees(aware.result.head_pose.R, pose.R);
+  const double plain_angle = angle_degrees(plain.result.head_pose.R, pose.R);
+  const double aware_shift = (aware.result.head_pose.t - pose.t).norm();
+  const double plain_shift = (plain.result.head_pose.t - pose.t).norm();
+  EXPECT_LT(aware_angle, 0.2 * plain_angle);
+  EXPECT_LT(aware_shift, 0.2 * plain_shift);
+  EXPECT_LT(aware_angle, 0.1);
+  EXPECT_LT(aware_shift, 0.02);  // 0.2 mm
+  EXPECT_LT(face_rms(aware.out, expression.truth), face_rms(plain.out, expression.truth));
+
+  const PoseFit exact = fit(fitted_rig(*rig_, *model_, 1e-4), true);
+  report("browInnerUp + jawOpen, expression-aware, ridge 1e-4", exact);
+  EXPECT_LT(angle_degrees(exact.result.head_pose.R, pose.R), 0.01);
+  EXPECT_LT((exact.result.head_pose.t - pose.t).norm(), 0.001);  // 0.01 mm
+}
+
+TEST_F(RemapperTest, ExpressionAwareHeadFitKeepsTheNeutralExactAndRigidMotionsRigid) {
+  const std::shared_ptr<const Rig> rig = corrected_rig(*rig_, *model_);
+  ASSERT_FALSE(rig->correction.marker_model.empty());
+  Remapper remapper(rig);
+  ASSERT_TRUE(remapper.options().expression_aware_head_fit);
+  remapper.calibrate(neutral_);
+  std::vector<float> out = output();
+  const FrameResult r = remapper.apply(std::span<const Eigen::Vector3d>(neutral_), {}, out);
+  EXPECT_TRUE(r.head_fit_ok);
+  EXPECT_EQ(r.filled, 0);
+  EXPECT_TRUE(out == rig->rest);
+
+  std::mt19937 rng(13);
+  const RigidTransform pose = random_pose(rng);
+  const FrameResult m =
+      remapper.apply(std::span<const Eigen::Vector3d>(moved(neutral_, pose)), {}, out);
+  EXPECT_TRUE(m.head_fit_ok);
+  EXPECT_LT((m.head_pose.R - pose.R).norm(), 1e-9);
+  EXPECT_LT((m.head_pose.t - pose.t).norm(), 1e-8);
+  EXPECT_LT(max_difference(out, rig->rest), 1e-5);
+}
+
+TEST_F(RemapperTest, ExpressionAwareHeadFitFillsMissingMarkers) {
+  const std::shared_ptr<const Rig> rig = corrected_rig(*rig_, *model_);
+  const ExpressionFrame expression = brow_and_jaw(*model_, *actor_, target_->V, vertices_);
+  const RigidTransform pose = small_head_motion();
+  const Markers frame = moved(expression.markers, pose);
+  std::vector<std::uint8_t> validity(neutral_.size(), 1);
+  const std::vector<int> missing = {rig->rigid_markers[0], 20, 30};
+  ASSERT_NE(missing[0], 20);
+  ASSERT_NE(missing[0], 30);
+  for (const int k : missing) validity[std::size_t(k)] = 0;
+
+  Remapper remapper(rig);
+  remapper.calibrate(neutral_);
+  std::vector<float> out = output(), complete = output();
+  const FrameResult r = remapper.apply(std::span<const Eigen::Vector3d>(frame), validity, out);
+  remapper.apply(std::span<const Eigen::Vector3d>(frame), {}, complete);
+  EXPECT_EQ(r.filled, 3);
+  EXPECT_TRUE(r.head_fit_ok);
+  EXPECT_TRUE(std::all_of(out.begin(), out.end(), [](float x) { return std::isfinite(x); }));
+  const double rms = face_rms(out, expression.truth);
+  const double complete_rms = face_rms(complete, expression.truth);
+  std::cout << "browInnerUp + jawOpen, face RMS error: all markers " << 10.0 * complete_rms
+            << " mm, 3 missing " << 10.0 * rms << " mm; pose error "
+            << angle_degrees(r.head_pose.R, pose.R) << " deg\n";
+  EXPECT_LT(rms, 2.0 * complete_rms + 0.01);
+  EXPECT_LT(angle_degrees(r.head_pose.R, pose.R), 0.2);
 }
 
 }  // namespace

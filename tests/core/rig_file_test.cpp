@@ -4,11 +4,13 @@
 
 #include <unistd.h>
 #include <chrono>
+#include <cmath>
 #include <cstddef>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <iterator>
+#include <limits>
 #include <memory>
 #include <string>
 #include <system_error>
@@ -16,6 +18,7 @@
 
 #include "core/crc32.h"
 #include "core/errors.h"
+#include "core/example_correction.h"
 #include "core/marker_layout.h"
 #include "core/obj.h"
 #include "core/rig.h"
@@ -176,6 +179,94 @@ TEST_F(RigFile, InconsistentRigIsNotWritten) {
   broken.W.key[0] = 39;
   EXPECT_THROW(write_rig(folder_ / "broken.frrg", broken), InvalidInputError);
   EXPECT_FALSE(std::filesystem::exists(folder_ / "broken.frrg"));
+}
+
+/// The ICT rig with a correction fitted on four smooth synthetic motions of its rest
+/// positions (rank 3).
+Rig with_correction(const Rig& rig) {
+  const auto n = static_cast<Eigen::Index>(rig.vertex_count);
+  std::vector<Vertices> examples(4, Vertices::Zero(n, 3));
+  for (Eigen::Index v = 0; v < n; ++v) {
+    const double x = rig.rest[3 * std::size_t(v)], y = rig.rest[3 * std::size_t(v) + 1],
+                 z = rig.rest[3 * std::size_t(v) + 2];
+    examples[0](v, 0) = 0.1 * std::sin(0.3 * y);
+    examples[1](v, 1) = 0.1 * std::cos(0.2 * x + 0.1 * z);
+    examples[2](v, 2) = 0.05 * x * y / 100.0;
+    examples[3].row(v) = Eigen::RowVector3d(0.02 * z, -0.03 * x, 0.01 * y) * std::sin(0.1 * y);
+  }
+  ExampleCorrectionOptions options;
+  options.rank = 3;
+  Rig out = rig;
+  out.correction = fit_example_correction(rig.W, rig.marker_vertices, examples, options);
+  return out;
+}
+
+TEST_F(RigFile, CorrectionRoundTripsExactly) {
+  const Rig rig = with_correction(*rig_);
+  ASSERT_EQ(rig.correction.rank, 3u);
+  ASSERT_FALSE(rig.correction.runs.empty());
+  ASSERT_EQ(rig.correction.marker_model.size(), 39u * 39u * 9u);
+  const std::filesystem::path path = folder_ / "corrected.frrg";
+  write_rig(path, rig);
+  const std::vector<char> bytes = read_bytes(path);
+  ASSERT_GE(bytes.size(), 8u);
+  EXPECT_EQ(std::string(bytes.data(), 4), "FRRG");
+  EXPECT_EQ(bytes[4], 2);  // uint32 version 2, little-endian
+  EXPECT_EQ(bytes[5] | bytes[6] | bytes[7], 0);
+  const Rig loaded = read_rig(path);
+  EXPECT_TRUE(loaded.correction == rig.correction);
+  EXPECT_TRUE(loaded == rig);
+  EXPECT_FALSE(loaded == *rig_);
+  EXPECT_GT(bytes.size(), std::filesystem::file_size(path_));
+}
+
+TEST_F(RigFile, MarkerModelOnlyRoundTrips) {
+  Rig rig = *rig_;
+  const ExampleCorrection fitted = with_correction(*rig_).correction;
+  rig.correction.marker_count = fitted.marker_count;
+  rig.correction.marker_model = fitted.marker_model;
+  rig.correction.example_count = fitted.example_count;
+  rig.correction.ridge = fitted.ridge;
+  ASSERT_TRUE(rig.correction.empty());
+  const std::filesystem::path path = folder_ / "model_only.frrg";
+  write_rig(path, rig);
+  const Rig loaded = read_rig(path);
+  EXPECT_TRUE(loaded == rig);
+  EXPECT_EQ(loaded.correction.rank, 0u);
+  EXPECT_EQ(loaded.correction.marker_model, fitted.marker_model);
+  EXPECT_FALSE(loaded == *rig_);  // the marker model is not dropped
+}
+
+TEST_F(RigFile, VersionOneIsReadAsARigWithoutCorrection) {
+  ASSERT_TRUE(rig_->correction.empty());
+  ASSERT_TRUE(rig_->correction.marker_model.empty());
+  const auto path = edited("version1.frrg", [](std::vector<char>& b) {
+    ASSERT_EQ(b[4], 2);
+    b[4] = 1;  // the version is not under the CRC (payload only): nothing else changes
+  });
+  const Rig loaded = read_rig(path);
+  EXPECT_TRUE(loaded == *rig_);
+  EXPECT_TRUE(loaded.correction.empty());
+  EXPECT_TRUE(loaded.correction.marker_model.empty());
+
+  const auto zero = edited("version0.frrg", [](std::vector<char>& b) { b[4] = 0; });
+  EXPECT_NE(read_error(zero).find("format version 0 is not supported"), std::string::npos)
+      << read_error(zero);
+}
+
+TEST_F(RigFile, BrokenCorrectionIsNotWritten) {
+  Rig rig = with_correction(*rig_);
+  rig.correction.basis[5] = std::numeric_limits<float>::quiet_NaN();
+  const std::filesystem::path path = folder_ / "broken_correction.frrg";
+  try {
+    write_rig(path, rig);
+    ADD_FAILURE() << "write_rig accepted a NaN in the correction's basis";
+  } catch (const InvalidInputError& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find("example correction"), std::string::npos) << message;
+    EXPECT_NE(message.find("basis"), std::string::npos) << message;
+  }
+  EXPECT_FALSE(std::filesystem::exists(path));
 }
 
 }  // namespace
