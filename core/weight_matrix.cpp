@@ -136,11 +136,22 @@ void apply_generic(const KernelView& k, const float* m, float* out) {
 #define FACERELAY_AVX2 __attribute__((target("avx2,fma")))
 
 /// x0…x7, y0…y7, z0…z7 → x0 y0 z0 x1 … z7 in three vectors (3 permutes, 6 blends).
-FACERELAY_AVX2 inline void interleave_xyz(__m256 x, __m256 y, __m256 z, __m256& o0, __m256& o1,
-                                          __m256& o2) {
-  const __m256 xp = _mm256_permutevar8x32_ps(x, _mm256_setr_epi32(0, 3, 6, 1, 4, 7, 2, 5));
-  const __m256 yp = _mm256_permutevar8x32_ps(y, _mm256_setr_epi32(5, 0, 3, 6, 1, 4, 7, 2));
-  const __m256 zp = _mm256_permutevar8x32_ps(z, _mm256_setr_epi32(2, 5, 0, 3, 6, 1, 4, 7));
+/// The lane orders interleave_xyz permutes x, y and z by, made once per apply (in the
+/// slice loop they would be loaded again for every slice).
+struct Interleave {
+  __m256i x, y, z;
+};
+
+FACERELAY_AVX2 inline Interleave interleave_order() {
+  return {_mm256_setr_epi32(0, 3, 6, 1, 4, 7, 2, 5), _mm256_setr_epi32(5, 0, 3, 6, 1, 4, 7, 2),
+          _mm256_setr_epi32(2, 5, 0, 3, 6, 1, 4, 7)};
+}
+
+FACERELAY_AVX2 inline void interleave_xyz(const Interleave& order, __m256 x, __m256 y, __m256 z,
+                                          __m256& o0, __m256& o1, __m256& o2) {
+  const __m256 xp = _mm256_permutevar8x32_ps(x, order.x);
+  const __m256 yp = _mm256_permutevar8x32_ps(y, order.y);
+  const __m256 zp = _mm256_permutevar8x32_ps(z, order.z);
   // Lanes 0, 3, 6 from the first, 1, 4, 7 (0x92) from the second, 2, 5 (0x24) the third.
   o0 = _mm256_blend_ps(_mm256_blend_ps(xp, yp, 0x92), zp, 0x24);
   o1 = _mm256_blend_ps(_mm256_blend_ps(zp, xp, 0x92), yp, 0x24);
@@ -182,14 +193,14 @@ FACERELAY_AVX2 inline Sums add_sums(const Sums& a, const Sums& b) {
 }
 
 /// Slice s's vertices from its sums (rest positions included).
-FACERELAY_AVX2 inline void store_slice(const KernelView& k, std::size_t s, const Sums& a,
-                                       float* out) {
+FACERELAY_AVX2 inline void store_slice(const KernelView& k, const Interleave& order, std::size_t s,
+                                       const Sums& a, float* out) {
   const std::size_t v = k.slice_first[s];
   const std::uint32_t lanes = k.slice_lanes[s];
   float* o = out + 3 * v;
   if (lanes == kLanes) {
     __m256 o0, o1, o2;
-    interleave_xyz(a.x, a.y, a.z, o0, o1, o2);
+    interleave_xyz(order, a.x, a.y, a.z, o0, o1, o2);
     _mm256_storeu_ps(o + 0, o0);
     _mm256_storeu_ps(o + 8, o1);
     _mm256_storeu_ps(o + 16, o2);
@@ -211,9 +222,9 @@ FACERELAY_AVX2 inline void store_slice(const KernelView& k, std::size_t s, const
 /// Groups of one or two slices take two keys per step into two sets of sums, so at
 /// least six FMA chains are in flight; larger groups have nine or twelve with one.
 template <std::uint32_t kSize>
-FACERELAY_AVX2 void compute_group_avx2(const KernelView& k, std::size_t s, const std::uint16_t* key,
-                                       std::uint32_t n, const float* w, const float* m,
-                                       float* out) {
+FACERELAY_AVX2 void compute_group_avx2(const KernelView& k, const Interleave& order, std::size_t s,
+                                       const std::uint16_t* key, std::uint32_t n, const float* w,
+                                       const float* m, float* out) {
   constexpr std::uint32_t stride = kLanes * kSize;  // floats per group key
   // Each slice's first set of sums starts at its rest positions (the second, at zero).
   Sums a0 = rest_sums(k, s), a1 = zero_sums(), a2 = zero_sums(), a3 = zero_sums();
@@ -240,17 +251,18 @@ FACERELAY_AVX2 void compute_group_avx2(const KernelView& k, std::size_t s, const
     if constexpr (kSize >= 4) add_key(a3, w + stride * j + 3 * kLanes, b);
   }
   if constexpr (kSize <= 2) {
-    store_slice(k, s, add_sums(a0, a2), out);
-    if constexpr (kSize == 2) store_slice(k, s + 1, add_sums(a1, a3), out);
+    store_slice(k, order, s, add_sums(a0, a2), out);
+    if constexpr (kSize == 2) store_slice(k, order, s + 1, add_sums(a1, a3), out);
   } else {
-    store_slice(k, s, a0, out);
-    store_slice(k, s + 1, a1, out);
-    store_slice(k, s + 2, a2, out);
-    if constexpr (kSize == 4) store_slice(k, s + 3, a3, out);
+    store_slice(k, order, s, a0, out);
+    store_slice(k, order, s + 1, a1, out);
+    store_slice(k, order, s + 2, a2, out);
+    if constexpr (kSize == 4) store_slice(k, order, s + 3, a3, out);
   }
 }
 
 FACERELAY_AVX2 void compute_slices_avx2(const KernelView& k, const float* m, float* out) {
+  const Interleave order = interleave_order();
   std::size_t s = 0;  // the group's first slice
   const float* w = k.slice_weight;
   for (std::size_t g = 0; g < k.group_count; ++g) {
@@ -259,16 +271,16 @@ FACERELAY_AVX2 void compute_slices_avx2(const KernelView& k, const float* m, flo
     const std::uint16_t* key = k.slice_key + b;
     switch (size) {
       case 1:
-        compute_group_avx2<1>(k, s, key, n, w, m, out);
+        compute_group_avx2<1>(k, order, s, key, n, w, m, out);
         break;
       case 2:
-        compute_group_avx2<2>(k, s, key, n, w, m, out);
+        compute_group_avx2<2>(k, order, s, key, n, w, m, out);
         break;
       case 3:
-        compute_group_avx2<3>(k, s, key, n, w, m, out);
+        compute_group_avx2<3>(k, order, s, key, n, w, m, out);
         break;
       default:
-        compute_group_avx2<4>(k, s, key, n, w, m, out);
+        compute_group_avx2<4>(k, order, s, key, n, w, m, out);
         break;
     }
     s += size;
