@@ -148,6 +148,9 @@ void ExampleCorrection::check(const std::string& what, std::uint32_t rig_vertice
     }
     return;
   }
+  if (rank == 0 && !runs.empty()) {  // a marker model alone: no vertex is moved
+    fail("rank 0 with " + std::to_string(runs.size()) + " runs");
+  }
   if (marker_count != rig_markers) {
     fail("made for " + std::to_string(marker_count) + " markers, the rig has " +
          std::to_string(rig_markers));

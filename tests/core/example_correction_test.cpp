@@ -471,6 +471,10 @@ TEST(ExampleCorrection, CheckNamesTheBrokenField) {
   EXPECT_EQ(check_error(model_only), "");
   model_only.marker_model.resize(10);
   expect_error(model_only, "marker model of 10 values");
+  ExampleCorrection runs_without_rank = model_only;
+  runs_without_rank.marker_model = good.marker_model;
+  runs_without_rank.runs = {{2, 5}};  // rank 0 moves no vertex: its runs must be empty
+  expect_error(runs_without_rank, "rank 0 with 1 run");
   ExampleCorrection stray;
   stray.projection = {1.0f};
   expect_error(stray, "rank 0 with data");

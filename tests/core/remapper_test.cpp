@@ -498,5 +498,29 @@ TEST_F(RemapperTest, ExpressionAwareHeadFitFillsMissingMarkers) {
   EXPECT_LT(angle_degrees(r.head_pose.R, pose.R), 0.2);
 }
 
+// The head fit's scratch is sized by calibrate: apply still makes no allocation (through
+// operator new; Eigen's own mallocs are not counted) and repeats byte for byte.
+TEST_F(RemapperTest, ExpressionAwareHeadFitDoesNotAllocateAndIsDeterministic) {
+  const std::shared_ptr<const Rig> rig = corrected_rig(*rig_, *model_);
+  const ExpressionFrame expression = brow_and_jaw(*model_, *actor_, target_->V, vertices_);
+  const Markers a = moved(expression.markers, small_head_motion());
+  std::mt19937 rng(17);
+  const Markers b = moved(expression.markers, random_pose(rng));
+  std::vector<std::uint8_t> validity(neutral_.size(), 1);
+  validity[20] = 0;
+  Remapper remapper(rig, with(Retarget::identity, true));
+  remapper.calibrate(neutral_);
+  std::vector<float> first = output(), again = output();
+
+  test::AllocationCounter counter;
+  const FrameResult r1 = remapper.apply(std::span<const Eigen::Vector3d>(a), validity, first);
+  remapper.apply(std::span<const Eigen::Vector3d>(b), {}, again);
+  const FrameResult r2 = remapper.apply(std::span<const Eigen::Vector3d>(a), validity, again);
+  EXPECT_EQ(counter.count(), 0u);
+  EXPECT_TRUE(first == again);
+  EXPECT_TRUE(r1.head_pose.R == r2.head_pose.R);
+  EXPECT_TRUE(r1.head_pose.t == r2.head_pose.t);
+}
+
 }  // namespace
 }  // namespace facerelay
