@@ -127,11 +127,11 @@ void apply_generic(const KernelView& k, const float* m, float* out) {
 #if FACERELAY_HAS_AVX2_PATH
 // ---- AVX2 + FMA path, chosen at run time (the default build targets plain x86-64). ----
 //
-// The compute slices come first, then the constant runs, then the copies (whose sources
-// are never copies). A copy loads and stores 16 bytes per vertex (its x y z and the next
-// vertex's x: stored, it is overwritten when that vertex, the next of the same run, is
-// written); only a run's last vertex is stored with 12 bytes. Full compute slices and constant
-// blocks store exactly their 24 floats.
+// The compute slices come first (group by group), then the constant runs, then the
+// copies (whose sources are never copies). A copy loads its source's output and stores
+// 16 bytes per vertex (its x y z and the next vertex's x: stored, it is overwritten when
+// that vertex, the next of the same run, is written); only a run's last vertex is stored
+// with 12 bytes. Full compute slices and constant blocks store exactly their 24 floats.
 
 #define FACERELAY_AVX2 __attribute__((target("avx2,fma")))
 

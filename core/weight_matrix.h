@@ -61,20 +61,21 @@ enum class KernelIsa : std::uint8_t {
 ///     holds the sorted union of its rows' key points, and for each of those keys 8
 ///     weights per slice contiguously (zero where a row lacks the key), so one vector
 ///     load feeds 8 lanes and one broadcast of a key's motion feeds every slice of the
-///     group (the broadcasts, not the multiplies, bound the kernel); three accumulators
-///     (x, y, z) per slice start at its rest positions (stored per slice, x y z of 8
-///     lanes) and take `w · broadcast(motion[key])` per key (groups of one or two
-///     slices: two keys per step into two sets, summed at the end), and are transposed
-///     to x y z per vertex. Slices are grouped greedily
-///     (largest key sets first) where a partner's extra zero weights cost less than the
-///     broadcasts it shares; groups run in order of size and key count, so the key
-///     loop's trip count repeats;
+///     group (the broadcasts, not the multiplies, bound the AVX2 kernel). Three
+///     accumulators (x, y, z) per slice start at its rest positions (stored per slice,
+///     8 x, 8 y, 8 z) and take `w · broadcast(motion[key])` per key (groups of one or
+///     two slices: two keys per step into two sets, summed at the end); they are then
+///     transposed to x y z per vertex and stored. Slices are grouped greedily, largest
+///     key sets first, where the broadcasts a partner shares save more than its extra
+///     zero weights cost; groups run in order of size and key count, so the key loop's
+///     trip count repeats;
 ///   - constant: every row is empty, or the same single key with the same weight (the
 ///     teeth, gums and eyeballs of the ICT head): `out = rest + w · motion[key]` (or a
 ///     copy of the rest) streamed 8 vertices at a time;
 ///   - copy: every row equals the row of an earlier vertex `s` (sockets and lashes
 ///     follow their nearest skin vertex): `out[v] = rest[v] + (out[s] − rest[s])`, so
-///     zero motion gives the rest position bit for bit, as on every other run.
+///     zero motion gives the rest position bit for bit, as on every other run; each
+///     copy's two rest positions are stored together, in copy order.
 ///
 /// Runs shorter than 8 vertices of the constant or copy kind are folded into compute.
 ///

@@ -7,12 +7,14 @@
 //   Remapper/eq6_head_pose     Remapper::apply, eq. (6) and the head pose applied
 //   Remapper/identity_head_pose, Remapper/eq6   the two options one at a time
 //   CompiledWeights            the kernel Remapper runs (CompiledWeights::apply: the
-//                              rig's W compiled into constant, copy and SELL-8 runs)
+//                              rig's W compiled into constant, copy and SELL-8 runs, the
+//                              slices in groups that share their keys)
 //   MemcpyCompiledTouchedBytes memcpy of half of CompiledWeights::touched_bytes() (its
-//                              run table, slice keys and padded weights, copy sources and
-//                              offsets, the rest and earlier outputs it reads, the motion,
-//                              the output it writes), so it reads and writes that many
-//                              bytes in all: SPEC.md's "same bytes the kernel must touch"
+//                              run, slice and group tables, keys and padded weights, the
+//                              slices' and copies' rest positions, copy sources, the
+//                              constant rows' rest and the earlier outputs it reads, the
+//                              motion, the output it writes), so it reads and writes that
+//                              many bytes in all: SPEC.md's "same bytes the kernel must touch"
 //   ApplyWeights               the CSR reference kernel alone (apply_weights)
 //   MemcpyTouchedBytes         memcpy of half the bytes apply_weights touches (rest floats
 //                              read + output floats written + W's offsets, keys and
@@ -182,6 +184,7 @@ void BM_CompiledWeights(benchmark::State& state) {
   state.counters["constant_vertices"] = s.constant_vertices;
   state.counters["copy_vertices"] = s.copy_vertices;
   state.counters["slice_keys"] = s.slice_keys;
+  state.counters["groups"] = s.groups;
 }
 BENCHMARK(BM_CompiledWeights)->Name("CompiledWeights");
 
