@@ -172,6 +172,12 @@ TEST(ExampleCorrection, TinyRidgeReproducesEveryExampleAndTheirCombinations) {
       EXPECT_NEAR(s, m[i], 1e-4 * max_abs(d)) << "row " << i;
     }
   }
+  // Π = M (MᵀM + λI)⁻¹ Mᵀ is symmetric.
+  for (std::size_t i = 0; i < n; ++i) {
+    for (std::size_t j = 0; j < i; ++j) {
+      EXPECT_NEAR(c.marker_model[i * n + j], c.marker_model[j * n + i], 1e-6);
+    }
+  }
 }
 
 TEST(ExampleCorrection, HugeRidgeGivesNearlyNoCorrection) {
@@ -585,7 +591,11 @@ class IctExampleCorrection : public ::testing::Test {
 
 TEST_F(IctExampleCorrection, TrainingErrorAtLeastHalves) {
   const ExampleCorrection& c = corrected_->correction;
-  std::cout << "ICT target_a: " << example_correction_summary(c) << "\n";
+  const std::string summary = example_correction_summary(c);
+  std::cout << "ICT target_a: " << summary << "\n";
+  for (const char* part : {"rank 16 over ", " from 53 examples (ridge 0.01): training error "}) {
+    EXPECT_NE(summary.find(part), std::string::npos) << summary;
+  }
   EXPECT_EQ(c.example_count, 53u);
   EXPECT_EQ(c.rank, 16u);
   EXPECT_EQ(c.marker_count, 39u);

@@ -522,5 +522,35 @@ TEST_F(RemapperTest, ExpressionAwareHeadFitDoesNotAllocateAndIsDeterministic) {
   EXPECT_TRUE(r1.head_pose.t == r2.head_pose.t);
 }
 
+// Step 4 with a correction: the corrected rig's output is the plain rig's (the same W and
+// rest) plus U · (Q · m1) of the frame's motions.
+TEST_F(RemapperTest, CorrectionIsAddedAfterTheWeights) {
+  const std::shared_ptr<const Rig> rig = corrected_rig(*rig_, *model_);
+  const ExpressionFrame expression = brow_and_jaw(*model_, *actor_, target_->V, vertices_);
+  RemapperOptions options;
+  options.expression_aware_head_fit = false;  // the same head pose on both rigs
+  Remapper corrected(rig, options), plain(rig_, options);
+  corrected.calibrate(neutral_);
+  plain.calibrate(neutral_);
+  std::vector<float> with = output(), without = output();
+  const auto frame = std::span<const Eigen::Vector3d>(expression.markers);
+  const FrameResult a = corrected.apply(frame, {}, with);
+  const FrameResult b = plain.apply(frame, {}, without);
+  EXPECT_TRUE(a.head_pose.R == b.head_pose.R);
+  EXPECT_TRUE(a.head_pose.t == b.head_pose.t);
+
+  std::vector<float> motion;
+  for (std::size_t k = 0; k < neutral_.size(); ++k) {
+    // In the head frame: the brow raise moves the rigid markers, so the pose is not I.
+    const Eigen::Vector3d m = b.head_pose.apply_inverse(expression.markers[k]) - neutral_[k];
+    motion.insert(motion.end(), {float(m.x()), float(m.y()), float(m.z())});
+  }
+  std::vector<float> want = without;
+  std::vector<float> z(rig->correction.rank);
+  rig->correction.apply(motion, z, want);
+  EXPECT_GT(max_difference(want, without), 0.1);  // the correction moves the face
+  EXPECT_LT(max_difference(with, want), 1e-4);
+}
+
 }  // namespace
 }  // namespace facerelay
