@@ -204,6 +204,11 @@ ExampleCorrection fit_example_correction(const WeightMatrix& W,
     throw InvalidInputError(fit_error("ridge " + std::to_string(options.ridge) +
                                       " (want positive and finite)"));
   }
+  if (!(options.marker_model_ridge > 0.0 && std::isfinite(options.marker_model_ridge))) {
+    throw InvalidInputError(fit_error("marker model ridge " +
+                                      std::to_string(options.marker_model_ridge) +
+                                      " (want positive and finite)"));
+  }
   if (!(options.vertex_tolerance >= 0.0 && options.vertex_tolerance < 1.0)) {
     throw InvalidInputError(fit_error("vertex tolerance " +
                                       std::to_string(options.vertex_tolerance) +
@@ -287,7 +292,12 @@ ExampleCorrection fit_example_correction(const WeightMatrix& W,
   out.ridge = options.ridge;
   out.training_error_without = std::sqrt(R.squaredNorm() / std::max(example_energy, 1e-300));
   out.marker_count = static_cast<std::uint32_t>(K);
-  const Eigen::MatrixXd Pi = M * P;  // 3K × 3K
+  const Eigen::MatrixXd Pi =
+      M * (MtM + options.marker_model_ridge * mean_energy *
+                     Eigen::MatrixXd::Identity(static_cast<Eigen::Index>(E),
+                                               static_cast<Eigen::Index>(E)))
+              .ldlt()
+              .solve(M.transpose());  // 3K × 3K
   out.marker_model.resize(9 * K * K);
   for (std::size_t i = 0; i < 3 * K; ++i) {
     for (std::size_t j = 0; j < 3 * K; ++j) {

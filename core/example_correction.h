@@ -34,6 +34,12 @@ struct ExampleCorrectionOptions {
   /// markers' small signals less (steadier under noise), smaller reproduces the
   /// examples more exactly. CLI: --correction-ridge.
   double ridge = 0.01;
+  /// λ of the marker model Π (the same regression, relative the same way), used by the
+  /// runtime's head fit: smaller than `ridge`, so that Π is nearly the projector onto the
+  /// examples' marker motions and an expression is not mistaken for head motion (a
+  /// larger λ shrinks Π m and leaves part of the expression to the pose: 0.14 mm of
+  /// pivot error at 0.01 on a brow raise and jaw open, 0.002 mm at 1e-4).
+  double marker_model_ridge = 1e-3;
   /// A vertex is left out (not moved by the correction) when the norm of its three
   /// basis rows is at most this fraction of the largest vertex's.
   double vertex_tolerance = 1e-4;
@@ -116,7 +122,8 @@ struct ExampleCorrection {
 ///     P = (MᵀM + λ I)⁻¹ Mᵀ            (E × 3#K: ridge regression of example weights),
 ///     R ≈ U_r Σ_r V_rᵀ                (thin SVD of R, the r leading singular values
 ///                                      above 1e-6 of the first),
-///     correction(m1) = (U_r Σ_r) · (V_rᵀ P) · m1.
+///     correction(m1) = (U_r Σ_r) · (V_rᵀ P) · m1,
+///     Π = M P'                         (P' as P with marker_model_ridge).
 ///
 /// So an example's markers reproduce the example up to the ridge and the rank; a
 /// combination of examples (a linear face model's frame) is reproduced the same way.
@@ -134,8 +141,8 @@ ExampleCorrection fit_example_correction(const WeightMatrix& W,
                                          std::span<const Vertices> example_motions,
                                          const ExampleCorrectionOptions& options = {});
 
-/// One line for tools and logs, e.g. "rank 16 over 20,152 vertices from 53 examples
-/// (ridge 0.01): training error 0.412 -> 0.087", or "none".
+/// One line for tools and logs, e.g. "rank 16 over 20255 vertices (14 runs) from 53
+/// examples (ridge 0.01): training error 0.5872 -> 0.1914", or "none".
 std::string example_correction_summary(const ExampleCorrection& correction);
 
 }  // namespace facerelay

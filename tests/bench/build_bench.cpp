@@ -16,13 +16,17 @@
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <map>
 #include <utility>
 #include <vector>
 
+#include "core/example_correction.h"
+#include "core/face_model.h"
 #include "core/marker_layout.h"
 #include "core/obj.h"
+#include "core/rig.h"
 #include "core/rig_builder.h"
 #include "test_data.h"
 
@@ -151,6 +155,38 @@ BENCHMARK(BM_IctHead)->Name("BuildWeights/ict_head")->Unit(benchmark::kMilliseco
 void BM_IctHead200k(benchmark::State& state) { run(state, inputs().head_200k, "ict_head_200k"); }
 BENCHMARK(BM_IctHead200k)
     ->Name("BuildWeights/ict_head_200k")
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
+
+/// The whole shipped rig of the ICT head: build_weights, make_rig, and the example
+/// correction fitted on the kit's 53 expression deltas (in memory: the OBJ reading of
+/// `facerelay-rig build --examples` is left out).
+void BM_IctHeadCorrected(benchmark::State& state) {
+  const Inputs& in = inputs();
+  const facerelay::FaceModel model(facerelay::test::ict_kit());
+  std::vector<facerelay::Vertices> examples;
+  for (std::size_t e = 0; e < model.expression_count(); ++e) examples.push_back(model.delta(e));
+  const facerelay::RigBuildOptions options = facerelay::ict_rig_build_options();
+  double weights_s = 0.0, fit_s = 0.0;
+  facerelay::Rig rig;
+  for (auto _ : state) {
+    const auto start = std::chrono::steady_clock::now();
+    const facerelay::BuildResult result = facerelay::build_weights(in.head, in.layout, options);
+    rig = facerelay::make_rig(in.head, in.layout, result, "target_a");
+    const auto fitted = std::chrono::steady_clock::now();
+    rig.correction = facerelay::fit_example_correction(rig.W, rig.marker_vertices, examples);
+    const auto end = std::chrono::steady_clock::now();
+    weights_s = std::chrono::duration<double>(fitted - start).count();
+    fit_s = std::chrono::duration<double>(end - fitted).count();
+    benchmark::DoNotOptimize(rig.correction.basis.data());
+  }
+  state.counters["weights_and_rig_s"] = weights_s;
+  state.counters["correction_fit_s"] = fit_s;
+  std::printf("ict_head_corrected: weights and rig %.3f s, correction fit %.3f s (%s)\n", weights_s,
+              fit_s, facerelay::example_correction_summary(rig.correction).c_str());
+}
+BENCHMARK(BM_IctHeadCorrected)
+    ->Name("BuildRig/ict_head_corrected")
     ->Unit(benchmark::kMillisecond)
     ->Iterations(1);
 
