@@ -97,9 +97,7 @@ FACERELAY_AVX2 void apply_avx2(const ExampleCorrection& c, std::span<const float
 }
 #endif
 
-std::string fit_error(const std::string& detail) {
-  return "fit_example_correction: " + detail;
-}
+std::string fit_error(const std::string& detail) { return "fit_example_correction: " + detail; }
 
 }  // namespace
 
@@ -166,8 +164,8 @@ void ExampleCorrection::check(const std::string& what, std::uint32_t rig_vertice
     if (run.first < next) fail("run " + std::to_string(i) + " overlaps or precedes the one before");
     next = static_cast<std::uint64_t>(run.first) + run.count;
     if (next > rig_vertices) {
-      fail("run " + std::to_string(i) + " ends at vertex " + std::to_string(next) + ", the rig has " +
-           std::to_string(rig_vertices));
+      fail("run " + std::to_string(i) + " ends at vertex " + std::to_string(next) +
+           ", the rig has " + std::to_string(rig_vertices));
     }
   }
   if (basis.size() != block_count() * kBlock * rank) {
@@ -201,8 +199,8 @@ ExampleCorrection fit_example_correction(const WeightMatrix& W,
   }
   if (options.rank == 0) throw InvalidInputError(fit_error("rank 0"));
   if (!(options.ridge > 0.0 && std::isfinite(options.ridge))) {
-    throw InvalidInputError(fit_error("ridge " + std::to_string(options.ridge) +
-                                      " (want positive and finite)"));
+    throw InvalidInputError(
+        fit_error("ridge " + std::to_string(options.ridge) + " (want positive and finite)"));
   }
   if (!(options.marker_model_ridge > 0.0 && std::isfinite(options.marker_model_ridge))) {
     throw InvalidInputError(fit_error("marker model ridge " +
@@ -210,9 +208,8 @@ ExampleCorrection fit_example_correction(const WeightMatrix& W,
                                       " (want positive and finite)"));
   }
   if (!(options.vertex_tolerance >= 0.0 && options.vertex_tolerance < 1.0)) {
-    throw InvalidInputError(fit_error("vertex tolerance " +
-                                      std::to_string(options.vertex_tolerance) +
-                                      " (want within [0, 1))"));
+    throw InvalidInputError(fit_error(
+        "vertex tolerance " + std::to_string(options.vertex_tolerance) + " (want within [0, 1))"));
   }
   for (std::size_t k = 0; k < K; ++k) {
     if (marker_vertices[k] < 0 || static_cast<std::size_t>(marker_vertices[k]) >= V) {
@@ -241,14 +238,15 @@ ExampleCorrection fit_example_correction(const WeightMatrix& W,
     const Vertices& d = example_motions[e];
     const auto col = static_cast<Eigen::Index>(e);
     for (std::size_t k = 0; k < K; ++k) {
-      for (int c = 0; c < 3; ++c) M(static_cast<Eigen::Index>(3 * k + c), col) = d(marker_vertices[k], c);
+      for (int c = 0; c < 3; ++c)
+        M(static_cast<Eigen::Index>(3 * k + c), col) = d(marker_vertices[k], c);
     }
     for (std::size_t v = 0; v < V; ++v) {
       Eigen::Vector3d p = Eigen::Vector3d::Zero();
       for (std::uint32_t i = W.row_offsets[v]; i < W.row_offsets[v + 1]; ++i) {
         const std::size_t k = W.key[i];
-        p += static_cast<double>(W.weight[i]) *
-             M.block<3, 1>(static_cast<Eigen::Index>(3 * k), col);
+        p +=
+            static_cast<double>(W.weight[i]) * M.block<3, 1>(static_cast<Eigen::Index>(3 * k), col);
       }
       for (int c = 0; c < 3; ++c) {
         R(static_cast<Eigen::Index>(3 * v + c), col) = d(static_cast<Eigen::Index>(v), c) - p[c];
@@ -262,11 +260,10 @@ ExampleCorrection fit_example_correction(const WeightMatrix& W,
     throw InvalidInputError(fit_error("no example moves a marker: nothing to learn from"));
   }
   const double lambda = options.ridge * mean_energy;
-  const Eigen::MatrixXd P =
-      (MtM + lambda * Eigen::MatrixXd::Identity(static_cast<Eigen::Index>(E),
-                                                static_cast<Eigen::Index>(E)))
-          .ldlt()
-          .solve(M.transpose());
+  const Eigen::MatrixXd P = (MtM + lambda * Eigen::MatrixXd::Identity(static_cast<Eigen::Index>(E),
+                                                                      static_cast<Eigen::Index>(E)))
+                                .ldlt()
+                                .solve(M.transpose());
 
   // The thin SVD of R (3V × E, E small) through the eigen-decomposition of its Gram
   // matrix RᵀR = V Σ² Vᵀ: U Σ = R V. Squaring halves the digits, so singular values
@@ -292,12 +289,11 @@ ExampleCorrection fit_example_correction(const WeightMatrix& W,
   out.ridge = options.ridge;
   out.training_error_without = std::sqrt(R.squaredNorm() / std::max(example_energy, 1e-300));
   out.marker_count = static_cast<std::uint32_t>(K);
-  const Eigen::MatrixXd Pi =
-      M * (MtM + options.marker_model_ridge * mean_energy *
-                     Eigen::MatrixXd::Identity(static_cast<Eigen::Index>(E),
-                                               static_cast<Eigen::Index>(E)))
-              .ldlt()
-              .solve(M.transpose());  // 3K × 3K
+  const Eigen::MatrixXd Pi = M * (MtM + options.marker_model_ridge * mean_energy *
+                                            Eigen::MatrixXd::Identity(static_cast<Eigen::Index>(E),
+                                                                      static_cast<Eigen::Index>(E)))
+                                     .ldlt()
+                                     .solve(M.transpose());  // 3K × 3K
   out.marker_model.resize(9 * K * K);
   for (std::size_t i = 0; i < 3 * K; ++i) {
     for (std::size_t j = 0; j < 3 * K; ++j) {

@@ -107,8 +107,7 @@ struct ExampleCorrection {
   /// the vertices; projection r × 3·#K, basis the runs' blocks and the marker model
   /// 3·#K × 3·#K; every value finite.
   /// \throw InvalidInputError naming `what` and the broken field.
-  void check(const std::string& what, std::uint32_t vertex_count,
-             std::uint32_t marker_count) const;
+  void check(const std::string& what, std::uint32_t vertex_count, std::uint32_t marker_count) const;
 
   friend bool operator==(const ExampleCorrection&, const ExampleCorrection&) = default;
 };

@@ -131,8 +131,7 @@ void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
       B.block<3, 3>(static_cast<Eigen::Index>(3 * k), 0) = -cross;
       B.block<3, 3>(static_cast<Eigen::Index>(3 * k), 3) = Eigen::Matrix3d::Identity();
     }
-    const Eigen::MatrixXd residual =
-        Eigen::MatrixXd::Identity(rows, rows) - actor_model;  // I − Π
+    const Eigen::MatrixXd residual = Eigen::MatrixXd::Identity(rows, rows) - actor_model;  // I − Π
     const Eigen::Matrix<double, 6, Eigen::Dynamic> BtZ = B.transpose() * residual;
     const Eigen::Matrix<double, 6, 6> normal = BtZ * B;
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eigen(
@@ -231,9 +230,9 @@ FrameResult Remapper::apply_frame(std::span<const std::uint8_t> validity, std::s
       const Vector6d p = pose_update_ * fit_motion_;
       const Eigen::Vector3d omega = p.head<3>();
       const double angle = omega.norm();
-      const Eigen::Matrix3d dR =
-          angle > 0.0 ? Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix()
-                      : Eigen::Matrix3d::Identity();
+      const Eigen::Matrix3d dR = angle > 0.0
+                                     ? Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix()
+                                     : Eigen::Matrix3d::Identity();
       // y = c + dR (q − c) + τ in the old head frame: x = R y + t.
       const Eigen::Vector3d dt = centroid_ + p.tail<3>() - dR * centroid_;
       t = R * dt + t;
@@ -254,7 +253,6 @@ FrameResult Remapper::apply_frame(std::span<const std::uint8_t> validity, std::s
     result.head_pose.R = R;
     result.head_pose.t = t;
   }
-
 
   for (std::size_t k = 0; k < K; ++k) {
     Eigen::Vector3d m = frame_[k] - neutral_[k];

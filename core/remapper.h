@@ -46,7 +46,7 @@ struct RemapperOptions {
   /// prediction. Markers that expressions move (a brow raise moves the forehead markers
   /// ict39 lists as rigid) then no longer pass for head motion.
   bool expression_aware_head_fit = true;
-  int head_fit_passes = 3;  ///< Gauss–Newton passes of the expression-aware fit
+  int head_fit_passes = 3;                 ///< Gauss–Newton passes of the expression-aware fit
   GapFillOptions gap_fill;                 ///< the GapFiller's rings (key-mesh neighbours)
   RigidFitOptions rigid_fit;               ///< the HeadStabilizer's fit
   LocalFrameRetargetOptions local_frames;  ///< eq. (6)'s frames (Retarget::eq6)
@@ -141,15 +141,15 @@ class Remapper {
   std::vector<float> motion_;           ///< 3·#K retargeted motions
   std::vector<float> correction_z_;     ///< the correction's rank: z = Q · m1
   // The expression-aware head fit (empty when the rig has no marker model or it is off).
-  Eigen::MatrixXd marker_model_;             ///< Π, 3·#K square (the rig's, target space)
-  Eigen::MatrixXd actor_model_;              ///< Π in the actor's space (calibrate)
-  std::vector<Eigen::Vector3d> captured_;    ///< #K markers as captured
+  Eigen::MatrixXd marker_model_;           ///< Π, 3·#K square (the rig's, target space)
+  Eigen::MatrixXd actor_model_;            ///< Π in the actor's space (calibrate)
+  std::vector<Eigen::Vector3d> captured_;  ///< #K markers as captured
   using Vector6d = Eigen::Matrix<double, 6, 1>;
   Eigen::Matrix<double, 6, Eigen::Dynamic> pose_update_;  ///< G, 6 × 3·#K (calibrate)
-  Eigen::Vector3d centroid_ = Eigen::Vector3d::Zero();   ///< the actor neutral's centroid
-  Eigen::VectorXd fit_motion_;               ///< 3·#K
-  Eigen::VectorXd explained_;                ///< 3·#K, Π m
-  CompiledWeights kernel_;              ///< the rig's W and rest, compiled in the constructor
+  Eigen::Vector3d centroid_ = Eigen::Vector3d::Zero();    ///< the actor neutral's centroid
+  Eigen::VectorXd fit_motion_;                            ///< 3·#K
+  Eigen::VectorXd explained_;                             ///< 3·#K, Π m
+  CompiledWeights kernel_;  ///< the rig's W and rest, compiled in the constructor
 };
 
 }  // namespace facerelay

@@ -47,7 +47,7 @@ struct Rig {
   /// Added after W: out += U · (Q · m1), learnt from the target's example poses
   /// (example_correction.h); empty (rank 0) for the paper's method alone.
   ExampleCorrection correction;
-  std::optional<RigMetadata> metadata;    ///< empty when not known
+  std::optional<RigMetadata> metadata;  ///< empty when not known
 
   std::size_t marker_count() const { return marker_names.size(); }
   /// Checks the invariants every consumer relies on: sizes agree (rest 3·#V, key_rest

@@ -214,7 +214,8 @@ CorrectionChoices correction_choices(const Options& options) {
   }
   if (options.has("--examples-neutral")) c.neutral = options.values.at("--examples-neutral");
   if (options.has("--correction-rank")) {
-    const std::uint64_t n = parse_count("--correction-rank", options.values.at("--correction-rank"));
+    const std::uint64_t n =
+        parse_count("--correction-rank", options.values.at("--correction-rank"));
     if (n == 0 || n > 1024) throw UsageError("option --correction-rank takes 1 to 1024");
     c.fit.rank = static_cast<std::uint32_t>(n);
   }
@@ -236,7 +237,8 @@ std::vector<Vertices> read_example_motions(const CorrectionChoices& c, const Ver
   }
   std::vector<fs::path> files;
   for (const fs::directory_entry& entry : fs::directory_iterator(*c.examples)) {
-    if (entry.is_regular_file() && entry.path().extension() == ".obj") files.push_back(entry.path());
+    if (entry.is_regular_file() && entry.path().extension() == ".obj")
+      files.push_back(entry.path());
   }
   std::sort(files.begin(), files.end());
   if (files.empty()) {

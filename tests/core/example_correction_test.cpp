@@ -125,6 +125,7 @@ ExampleCorrectionOptions options(double ridge, std::uint32_t rank = 16,
                                  double vertex_tolerance = 1e-4) {
   ExampleCorrectionOptions o;
   o.ridge = ridge;
+  o.marker_model_ridge = ridge;
   o.rank = rank;
   o.vertex_tolerance = vertex_tolerance;
   return o;

@@ -326,12 +326,14 @@ TEST_F(RemapperTest, ActorJawOpenOpensTheTargetsMouth) {
 }
 
 /// target_a's rig with the example correction (and so the marker model) fitted on the
-/// model's 53 expressions with the ridge `ridge`.
-std::shared_ptr<const Rig> fitted_rig(const Rig& rig, const FaceModel& model, double ridge) {
+/// model's 53 expressions with the ridge `ridge` and the marker model's `model_ridge`.
+std::shared_ptr<const Rig> fitted_rig(const Rig& rig, const FaceModel& model, double ridge,
+                                      double model_ridge) {
   std::vector<Vertices> examples;
   for (std::size_t e = 0; e < model.expression_count(); ++e) examples.push_back(model.delta(e));
   ExampleCorrectionOptions options;
   options.ridge = ridge;
+  options.marker_model_ridge = model_ridge;
   Rig out = rig;
   out.correction = fit_example_correction(out.W, out.marker_vertices, examples, options);
   return std::make_shared<const Rig>(std::move(out));
@@ -339,8 +341,8 @@ std::shared_ptr<const Rig> fitted_rig(const Rig& rig, const FaceModel& model, do
 
 /// fitted_rig with the default options, made on first use and kept for the program.
 std::shared_ptr<const Rig> corrected_rig(const Rig& rig, const FaceModel& model) {
-  static const std::shared_ptr<const Rig> corrected =
-      fitted_rig(rig, model, ExampleCorrectionOptions{}.ridge);
+  static const std::shared_ptr<const Rig> corrected = fitted_rig(
+      rig, model, ExampleCorrectionOptions{}.ridge, ExampleCorrectionOptions{}.marker_model_ridge);
   return corrected;
 }
 
@@ -404,10 +406,11 @@ struct PoseFit {
 };
 
 // A brow raise moves the forehead markers ict39 lists as rigid: the rigid markers alone
-// take part of it for head motion; the fit with the marker model does not. With the
-// default ridge (0.01) Π = M P shrinks the examples' marker motion a little, and the pose
-// keeps about 0.05° and 0.14 mm of it (the Gauss–Newton has converged by then: more passes
-// change it by under 1e-6 mm); with a ridge of 1e-4 the pose is nearly exact.
+// take part of it for head motion; the fit with the marker model does not. The marker
+// model's ridge (default 1e-3) shrinks the examples' marker motion a little, and the pose
+// keeps about 0.01° and 0.02 mm of it (the Gauss–Newton has converged by then: more
+// passes change it by under 1e-6 mm; at a ridge of 0.01 it kept 0.05° and 0.14 mm); with
+// a marker-model ridge of 1e-6 the pose is nearly exact.
 TEST_F(RemapperTest, ExpressionAwareHeadFitFindsThePoseUnderAnExpression) {
   const ExpressionFrame expression = brow_and_jaw(*model_, *actor_, target_->V, vertices_);
   const RigidTransform pose = small_head_motion();
@@ -438,12 +441,12 @@ TEST_F(RemapperTest, ExpressionAwareHeadFitFindsThePoseUnderAnExpression) {
   const double plain_shift = (plain.result.head_pose.t - pose.t).norm();
   EXPECT_LT(aware_angle, 0.2 * plain_angle);
   EXPECT_LT(aware_shift, 0.2 * plain_shift);
-  EXPECT_LT(aware_angle, 0.1);
-  EXPECT_LT(aware_shift, 0.02);  // 0.2 mm
+  EXPECT_LT(aware_angle, 0.05);
+  EXPECT_LT(aware_shift, 0.005);  // 0.05 mm
   EXPECT_LT(face_rms(aware.out, expression.truth), face_rms(plain.out, expression.truth));
 
-  const PoseFit exact = fit(fitted_rig(*rig_, *model_, 1e-4), true);
-  report("browInnerUp + jawOpen, expression-aware, ridge 1e-4", exact);
+  const PoseFit exact = fit(fitted_rig(*rig_, *model_, 1e-4, 1e-6), true);
+  report("browInnerUp + jawOpen, expression-aware, marker-model ridge 1e-6", exact);
   EXPECT_LT(angle_degrees(exact.result.head_pose.R, pose.R), 0.01);
   EXPECT_LT((exact.result.head_pose.t - pose.t).norm(), 0.001);  // 0.01 mm
 }
