@@ -17,6 +17,7 @@
 #define FACERELAY_HAS_AVX2_PATH 0
 #endif
 
+#include "core/cpu_features.h"
 #include "core/errors.h"
 
 namespace facerelay {
@@ -355,13 +356,6 @@ FACERELAY_AVX2 void apply_avx2(const KernelView& k, const float* m, float* out) 
     }
   }
 }
-
-bool cpu_has_avx2_fma() {
-  __builtin_cpu_init();
-  return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-}
-#else
-bool cpu_has_avx2_fma() { return false; }
 #endif
 
 /// A row's entries as (key, weight bits), for finding equal rows.
