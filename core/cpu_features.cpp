@@ -2,13 +2,18 @@
 
 namespace facerelay {
 
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#if FACERELAY_HAS_AVX2_PATH
 bool cpu_has_avx2_fma() {
   __builtin_cpu_init();
   return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
 }
+bool cpu_has_f16c() {
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("f16c");
+}
 #else
 bool cpu_has_avx2_fma() { return false; }
+bool cpu_has_f16c() { return false; }
 #endif
 
 }  // namespace facerelay

@@ -3,18 +3,12 @@
 #include <Eigen/Dense>
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstdio>
 
 #include "core/cpu_features.h"
 #include "core/errors.h"
-
-#if (defined(__x86_64__) || defined(__i386__)) && (defined(__GNUC__) || defined(__clang__))
-#include <immintrin.h>
-#define FACERELAY_HAS_AVX2_PATH 1
-#else
-#define FACERELAY_HAS_AVX2_PATH 0
-#endif
 
 namespace facerelay {
 namespace {
@@ -38,8 +32,20 @@ void project(const ExampleCorrection& c, std::span<const float> motion, std::spa
   }
 }
 
+/// float_from_half of every half, made once (256 KiB): the portable path's conversion.
+const std::vector<float>& half_table() {
+  static const std::vector<float> table = [] {
+    std::vector<float> t(0x10000u);
+    for (std::uint32_t h = 0; h < 0x10000u; ++h)
+      t[h] = float_from_half(static_cast<std::uint16_t>(h));
+    return t;
+  }();
+  return table;
+}
+
 void apply_generic(const ExampleCorrection& c, std::span<const float> z, std::span<float> out) {
-  const float* basis = c.basis.data();
+  const float* half = half_table().data();
+  const std::uint16_t* basis = c.basis.data();
   for (const ExampleCorrection::Run& run : c.runs) {
     float* o = out.data() + 3 * static_cast<std::size_t>(run.first);
     const std::size_t rows = 3 * static_cast<std::size_t>(run.count);
@@ -47,8 +53,8 @@ void apply_generic(const ExampleCorrection& c, std::span<const float> z, std::sp
       float acc[kBlock] = {};
       for (std::uint32_t j = 0; j < c.rank; ++j) {
         const float zj = z[j];
-        const float* u = basis + kBlock * j;
-        for (std::uint32_t l = 0; l < kBlock; ++l) acc[l] += u[l] * zj;
+        const std::uint16_t* u = basis + kBlock * j;
+        for (std::uint32_t l = 0; l < kBlock; ++l) acc[l] += half[u[l]] * zj;
       }
       const std::size_t n = std::min<std::size_t>(kBlock, rows - first);
       for (std::size_t l = 0; l < n; ++l) o[first + l] += acc[l];
@@ -57,11 +63,16 @@ void apply_generic(const ExampleCorrection& c, std::span<const float> z, std::sp
 }
 
 #if FACERELAY_HAS_AVX2_PATH
-#define FACERELAY_AVX2 __attribute__((target("avx2,fma")))
+#define FACERELAY_AVX2_F16C __attribute__((target("avx2,fma,f16c")))
 
-FACERELAY_AVX2 void apply_avx2(const ExampleCorrection& c, std::span<const float> z,
-                               std::span<float> out) {
-  const float* basis = c.basis.data();
+/// 8 halves from `p` as 8 floats (F16C).
+FACERELAY_AVX2_F16C inline __m256 load_halves(const std::uint16_t* p) {
+  return _mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p)));
+}
+
+FACERELAY_AVX2_F16C void apply_avx2(const ExampleCorrection& c, std::span<const float> z,
+                                    std::span<float> out) {
+  const std::uint16_t* basis = c.basis.data();
   for (const ExampleCorrection::Run& run : c.runs) {
     float* o = out.data() + 3 * static_cast<std::size_t>(run.first);
     const std::size_t rows = 3 * static_cast<std::size_t>(run.count);
@@ -72,11 +83,11 @@ FACERELAY_AVX2 void apply_avx2(const ExampleCorrection& c, std::span<const float
       __m256 a3 = _mm256_setzero_ps();
       for (std::uint32_t j = 0; j < c.rank; ++j) {
         const __m256 zj = _mm256_broadcast_ss(&z[j]);
-        const float* u = basis + kBlock * j;
-        a0 = _mm256_fmadd_ps(_mm256_loadu_ps(u), zj, a0);
-        a1 = _mm256_fmadd_ps(_mm256_loadu_ps(u + 8), zj, a1);
-        a2 = _mm256_fmadd_ps(_mm256_loadu_ps(u + 16), zj, a2);
-        a3 = _mm256_fmadd_ps(_mm256_loadu_ps(u + 24), zj, a3);
+        const std::uint16_t* u = basis + kBlock * j;
+        a0 = _mm256_fmadd_ps(load_halves(u), zj, a0);
+        a1 = _mm256_fmadd_ps(load_halves(u + 8), zj, a1);
+        a2 = _mm256_fmadd_ps(load_halves(u + 16), zj, a2);
+        a3 = _mm256_fmadd_ps(load_halves(u + 24), zj, a3);
       }
       float* p = o + first;
       if (rows - first >= kBlock) {
@@ -116,7 +127,8 @@ std::size_t ExampleCorrection::block_count() const {
 std::size_t ExampleCorrection::touched_bytes() const {
   if (empty()) return 0;
   return sizeof(float) * (projection.size() + 3 * static_cast<std::size_t>(marker_count) +
-                          basis.size() + 2 * 3 * vertex_count());
+                          2 * 3 * vertex_count()) +
+         sizeof(std::uint16_t) * basis.size();
 }
 
 void ExampleCorrection::apply(std::span<const float> motion, std::span<float> z,
@@ -124,7 +136,7 @@ void ExampleCorrection::apply(std::span<const float> motion, std::span<float> z,
   if (empty()) return;
   project(*this, motion, z);
 #if FACERELAY_HAS_AVX2_PATH
-  static const bool has_avx2 = cpu_has_avx2_fma();
+  static const bool has_avx2 = cpu_has_avx2_fma() && cpu_has_f16c();
   if (isa != KernelIsa::generic && has_avx2) {
     apply_avx2(*this, z, out);
     return;
@@ -182,7 +194,10 @@ void ExampleCorrection::check(const std::string& what, std::uint32_t rig_vertice
   }
   if (!finite(marker_model)) fail("a marker model value is not finite");
   if (!finite(projection)) fail("a projection value is not finite");
-  if (!finite(basis)) fail("a basis value is not finite");
+  if (std::any_of(basis.begin(), basis.end(),
+                  [](std::uint16_t h) { return (h & 0x7C00u) == 0x7C00u; })) {
+    fail("a basis value is not finite");
+  }
 }
 
 ExampleCorrection fit_example_correction(const WeightMatrix& W,
@@ -334,22 +349,59 @@ ExampleCorrection fit_example_correction(const WeightMatrix& W,
           static_cast<float>(Q(j, static_cast<Eigen::Index>(i)));
     }
   }
-  out.basis.assign(out.block_count() * kBlock * out.rank, 0.0f);
+  out.basis.assign(out.block_count() * kBlock * out.rank, 0);
   std::size_t block = 0;
   for (const ExampleCorrection::Run& run : out.runs) {
     const std::size_t rows = 3 * static_cast<std::size_t>(run.count);
     const std::size_t first_row = 3 * static_cast<std::size_t>(run.first);
     for (std::size_t b = 0; b * kBlock < rows; ++b, ++block) {
-      float* dst = out.basis.data() + block * kBlock * out.rank;
+      std::uint16_t* dst = out.basis.data() + block * kBlock * out.rank;
       for (Eigen::Index j = 0; j < r; ++j) {
         for (std::size_t l = 0; l < kBlock && b * kBlock + l < rows; ++l) {
-          dst[static_cast<std::size_t>(j) * kBlock + l] =
-              static_cast<float>(U(static_cast<Eigen::Index>(first_row + b * kBlock + l), j));
+          const double u = U(static_cast<Eigen::Index>(first_row + b * kBlock + l), j);
+          if (!(std::abs(u) <= 65504.0)) {
+            throw InvalidInputError(fit_error(
+                "a basis value of " + std::to_string(u) +
+                " is beyond half precision's 65504: are the examples in the mesh's units?"));
+          }
+          dst[static_cast<std::size_t>(j) * kBlock + l] = half_from_float(static_cast<float>(u));
         }
       }
     }
   }
   return out;
+}
+
+std::uint16_t half_from_float(float x) {
+  const std::uint32_t bits = std::bit_cast<std::uint32_t>(x);
+  const auto sign = static_cast<std::uint16_t>((bits >> 16) & 0x8000u);
+  const std::uint32_t magnitude = bits & 0x7FFFFFFFu;
+  if (magnitude > 0x7F800000u) return sign | 0x7E00u;   // NaN
+  if (magnitude >= 0x477FF000u) return sign | 0x7C00u;  // 65520 and beyond: infinity
+  if (magnitude < 0x38800000u) {
+    // Below half's smallest normal (2^-14): a multiple of 2^-24, rounded to nearest even
+    // (the float product is exact, nearbyint rounds ties to even).
+    const float units = std::bit_cast<float>(magnitude) * 16777216.0f;
+    return sign | static_cast<std::uint16_t>(std::nearbyint(units));
+  }
+  // Normal: exponent rebiased (127 → 15), 23 → 10 mantissa bits, nearest even; a carry
+  // out of the mantissa correctly moves to the next exponent.
+  std::uint32_t half = (magnitude - 0x38000000u) >> 13;
+  const std::uint32_t dropped = magnitude & 0x1FFFu;
+  if (dropped > 0x1000u || (dropped == 0x1000u && (half & 1u) != 0)) ++half;
+  return sign | static_cast<std::uint16_t>(half);
+}
+
+float float_from_half(std::uint16_t h) {
+  const std::uint32_t sign = static_cast<std::uint32_t>(h & 0x8000u) << 16;
+  const std::uint32_t exponent = (h >> 10) & 0x1Fu;
+  const std::uint32_t mantissa = h & 0x3FFu;
+  if (exponent == 0) {  // zero or subnormal: mantissa · 2^-24
+    const float value = static_cast<float>(mantissa) * (1.0f / 16777216.0f);
+    return sign != 0 ? -value : value;
+  }
+  if (exponent == 31) return std::bit_cast<float>(sign | 0x7F800000u | (mantissa << 13));
+  return std::bit_cast<float>(sign | ((exponent + 112) << 23) | (mantissa << 13));
 }
 
 std::string example_correction_summary(const ExampleCorrection& c) {

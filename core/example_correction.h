@@ -66,7 +66,10 @@ struct ExampleCorrection {
   std::uint32_t marker_count = 0;  ///< #K: the projection has 3·#K columns
   std::vector<float> projection;   ///< r × 3·#K, row-major: z = Q · m1
   std::vector<Run> runs;           ///< ascending, disjoint, non-empty
-  std::vector<float> basis;        ///< Σ_runs ⌈3·count / 32⌉ blocks of r × 32 floats
+  /// Σ_runs ⌈3·count / 32⌉ blocks of r × 32 values, IEEE binary16 (half) bits: the
+  /// correction is a few millimetres at most, so half's 11 significant bits keep it to
+  /// about 1e-3 mm (under the wire's int16 step), at half the bytes a frame streams.
+  std::vector<std::uint16_t> basis;
   /// Π = M P, 3·#K × 3·#K row-major: the part of a marker motion the examples explain,
   /// Π m = the markers' motion of the ridge-fitted example weights P m. The runtime's
   /// expression-aware head fit predicts the markers' expression motion with it, so
@@ -139,6 +142,12 @@ ExampleCorrection fit_example_correction(const WeightMatrix& W,
                                          std::span<const int> marker_vertices,
                                          std::span<const Vertices> example_motions,
                                          const ExampleCorrectionOptions& options = {});
+
+/// IEEE binary16 bits of `x`, rounded to nearest (ties to even); beyond the largest half
+/// (65504) infinity, NaN stays NaN.
+std::uint16_t half_from_float(float x);
+/// The float value of IEEE binary16 bits (exact).
+float float_from_half(std::uint16_t h);
 
 /// One line for tools and logs, e.g. "rank 16 over 20255 vertices (14 runs) from 53
 /// examples (ridge 0.01): training error 0.5872 -> 0.1914", or "none".

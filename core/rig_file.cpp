@@ -196,7 +196,7 @@ std::vector<std::byte> encode(const Rig& rig) {
       s.u32(run.count);
     }
     s.count(c.basis.size());
-    for (const float x : c.basis) s.f32(x);
+    for (const std::uint16_t x : c.basis) s.u16(x);
     s.count(c.marker_model.size());
     for (const float x : c.marker_model) s.f32(x);
     section(payload, tag("EXCR"), std::move(s));
@@ -282,8 +282,8 @@ void decode_section(const Tag& t, Decoder& d, Rig& rig, bool& has_vertex_count) 
       run.first = d.u32();
       run.count = d.u32();
     }
-    c.basis.resize(d.count(4));
-    for (float& x : c.basis) x = d.f32();
+    c.basis.resize(d.count(2));
+    for (std::uint16_t& x : c.basis) x = d.u16();
     c.marker_model.resize(d.count(4));
     for (float& x : c.marker_model) x = d.f32();
   } else if (t == tag("META")) {
@@ -317,9 +317,13 @@ Rig decode(std::span<const std::byte> file, const std::string& where) {
   }
   Decoder header(file.subspan(4, 12), what);
   const std::uint32_t version = header.u32();
+  if (version == 2) {
+    throw InvalidInputError(what + ": format version 2 (an example correction with a float32 " +
+                            "basis, from a development build) is not supported: rebuild the rig");
+  }
   if (version < 1 || version > rig_file_version) {
     throw InvalidInputError(what + ": format version " + std::to_string(version) +
-                            " is not supported (this build reads versions 1 to " +
+                            " is not supported (this build reads versions 1 and " +
                             std::to_string(rig_file_version) + ")");
   }
   const std::uint64_t payload_bytes = header.u64();

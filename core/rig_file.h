@@ -4,7 +4,7 @@
 //
 // Binary, little-endian:
 //
-//   header   "FRRG" · uint32 format version (2) · uint64 payload bytes P
+//   header   "FRRG" · uint32 format version (3) · uint64 payload bytes P
 //   payload  P bytes of sections, each: 4-character tag · uint64 length L · L bytes
 //   trailer  uint32 CRC-32 (crc32.h) of the P payload bytes · "GRRF"
 //
@@ -13,12 +13,12 @@
 // marker indices; REST #V then 3·#V float32; KRST #K then 3·#K float64; WMAT rows, cols,
 // nonzeros, (rows + 1) uint32 row offsets, nonzeros uint16 keys, nonzeros float32
 // weights; META (optional) folded, sphere iterations, mask fallbacks (int32), the seven
-// timings (float64), the options text. Version 2 adds EXCR (optional, the example
+// timings (float64), the options text. Version 3 adds EXCR (optional, the example
 // correction): rank, #K, examples (uint32), ridge and the two training errors (float64),
 // the projection (count, float32s), the runs (count, then first and count uint32 each),
-// the basis (count, float32s), the marker model (count, float32s). A version-1 file is read as a rig without correction; a
-// version-1 reader refuses version 2, so no reader drops a correction unseen. Readers
-// skip sections with unknown tags.
+// the basis (count, IEEE binary16 values as uint16), the marker model (count, float32s). A
+// version-1 file is read as a rig without correction; a version-1 reader refuses version 3, so no
+// reader drops a correction unseen. Readers skip sections with unknown tags.
 
 #include <filesystem>
 
@@ -26,8 +26,9 @@
 
 namespace facerelay {
 
-/// The format version write_rig writes; read_rig reads it and every earlier one.
-inline constexpr std::uint32_t rig_file_version = 2;
+/// The format version write_rig writes; read_rig reads it and version 1 (version 2, a
+/// development format of a few hours, is refused with a message to rebuild the rig).
+inline constexpr std::uint32_t rig_file_version = 3;
 
 /// Writes `rig` to `path` atomically: the bytes go to a temporary file in the same
 /// folder, which is flushed to disk (fsync) and renamed over `path`, so a reader sees

@@ -10,13 +10,6 @@
 #include <string>
 #include <utility>
 
-#if (defined(__x86_64__) || defined(__i386__)) && (defined(__GNUC__) || defined(__clang__))
-#include <immintrin.h>
-#define FACERELAY_HAS_AVX2_PATH 1
-#else
-#define FACERELAY_HAS_AVX2_PATH 0
-#endif
-
 #include "core/cpu_features.h"
 #include "core/errors.h"
 

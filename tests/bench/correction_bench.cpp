@@ -15,20 +15,16 @@
 //                                    the whole linear part of a frame
 //   MemcpyKernelsTouchedBytes        memcpy of half the two kernels' touched bytes
 //
-// Frames cycle through 32 precomputed ones: the actor's markers under jawOpen and a few
-// other expressions at random weights, moved by a random head pose, one marker dropped
-// in every fourth frame (as apply_bench).
+// Frames cycle through the 32 of bench_frames.h (as apply_bench's).
 
 #include <benchmark/benchmark.h>
 
-#include <Eigen/Geometry>
 #include <cstring>
 #include <memory>
-#include <random>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "bench_frames.h"
 #include "core/example_correction.h"
 #include "core/face_model.h"
 #include "core/marker_layout.h"
@@ -72,35 +68,10 @@ const Fixture& fixture() {
 
     const facerelay::Vertices actor =
         facerelay::read_obj_vertices(facerelay::test::ict_kit() / "identities/actor.obj");
-    std::vector<int> vertices;
-    for (const facerelay::LayoutMarker& m : layout.markers) {
-      vertices.push_back(m.vertex);
-      f.neutral.push_back(actor.row(m.vertex).transpose());
-    }
-    std::mt19937 rng(1);
-    std::uniform_real_distribution<double> unit(0.0, 1.0);
-    std::normal_distribution<double> normal(0.0, 1.0);
-    const std::vector<std::string> names{"jawOpen", "mouthSmile_L", "browInnerUp_L", "eyeBlink_R"};
-    for (int i = 0; i < 32; ++i) {
-      std::vector<double> w(model.expression_count(), 0.0);
-      for (const std::string& name : names) {
-        const int e = model.expression_index(name);
-        if (e < 0) throw std::runtime_error("correction_bench: no expression " + name);
-        w[static_cast<std::size_t>(e)] = unit(rng);
-      }
-      facerelay::Vertices at;
-      model.evaluate_at(actor, w, vertices, at);
-      const Eigen::Vector3d axis =
-          Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
-      const Eigen::Matrix3d R = Eigen::AngleAxisd(0.3 * normal(rng), axis).toRotationMatrix();
-      const Eigen::Vector3d t(normal(rng), normal(rng), normal(rng));
-      Markers frame;
-      for (Eigen::Index k = 0; k < at.rows(); ++k) frame.push_back(R * at.row(k).transpose() + t);
-      std::vector<std::uint8_t> valid(frame.size(), 1);
-      if (i % 4 == 3) valid[static_cast<std::size_t>(i) % valid.size()] = 0;
-      f.frames.push_back(std::move(frame));
-      f.validity.push_back(std::move(valid));
-    }
+    facerelay::bench::BenchFrames frames = facerelay::bench::bench_frames(model, layout, actor);
+    f.neutral = std::move(frames.neutral);
+    f.frames = std::move(frames.frames);
+    f.validity = std::move(frames.validity);
     return f;
   }();
   return f;

@@ -49,14 +49,16 @@ TriangleMesh midpoint_subdivision(const TriangleMesh& mesh) {
     result.F.row(4 * t + 3) << ab, bc, ca;
   }
   result.V.resize(static_cast<Eigen::Index>(points.size()), 3);
-  for (std::size_t i = 0; i < points.size(); ++i) result.V.row(static_cast<Eigen::Index>(i)) = points[i];
+  for (std::size_t i = 0; i < points.size(); ++i)
+    result.V.row(static_cast<Eigen::Index>(i)) = points[i];
   return result;
 }
 
 // The ICT face and head with the mouth and eye sockets left out, four holes capped.
 const TriangleMesh& ict_face_and_head() {
   static const TriangleMesh mesh = [] {
-    const facerelay::PolygonMesh head = facerelay::read_obj(facerelay::test::ict_kit() / "generic_neutral_mesh.obj");
+    const facerelay::PolygonMesh head =
+        facerelay::read_obj(facerelay::test::ict_kit() / "generic_neutral_mesh.obj");
     facerelay::SurfacePreparationOptions options;
     for (int v = 11248; v <= 14061; ++v) options.excluded_vertices.push_back(v);
     const std::vector<int> markers{348, 1643, 2589, 971};
@@ -66,8 +68,8 @@ const TriangleMesh& ict_face_and_head() {
   return mesh;
 }
 
-
-void run(benchmark::State& state, const TriangleMesh& mesh, const facerelay::SphericalParameterizationOptions& options) {
+void run(benchmark::State& state, const TriangleMesh& mesh,
+         const facerelay::SphericalParameterizationOptions& options) {
   facerelay::SphericalParameterization result;
   for (auto _ : state) {
     result = facerelay::spherical_parameterization(mesh.V, mesh.F, options);

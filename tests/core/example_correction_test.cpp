@@ -156,12 +156,12 @@ TEST(ExampleCorrection, TinyRidgeReproducesEveryExampleAndTheirCombinations) {
 
   for (const Vertices& d : examples) {
     const std::vector<float> out = rig_output(W, kTinyMarkers, c, d);
-    EXPECT_LT(max_error(out, d), 1e-4 * max_abs(d));
+    EXPECT_LT(max_error(out, d), 1e-3 * max_abs(d));  // the basis is half precision
     // Without the correction the rig is far off (the examples are random).
     EXPECT_GT(max_error(rig_output(W, kTinyMarkers, ExampleCorrection{}, d), d), 0.1 * max_abs(d));
   }
   const Vertices mix = 0.7 * examples[0] - 0.4 * examples[1] + 1.3 * examples[2];
-  EXPECT_LT(max_error(rig_output(W, kTinyMarkers, c, mix), mix), 1e-4 * max_abs(mix));
+  EXPECT_LT(max_error(rig_output(W, kTinyMarkers, c, mix), mix), 1e-3 * max_abs(mix));
 
   // The marker model reproduces the examples at the markers: Π m_e = m_e.
   const std::size_t n = 12;
@@ -275,7 +275,7 @@ ExampleCorrection hand_made() {
   c.projection.resize(3 * 15);
   for (float& x : c.projection) x = normal(rng);
   c.basis.resize(5 * 32 * 3);
-  for (float& x : c.basis) x = normal(rng);
+  for (std::uint16_t& x : c.basis) x = half_from_float(normal(rng));
   c.marker_model.resize(15 * 15);
   for (float& x : c.marker_model) x = 0.1f * normal(rng);
   return c;
@@ -298,7 +298,7 @@ std::vector<double> reference_apply(const ExampleCorrection& c, const std::vecto
       const std::size_t b = i / 32, l = i % 32;
       for (std::size_t j = 0; j < c.rank; ++j) {
         out[3 * std::size_t{run.first} + i] +=
-            double(c.basis[offset + 32 * (c.rank * b + j) + l]) * z[j];
+            double(float_from_half(c.basis[offset + 32 * (c.rank * b + j) + l])) * z[j];
       }
     }
     offset += blocks * 32 * c.rank;
@@ -386,8 +386,8 @@ TEST(ExampleCorrection, FittedRunsSplitAtGapsAndBothPathsAgree) {
   for (const Vertices& d : examples) {
     const std::vector<float> generic = rig_output(W, markers, c, d, KernelIsa::generic);
     const std::vector<float> best = rig_output(W, markers, c, d, KernelIsa::best);
-    EXPECT_LT(max_error(generic, d), 1e-4 * max_abs(d));
-    EXPECT_LT(max_error(best, d), 1e-4 * max_abs(d));
+    EXPECT_LT(max_error(generic, d), 1e-3 * max_abs(d));  // half-precision basis
+    EXPECT_LT(max_error(best, d), 1e-3 * max_abs(d));
     double between = 0.0;
     for (std::size_t i = 0; i < generic.size(); ++i) {
       between = std::max(between, std::abs(double(generic[i]) - double(best[i])));
@@ -450,11 +450,11 @@ TEST(ExampleCorrection, CheckNamesTheBrokenField) {
   expect_error(c, "run 0 is empty");
 
   c = good;
-  c.basis.push_back(0.0f);
+  c.basis.push_back(0);
   expect_error(c, "basis of 481 values, want 480");
 
   c = good;
-  c.basis[17] = std::numeric_limits<float>::quiet_NaN();
+  c.basis[17] = 0x7E00;  // a half NaN
   expect_error(c, "basis value is not finite");
 
   c = good;
@@ -641,6 +641,35 @@ TEST_F(IctExampleCorrection, JawOpenIsCloserToTheTruthAndOpensTheLips) {
   EXPECT_LT(rms_corrected, rms_plain);
   EXPECT_GT(gap(corrected) - rest_gap, 0.5 * (true_gap - rest_gap));
   EXPECT_LT(std::abs(gap(corrected) - true_gap), std::abs(gap(plain) - true_gap));
+}
+
+// The basis's half precision: every half (but NaNs) goes to float and back unchanged, and
+// rounding to half is to nearest with ties to even, subnormals and overflow included.
+TEST(HalfPrecision, RoundTripsEveryHalfAndRoundsToNearestEven) {
+  for (std::uint32_t h = 0; h < 0x10000u; ++h) {
+    const auto half = static_cast<std::uint16_t>(h);
+    if ((half & 0x7C00u) == 0x7C00u && (half & 0x3FFu) != 0) continue;  // NaN
+    ASSERT_EQ(half_from_float(float_from_half(half)), half) << "half 0x" << std::hex << h;
+  }
+  EXPECT_EQ(half_from_float(1.0f), 0x3C00u);
+  EXPECT_EQ(half_from_float(-2.0f), 0xC000u);
+  EXPECT_EQ(float_from_half(0x3555u), 0.333251953125f);
+  EXPECT_EQ(half_from_float(65504.0f), 0x7BFFu);             // the largest half
+  EXPECT_EQ(half_from_float(65519.0f), 0x7BFFu);             // rounds down to it
+  EXPECT_EQ(half_from_float(65520.0f), 0x7C00u);             // the tie rounds to infinity (even)
+  EXPECT_EQ(half_from_float(1.0f + 0x1p-11f), 0x3C00u);      // tie → even (1)
+  EXPECT_EQ(half_from_float(1.0f + 3 * 0x1p-11f), 0x3C02u);  // tie → even (1 + 2^-9)
+  EXPECT_EQ(half_from_float(1.0f + 0x1p-11f + 0x1p-20f), 0x3C01u);  // above the tie
+  EXPECT_EQ(half_from_float(0x1p-24f), 0x0001u);                    // the smallest subnormal
+  EXPECT_EQ(half_from_float(0x1p-25f), 0x0000u);             // its half: a tie, to even (zero)
+  EXPECT_EQ(half_from_float(3 * 0x1p-25f), 0x0002u);         // 1.5 units: tie to even (2)
+  EXPECT_EQ(half_from_float(0x1p-14f - 0x1p-26f), 0x0400u);  // rounds up to the smallest normal
+  EXPECT_EQ(half_from_float(std::numeric_limits<float>::infinity()), 0x7C00u);
+  EXPECT_EQ(half_from_float(-1e30f), 0xFC00u);
+  const std::uint16_t nan = half_from_float(std::numeric_limits<float>::quiet_NaN());
+  EXPECT_EQ(nan & 0x7C00u, 0x7C00u);
+  EXPECT_NE(nan & 0x3FFu, 0u);
+  EXPECT_TRUE(std::isnan(float_from_half(nan)));
 }
 
 }  // namespace

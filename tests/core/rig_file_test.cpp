@@ -165,9 +165,12 @@ TEST_F(RigFile, WrongMagicIsRejected) {
 }
 
 TEST_F(RigFile, FutureVersionIsNamed) {
-  const auto path = edited("future.frrg", [](std::vector<char>& b) { b[4] = 3; });
+  const auto path = edited("future.frrg", [](std::vector<char>& b) { b[4] = 4; });
   const std::string message = read_error(path);
-  EXPECT_NE(message.find("format version 3 is not supported"), std::string::npos) << message;
+  EXPECT_NE(message.find("format version 4 is not supported"), std::string::npos) << message;
+  const auto development = edited("development.frrg", [](std::vector<char>& b) { b[4] = 2; });
+  EXPECT_NE(read_error(development).find("format version 2"), std::string::npos);
+  EXPECT_NE(read_error(development).find("rebuild the rig"), std::string::npos);
 }
 
 TEST_F(RigFile, MissingFileIsAnIoError) {
@@ -211,7 +214,7 @@ TEST_F(RigFile, CorrectionRoundTripsExactly) {
   const std::vector<char> bytes = read_bytes(path);
   ASSERT_GE(bytes.size(), 8u);
   EXPECT_EQ(std::string(bytes.data(), 4), "FRRG");
-  EXPECT_EQ(bytes[4], 2);  // uint32 version 2, little-endian
+  EXPECT_EQ(bytes[4], 3);  // uint32 version 3, little-endian
   EXPECT_EQ(bytes[5] | bytes[6] | bytes[7], 0);
   const Rig loaded = read_rig(path);
   EXPECT_TRUE(loaded.correction == rig.correction);
@@ -241,7 +244,7 @@ TEST_F(RigFile, VersionOneIsReadAsARigWithoutCorrection) {
   ASSERT_TRUE(rig_->correction.empty());
   ASSERT_TRUE(rig_->correction.marker_model.empty());
   const auto path = edited("version1.frrg", [](std::vector<char>& b) {
-    ASSERT_EQ(b[4], 2);
+    ASSERT_EQ(b[4], 3);
     b[4] = 1;  // the version is not under the CRC (payload only): nothing else changes
   });
   const Rig loaded = read_rig(path);
@@ -256,7 +259,7 @@ TEST_F(RigFile, VersionOneIsReadAsARigWithoutCorrection) {
 
 TEST_F(RigFile, BrokenCorrectionIsNotWritten) {
   Rig rig = with_correction(*rig_);
-  rig.correction.basis[5] = std::numeric_limits<float>::quiet_NaN();
+  rig.correction.basis[5] = 0x7E00;  // a half NaN
   const std::filesystem::path path = folder_ / "broken_correction.frrg";
   try {
     write_rig(path, rig);
