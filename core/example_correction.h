@@ -97,8 +97,10 @@ struct ExampleCorrection {
   ///
   ///     z = Q · motion,   out[3·v + c] += Σ_j U(3·v + c, j) · z_j   for the runs' vertices,
   ///
-  /// other coordinates untouched. No allocation; deterministic (a fixed order of
-  /// operations per path; the generic and AVX2 paths may differ in the last bits).
+  /// other coordinates untouched. No allocation (but the portable path's one 256 KiB
+  /// half-to-float table, made on its first call in the process); deterministic (a fixed
+  /// order of operations per path; the generic and AVX2 paths may differ in the last bits).
+  /// The AVX2 path needs AVX2, FMA and F16C (checked at run time).
   /// An empty correction does nothing.
   /// \pre motion.size() == 3 · marker_count, z.size() >= rank (scratch), out covers every
   ///      run's vertices (3 floats each) and does not overlap the other arguments.
