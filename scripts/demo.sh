@@ -22,44 +22,22 @@ while [ $# -gt 0 ]; do
 done
 
 bash scripts/setup.sh facerelayd facerelay-rig facerelay-replay facerelay-sub
+source scripts/common.sh
 bin=build/clients
 out=${FACERELAY_OUT:-out}/demo
 mkdir -p "$out"
 
-kit=data/ict-facekit
-layout=$kit/markers/ict39.json
+# With the kit's expression shapes as the target's example poses: the example correction
+# and the expression-aware head fit (core/example_correction.h).
 for target in target_a target_b; do
-  rig=$out/$target.rig
-  if [ ! -s "$rig" ] || [ "$rig" -ot "$kit/identities/$target.obj" ] ||
-     [ "$rig" -ot "$layout" ] || [ "$rig" -ot "$bin/facerelay-rig" ]; then
-    # With the kit's expression shapes as the target's example poses: the example
-    # correction and the expression-aware head fit (core/example_correction.h).
-    "$bin/facerelay-rig" build --mesh "$kit/identities/$target.obj" --layout "$layout" \
-      --out "$rig" --examples "$kit/expressions" \
-      --examples-neutral "$kit/generic_neutral_mesh.obj"
-  fi
+  build_rig "$bin/facerelay-rig" "$out/$target.rig" "$kit/identities/$target.obj" \
+    "${ict_examples[@]}"
 done
-
-pids=()
-cleanup() {
-  trap - EXIT INT TERM
-  for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
-  for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
-}
-trap cleanup EXIT
-trap 'exit 130' INT TERM
 
 # Ephemeral ports: the daemon prints the ones it got on its first stdout line.
 rm -rf "$out/state"
-coproc daemon { exec build/server/facerelayd --udp-port 0 --tcp-port 0 --metrics-port 0 \
-  --state-directory "$out/state" 2>"$out/facerelayd.log"; }
-pids+=("$daemon_PID")
-read -r -t 10 listening <&"${daemon[0]}" ||
-  { echo "demo.sh: facerelayd did not start; see $out/facerelayd.log" >&2; exit 1; }
+start_daemon "$out/facerelayd.log" --state-directory "$out/state"
 echo "demo: $listening (log: $out/facerelayd.log)"
-udp=${listening#*udp=}; udp=${udp%% *}
-tcp=${listening#*tcp=}; tcp=${tcp%% *}
-metrics=${listening#*metrics=}; metrics=${metrics%% *}
 echo "demo: Prometheus metrics at http://127.0.0.1:$metrics/metrics"
 
 "$bin/facerelay-replay" --take data/takes/arkit/alex_rom_3.csv --udp "127.0.0.1:$udp" \

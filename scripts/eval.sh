@@ -34,22 +34,17 @@ else
   cmake --build "$build" --target facerelay-rig -j 2
 fi
 rig_tool="$build/clients/facerelay-rig"
-kit=data/ict-facekit
-layout=$kit/markers/ict39.json
+source scripts/common.sh  # kit, layout, ict_examples
 take=data/takes/arkit/alex_rom_3.csv
 scale=1.15,0.9,1.05
 mkdir -p "$out"
 
-# The target's example poses for the correction: the kit's expression shapes, whose
-# deltas from the generic neutral apply to any identity.
-examples=(--examples "$kit/expressions" --examples-neutral "$kit/generic_neutral_mesh.obj")
-
 reports=("$@")
 [ ${#reports[@]} -gt 0 ] || reports=(target_a target_b paper robustness scaled random)
 
-# build_rig NAME MESH [build options...]: out/NAME.rig, built once per run of the script.
+# eval_rig NAME MESH [build options...]: out/NAME.rig, built once per run of the script.
 declare -A built=()
-build_rig() {
+eval_rig() {
   local name=$1 mesh=$2
   shift 2
   [ -z "${built[$name]:-}" ] || return 0
@@ -96,38 +91,38 @@ random_take() {
 for report in "${reports[@]}"; do
   case $report in
     target_a)
-      build_rig target_a "$kit/identities/target_a.obj" "${examples[@]}"
+      eval_rig target_a "$kit/identities/target_a.obj" "${ict_examples[@]}"
       run_eval target_a target_a target_a "$take"
       ;;
     target_b)
-      build_rig target_b "$kit/identities/target_b.obj" "${examples[@]}"
+      eval_rig target_b "$kit/identities/target_b.obj" "${ict_examples[@]}"
       run_eval target_b target_b target_b "$take"
       ;;
     paper)
-      build_rig target_a_paper "$kit/identities/target_a.obj"
+      eval_rig target_a_paper "$kit/identities/target_a.obj"
       run_eval target_a_paper target_a paper_target_a "$take"
-      build_rig target_b_paper "$kit/identities/target_b.obj"
+      eval_rig target_b_paper "$kit/identities/target_b.obj"
       run_eval target_b_paper target_b paper_target_b "$take"
       ;;
     robustness)
-      build_rig target_a "$kit/identities/target_a.obj" "${examples[@]}"
+      eval_rig target_a "$kit/identities/target_a.obj" "${ict_examples[@]}"
       run_eval target_a target_a robustness "$take" --noise-mm 0.5 --head-translation-mm 2 \
         --head-rotation-deg 5 --dropout-rate 0.02 --seed 1 --compare-clean
       ;;
     scaled)
-      build_rig target_a_scaled "$kit/identities/target_a.obj" --scale "$scale" "${examples[@]}"
+      eval_rig target_a_scaled "$kit/identities/target_a.obj" --scale "$scale" "${ict_examples[@]}"
       run_eval target_a_scaled target_a scaled "$take" --target-scale "$scale" --retarget both
       ;;
     random)
-      build_rig target_a "$kit/identities/target_a.obj" "${examples[@]}"
+      eval_rig target_a "$kit/identities/target_a.obj" "${ict_examples[@]}"
       random_take
       run_eval target_a target_a random "$out/random_four_expressions.csv"
       ;;
     variants)
       for sweeps in 0 2 5; do
-        build_rig "target_a_s${sweeps}_masks" "$kit/identities/target_a.obj" --smoothing "$sweeps"
+        eval_rig "target_a_s${sweeps}_masks" "$kit/identities/target_a.obj" --smoothing "$sweeps"
         run_eval "target_a_s${sweeps}_masks" target_a "variant_s${sweeps}_masks" "$take"
-        build_rig "target_a_s${sweeps}_nomasks" "$kit/identities/target_a.obj" \
+        eval_rig "target_a_s${sweeps}_nomasks" "$kit/identities/target_a.obj" \
           --smoothing "$sweeps" --no-lip-masks
         run_eval "target_a_s${sweeps}_nomasks" target_a "variant_s${sweeps}_nomasks" "$take"
       done

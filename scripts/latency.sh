@@ -25,45 +25,21 @@ while [ $# -gt 0 ]; do
 done
 
 bash scripts/setup.sh facerelayd facerelay-rig facerelay-replay facerelay-sub
+source scripts/common.sh
 bin=build/clients
 out=${FACERELAY_OUT:-out}/latency
 mkdir -p "$out"
-kit=data/ict-facekit
-layout=$kit/markers/ict39.json
 
-build_rig() {  # name mesh [build options]
-  local name=$1 mesh=$2
-  shift 2
-  if [ ! -s "$out/$name.rig" ] || [ "$out/$name.rig" -ot "$bin/facerelay-rig" ]; then
-    "$bin/facerelay-rig" build --mesh "$mesh" --layout "$layout" --out "$out/$name.rig" "$@" \
-      >/dev/null
-  fi
-}
 # The shipped rigs: with the example correction learnt from the kit's expression shapes.
-examples=(--examples "$kit/expressions" --examples-neutral "$kit/generic_neutral_mesh.obj")
-build_rig target_a "$kit/identities/target_a.obj" "${examples[@]}"
-build_rig target_b "$kit/identities/target_b.obj" "${examples[@]}"
-build_rig actor "$kit/identities/actor.obj" "${examples[@]}"
-build_rig target_a_scaled "$kit/identities/target_a.obj" --scale 1.15,0.9,1.05 "${examples[@]}"
 rigs=(target_a target_b actor target_a_scaled)
+for r in target_a target_b actor; do
+  build_rig "$bin/facerelay-rig" "$out/$r.rig" "$kit/identities/$r.obj" "${ict_examples[@]}" \
+    >/dev/null
+done
+build_rig "$bin/facerelay-rig" "$out/target_a_scaled.rig" "$kit/identities/target_a.obj" \
+  --scale 1.15,0.9,1.05 "${ict_examples[@]}" >/dev/null
 
-pids=()
-cleanup() {
-  trap - EXIT INT TERM
-  for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
-  for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
-}
-trap cleanup EXIT
-trap 'exit 130' INT TERM
-
-coproc daemon { exec build/server/facerelayd --udp-port 0 --tcp-port 0 --metrics-port 0 \
-  2>"$out/facerelayd.log"; }
-pids+=("$daemon_PID")
-read -r -t 10 listening <&"${daemon[0]}" ||
-  { echo "latency.sh: facerelayd did not start; see $out/facerelayd.log" >&2; exit 1; }
-udp=${listening#*udp=}; udp=${udp%% *}
-tcp=${listening#*tcp=}; tcp=${tcp%% *}
-metrics=${listening#*metrics=}; metrics=${metrics%% *}
+start_daemon "$out/facerelayd.log"
 
 register=()
 for r in "${rigs[@]}"; do register+=(--register "$r=$PWD/$out/$r.rig"); done
