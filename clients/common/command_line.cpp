@@ -25,6 +25,12 @@ bool Options::has(const std::string& name) const {
 
 const std::string& Options::value(const std::string& name) const { return values.at(name).front(); }
 
+const std::string& Options::required(const std::string& command, const std::string& name) const {
+  const auto it = values.find(name);
+  if (it == values.end()) throw UsageError(command + " needs " + name);
+  return it->second.front();
+}
+
 std::vector<std::string> Options::all(const std::string& name) const {
   const auto it = values.find(name);
   return it == values.end() ? std::vector<std::string>{} : it->second;

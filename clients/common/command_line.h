@@ -27,6 +27,8 @@ struct Options {
   const std::string& value(const std::string& name) const;
   /// Every value of a repeatable option, empty when it was not given.
   std::vector<std::string> all(const std::string& name) const;
+  /// The value of `name`. \throw UsageError "COMMAND needs NAME" when it was not given.
+  const std::string& required(const std::string& command, const std::string& name) const;
 };
 
 /// Parses `args` (the program name excluded): `valued` options take one value and may

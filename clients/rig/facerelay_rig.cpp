@@ -18,11 +18,9 @@
 #include <fstream>
 #include <iostream>
 #include <limits>
-#include <map>
 #include <memory>
 #include <numbers>
 #include <optional>
-#include <set>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -138,53 +136,34 @@ using facerelay::cli::parse_count;
 using facerelay::cli::parse_number;
 using facerelay::cli::UsageError;
 
-/// Parsed `--name value`, `--name=value` and flags.
-struct Options {
-  std::map<std::string, std::string> values;
-  std::set<std::string> flags;
+using facerelay::cli::Options;
 
-  bool has(const std::string& name) const { return values.count(name) || flags.count(name); }
-  std::string required(const std::string& command, const std::string& name) const {
-    const auto it = values.find(name);
-    if (it == values.end()) throw UsageError(command + " needs " + name);
-    return it->second;
-  }
-};
-
-/// Parses the arguments of one command. `valued` options take one value; `flags` none;
-/// `--obj-every` (when in `valued`) takes two, stored as `--obj-every` and `--obj-dir`.
-Options parse_options(const std::vector<std::string>& args, const std::vector<std::string>& valued,
+/// cli::parse_options for one command of this tool, where `--obj-every N DIR` (when in
+/// `valued`) takes two values: DIR is passed on as `--obj-dir`, which is not an option of
+/// its own.
+Options parse_options(const std::vector<std::string>& args, std::vector<std::string> valued,
                       const std::vector<std::string>& flags) {
-  Options options;
-  const auto is_in = [](const std::vector<std::string>& list, const std::string& name) {
-    return std::find(list.begin(), list.end(), name) != list.end();
-  };
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    std::string name = args[i];
-    std::optional<std::string> value;
-    if (name.rfind("--", 0) != 0) throw UsageError("unexpected argument '" + name + "'");
-    if (const auto eq = name.find('='); eq != std::string::npos) {
-      value = name.substr(eq + 1);
-      name = name.substr(0, eq);
-    }
-    if (options.has(name)) throw UsageError("option " + name + " given twice");
-    if (is_in(flags, name)) {
-      if (value) throw UsageError("option " + name + " takes no value");
-      options.flags.insert(name);
-      continue;
-    }
-    if (!is_in(valued, name)) throw UsageError("unknown option '" + name + "'");
-    if (!value) {
-      if (i + 1 >= args.size()) throw UsageError("option " + name + " needs a value");
-      value = args[++i];
-    }
-    options.values[name] = *value;
-    if (name == "--obj-every") {
-      if (i + 1 >= args.size()) throw UsageError("option --obj-every needs N and DIR");
-      options.values["--obj-dir"] = args[++i];
-    }
+  if (std::find(valued.begin(), valued.end(), "--obj-every") == valued.end()) {
+    return facerelay::cli::parse_options(args, valued, {}, flags);
   }
-  return options;
+  std::vector<std::string> rewritten;
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    const std::string& arg = args[i];
+    if (arg == "--obj-dir" || arg.rfind("--obj-dir=", 0) == 0) {
+      throw UsageError("unknown option '--obj-dir'");
+    }
+    rewritten.push_back(arg);
+    const bool is_every = arg == "--obj-every";
+    if (!is_every && arg.rfind("--obj-every=", 0) != 0) continue;
+    if (is_every) {
+      if (i + 1 >= args.size()) throw UsageError("option --obj-every needs a value");
+      rewritten.push_back(args[++i]);
+    }
+    if (i + 1 >= args.size()) throw UsageError("option --obj-every needs N and DIR");
+    rewritten.push_back("--obj-dir=" + args[++i]);
+  }
+  valued.push_back("--obj-dir");
+  return facerelay::cli::parse_options(rewritten, valued, {}, flags);
 }
 
 double seconds_since(Clock::time_point start) {
@@ -206,21 +185,20 @@ struct CorrectionChoices {
 
 CorrectionChoices correction_choices(const Options& options) {
   CorrectionChoices c;
-  if (options.has("--examples")) c.examples = options.values.at("--examples");
+  if (options.has("--examples")) c.examples = options.value("--examples");
   for (const char* option : {"--examples-neutral", "--correction-rank", "--correction-ridge"}) {
     if (options.has(option) && !c.examples) {
       throw UsageError(std::string("option ") + option + " needs --examples");
     }
   }
-  if (options.has("--examples-neutral")) c.neutral = options.values.at("--examples-neutral");
+  if (options.has("--examples-neutral")) c.neutral = options.value("--examples-neutral");
   if (options.has("--correction-rank")) {
-    const std::uint64_t n =
-        parse_count("--correction-rank", options.values.at("--correction-rank"));
+    const std::uint64_t n = parse_count("--correction-rank", options.value("--correction-rank"));
     if (n == 0 || n > 1024) throw UsageError("option --correction-rank takes 1 to 1024");
     c.fit.rank = static_cast<std::uint32_t>(n);
   }
   if (options.has("--correction-ridge")) {
-    const double x = parse_number("--correction-ridge", options.values.at("--correction-ridge"));
+    const double x = parse_number("--correction-ridge", options.value("--correction-ridge"));
     if (!(x > 0.0)) throw UsageError("option --correction-ridge needs a positive number");
     c.fit.ridge = x;
   }
@@ -299,23 +277,23 @@ BuildChoices build_choices(const Options& options) {
   c.is_ict_forced = options.has("--ict");
   if (options.has("--band-width-key-edges")) {
     const double x =
-        parse_number("--band-width-key-edges", options.values.at("--band-width-key-edges"));
+        parse_number("--band-width-key-edges", options.value("--band-width-key-edges"));
     if (!(x > 0.0)) throw UsageError("option --band-width-key-edges needs a positive number");
     c.band_width_key_edges = x;
   }
   if (options.has("--smoothing")) {
-    const std::uint64_t n = parse_count("--smoothing", options.values.at("--smoothing"));
+    const std::uint64_t n = parse_count("--smoothing", options.value("--smoothing"));
     if (n > 1000) throw UsageError("option --smoothing takes at most 1000 sweeps");
     c.smoothing = static_cast<int>(n);
   }
   c.has_lip_masks = !options.has("--no-lip-masks");
-  if (options.has("--scale")) c.scale = parse_scale("--scale", options.values.at("--scale"));
+  if (options.has("--scale")) c.scale = parse_scale("--scale", options.value("--scale"));
   if (options.has("--jaw-markers")) {
-    c.jaw_markers = parse_names("--jaw-markers", options.values.at("--jaw-markers"));
+    c.jaw_markers = parse_names("--jaw-markers", options.value("--jaw-markers"));
     if (c.jaw_markers->empty()) throw UsageError("option --jaw-markers needs at least one marker");
   }
   if (options.has("--jaw-hinge")) {
-    c.jaw_hinge = parse_names("--jaw-hinge", options.values.at("--jaw-hinge"));
+    c.jaw_hinge = parse_names("--jaw-hinge", options.value("--jaw-hinge"));
     if (c.jaw_hinge->size() != 0 && c.jaw_hinge->size() != 2)
       throw UsageError("option --jaw-hinge takes two markers A,B or 'none'");
   }
@@ -500,10 +478,10 @@ int run_inspect(const std::vector<std::string>& args) {
   }
   int key = -1;
   if (options.has("--key")) {
-    key = layout.marker_index(options.values.at("--key"));
+    key = layout.marker_index(options.value("--key"));
     if (key < 0) {
       throw InvalidInputError("inspect: layout '" + layout.name + "' has no marker '" +
-                              options.values.at("--key") + "'");
+                              options.value("--key") + "'");
     }
   }
   std::string description;
@@ -761,38 +739,36 @@ int run_eval(const std::vector<std::string>& args) {
   const fs::path json_path = options.required("eval", "--json");
   EvaluationOptions evaluation;
   if (options.has("--frames")) {
-    evaluation.frame_count = parse_count("--frames", options.values.at("--frames"));
+    evaluation.frame_count = parse_count("--frames", options.value("--frames"));
     if (evaluation.frame_count == 0) throw UsageError("option --frames needs at least 1");
   }
   SynthOptions synth_options;
   if (options.has("--noise-mm")) {
-    synth_options.noise_mm = parse_number("--noise-mm", options.values.at("--noise-mm"));
+    synth_options.noise_mm = parse_number("--noise-mm", options.value("--noise-mm"));
     if (synth_options.noise_mm < 0.0) throw UsageError("option --noise-mm must be >= 0");
   }
   if (options.has("--dropout-rate")) {
-    synth_options.dropout_rate =
-        parse_number("--dropout-rate", options.values.at("--dropout-rate"));
+    synth_options.dropout_rate = parse_number("--dropout-rate", options.value("--dropout-rate"));
     if (synth_options.dropout_rate < 0.0 || synth_options.dropout_rate >= 1.0)
       throw UsageError("option --dropout-rate must be in [0, 1)");
   }
-  if (options.has("--seed"))
-    synth_options.seed = parse_count("--seed", options.values.at("--seed"));
+  if (options.has("--seed")) synth_options.seed = parse_count("--seed", options.value("--seed"));
   if (options.has("--head-motion")) synth_options.head_motion = HeadMotion::Synthetic;
   for (const auto& [name, bound] :
        {std::pair<std::string, double*>{"--head-translation-mm",
                                         &synth_options.head_translation_mm},
         std::pair<std::string, double*>{"--head-rotation-deg", &synth_options.head_rotation_deg}}) {
     if (!options.has(name)) continue;
-    *bound = parse_number(name, options.values.at(name));
+    *bound = parse_number(name, options.value(name));
     if (*bound < 0.0) throw UsageError("option " + name + " must be >= 0");
     synth_options.head_motion = HeadMotion::Synthetic;
   }
   RetargetChoice retarget_choice = RetargetChoice::identity;
   if (options.has("--retarget"))
-    retarget_choice = parse_retarget_choice(options.values.at("--retarget"));
+    retarget_choice = parse_retarget_choice(options.value("--retarget"));
   std::optional<Eigen::Vector3d> target_scale;
   if (options.has("--target-scale"))
-    target_scale = parse_scale("--target-scale", options.values.at("--target-scale"));
+    target_scale = parse_scale("--target-scale", options.value("--target-scale"));
   const bool is_perturbed = synth_options.noise_mm > 0.0 || synth_options.dropout_rate > 0.0 ||
                             synth_options.head_motion != HeadMotion::None;
   const bool is_runtime = is_perturbed || retarget_choice != RetargetChoice::identity;
@@ -1251,22 +1227,22 @@ int run_apply(const std::vector<std::string>& args) {
   const fs::path out_path = options.required("apply", "--out");
   std::size_t neutral_frame = 0;
   if (options.has("--neutral-frame"))
-    neutral_frame = parse_count("--neutral-frame", options.values.at("--neutral-frame"));
+    neutral_frame = parse_count("--neutral-frame", options.value("--neutral-frame"));
   std::size_t obj_every = 0;
   fs::path obj_dir;
   if (options.has("--obj-every")) {
-    obj_every = parse_count("--obj-every", options.values.at("--obj-every"));
+    obj_every = parse_count("--obj-every", options.value("--obj-every"));
     if (obj_every == 0) throw UsageError("option --obj-every needs N of at least 1");
-    obj_dir = options.values.at("--obj-dir");
+    obj_dir = options.value("--obj-dir");
   }
   if (options.has("--mesh") && obj_every == 0)
     throw UsageError("option --mesh gives the faces of --obj-every's OBJ files; give both");
-  const Units rig_units = options.has("--rig-units") ? parse_units(options.values.at("--rig-units"))
-                                                     : Units::Centimetres;
+  const Units rig_units =
+      options.has("--rig-units") ? parse_units(options.value("--rig-units")) : Units::Centimetres;
   RemapperOptions remapper_options;
   remapper_options.apply_head_pose = options.has("--apply-head-pose");
   if (options.has("--retarget")) {
-    const std::string& r = options.values.at("--retarget");
+    const std::string& r = options.value("--retarget");
     if (r == "eq6") {
       remapper_options.retarget = Retarget::eq6;
     } else if (r != "identity") {
@@ -1286,9 +1262,9 @@ int run_apply(const std::vector<std::string>& args) {
   const Take take = ext == ".c3d" ? read_c3d(take_path) : read_trc(take_path);
   PolygonMesh faces;
   if (options.has("--mesh")) {
-    faces = read_obj(options.values.at("--mesh"));
+    faces = read_obj(options.value("--mesh"));
     if (faces.vertex_count() != rig->vertex_count) {
-      throw InvalidInputError("apply: mesh '" + options.values.at("--mesh") + "' has " +
+      throw InvalidInputError("apply: mesh '" + options.value("--mesh") + "' has " +
                               std::to_string(faces.vertex_count()) + " vertices, the rig " +
                               std::to_string(rig->vertex_count));
     }
