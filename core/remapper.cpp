@@ -46,14 +46,6 @@ Remapper::Remapper(std::shared_ptr<const Rig> rig, const RemapperOptions& option
                             std::to_string(options_.head_fit_passes) + " (want 0 or more)");
   }
   kernel_ = CompiledWeights(rig_->W, rig_->rest);
-  const std::vector<float>& model = rig_->correction.marker_model;
-  if (options_.expression_aware_head_fit && !model.empty() && options_.head_fit_passes > 0) {
-    const auto n = static_cast<Eigen::Index>(3 * rig_->marker_count());
-    marker_model_ =
-        Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
-            model.data(), n, n)
-            .cast<double>();
-  }
 }
 
 void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
@@ -105,11 +97,16 @@ void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
   Eigen::Matrix<double, 6, Eigen::Dynamic> G;
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
   Eigen::MatrixXd actor_model;
-  if (marker_model_.size() > 0) {
+  const std::vector<float>& model = rig.correction.marker_model;
+  if (options_.expression_aware_head_fit && !model.empty() && options_.head_fit_passes > 0) {
     // The model in the actor's space: Π is the target's (its examples at its markers);
     // with eq. (6) the actor's motion is R⁻¹ of the target's, so Π_actor = R⁻¹ Π R with
     // R = diag(R_1 … R_K).
-    actor_model = marker_model_;
+    const auto coordinates = static_cast<Eigen::Index>(3 * K);
+    actor_model =
+        Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+            model.data(), coordinates, coordinates)
+            .cast<double>();
     if (options_.retarget == Retarget::eq6) {
       for (std::size_t k = 0; k < K; ++k) {
         const auto i = static_cast<Eigen::Index>(3 * k);

@@ -141,7 +141,6 @@ class Remapper {
   std::vector<float> motion_;           ///< 3·#K retargeted motions
   std::vector<float> correction_z_;     ///< the correction's rank: z = Q · m1
   // The expression-aware head fit (empty when the rig has no marker model or it is off).
-  Eigen::MatrixXd marker_model_;           ///< Π, 3·#K square (the rig's, target space)
   Eigen::MatrixXd actor_model_;            ///< Π in the actor's space (calibrate)
   std::vector<Eigen::Vector3d> captured_;  ///< #K markers as captured
   using Vector6d = Eigen::Matrix<double, 6, 1>;
