@@ -36,7 +36,7 @@
 #include <string>
 #include <vector>
 
-#include "bench_frames.h"
+#include "bench_support.h"
 #include "core/face_model.h"
 #include "core/marker_layout.h"
 #include "core/obj.h"
@@ -179,15 +179,7 @@ BENCHMARK(BM_CompiledWeightsGeneric)->Name("CompiledWeights/generic");
 void BM_MemcpyCompiledTouchedBytes(benchmark::State& state) {
   const Fixture& f = fixture();
   const facerelay::CompiledWeights compiled(f.rig->W, f.rig->rest);
-  const std::size_t n = compiled.touched_bytes() / 2;
-  std::vector<char> src(n, 1), dst(n, 0);
-  for (auto _ : state) {
-    std::memcpy(dst.data(), src.data(), n);
-    benchmark::DoNotOptimize(dst.data());
-    benchmark::ClobberMemory();
-  }
-  state.SetItemsProcessed(state.iterations());
-  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * 2 * n));
+  facerelay::bench::memcpy_half(state, compiled.touched_bytes());
 }
 BENCHMARK(BM_MemcpyCompiledTouchedBytes)->Name("MemcpyCompiledTouchedBytes");
 
@@ -206,16 +198,7 @@ void BM_ApplyWeights(benchmark::State& state) {
 BENCHMARK(BM_ApplyWeights)->Name("ApplyWeights");
 
 void BM_MemcpyTouchedBytes(benchmark::State& state) {
-  const Fixture& f = fixture();
-  const std::size_t n = f.kernel_bytes() / 2;
-  std::vector<char> src(n, 1), dst(n, 0);
-  for (auto _ : state) {
-    std::memcpy(dst.data(), src.data(), n);
-    benchmark::DoNotOptimize(dst.data());
-    benchmark::ClobberMemory();
-  }
-  state.SetItemsProcessed(state.iterations());
-  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * 2 * n));
+  facerelay::bench::memcpy_half(state, fixture().kernel_bytes());
 }
 BENCHMARK(BM_MemcpyTouchedBytes)->Name("MemcpyTouchedBytes");
 

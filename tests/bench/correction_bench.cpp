@@ -15,7 +15,7 @@
 //                                    the whole linear part of a frame
 //   MemcpyKernelsTouchedBytes        memcpy of half the two kernels' touched bytes
 //
-// Frames cycle through the 32 of bench_frames.h (as apply_bench's).
+// Frames cycle through the 32 of bench_support.h (as apply_bench's).
 
 #include <benchmark/benchmark.h>
 
@@ -24,7 +24,7 @@
 #include <string>
 #include <vector>
 
-#include "bench_frames.h"
+#include "bench_support.h"
 #include "core/example_correction.h"
 #include "core/face_model.h"
 #include "core/marker_layout.h"
@@ -138,21 +138,8 @@ void BM_ExampleCorrectionGeneric(benchmark::State& state) {
 }
 BENCHMARK(BM_ExampleCorrectionGeneric)->Name("ExampleCorrection/generic");
 
-/// memcpy of `bytes / 2` from one buffer to another: reads and writes `bytes` in all.
-void memcpy_half(benchmark::State& state, std::size_t bytes) {
-  const std::size_t half = bytes / 2;
-  std::vector<char> from(half, 1), to(half, 0);
-  for (auto _ : state) {
-    std::memcpy(to.data(), from.data(), half);
-    benchmark::DoNotOptimize(to.data());
-    benchmark::ClobberMemory();
-  }
-  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * bytes));
-  state.counters["touched_bytes"] = static_cast<double>(bytes);
-}
-
 void BM_MemcpyCorrectionTouchedBytes(benchmark::State& state) {
-  memcpy_half(state, fixture().corrected->correction.touched_bytes());
+  facerelay::bench::memcpy_half(state, fixture().corrected->correction.touched_bytes());
 }
 BENCHMARK(BM_MemcpyCorrectionTouchedBytes)->Name("MemcpyCorrectionTouchedBytes");
 
@@ -178,7 +165,7 @@ BENCHMARK(BM_Kernels)->Name("Kernels");
 void BM_MemcpyKernelsTouchedBytes(benchmark::State& state) {
   const Rig& rig = *fixture().corrected;
   const facerelay::CompiledWeights compiled(rig.W, rig.rest);
-  memcpy_half(state, compiled.touched_bytes() + rig.correction.touched_bytes());
+  facerelay::bench::memcpy_half(state, compiled.touched_bytes() + rig.correction.touched_bytes());
 }
 BENCHMARK(BM_MemcpyKernelsTouchedBytes)->Name("MemcpyKernelsTouchedBytes");
 

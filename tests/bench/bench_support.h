@@ -1,10 +1,14 @@
 #pragma once
-// The marker frames the per-frame benchmarks cycle through (apply_bench, correction_bench):
-// the actor's markers under jawOpen, mouthSmile_L, browInnerUp_L and eyeBlink_R at random
-// weights, moved by a random head pose, one marker dropped in every fourth frame.
+// What the per-frame benchmarks (apply_bench, correction_bench) share: the marker frames
+// they cycle through (the actor's markers under jawOpen, mouthSmile_L, browInnerUp_L and
+// eyeBlink_R at random weights, moved by a random head pose, one marker dropped in every
+// fourth frame), and the memcpy baseline of a kernel's touched bytes.
+
+#include <benchmark/benchmark.h>
 
 #include <Eigen/Geometry>
 #include <cstdint>
+#include <cstring>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -58,6 +62,21 @@ inline BenchFrames bench_frames(const FaceModel& model, const MarkerLayout& layo
     out.validity.push_back(std::move(valid));
   }
   return out;
+}
+
+/// memcpy of `bytes / 2` from one buffer to another, so it reads and writes `bytes` in all:
+/// SPEC.md's "same bytes the kernel must touch" for a kernel of `bytes` touched bytes.
+inline void memcpy_half(benchmark::State& state, std::size_t bytes) {
+  const std::size_t half = bytes / 2;
+  std::vector<char> from(half, 1), to(half, 0);
+  for (auto _ : state) {
+    std::memcpy(to.data(), from.data(), half);
+    benchmark::DoNotOptimize(to.data());
+    benchmark::ClobberMemory();
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * 2 * half));
+  state.counters["touched_bytes"] = static_cast<double>(bytes);
 }
 
 }  // namespace facerelay::bench
