@@ -52,14 +52,11 @@ namespace {
 using facerelay::Rig;
 
 std::filesystem::path written_rig;  ///< the fixture's rig file, removed at exit
-using Markers = std::vector<Eigen::Vector3d>;
 
 struct Fixture {
   std::shared_ptr<const Rig> rig;
   std::filesystem::path rig_path;
-  Markers neutral;
-  std::vector<Markers> frames;
-  std::vector<std::vector<std::uint8_t>> validity;
+  facerelay::bench::BenchFrames frames;
 
   std::size_t kernel_bytes() const {
     const facerelay::WeightMatrix& W = rig->W;
@@ -86,10 +83,7 @@ const Fixture& fixture() {
     const facerelay::FaceModel model(facerelay::test::ict_kit());
     const facerelay::Vertices actor =
         facerelay::read_obj_vertices(facerelay::test::ict_kit() / "identities/actor.obj");
-    facerelay::bench::BenchFrames frames = facerelay::bench::bench_frames(model, layout, actor);
-    f.neutral = std::move(frames.neutral);
-    f.frames = std::move(frames.frames);
-    f.validity = std::move(frames.validity);
+    f.frames = facerelay::bench::bench_frames(model, layout, actor);
     return f;
   }();
   return f;
@@ -100,19 +94,7 @@ void remapper_apply(benchmark::State& state, facerelay::Retarget retarget, bool 
   facerelay::RemapperOptions options;
   options.retarget = retarget;
   options.apply_head_pose = apply_head_pose;
-  facerelay::Remapper remapper(f.rig, options);
-  remapper.calibrate(f.neutral);
-  std::vector<float> out(f.rig->rest.size());
-  std::size_t i = 0;
-  for (auto _ : state) {
-    const facerelay::FrameResult r =
-        remapper.apply(std::span<const Eigen::Vector3d>(f.frames[i]), f.validity[i], out);
-    benchmark::DoNotOptimize(r);
-    benchmark::DoNotOptimize(out.data());
-    benchmark::ClobberMemory();
-    i = (i + 1) % f.frames.size();
-  }
-  state.SetItemsProcessed(state.iterations());
+  facerelay::bench::apply_frames(state, f.rig, options, f.frames);
   state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations() * f.kernel_bytes()));
   state.counters["vertices"] = static_cast<double>(f.rig->vertex_count);
   state.counters["nonzeros"] = static_cast<double>(f.rig->W.nonzeros());

@@ -9,7 +9,9 @@
 #include <Eigen/Geometry>
 #include <cstdint>
 #include <cstring>
+#include <memory>
 #include <random>
+#include <span>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -17,6 +19,7 @@
 #include "core/face_model.h"
 #include "core/marker_layout.h"
 #include "core/mesh.h"
+#include "core/remapper.h"
 
 namespace facerelay::bench {
 
@@ -62,6 +65,25 @@ inline BenchFrames bench_frames(const FaceModel& model, const MarkerLayout& layo
     out.validity.push_back(std::move(valid));
   }
   return out;
+}
+
+/// The benchmark loop of a calibrated Remapper: one frame of `frames` per iteration, in
+/// turn; items processed = frames applied.
+inline void apply_frames(benchmark::State& state, const std::shared_ptr<const Rig>& rig,
+                         const RemapperOptions& options, const BenchFrames& frames) {
+  Remapper remapper(rig, options);
+  remapper.calibrate(frames.neutral);
+  std::vector<float> out(rig->rest.size());
+  std::size_t i = 0;
+  for (auto _ : state) {
+    const FrameResult r =
+        remapper.apply(std::span<const Eigen::Vector3d>(frames.frames[i]), frames.validity[i], out);
+    benchmark::DoNotOptimize(r);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+    i = (i + 1) % frames.frames.size();
+  }
+  state.SetItemsProcessed(state.iterations());
 }
 
 /// memcpy of `bytes / 2` from one buffer to another, so it reads and writes `bytes` in all:

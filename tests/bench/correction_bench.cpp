@@ -38,14 +38,11 @@
 namespace {
 
 using facerelay::Rig;
-using Markers = std::vector<Eigen::Vector3d>;
 
 struct Fixture {
   std::shared_ptr<const Rig> paper;      ///< the rig without correction
   std::shared_ptr<const Rig> corrected;  ///< the same with its example correction
-  Markers neutral;
-  std::vector<Markers> frames;
-  std::vector<std::vector<std::uint8_t>> validity;
+  facerelay::bench::BenchFrames frames;
 };
 
 const Fixture& fixture() {
@@ -68,10 +65,7 @@ const Fixture& fixture() {
 
     const facerelay::Vertices actor =
         facerelay::read_obj_vertices(facerelay::test::ict_kit() / "identities/actor.obj");
-    facerelay::bench::BenchFrames frames = facerelay::bench::bench_frames(model, layout, actor);
-    f.neutral = std::move(frames.neutral);
-    f.frames = std::move(frames.frames);
-    f.validity = std::move(frames.validity);
+    f.frames = facerelay::bench::bench_frames(model, layout, actor);
     return f;
   }();
   return f;
@@ -79,22 +73,9 @@ const Fixture& fixture() {
 
 void remapper_apply(benchmark::State& state, const std::shared_ptr<const Rig>& rig,
                     bool expression_aware_head_fit) {
-  const Fixture& f = fixture();
   facerelay::RemapperOptions options;
   options.expression_aware_head_fit = expression_aware_head_fit;
-  facerelay::Remapper remapper(rig, options);
-  remapper.calibrate(f.neutral);
-  std::vector<float> out(rig->rest.size());
-  std::size_t i = 0;
-  for (auto _ : state) {
-    const facerelay::FrameResult r =
-        remapper.apply(std::span<const Eigen::Vector3d>(f.frames[i]), f.validity[i], out);
-    benchmark::DoNotOptimize(r);
-    benchmark::DoNotOptimize(out.data());
-    benchmark::ClobberMemory();
-    i = (i + 1) % f.frames.size();
-  }
-  state.SetItemsProcessed(state.iterations());
+  facerelay::bench::apply_frames(state, rig, options, fixture().frames);
   state.counters["correction_rank"] = rig->correction.rank;
 }
 
