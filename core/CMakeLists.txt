@@ -2,6 +2,7 @@
 # Depends on Eigen and the standard library; tinyobjloader and nlohmann_json are used
 # privately by the OBJ and layout readers.
 add_library(facerelay_core
+  units.cpp
   take.cpp
   c3d.cpp
   trc.cpp

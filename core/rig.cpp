@@ -99,8 +99,8 @@ bool operator==(const Rig& a, const Rig& b) {
   return a.name == b.name && a.marker_names == b.marker_names &&
          a.marker_vertices == b.marker_vertices && a.rigid_markers == b.rigid_markers &&
          same_matrix(a.key_triangles, b.key_triangles) && a.vertex_count == b.vertex_count &&
-         a.rest == b.rest && same_matrix(a.key_rest, b.key_rest) && a.W == b.W &&
-         a.correction == b.correction && a.metadata == b.metadata;
+         a.units == b.units && a.rest == b.rest && same_matrix(a.key_rest, b.key_rest) &&
+         a.W == b.W && a.correction == b.correction && a.metadata == b.metadata;
 }
 
 std::string rig_build_options_summary(const RigBuildOptions& options) {

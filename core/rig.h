@@ -14,6 +14,7 @@
 #include "core/marker_layout.h"
 #include "core/mesh.h"
 #include "core/rig_builder.h"
+#include "core/units.h"
 #include "core/weight_matrix.h"
 
 namespace facerelay {
@@ -41,9 +42,12 @@ struct Rig {
   std::vector<int> rigid_markers;         ///< head-stable markers, indices into the #K
   Triangles key_triangles;                ///< #T by 3 marker indices, CCW from outside
   std::uint32_t vertex_count = 0;         ///< #V of the input mesh
-  std::vector<float> rest;                ///< 3·#V: the target's rest positions, x y z per vertex
-  Vertices key_rest;                      ///< #K by 3: the rest positions of the key points
-  WeightMatrix W;                         ///< #V by #K, the kernel's form
+  /// The unit of every length of the rig: `rest`, `key_rest`, the correction's basis, and
+  /// so of every frame it outputs; frames of markers must be given in it too.
+  Units units = Units::Centimetres;
+  std::vector<float> rest;  ///< 3·#V: the target's rest positions, x y z per vertex
+  Vertices key_rest;        ///< #K by 3: the rest positions of the key points
+  WeightMatrix W;           ///< #V by #K, the kernel's form
   /// Added after W: out += U · (Q · m1), learnt from the target's example poses
   /// (example_correction.h); empty (rank 0) for the paper's method alone.
   ExampleCorrection correction;

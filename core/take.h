@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "core/units.h"
+
 namespace facerelay {
 
 /// SMPTE-style timecode of one frame. `frames` counts at `base_rate` frames per second
@@ -29,29 +31,6 @@ struct Timecode {
   friend bool operator==(const Timecode&, const Timecode&) = default;
 };
 
-/// Length units a take's positions are in.
-enum class Units { Millimetres, Centimetres, Metres };
-
-/// How many millimetres one unit is.
-inline double millimetres_per_unit(Units u) {
-  switch (u) {
-    case Units::Millimetres: return 1.0;
-    case Units::Centimetres: return 10.0;
-    case Units::Metres: return 1000.0;
-  }
-  return 1.0;
-}
-
-/// The unit's symbol as take files write it: "mm", "cm" or "m".
-inline const char* units_name(Units u) {
-  switch (u) {
-    case Units::Millimetres: return "mm";
-    case Units::Centimetres: return "cm";
-    case Units::Metres: return "m";
-  }
-  return "mm";
-}
-
 /// A recorded take. Marker takes (C3D, TRC) fill `marker_names` and `positions`;
 /// face-tracking takes (Live Link Face) fill `channel_names` and `channels` (blendshape
 /// weights, head and eye angles) and leave the markers empty. A take may hold both.
@@ -62,12 +41,12 @@ inline const char* units_name(Units u) {
 /// `frame_valid[f]` is zero when the whole frame was lost (Live Link Face's
 /// `timecode,0` rows: tracking lost, a gap rather than an error).
 struct Take {
-  double rate_hz = 0.0;                  ///< nominal frame rate
-  Units units = Units::Millimetres;      ///< units of `positions`
+  double rate_hz = 0.0;              ///< nominal frame rate
+  Units units = Units::Millimetres;  ///< units of `positions`
   std::vector<std::string> marker_names;
   std::vector<std::string> channel_names;
 
-  std::vector<double> timestamps_s;      ///< #frames capture times in seconds, from frame 0
+  std::vector<double> timestamps_s;  ///< #frames capture times in seconds, from frame 0
   std::vector<std::optional<Timecode>> timecodes;  ///< #frames, empty optional where unknown
   std::vector<std::uint8_t> frame_valid;           ///< #frames, 0 where the frame was lost
 
@@ -97,5 +76,10 @@ struct Take {
   /// match the counts, a non-positive rate, duplicate names).
   void check() const;
 };
+
+/// Converts the take's positions to `to`: every position (valid or not) is multiplied
+/// by unit_scale(take.units, to), and take.units becomes `to`. Nothing changes when the
+/// take is already in `to`.
+void convert_units(Take& take, Units to);
 
 }  // namespace facerelay

@@ -12,6 +12,8 @@ add_library(facerelay_proto
   wire/vertex_encoding.cpp
   wire/marker_packing.cpp
   wire/sequence_tracker.cpp
+  wire/vertex_frame_framing.cpp
+  wire/length_unit.cpp
 )
 add_library(facerelay::proto ALIAS facerelay_proto)
 

@@ -5,14 +5,23 @@ find_package(Boost REQUIRED COMPONENTS program_options)
 find_package(spdlog REQUIRED)
 
 add_library(facerelay_server
+  actor_neutrals.cpp
+  actor_store.cpp
+  bad_input.cpp
+  control.cpp
   core_remap_stage.cpp
   daemon.cpp
+  ingest.cpp
   metrics.cpp
   metrics_endpoint.cpp
   options.cpp
   rate_limiter.cpp
   registry_store.cpp
+  registry_writer.cpp
   remap_stage.cpp
+  rig_channel.cpp
+  rig_registry.cpp
+  session.cpp
 )
 add_library(facerelay::server ALIAS facerelay_server)
 target_include_directories(facerelay_server PUBLIC ${PROJECT_SOURCE_DIR})

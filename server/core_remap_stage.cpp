@@ -30,6 +30,7 @@ class CoreRemapStage final : public RemapStage {
   std::size_t vertex_count() const override { return rig_->vertex_count; }
   std::span<const float> rest_positions() const override { return rig_->rest; }
   std::span<const std::string> marker_names() const override { return rig_->marker_names; }
+  Units units() const override { return rig_->units; }
 
   void calibrate(std::span<const float> markers, std::span<const std::uint8_t> validity) override {
     if (markers.size() != 3 * neutral_.size()) {

@@ -1,41 +1,31 @@
 #pragma once
 // facerelayd's server object, after Asio's http/server and Beast's chat-multi examples:
-// it owns the io_context, the signal set, the UDP ingest socket, the TCP acceptor, the
-// sessions and the rig registry.
+// it owns the io_context, the signal set, the UDP socket, the TCP acceptor and the
+// metrics endpoint, and wires the objects that do the work, each in its own file:
 //
-// Data path. A `MarkerFrame` arrives over UDP (a `Datagram`, possibly in fragments) or
-// over TCP (an `Envelope`); it is checked against its source's `StreamDescription`
-// under the ingest lock and posted, in arrival order, to the strand of every rig bound
-// to its source: one rig's frames are applied in order, different rigs concurrently on
-// the worker threads. After `RemapStage::apply` the rig serializes the frame once per
-// encoding its subscribers asked for into an immutable shared buffer, snapshots its
-// subscriber list under a lock and, after releasing it, posts the buffer to each
-// subscriber's strand. Each subscriber keeps a bounded queue that drops its oldest frame
-// when full, so a stalled subscriber never holds up the others.
+//   ingest.h        sockets' bytes to checked marker samples (reassembly, descriptions,
+//                   units, sequence)
+//   rig_channel.h   one rig's strand: gather, RemapStage, encode once, fan out
+//   session.h       one TCP connection: envelopes, bounded queues, gathered writes
+//   control.h       the control requests; actor_neutrals.h the actors' calibrations
+//   rig_registry.h  the rigs by id and name, and the hand-off from ingest to the rigs
+//   registry_writer.h  the state directory's writes and the rig loading, on a thread of
+//                   their own, off the frame path
 //
-// Persistence. With a state directory (`ServerOptions::state_directory`) the registry is
-// kept on disk by a `RegistryStore` (layout in registry_store.h): every registered rig's
-// file is copied there, and its id, name, binding and calibration are saved on every
-// change; construction reloads them, so ids stay the same and calibrations are
-// re-applied. A file that does not load is logged and skipped. Without a state
-// directory nothing is persisted.
+// The per-frame path reads ingest -> rig_channel -> session.
 //
-// Errors. Construction (binding the sockets, reading the state directory) throws; afterwards
-// nothing a peer sends throws: bad input is counted per `BadInput` reason and logged at a rate
-// limit, and a request that cannot be served is answered with a status and a message.
+// Errors. Construction (binding the sockets, reading the state directory) throws;
+// afterwards nothing a peer sends throws: bad input is counted per `BadInput` reason and
+// logged at a rate limit, and a request that cannot be served is answered with a status
+// and a message naming the cause.
 
-#include <array>
 #include <atomic>
 #include <chrono>
-#include <cstddef>
 #include <cstdint>
 #include <functional>
-#include <map>
 #include <memory>
 #include <mutex>
-#include <optional>
 #include <string>
-#include <string_view>
 #include <vector>
 
 #include <boost/asio/io_context.hpp>
@@ -45,34 +35,20 @@
 #include <boost/asio/strand.hpp>
 
 #include "proto/facerelay.pb.h"
-#include "proto/wire/fragmentation.h"
-#include "proto/wire/sequence_tracker.h"
-#include "server/metrics.h"
+#include "server/actor_neutrals.h"
+#include "server/bad_input.h"
+#include "server/control.h"
+#include "server/ingest.h"
 #include "server/metrics_endpoint.h"
 #include "server/options.h"
-#include "server/rate_limiter.h"
-#include "server/registry_store.h"
+#include "server/registry_writer.h"
 #include "server/remap_stage.h"
+#include "server/rig_channel.h"
+#include "server/rig_registry.h"
 
 namespace facerelay::server {
 
-/// Why a piece of input was dropped (or, for kNanPositions, partly ignored).
-enum class BadInput : std::size_t {
-  kMalformedDatagram,  ///< a UDP datagram that is not a `Datagram` (or a bad fragment)
-  kMalformedEnvelope,  ///< a TCP message that is not an `Envelope`, or a broken stream
-  kUndescribedSource,  ///< a frame from a source whose description was never received
-  kUnknownRevision,    ///< a frame naming a description revision not (yet) received
-  kWrongMarkerCount,   ///< marker_count differs from the description's marker names
-  kMalformedMarkers,   ///< positions or validity of the wrong size
-  kNanPositions,       ///< a marker marked valid with a NaN or infinite coordinate;
-                       ///< the marker is used as invalid, the frame goes on
-  kStaleFrame,         ///< a duplicate or late frame (older than one already applied)
-  kApplyFailed,        ///< the rig's `RemapStage` threw on a frame
-  kCount
-};
-
-/// A short name of `reason` for logs ("wrong_marker_count").
-std::string_view bad_input_name(BadInput reason);
+class Session;
 
 /// The daemon. Construct it (binds every socket), call `run()` on one thread (it runs
 /// the io_context on `worker_threads` threads and returns once stopped), call `stop()`
@@ -80,8 +56,8 @@ std::string_view bad_input_name(BadInput reason);
 class Server {
  public:
   /// Binds the UDP and TCP sockets of `options` (port 0: ephemeral) and, when
-  /// `options.state_directory` is set, reloads the registry saved there (rigs that do not
-  /// load are logged and skipped).
+  /// `options.state_directory` is set, reloads the registry and the actors' neutrals saved
+  /// there (rigs that do not load are logged and skipped).
   /// \throw boost::system::system_error when an address does not parse or a port cannot
   ///        be bound; facerelay::IoError when the state directory cannot be created.
   Server(ServerOptions options, RemapStageFactory factory);
@@ -106,7 +82,7 @@ class Server {
   std::uint16_t metrics_port() const { return metrics_port_; }
 
   /// How many inputs were dropped for `reason` since the start.
-  std::uint64_t bad_input_count(BadInput reason) const;
+  std::uint64_t bad_input_count(BadInput reason) const { return bad_input_.count(reason); }
 
   /// The counters a `GetStats` request returns. Thread-safe.
   v1::GetStatsResult stats() const;
@@ -123,61 +99,25 @@ class Server {
   std::string metrics_text() const;
 
  private:
-  class Session;
-  struct Rig;
-  struct Description;
-  struct MarkerSample;
-  struct Source;
-  struct CalibrationJoin;
-
   void do_accept();
   void do_receive();
   void do_await_signal();
-
-  // Ingest; every function takes the ingest lock.
-  void ingest_datagram(std::string_view bytes);
-  void ingest_description(const v1::StreamDescription& description);
-  void ingest_frame(const v1::MarkerFrame& frame);
-  // Under the ingest lock: the frame checked against its source, or null (counted).
-  std::shared_ptr<const MarkerSample> checked_sample(const v1::MarkerFrame& frame);
-
-  // On the rig's strand.
-  void process(Rig& rig, const MarkerSample& sample);
-  void gather_markers(Rig& rig, const MarkerSample& sample);
-  std::shared_ptr<const std::string> encode(Rig& rig, const MarkerSample& sample,
-                                            const FrameOutput& output, v1::VertexEncoding encoding);
-
-  // Control requests, on the requesting session's strand; `reply` is pre-filled with the
-  // request id. calibrate_actor answers later (through the session), the others at once.
-  void register_rig(const v1::RegisterRigRequest& request, v1::Reply& reply);
-  void unregister_rig(const v1::UnregisterRigRequest& request, v1::Reply& reply);
-  void list_rigs(v1::Reply& reply) const;
-  void bind_source(const v1::BindSourceRequest& request, v1::Reply& reply);
-  void subscribe(const std::shared_ptr<Session>& session, const v1::SubscribeRequest& request,
-                 v1::Reply& reply);
-  void unsubscribe(const Session& session, const std::vector<std::uint32_t>& rig_ids);
-  bool calibrate_actor(const std::shared_ptr<Session>& session,
-                       const v1::CalibrateActorRequest& request, v1::Reply& reply);
-
-  std::shared_ptr<Rig> find_rig(std::uint32_t rig_id) const;
-
-  // Persistence (no-ops without a state directory). `persist` applies `change` to the
-  // rig's record and saves it, unless the rig was unregistered; it returns the error
-  // (logged), empty on success.
-  void restore_registry();
-  std::string persist(Rig& rig, const std::function<void(state::v1::RigRecord&)>& change);
-  void persist_next_rig_id(std::uint32_t next_rig_id);
-  static std::shared_ptr<const MarkerSample> calibration_sample(
-      const state::v1::Calibration& calibration);
-
-  // Counts `reason` and logs `detail` unless the reason's rate limit holds it back.
-  void report(BadInput reason, const std::string& detail);
+  std::vector<std::shared_ptr<Session>> live_sessions() const;
 
   ServerOptions options_;
-  RemapStageFactory factory_;
   std::chrono::steady_clock::time_point start_time_;
 
+  BadInputCounters bad_input_;
+  StageLatencies latencies_;
+  std::atomic<std::uint64_t> subscriber_queue_drops_{0};
+
   boost::asio::io_context io_;
+  RegistryWriter writer_;
+  RigRegistry rigs_;
+  ActorNeutrals neutrals_;
+  Ingest ingest_;
+  Control control_;
+
   // Serializes the acceptor, the UDP socket, the signal set and `stop()`.
   boost::asio::strand<boost::asio::io_context::executor_type> strand_;
   boost::asio::signal_set signals_;
@@ -189,34 +129,10 @@ class Server {
   std::uint16_t tcp_port_ = 0;
   std::uint16_t metrics_port_ = 0;
   std::unique_ptr<MetricsEndpoint> metrics_;
-  LatencyHistogram queue_latency_;
-  LatencyHistogram apply_latency_;
-  LatencyHistogram encode_latency_;
-  LatencyHistogram write_latency_;
-  std::atomic<std::uint64_t> subscriber_queue_drops_{0};
   bool is_stopping_ = false;  // on strand_
 
   mutable std::mutex sessions_mutex_;
   std::vector<std::weak_ptr<Session>> sessions_;
-
-  // The ingest lock guards the sources and the reassembler. Lock order: ingest, then
-  // registry; never the other way round.
-  mutable std::mutex ingest_mutex_;
-  std::map<std::uint32_t, Source> sources_;
-  wire::Reassembler reassembler_;
-  std::string reassembled_;
-
-  mutable std::mutex registry_mutex_;
-  std::map<std::uint32_t, std::shared_ptr<Rig>> rigs_;
-  std::uint32_t next_rig_id_ = 1;
-
-  std::optional<RegistryStore> store_;
-  std::mutex header_mutex_;
-  std::uint32_t saved_next_rig_id_ = 0;  // under header_mutex_
-
-  std::array<std::atomic<std::uint64_t>, static_cast<std::size_t>(BadInput::kCount)> bad_inputs_{};
-  std::mutex log_mutex_;
-  std::vector<RateLimiter> log_limiters_;
 };
 
 }  // namespace facerelay::server

@@ -12,6 +12,8 @@
 #include <span>
 #include <string>
 
+#include "core/units.h"
+
 namespace facerelay::server {
 
 /// The head pose of one frame: p' = R p + t with R the unit quaternion (w, x, y, z).
@@ -45,6 +47,10 @@ class RemapStage {
   /// The rest (neutral) positions, #V by 3 row-major: the reference of the
   /// VERTEX_ENCODING_DELTA_INT16 encoding.
   virtual std::span<const float> rest_positions() const = 0;
+
+  /// The unit of the rest positions and of every output, in which `calibrate` and `apply`
+  /// take their markers too (the server converts each source into it).
+  virtual Units units() const = 0;
 
   /// The labels of the markers the rig is driven by, in the order of `markers`.
   virtual std::span<const std::string> marker_names() const = 0;

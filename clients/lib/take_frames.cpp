@@ -5,21 +5,10 @@
 #include <vector>
 
 #include "core/errors.h"
+#include "proto/wire/length_unit.h"
 #include "proto/wire/marker_packing.h"
 
 namespace facerelay::client {
-
-v1::LengthUnit length_unit(Units units) {
-  switch (units) {
-    case Units::Millimetres:
-      return v1::LENGTH_UNIT_MILLIMETER;
-    case Units::Centimetres:
-      return v1::LENGTH_UNIT_CENTIMETER;
-    case Units::Metres:
-      return v1::LENGTH_UNIT_METER;
-  }
-  return v1::LENGTH_UNIT_UNSPECIFIED;
-}
 
 v1::Timecode wire_timecode(const Timecode& timecode) {
   constexpr std::uint32_t kSubframes = 1000;
@@ -49,7 +38,7 @@ v1::StreamDescription stream_description(const Take& take, std::uint32_t source_
   d.set_revision(revision);
   d.set_source_name(source_name);
   for (const std::string& name : take.marker_names) d.add_marker_names(name);
-  d.set_unit(length_unit(take.units));
+  d.set_unit(wire::length_unit(take.units));
   d.set_frame_rate_hz(take.rate_hz);
   return d;
 }

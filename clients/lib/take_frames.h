@@ -12,9 +12,6 @@
 
 namespace facerelay::client {
 
-/// The wire's unit of a take's units.
-v1::LengthUnit length_unit(Units units);
-
 /// A take's timecode on the wire: hours to frames as they are, the fraction of a frame
 /// as `subframe` of 1000 `subframes_per_frame` (rounded, at most 999), `frame_rate` the
 /// timecode's base rate, not drop-frame.

@@ -398,7 +398,9 @@ TEST_F(ServerTest, FramesReachEverySubscriberInOrderAndAStalledOneOnlyLosesItsOw
     EXPECT_EQ(s.queue_depth(), 8u);
   }
   ASSERT_EQ(stats.rigs_size(), 1);
-  EXPECT_EQ(stats.rigs(0).frames_applied(), kFrames + 1);  // with the calibration frame
+  // The frame before calibration is not applied: the actor had no neutral yet.
+  EXPECT_EQ(stats.rigs(0).frames_applied(), kFrames);
+  EXPECT_EQ(server_->bad_input_count(BadInput::kUncalibrated), 1u);
 }
 
 TEST_F(ServerTest, DeltaInt16SubscriberDecodesWithinTheScale) {
@@ -770,7 +772,9 @@ TEST_F(ServerTest, MetricsCountWhatWasSentAndServeOnlyMetrics) {
   // The calibration frame, the N frames and the stale one were received; the stale one
   // and the wrong-count one are dropped before any rig.
   EXPECT_EQ(samples["facerelay_marker_frames_received_total{source_id=\"7\"}"], kFrames + 2);
-  EXPECT_EQ(samples["facerelay_vertex_frames_total{" + rig + "}"], kFrames + 1);
+  // The calibration frame came before the actor's neutral: dropped as uncalibrated.
+  EXPECT_EQ(samples["facerelay_vertex_frames_total{" + rig + "}"], kFrames);
+  EXPECT_EQ(samples["facerelay_drops_total{reason=\"uncalibrated\"}"], 1);
   EXPECT_EQ(samples["facerelay_subscriber_frames_dropped_total" + reader_labels], 0);
   EXPECT_EQ(samples["facerelay_subscriber_queue_frames" + reader_labels], 0);
   for (std::size_t i = 0; i < static_cast<std::size_t>(BadInput::kCount); ++i) {
@@ -788,7 +792,7 @@ TEST_F(ServerTest, MetricsCountWhatWasSentAndServeOnlyMetrics) {
   // Histograms: cumulative buckets ending in +Inf == _count; apply and queue count every
   // applied frame, encode every one with a subscriber, write every frame sent.
   const std::map<std::string, double> expected_counts = {
-      {"queue", kFrames + 1}, {"apply", kFrames + 1}, {"encode", kFrames}, {"write", kFrames}};
+      {"queue", kFrames}, {"apply", kFrames}, {"encode", kFrames}, {"write", kFrames}};
   for (const auto& [stage, count] : expected_counts) {
     const std::string prefix =
         "facerelay_stage_latency_seconds_bucket{stage=\"" + stage + "\",le=\"";

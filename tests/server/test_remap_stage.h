@@ -7,12 +7,14 @@
 //   vertices 20000
 //   markers a b c d
 //   throw_on_apply 1      (optional: apply throws, to test that the server survives it)
+//   units mm              (optional: the rig's unit, mm, cm or m; default cm)
 // Rest vertex i is (0.5 i, -0.25 i, 1 + i / 8): exact in float32 for i < 2^20.
 
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <optional>
 #include <span>
 #include <sstream>
 #include <stdexcept>
@@ -31,8 +33,9 @@ inline float rest_coordinate(std::size_t vertex, std::size_t axis) {
 class TestRemapStage final : public server::RemapStage {
  public:
   TestRemapStage(std::size_t vertex_count, std::vector<std::string> marker_names,
-                 bool is_throwing = false)
+                 bool is_throwing = false, Units units = Units::Centimetres)
       : is_throwing_(is_throwing),
+        units_(units),
         marker_names_(std::move(marker_names)),
         rest_(3 * vertex_count),
         neutral_(3 * marker_names_.size(), 0.0f) {
@@ -44,6 +47,7 @@ class TestRemapStage final : public server::RemapStage {
   std::size_t vertex_count() const override { return rest_.size() / 3; }
   std::span<const float> rest_positions() const override { return rest_; }
   std::span<const std::string> marker_names() const override { return marker_names_; }
+  Units units() const override { return units_; }
 
   void calibrate(std::span<const float> markers, std::span<const std::uint8_t> validity) override {
     for (std::uint8_t v : validity) {
@@ -75,6 +79,7 @@ class TestRemapStage final : public server::RemapStage {
 
  private:
   bool is_throwing_;
+  Units units_;
   std::vector<std::string> marker_names_;
   std::vector<float> rest_;
   std::vector<float> neutral_;
@@ -87,6 +92,7 @@ inline std::unique_ptr<server::RemapStage> load_test_rig(const std::filesystem::
   std::size_t vertex_count = 0;
   std::vector<std::string> markers;
   bool is_throwing = false;
+  Units units = Units::Centimetres;
   std::string line;
   while (std::getline(in, line)) {
     std::istringstream fields(line);
@@ -98,12 +104,18 @@ inline std::unique_ptr<server::RemapStage> load_test_rig(const std::filesystem::
       for (std::string name; fields >> name;) markers.push_back(name);
     } else if (key == "throw_on_apply") {
       fields >> is_throwing;
+    } else if (key == "units") {
+      std::string name;
+      fields >> name;
+      const std::optional<Units> parsed = parse_units(name);
+      if (!parsed) throw std::runtime_error("load_test_rig: unknown units '" + name + "'");
+      units = *parsed;
     }
   }
   if (vertex_count == 0 || markers.empty()) {
     throw std::runtime_error("load_test_rig: '" + path.string() + "' names no vertices or markers");
   }
-  return std::make_unique<TestRemapStage>(vertex_count, std::move(markers), is_throwing);
+  return std::make_unique<TestRemapStage>(vertex_count, std::move(markers), is_throwing, units);
 }
 
 }  // namespace facerelay::test

@@ -1,0 +1,66 @@
+#include "server/bad_input.h"
+
+#include <chrono>
+
+#include <spdlog/spdlog.h>
+
+namespace facerelay::server {
+
+std::string_view bad_input_name(BadInput reason) {
+  switch (reason) {
+    case BadInput::kMalformedDatagram:
+      return "malformed_datagram";
+    case BadInput::kMalformedEnvelope:
+      return "malformed_envelope";
+    case BadInput::kUndescribedSource:
+      return "undescribed_source";
+    case BadInput::kUnknownRevision:
+      return "unknown_revision";
+    case BadInput::kUnspecifiedUnit:
+      return "unspecified_unit";
+    case BadInput::kWrongMarkerCount:
+      return "wrong_marker_count";
+    case BadInput::kMalformedMarkers:
+      return "malformed_markers";
+    case BadInput::kNanPositions:
+      return "nan_positions";
+    case BadInput::kStaleFrame:
+      return "stale_frame";
+    case BadInput::kUncalibrated:
+      return "uncalibrated";
+    case BadInput::kApplyFailed:
+      return "apply_failed";
+    case BadInput::kUnsupportedProtocol:
+      return "unsupported_protocol";
+    case BadInput::kCount:
+      break;
+  }
+  return "unknown";
+}
+
+BadInputCounters::BadInputCounters() {
+  for (std::size_t i = 0; i < static_cast<std::size_t>(BadInput::kCount); ++i) {
+    limiters_.emplace_back(5, std::chrono::seconds(1));
+  }
+}
+
+void BadInputCounters::report(BadInput reason, const std::string& detail) {
+  const auto index = static_cast<std::size_t>(reason);
+  counts_[index].fetch_add(1, std::memory_order_relaxed);
+  const auto now = std::chrono::steady_clock::now().time_since_epoch();
+  std::lock_guard lock(log_mutex_);
+  RateLimiter& limiter = limiters_[index];
+  if (!limiter.allow(now)) return;
+  const std::uint64_t suppressed = limiter.take_suppressed();
+  if (suppressed == 0) {
+    spdlog::warn("{}: {}", bad_input_name(reason), detail);
+  } else {
+    spdlog::warn("{}: {} ({} more suppressed)", bad_input_name(reason), detail, suppressed);
+  }
+}
+
+std::uint64_t BadInputCounters::count(BadInput reason) const {
+  return counts_[static_cast<std::size_t>(reason)].load(std::memory_order_relaxed);
+}
+
+}  // namespace facerelay::server

@@ -1,0 +1,58 @@
+#pragma once
+// What the daemon refuses from the network, counted by reason, and logged at a rate limit
+// so that a flood of bad input neither fills the log nor goes unseen.
+
+#include <array>
+#include <atomic>
+#include <cstddef>
+#include <cstdint>
+#include <mutex>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "server/rate_limiter.h"
+
+namespace facerelay::server {
+
+/// Why a piece of input was dropped (or, for kNanPositions, partly ignored).
+enum class BadInput : std::size_t {
+  kMalformedDatagram,    ///< a UDP datagram that is not a `Datagram` (or a bad fragment)
+  kMalformedEnvelope,    ///< a TCP message that is not an `Envelope`, or a broken stream
+  kUndescribedSource,    ///< a frame from a source whose description was never received
+  kUnknownRevision,      ///< a frame naming a description revision not (yet) received
+  kUnspecifiedUnit,      ///< a description (and its frames) with LENGTH_UNIT_UNSPECIFIED
+  kWrongMarkerCount,     ///< marker_count differs from the description's marker names
+  kMalformedMarkers,     ///< positions or validity of the wrong size
+  kNanPositions,         ///< a marker marked valid with a NaN or infinite coordinate;
+                         ///< the marker is used as invalid, the frame goes on
+  kStaleFrame,           ///< a duplicate or late frame (older than one already applied)
+  kUncalibrated,         ///< a frame for a rig whose bound source has no neutral yet
+  kApplyFailed,          ///< the rig's `RemapStage` threw on a frame
+  kUnsupportedProtocol,  ///< a Hello announcing a protocol version the daemon does not speak
+  kCount
+};
+
+/// A short name of `reason` for logs and metrics labels ("wrong_marker_count").
+std::string_view bad_input_name(BadInput reason);
+
+/// The counters of every BadInput reason and their rate-limited log. Thread-safe.
+class BadInputCounters {
+ public:
+  BadInputCounters();
+
+  /// Counts `reason` and logs `detail` (spdlog warning) unless the reason's rate limit
+  /// (a burst of 5, then one a second) holds it back; the next logged line says how many
+  /// were suppressed.
+  void report(BadInput reason, const std::string& detail);
+
+  /// How many inputs were dropped for `reason` since the start.
+  std::uint64_t count(BadInput reason) const;
+
+ private:
+  std::array<std::atomic<std::uint64_t>, static_cast<std::size_t>(BadInput::kCount)> counts_{};
+  std::mutex log_mutex_;
+  std::vector<RateLimiter> limiters_;  // under log_mutex_
+};
+
+}  // namespace facerelay::server

@@ -1,0 +1,85 @@
+#pragma once
+// Ingest: bytes from the network to checked marker samples. One object for both
+// transports: UDP datagrams (reassembled from fragments) and the descriptions and frames
+// TCP sessions pass on. It keeps each source's description and sequence, checks every
+// frame against them (revision, marker count, sizes, unit, finiteness) and hands each
+// frame that passes, in arrival order, to its sink.
+//
+// Units: a frame keeps its source's unit; each rig converts into its own when it gathers
+// its markers (rig_channel.h), so one source can drive rigs in centimetres and in metres.
+// A description with LENGTH_UNIT_UNSPECIFIED is kept, but its frames are refused
+// (BadInput::kUnspecifiedUnit): a stream of unknown scale would be remapped wrong.
+//
+// Thread-safe. One lock guards the sources and the reassembler; the sink is called under
+// it, so every rig sees one source's frames in arrival order across the UDP socket and
+// the TCP sessions. The sink must not block (the daemon's posts to the rigs' strands).
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <string_view>
+
+#include "proto/facerelay.pb.h"
+#include "proto/wire/fragmentation.h"
+#include "proto/wire/sequence_tracker.h"
+#include "server/bad_input.h"
+#include "server/marker_sample.h"
+#include "server/metrics.h"
+
+namespace facerelay::server {
+
+/// A frame checked against its source: the sample, or why it does not fit.
+struct CheckedFrame {
+  std::shared_ptr<MarkerSample> sample;  ///< null when refused; not yet shared
+  BadInput reason = BadInput::kCount;    ///< with a null sample
+  std::string error;                     ///< with a null sample: the cause, for a human
+};
+
+class Ingest {
+ public:
+  using FrameSink = std::function<void(const std::shared_ptr<const MarkerSample>&)>;
+
+  Ingest(BadInputCounters& bad_input, FrameSink sink);
+
+  /// One UDP datagram: a `Datagram` (a description, a frame or a fragment).
+  void datagram(std::string_view bytes);
+  /// A description (from UDP or a TCP session).
+  void description(const v1::StreamDescription& description);
+  /// A frame (from UDP or a TCP session): checked, sequenced, handed to the sink.
+  void frame(const v1::MarkerFrame& frame);
+
+  /// Checks a frame given by a client (a calibration neutral) against the description of
+  /// `frame.source_id()`, without counting or sequencing it.
+  CheckedFrame check(const v1::MarkerFrame& frame) const;
+
+  /// The newest frame received from `source_id`, or null with `why` set.
+  std::shared_ptr<const MarkerSample> newest(std::uint32_t source_id, std::string& why) const;
+
+  /// Appends the SourceStats of every source, and source 0 for what names no source.
+  void add_stats(v1::GetStatsResult& result) const;
+  /// Appends facerelay_marker_frames_received_total{source_id}.
+  void add_metrics(MetricsText& metrics) const;
+
+ private:
+  struct Source {
+    std::shared_ptr<const Description> description;
+    wire::SequenceTracker tracker;
+    std::shared_ptr<const MarkerSample> newest;
+    std::uint64_t frames_received = 0;
+    std::uint64_t markers_invalid = 0;
+  };
+
+  CheckedFrame checked(const v1::MarkerFrame& frame) const;  // under mutex_
+
+  BadInputCounters& bad_input_;
+  FrameSink sink_;
+  mutable std::mutex mutex_;
+  std::map<std::uint32_t, Source> sources_;
+  wire::Reassembler reassembler_;
+  std::string reassembled_;
+};
+
+}  // namespace facerelay::server

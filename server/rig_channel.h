@@ -1,0 +1,139 @@
+#pragma once
+// One registered rig and its strand: the per-frame path after ingest. A frame of the
+// rig's source is posted to the strand, where the rig gathers its markers from the
+// sample (by name, converted into the rig's unit), applies its `RemapStage`, encodes the
+// vertices once per encoding its subscribers asked for, straight into the final framed
+// wire bytes (proto/wire/vertex_frame_framing.h), and hands the same immutable buffer to
+// every subscriber of that encoding. The subscriber list is snapshotted under a lock and
+// delivered to after releasing it.
+//
+// Calibration: the rig is calibrated on the neutral of the actor behind its bound source
+// (actor_neutrals.h); `calibrate` runs on the strand, in order with the frames. A frame is
+// applied only when the rig holds a neutral of the frame's source; otherwise it is
+// counted as BadInput::kUncalibrated and dropped.
+
+#include <atomic>
+#include <chrono>
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/strand.hpp>
+
+#include "core/units.h"
+#include "proto/facerelay.pb.h"
+#include "server/bad_input.h"
+#include "server/marker_sample.h"
+#include "server/metrics.h"
+#include "server/remap_stage.h"
+#include "server/subscriber.h"
+
+namespace facerelay::server {
+
+/// The per-frame latency histograms every rig adds to.
+struct StageLatencies {
+  LatencyHistogram queue;   ///< ingest to apply start
+  LatencyHistogram apply;   ///< RemapStage::apply
+  LatencyHistogram encode;  ///< one encoding of one vertex frame
+  LatencyHistogram write;   ///< handed to a subscriber to written to its socket
+};
+
+/// What RigChannel shares with the rest of the daemon.
+struct RigChannelContext {
+  BadInputCounters& bad_input;
+  StageLatencies& latencies;
+};
+
+/// One subscription of one subscriber to one rig.
+struct Subscription {
+  std::weak_ptr<Subscriber> subscriber;
+  const Subscriber* identity = nullptr;                       ///< the subscriber, for unsubscribe
+  v1::VertexEncoding encoding = v1::VERTEX_ENCODING_FLOAT32;  ///< FLOAT32 or DELTA_INT16
+  std::uint32_t decimation = 1;                               ///< every n-th frame, >= 1
+};
+
+class RigChannel : public std::enable_shared_from_this<RigChannel> {
+ public:
+  /// \param origin where the rig file came from (a path, or "upload"), for the registry
+  RigChannel(boost::asio::io_context& io, std::uint32_t id, std::string name, std::string rig_file,
+             std::string origin, std::unique_ptr<RemapStage> stage, RigChannelContext context);
+
+  std::uint32_t id() const { return id_; }
+  const std::string& name() const { return name_; }
+  /// The rig file's name in the state directory, and where it was registered from.
+  const std::string& rig_file() const { return rig_file_; }
+  const std::string& origin() const { return origin_; }
+  std::size_t vertex_count() const { return stage_->vertex_count(); }
+  Units units() const { return stage_->units(); }
+  std::span<const float> rest_positions() const { return stage_->rest_positions(); }
+
+  /// The bound source, 0 for none. Thread-safe.
+  std::uint32_t source_id() const { return source_id_.load(); }
+  void bind(std::uint32_t source_id) { source_id_.store(source_id); }
+  /// True once the rig holds a neutral of its bound source. Thread-safe.
+  bool is_calibrated() const;
+
+  /// Posts `sample` to the strand: gather, apply, encode, fan out.
+  void post_frame(std::shared_ptr<const MarkerSample> sample);
+
+  /// Posts a calibration on `neutral` to the strand; `done` is called there with an
+  /// empty string on success, else the stage's reason (the earlier neutral then stays).
+  void post_calibrate(std::shared_ptr<const MarkerSample> neutral,
+                      std::function<void(std::string error)> done);
+  /// Posts forgetting the neutral (a rebinding to a source without one).
+  void post_uncalibrate();
+
+  /// Adds or replaces `subscriber`'s subscription. Thread-safe.
+  void subscribe(const std::shared_ptr<Subscriber>& subscriber, Subscription subscription);
+  /// Removes `subscriber`'s subscription, if any. Thread-safe.
+  void unsubscribe(const Subscriber* subscriber);
+  /// Removes every subscription (the rig is unregistered). Thread-safe.
+  void unsubscribe_all();
+
+  std::uint64_t frames_applied() const { return frames_applied_.load(std::memory_order_relaxed); }
+  /// frames applied and the apply time p50 / p99 of the last 256 frames. Thread-safe.
+  v1::RigStats stats() const;
+
+ private:
+  void process(const MarkerSample& sample);
+  void gather(const MarkerSample& sample);
+  std::shared_ptr<const std::string> encode(const MarkerSample& sample, const FrameOutput& output,
+                                            v1::VertexEncoding encoding);
+  void remember_apply_time(std::chrono::nanoseconds elapsed);
+
+  const std::uint32_t id_;
+  const std::string name_;
+  const std::string rig_file_;
+  const std::string origin_;
+  const std::unique_ptr<RemapStage> stage_;
+  RigChannelContext context_;
+  boost::asio::strand<boost::asio::io_context::executor_type> strand_;
+
+  std::atomic<std::uint32_t> source_id_{0};
+  std::atomic<std::uint32_t> calibrated_source_{0};  // 0: no neutral
+  std::atomic<std::uint64_t> frames_applied_{0};
+
+  // Only on strand_.
+  std::uint64_t sequence_ = 0;
+  std::vector<float> markers_;
+  std::vector<std::uint8_t> validity_;
+  std::vector<float> vertices_;
+  std::shared_ptr<const Description> mapped_description_;
+  std::vector<std::ptrdiff_t> mapping_;  // rig marker -> source marker, -1 when absent
+  v1::VertexFrame header_;
+  std::vector<Subscription> snapshot_;
+
+  mutable std::mutex subscribers_mutex_;
+  std::vector<Subscription> subscribers_;
+
+  mutable std::mutex apply_times_mutex_;
+  std::vector<std::uint64_t> apply_times_ns_;
+  std::size_t apply_times_next_ = 0;
+};
+
+}  // namespace facerelay::server
