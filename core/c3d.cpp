@@ -321,13 +321,8 @@ std::vector<std::uint8_t> file_bytes(const std::filesystem::path& path) {
 }
 
 Units units_of(const C3dBytes& file, const std::string& text) {
-  std::string u = text;
-  for (auto& c : u) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  if (u.empty() || u == "mm" || u == "millimeters" || u == "millimetres") {
-    return Units::Millimetres;
-  }
-  if (u == "cm" || u == "centimeters" || u == "centimetres") return Units::Centimetres;
-  if (u == "m" || u == "meters" || u == "metres") return Units::Metres;
+  if (text.empty()) return Units::Millimetres;
+  if (const std::optional<Units> units = parse_units(text)) return *units;
   file.fail("unknown POINT:UNITS '" + text + "' (expected mm, cm or m)");
 }
 

@@ -3,6 +3,7 @@
 #include <climits>
 #include <fstream>
 #include <iterator>
+#include <optional>
 #include <set>
 #include <unordered_map>
 
@@ -15,7 +16,8 @@ namespace {
 
 using nlohmann::json;
 
-[[noreturn]] void reject(const std::string& where, const std::string& field, const std::string& what) {
+[[noreturn]] void reject(const std::string& where, const std::string& field,
+                         const std::string& what) {
   throw InvalidInputError(where + ": " + field + ": " + what);
 }
 
@@ -61,7 +63,8 @@ void check_names(const std::unordered_map<std::string, int>& known,
   std::set<std::string> seen;
   for (std::size_t i = 0; i < names.size(); ++i) {
     const std::string entry = field + "[" + std::to_string(i) + "]";
-    if (known.find(names[i]) == known.end()) reject(where, entry, "unknown marker '" + names[i] + "'");
+    if (known.find(names[i]) == known.end())
+      reject(where, entry, "unknown marker '" + names[i] + "'");
     if (!seen.insert(names[i]).second) reject(where, entry, "marker '" + names[i] + "' repeated");
   }
 }
@@ -90,8 +93,8 @@ void validate(const MarkerLayout& layout, const std::string& where) {
   }
   for (std::size_t t = 0; t < layout.key_triangles.size(); ++t) {
     const auto& triangle = layout.key_triangles[t];
-    check_names(known, {triangle.begin(), triangle.end()}, "key_triangles[" + std::to_string(t) + "]",
-                where);
+    check_names(known, {triangle.begin(), triangle.end()},
+                "key_triangles[" + std::to_string(t) + "]", where);
   }
   check_names(known, layout.rigid, "rigid", where);
   check_names(known, {layout.mouth_corners.begin(), layout.mouth_corners.end()}, "mouth_corners",
@@ -173,10 +176,10 @@ MarkerLayout read_marker_layout(const std::filesystem::path& path) {
   MarkerLayout layout;
   layout.name = string_field(root, "layout", false, where);
   layout.topology = string_field(root, "topology", false, where);
-  layout.units = string_field(root, "units", true, where);
-  if (layout.units != "cm" && layout.units != "mm" && layout.units != "m") {
-    reject(where, "units", "must be \"cm\", \"mm\" or \"m\", got \"" + layout.units + "\"");
-  }
+  const std::string units = string_field(root, "units", true, where);
+  const std::optional<Units> parsed = parse_units(units);
+  if (!parsed) reject(where, "units", "must be \"cm\", \"mm\" or \"m\", got \"" + units + "\"");
+  layout.units = *parsed;
 
   const auto markers = root.find("markers");
   if (markers == root.end()) reject(where, "markers", "missing");
@@ -212,7 +215,8 @@ MarkerLayout read_marker_layout(const std::filesystem::path& path) {
       }
       std::array<std::string, 3> corners;
       for (std::size_t k = 0; k < 3; ++k) {
-        if (!triangle[k].is_string()) reject(where, field, "must be three marker names, got " + triangle.dump());
+        if (!triangle[k].is_string())
+          reject(where, field, "must be three marker names, got " + triangle.dump());
         corners[k] = triangle[k].get<std::string>();
       }
       layout.key_triangles.push_back(corners);
@@ -222,7 +226,8 @@ MarkerLayout read_marker_layout(const std::filesystem::path& path) {
   layout.rigid = name_list(root, "rigid", where);
   const std::vector<std::string> corners = name_list(root, "mouth_corners", where);
   if (corners.size() != 2) {
-    reject(where, "mouth_corners", "must name two markers [right, left], got " + std::to_string(corners.size()));
+    reject(where, "mouth_corners",
+           "must name two markers [right, left], got " + std::to_string(corners.size()));
   }
   layout.mouth_corners = {corners[0], corners[1]};
   layout.upper_lip = name_list(root, "upper_lip", where);
@@ -236,7 +241,7 @@ void write_marker_layout(const std::filesystem::path& path, const MarkerLayout& 
   nlohmann::ordered_json root;
   root["layout"] = layout.name;
   root["topology"] = layout.topology;
-  root["units"] = layout.units;
+  root["units"] = units_name(layout.units);
   root["markers"] = nlohmann::ordered_json::array();
   for (const auto& marker : layout.markers) {
     root["markers"].push_back({{"name", marker.name}, {"vertex", marker.vertex}});

@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "core/units.h"
+
 namespace facerelay {
 
 struct LayoutMarker {
@@ -18,13 +20,15 @@ struct LayoutMarker {
 /// A marker layout. Roles name markers; `key_triangles` (optional) is the key mesh,
 /// each triangle three marker names, counter-clockwise seen from outside the face.
 struct MarkerLayout {
-  std::string name;                 ///< "layout"
-  std::string topology;             ///< free text: which mesh the vertices index
-  std::string units;                ///< "cm", "mm" or "m"
+  std::string name;      ///< "layout"
+  std::string topology;  ///< free text: which mesh the vertices index
+  /// The unit of the mesh the layout was made for (its vertices index that mesh; the
+  /// layout itself holds no lengths). The file's "cm", "mm" or "m".
+  Units units = Units::Centimetres;
   std::vector<LayoutMarker> markers;
   std::vector<std::array<std::string, 3>> key_triangles;  ///< empty when none given
-  std::vector<std::string> rigid;          ///< head-stable markers
-  std::array<std::string, 2> mouth_corners;  ///< {right, left} as the file lists them
+  std::vector<std::string> rigid;                         ///< head-stable markers
+  std::array<std::string, 2> mouth_corners;               ///< {right, left} as the file lists them
   std::vector<std::string> upper_lip;
   std::vector<std::string> lower_lip;
 
@@ -44,9 +48,9 @@ struct MarkerLayout {
   void check(std::size_t vertex_count) const;
 };
 
-/// Reads a layout file. Required: `units` ("cm", "mm" or "m"), a non-empty `markers`
-/// array of {name, vertex}, and the roles `rigid`, `mouth_corners`, `upper_lip`,
-/// `lower_lip`; optional: `layout`, `topology`, `key_triangles`. Unknown keys (a
+/// Reads a layout file. Required: `units` ("cm", "mm", "m" or a name parse_units() knows), a
+/// non-empty `markers` array of {name, vertex}, and the roles `rigid`, `mouth_corners`,
+/// `upper_lip`, `lower_lip`; optional: `layout`, `topology`, `key_triangles`. Unknown keys (a
 /// marker's `fit_distance_cm`, a `note`) are ignored. Vertices are not range-checked
 /// here (the file does not carry the mesh): call check() with the mesh's vertex count.
 /// \throw IoError when it cannot be read.

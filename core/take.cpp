@@ -25,9 +25,8 @@ void check_unique(const std::vector<std::string>& names, const char* what) {
 
 void check_size(std::size_t actual, std::size_t expected, const char* what) {
   if (actual != expected) {
-    throw InvalidInputError(std::string("Take::check: ") + what + " has " +
-                            std::to_string(actual) + " entries, expected " +
-                            std::to_string(expected));
+    throw InvalidInputError(std::string("Take::check: ") + what + " has " + std::to_string(actual) +
+                            " entries, expected " + std::to_string(expected));
   }
 }
 
@@ -50,6 +49,13 @@ void Take::check() const {
   check_size(positions.size(), n * marker_count(), "positions");
   check_size(valid.size(), n * marker_count(), "valid");
   check_size(channels.size(), n * channel_count(), "channels");
+}
+
+void convert_units(Take& take, Units to) {
+  if (take.units == to) return;
+  const double scale = unit_scale(take.units, to);
+  for (Eigen::Vector3d& p : take.positions) p = scale * p;
+  take.units = to;
 }
 
 }  // namespace facerelay

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -31,11 +32,9 @@ constexpr std::size_t kLabelsLine = 4;
 
 bool is_blank(std::string_view line) { return text::trim(line).empty(); }
 
-Units parse_units(const std::filesystem::path& path, std::string_view field) {
+Units units_field(const std::filesystem::path& path, std::string_view field) {
   const std::string_view u = text::trim(field);
-  if (u == "mm") return Units::Millimetres;
-  if (u == "cm") return Units::Centimetres;
-  if (u == "m") return Units::Metres;
+  if (const std::optional<Units> units = parse_units(u)) return *units;
   fail(path, kValuesLine,
        "unknown Units '" + std::string(u) + "' (expected \"mm\", \"cm\" or \"m\")");
 }
@@ -158,7 +157,7 @@ Take read_trc(const std::filesystem::path& path) {
   }
   const long long frames = header_count(header, path, "NumFrames");
   const long long markers = header_count(header, path, "NumMarkers");
-  take.units = parse_units(path, required(header, path, "Units"));
+  take.units = units_field(path, required(header, path, "Units"));
 
   const auto name_fields = text::split_fields(lines[kNamesLine], '\t');
   if (name_fields.size() < 2 || text::trim(name_fields[0]) != "Frame#" ||

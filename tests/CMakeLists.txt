@@ -19,6 +19,7 @@ function(facerelay_add_test name source)
     PROPERTIES LABELS "${name}")
 endfunction()
 
+facerelay_add_test(units_test core/units_test.cpp)
 facerelay_add_test(take_test core/take_test.cpp)
 facerelay_add_test(c3d_test core/c3d_test.cpp)
 facerelay_add_test(trc_test core/trc_test.cpp)

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <set>
 #include <string>
@@ -30,7 +31,7 @@ MarkerLayout animface41() { return read_marker_layout(test::ict_kit() / "markers
 TEST(MarkerLayout, Ict39HasItsMarkersKeyMeshAndRoles) {
   const MarkerLayout layout = ict39();
   EXPECT_EQ(layout.name, "ict39");
-  EXPECT_EQ(layout.units, "cm");
+  EXPECT_EQ(layout.units, Units::Centimetres);
   EXPECT_NE(layout.topology.find("26719"), std::string::npos);
   ASSERT_EQ(layout.markers.size(), 39u);
   EXPECT_EQ(layout.markers[0].name, "FH_R");
@@ -114,6 +115,22 @@ TEST_F(LayoutFiles, SmallLayoutReads) {
   EXPECT_EQ(layout.markers.size(), 4u);
   EXPECT_EQ(layout.key_triangles.size(), 2u);
   EXPECT_NO_THROW(layout.check(4));
+}
+
+TEST_F(LayoutFiles, UnitsAreReadByNameAndWrittenAsTheSymbol) {
+  const MarkerLayout mm =
+      read_marker_layout(write("mm.json", small_layout(R"("cm")", R"("Millimetres")")));
+  EXPECT_EQ(mm.units, Units::Millimetres);
+  EXPECT_EQ(read_marker_layout(write("m.json", small_layout(R"("cm")", R"("m")"))).units,
+            Units::Metres);
+  const fs::path copy = dir_ / "mm_copy.json";
+  write_marker_layout(copy, mm);
+  const std::string text = [&] {
+    std::ifstream in(copy);
+    return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }();
+  EXPECT_NE(text.find(R"("units": "mm")"), std::string::npos) << text;
+  EXPECT_EQ(read_marker_layout(copy).units, Units::Millimetres);
 }
 
 TEST_F(LayoutFiles, MalformedLayoutsAreRejectedNamingFileAndField) {

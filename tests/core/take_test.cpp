@@ -55,6 +55,21 @@ TEST(Take, CheckRejectsInconsistentSizesAndNames) {
   EXPECT_THROW(t.check(), InvalidInputError);
 }
 
+TEST(Take, ConvertUnitsScalesEveryPosition) {
+  Take t = two_marker_take(3);
+  t.units = Units::Millimetres;
+  convert_units(t, Units::Centimetres);
+  EXPECT_EQ(t.units, Units::Centimetres);
+  EXPECT_DOUBLE_EQ(t.position(2, 0).x(), 0.2);
+  EXPECT_DOUBLE_EQ(t.position(2, 1).y(), 0.2);  // an invalid sample is scaled too
+  convert_units(t, Units::Metres);
+  EXPECT_EQ(t.units, Units::Metres);
+  EXPECT_DOUBLE_EQ(t.position(2, 0).x(), 0.002);
+  const Take before = t;
+  convert_units(t, Units::Metres);
+  EXPECT_EQ(t.positions, before.positions);
+}
+
 TEST(Timecode, SecondsOfDayCountsFramesOnItsBase) {
   const Timecode tc{13, 13, 4, 31, 0.652, 60};
   EXPECT_NEAR(tc.seconds_of_day(), 13 * 3600 + 13 * 60 + 4 + 31.652 / 60.0, 1e-9);
