@@ -1,12 +1,7 @@
 #include "core/rig_file.h"
 
-#include <fcntl.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <array>
 #include <bit>
-#include <cerrno>
 #include <cstring>
 #include <fstream>
 #include <map>
@@ -14,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "core/atomic_file.h"
 #include "core/crc32.h"
 #include "core/errors.h"
 
@@ -384,54 +380,15 @@ Rig decode(std::span<const std::byte> file, const std::string& where) {
   return rig;
 }
 
-std::string errno_text() { return std::strerror(errno); }
-
 }  // namespace
 
 void write_rig(const std::filesystem::path& path, const Rig& rig) {
   rig.check("write_rig: " + path.string());
   const std::vector<std::byte> bytes = encode(rig);
-
-  std::string temp = path.string() + ".tmp-XXXXXX";
-  const int fd = ::mkstemp(temp.data());
-  if (fd < 0) {
-    throw IoError("write_rig: cannot create a temporary file beside " + path.string() + ": " +
-                  errno_text());
-  }
-  const auto fail = [&](const std::string& step) {
-    const std::string reason = errno_text();
-    ::close(fd);
-    ::unlink(temp.c_str());
-    throw IoError("write_rig: " + path.string() + ": " + step + " failed: " + reason);
-  };
-  std::size_t written = 0;
-  while (written < bytes.size()) {
-    const ssize_t n = ::write(fd, bytes.data() + written, bytes.size() - written);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      fail("write");
-    }
-    written += static_cast<std::size_t>(n);
-  }
-  if (::fchmod(fd, 0644) != 0) fail("fchmod");
-  if (::fsync(fd) != 0) fail("fsync");
-  if (::close(fd) != 0) {
-    const std::string reason = errno_text();
-    ::unlink(temp.c_str());
-    throw IoError("write_rig: " + path.string() + ": close failed: " + reason);
-  }
-  if (std::rename(temp.c_str(), path.c_str()) != 0) {
-    const std::string reason = errno_text();
-    ::unlink(temp.c_str());
-    throw IoError("write_rig: cannot rename " + temp + " to " + path.string() + ": " + reason);
-  }
-  // Make the rename itself durable.
-  std::filesystem::path folder = path.parent_path();
-  if (folder.empty()) folder = ".";
-  const int dir = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY);
-  if (dir >= 0) {
-    ::fsync(dir);
-    ::close(dir);
+  try {
+    write_file_atomically(path, bytes);
+  } catch (const IoError& e) {
+    throw IoError(std::string("write_rig: ") + e.what());
   }
 }
 

@@ -30,9 +30,8 @@ namespace facerelay {
 /// development format of a few hours, is refused with a message to rebuild the rig).
 inline constexpr std::uint32_t rig_file_version = 3;
 
-/// Writes `rig` to `path` atomically: the bytes go to a temporary file in the same
-/// folder, which is flushed to disk (fsync) and renamed over `path`, so a reader sees
-/// the old file or the new one, never a part. POSIX (open, fsync, rename).
+/// Writes `rig` to `path` atomically (write_file_atomically, core/atomic_file.h): a
+/// reader sees the old file or the new one, never a part.
 /// \throw InvalidInputError when the rig fails Rig::check.
 /// \throw IoError naming the file when it cannot be written.
 void write_rig(const std::filesystem::path& path, const Rig& rig);

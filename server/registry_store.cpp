@@ -1,10 +1,6 @@
 #include "server/registry_store.h"
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <algorithm>
-#include <atomic>
 #include <cerrno>
 #include <cstring>
 #include <fstream>
@@ -27,7 +23,7 @@ namespace {
 constexpr std::string_view kMagic = "FRST";
 constexpr std::uint32_t kVersion = 1;
 constexpr std::size_t kHeaderSize = 16;
-constexpr std::string_view kTempSuffix = ".tmp";
+constexpr std::string_view kTempSuffix = ".tmp";  // AtomicFile's temporary files
 constexpr std::string_view kRecordSuffix = ".record";
 constexpr std::string_view kHeaderName = "registry.header";
 
@@ -49,27 +45,6 @@ std::uint32_t checksum(std::string_view bytes) {
   return crc32(
       std::span<const std::byte>(reinterpret_cast<const std::byte*>(bytes.data()), bytes.size()));
 }
-
-// Closes a descriptor on every path out of write_file_atomically.
-class FileDescriptor {
- public:
-  explicit FileDescriptor(int fd) : fd_(fd) {}
-  ~FileDescriptor() {
-    if (fd_ >= 0) ::close(fd_);
-  }
-  FileDescriptor(const FileDescriptor&) = delete;
-  FileDescriptor& operator=(const FileDescriptor&) = delete;
-  int get() const { return fd_; }
-  // Closes now, reporting the error close() may carry for a written file.
-  bool close() {
-    const int fd = fd_;
-    fd_ = -1;
-    return ::close(fd) == 0;
-  }
-
- private:
-  int fd_;
-};
 
 std::string read_whole_file(const fs::path& path, std::string& error) {
   std::ifstream in(path, std::ios::binary);
@@ -99,39 +74,6 @@ std::uint32_t parse_rig_id(const std::string& stem) {
 }
 
 }  // namespace
-
-void write_file_atomically(const fs::path& path, std::string_view bytes) {
-  static std::atomic<std::uint64_t> counter{0};
-  const fs::path folder = path.parent_path().empty() ? fs::path(".") : path.parent_path();
-  const fs::path temp =
-      folder / (path.filename().string() + "." + std::to_string(::getpid()) + "-" +
-                std::to_string(counter.fetch_add(1)) + std::string(kTempSuffix));
-  const auto fail = [&](const std::string& what) {
-    const std::string reason = system_reason();
-    std::error_code ignored;
-    fs::remove(temp, ignored);
-    throw IoError("write_file_atomically: '" + path.string() + "': " + what + ": " + reason);
-  };
-  {
-    FileDescriptor fd(::open(temp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644));
-    if (fd.get() < 0) fail("cannot create the temporary file");
-    std::size_t written = 0;
-    while (written < bytes.size()) {
-      const ssize_t n = ::write(fd.get(), bytes.data() + written, bytes.size() - written);
-      if (n < 0 && errno == EINTR) continue;
-      if (n < 0) fail("write");
-      written += static_cast<std::size_t>(n);
-    }
-    if (::fsync(fd.get()) != 0) fail("fsync");
-    if (!fd.close()) fail("close");
-  }
-  if (::rename(temp.c_str(), path.c_str()) != 0) fail("rename");
-  FileDescriptor dir(::open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC));
-  if (dir.get() < 0 || ::fsync(dir.get()) != 0) {
-    throw IoError("write_file_atomically: '" + path.string() +
-                  "': fsync of the folder: " + system_reason());
-  }
-}
 
 std::string framed_record(const google::protobuf::MessageLite& message) {
   const std::string payload = message.SerializeAsString();

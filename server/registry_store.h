@@ -9,10 +9,11 @@
 //                          uploaded), so the registry never depends on the original path
 //   rigs/<id>.record       RigRecord: id, name, rig file, origin, bound source, calibration
 //
-// Every file is written atomically: the bytes go to a temporary file in the same folder
-// (its name ends in `.tmp`), which is fsynced and renamed over the target, and the folder
-// is fsynced. A crash therefore leaves either the old file or the new one, plus perhaps a
-// stray `.tmp` file, which `load` ignores and removes.
+// Every file is written with core's write_file_atomically (core/atomic_file.h): the bytes
+// go to a temporary file in the same folder (its name ends in `.tmp`), which is fsynced
+// and renamed over the target, and the folder is fsynced. A crash therefore leaves either
+// the old file or the new one, plus perhaps a stray `.tmp` file, which `load` ignores and
+// removes.
 //
 // A record file is framed as: "FRST" · uint32 version (1) · uint32 payload size P ·
 // uint32 CRC-32 of the payload (core/crc32.h) · P bytes of the serialized message, the
@@ -27,6 +28,7 @@
 #include <string_view>
 #include <vector>
 
+#include "core/atomic_file.h"
 #include "proto/state.pb.h"
 
 namespace facerelay::server {
@@ -41,12 +43,6 @@ struct StoredRegistry {
   /// One line per file that was skipped ("rigs/3.record: checksum mismatch").
   std::vector<std::string> skipped;
 };
-
-/// Writes `bytes` to `path` atomically: a temporary file beside it (`<name>.<unique>.tmp`),
-/// fsync, rename over `path`, fsync of the folder.
-/// \throw facerelay::IoError naming the file and the system's reason on any failure (the
-///        temporary file is removed, `path` is left as it was).
-void write_file_atomically(const std::filesystem::path& path, std::string_view bytes);
 
 /// Frames `message` as a record file (magic, version, size, CRC-32, payload).
 std::string framed_record(const google::protobuf::MessageLite& message);

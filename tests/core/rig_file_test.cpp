@@ -135,7 +135,7 @@ TEST_F(RigFile, WriteReplacesAtomicallyAndLeavesNoTemporary) {
   write_rig(path, *rig_);
   EXPECT_TRUE(read_rig(path) == *rig_);
   for (const auto& entry : std::filesystem::directory_iterator(folder_)) {
-    EXPECT_EQ(entry.path().string().find(".tmp-"), std::string::npos) << entry.path();
+    EXPECT_NE(entry.path().extension(), ".tmp") << entry.path();
   }
 }
 

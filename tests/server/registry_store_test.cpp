@@ -165,8 +165,13 @@ TEST_F(RegistryStoreTest, AtomicWriteReplacesAndLeavesNoTemporaryFile) {
   std::size_t files = 0;
   for (const auto& entry : fs::directory_iterator(dir_ / "rigs")) files += entry.is_regular_file();
   EXPECT_EQ(files, 1u);
-  EXPECT_THROW(facerelay::server::write_file_atomically(dir_ / "missing" / "x", "y"),
-               facerelay::IoError);
+  fs::remove_all(dir_ / "rigs");  // a write into a folder that is gone fails, naming the file
+  try {
+    store.save(record(1, "target_a"));
+    ADD_FAILURE() << "no exception";
+  } catch (const facerelay::IoError& e) {
+    EXPECT_NE(std::string(e.what()).find("1.record"), std::string::npos) << e.what();
+  }
 }
 
 TEST_F(RegistryStoreTest, RemoveDeletesRecordAndRigFile) {
