@@ -5,8 +5,10 @@
 #include <cstring>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "core/atomic_file.h"
@@ -92,6 +94,9 @@ class Decoder {
                               std::to_string(bytes_.size() - pos_) + " left");
     }
   }
+  [[noreturn]] void fail(const std::string& problem) const {
+    throw InvalidInputError(what_ + " " + problem);
+  }
   void expect_end() const {
     if (pos_ != bytes_.size()) {
       throw InvalidInputError(what_ + " has " + std::to_string(bytes_.size() - pos_) +
@@ -150,6 +155,11 @@ std::vector<std::byte> encode(const Rig& rig) {
       for (int c = 0; c < 3; ++c) s.i32(rig.key_triangles(t, c));
     }
     section(payload, tag("KTRI"), std::move(s));
+  }
+  {
+    Encoder s;
+    s.str(units_name(rig.units));
+    section(payload, tag("UNIT"), std::move(s));
   }
   {
     Encoder s;
@@ -222,9 +232,17 @@ std::vector<std::byte> encode(const Rig& rig) {
   return std::move(file.bytes());
 }
 
-void decode_section(const Tag& t, Decoder& d, Rig& rig, bool& has_vertex_count) {
+void decode_section(const Tag& t, std::uint32_t version, Decoder& d, Rig& rig,
+                    bool& has_vertex_count) {
   if (t == tag("NAME")) {
     rig.name = d.str();
+  } else if (t == tag("UNIT") && version >= 4) {
+    const std::string symbol = d.str();
+    const std::optional<Units> units = parse_units(symbol);
+    if (!units || symbol != units_name(*units)) {
+      d.fail("has unknown unit '" + symbol + "' (expected \"mm\", \"cm\" or \"m\")");
+    }
+    rig.units = *units;
   } else if (t == tag("MRKS")) {
     const std::size_t K = d.count(8);
     for (std::size_t k = 0; k < K; ++k) {
@@ -319,7 +337,7 @@ Rig decode(std::span<const std::byte> file, const std::string& where) {
   }
   if (version < 1 || version > rig_file_version) {
     throw InvalidInputError(what + ": format version " + std::to_string(version) +
-                            " is not supported (this build reads versions 1 and " +
+                            " is not supported (this build reads versions 1, 3 and " +
                             std::to_string(rig_file_version) + ")");
   }
   const std::uint64_t payload_bytes = header.u64();
@@ -368,14 +386,15 @@ Rig decode(std::span<const std::byte> file, const std::string& where) {
     }
     if (++seen[name] > 1) throw InvalidInputError(what + ": section '" + name + "' repeats");
     Decoder d(payload.subspan(pos, length), what + ": section '" + name + "'");
-    decode_section(t, d, rig, has_vertex_count);
+    decode_section(t, version, d, rig, has_vertex_count);
     pos += length;
   }
-  for (const char* required : {"NAME", "MRKS", "RGID", "KTRI", "REST", "KRST", "WMAT"}) {
-    if (seen.count(required) == 0) {
+  for (const char* required : {"NAME", "MRKS", "RGID", "KTRI", "REST", "KRST", "WMAT", "UNIT"}) {
+    if (seen.count(required) == 0 && (version >= 4 || std::string_view(required) != "UNIT")) {
       throw InvalidInputError(what + ": required section '" + required + "' is missing");
     }
   }
+  if (version < 4) rig.units = Units::Centimetres;
   rig.check(what);
   return rig;
 }

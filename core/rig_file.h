@@ -4,7 +4,7 @@
 //
 // Binary, little-endian:
 //
-//   header   "FRRG" · uint32 format version (3) · uint64 payload bytes P
+//   header   "FRRG" · uint32 format version (4) · uint64 payload bytes P
 //   payload  P bytes of sections, each: 4-character tag · uint64 length L · L bytes
 //   trailer  uint32 CRC-32 (crc32.h) of the P payload bytes · "GRRF"
 //
@@ -16,9 +16,15 @@
 // timings (float64), the options text. Version 3 adds EXCR (optional, the example
 // correction): rank, #K, examples (uint32), ridge and the two training errors (float64),
 // the projection (count, float32s), the runs (count, then first and count uint32 each),
-// the basis (count, IEEE binary16 values as uint16), the marker model (count, float32s). A
-// version-1 file is read as a rig without correction; a version-1 reader refuses version 3, so no
-// reader drops a correction unseen. Readers skip sections with unknown tags.
+// the basis (count, IEEE binary16 values as uint16), the marker model (count, float32s).
+// Version 4 adds UNIT (required): the unit of every length of the rig (Rig::units), one
+// string, "mm", "cm" or "m".
+//
+// Older versions: a version-3 or version-1 file is read in centimetres, the only unit
+// rigs were built in before version 4 (the ICT kit's), and a UNIT section in one is
+// skipped like any unknown tag; a version-1 file is read as a rig without correction.
+// An older reader refuses a newer version, so no reader drops a correction or takes a
+// rig's unit for centimetres unseen. Readers skip sections with unknown tags.
 
 #include <filesystem>
 
@@ -26,9 +32,10 @@
 
 namespace facerelay {
 
-/// The format version write_rig writes; read_rig reads it and version 1 (version 2, a
-/// development format of a few hours, is refused with a message to rebuild the rig).
-inline constexpr std::uint32_t rig_file_version = 3;
+/// The format version write_rig writes; read_rig reads it and versions 3 and 1 (in
+/// centimetres; version 2, a development format of a few hours, is refused with a message
+/// to rebuild the rig).
+inline constexpr std::uint32_t rig_file_version = 4;
 
 /// Writes `rig` to `path` atomically (write_file_atomically, core/atomic_file.h): a
 /// reader sees the old file or the new one, never a part.
@@ -42,8 +49,8 @@ void write_rig(const std::filesystem::path& path, const Rig& rig);
 /// \throw InvalidInputError naming the file and the problem: shorter than its header or
 ///        than the header says ("truncated"), a wrong magic, an unknown format version
 ///        (named), a wrong trailer, a CRC-32 that does not match ("checksum mismatch"), a
-///        section that ends early or repeats, a required section missing, or a rig that
-///        fails Rig::check.
+///        section that ends early or repeats, a required section missing, a UNIT that is
+///        not "mm", "cm" or "m" (named), or a rig that fails Rig::check.
 Rig read_rig(const std::filesystem::path& path);
 
 }  // namespace facerelay

@@ -3,17 +3,21 @@
 #include <gtest/gtest.h>
 
 #include <unistd.h>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <iterator>
 #include <limits>
 #include <memory>
+#include <span>
 #include <string>
 #include <system_error>
+#include <utility>
 #include <vector>
 
 #include "core/crc32.h"
@@ -165,9 +169,9 @@ TEST_F(RigFile, WrongMagicIsRejected) {
 }
 
 TEST_F(RigFile, FutureVersionIsNamed) {
-  const auto path = edited("future.frrg", [](std::vector<char>& b) { b[4] = 4; });
+  const auto path = edited("future.frrg", [](std::vector<char>& b) { b[4] = 5; });
   const std::string message = read_error(path);
-  EXPECT_NE(message.find("format version 4 is not supported"), std::string::npos) << message;
+  EXPECT_NE(message.find("format version 5 is not supported"), std::string::npos) << message;
   const auto development = edited("development.frrg", [](std::vector<char>& b) { b[4] = 2; });
   EXPECT_NE(read_error(development).find("format version 2"), std::string::npos);
   EXPECT_NE(read_error(development).find("rebuild the rig"), std::string::npos);
@@ -214,7 +218,7 @@ TEST_F(RigFile, CorrectionRoundTripsExactly) {
   const std::vector<char> bytes = read_bytes(path);
   ASSERT_GE(bytes.size(), 8u);
   EXPECT_EQ(std::string(bytes.data(), 4), "FRRG");
-  EXPECT_EQ(bytes[4], 3);  // uint32 version 3, little-endian
+  EXPECT_EQ(bytes[4], 4);  // uint32 version 4, little-endian
   EXPECT_EQ(bytes[5] | bytes[6] | bytes[7], 0);
   const Rig loaded = read_rig(path);
   EXPECT_TRUE(loaded.correction == rig.correction);
@@ -244,7 +248,7 @@ TEST_F(RigFile, VersionOneIsReadAsARigWithoutCorrection) {
   ASSERT_TRUE(rig_->correction.empty());
   ASSERT_TRUE(rig_->correction.marker_model.empty());
   const auto path = edited("version1.frrg", [](std::vector<char>& b) {
-    ASSERT_EQ(b[4], 3);
+    ASSERT_EQ(b[4], 4);
     b[4] = 1;  // the version is not under the CRC (payload only): nothing else changes
   });
   const Rig loaded = read_rig(path);
@@ -255,6 +259,101 @@ TEST_F(RigFile, VersionOneIsReadAsARigWithoutCorrection) {
   const auto zero = edited("version0.frrg", [](std::vector<char>& b) { b[4] = 0; });
   EXPECT_NE(read_error(zero).find("format version 0 is not supported"), std::string::npos)
       << read_error(zero);
+}
+
+/// The file's sections as (tag, body), in order.
+std::vector<std::pair<std::string, std::vector<char>>> sections_of(const std::vector<char>& file) {
+  const auto u64 = [&](std::size_t at) {
+    std::uint64_t v = 0;
+    for (int i = 0; i < 8; ++i)
+      v |= static_cast<std::uint64_t>(static_cast<unsigned char>(file[at + i])) << (8 * i);
+    return v;
+  };
+  std::vector<std::pair<std::string, std::vector<char>>> sections;
+  const std::size_t end = 16 + u64(8);
+  for (std::size_t at = 16; at < end;) {
+    const std::size_t length = u64(at + 4);
+    sections.emplace_back(
+        std::string(file.data() + at, 4),
+        std::vector<char>(file.begin() + at + 12, file.begin() + at + 12 + length));
+    at += 12 + length;
+  }
+  return sections;
+}
+
+/// A rig file of `version` holding `sections`, with its payload size and CRC-32.
+std::vector<char> file_of(std::uint32_t version,
+                          const std::vector<std::pair<std::string, std::vector<char>>>& sections) {
+  const auto put = [](std::vector<char>& out, std::uint64_t v, int n) {
+    for (int i = 0; i < n; ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xFF));
+  };
+  std::vector<char> payload;
+  for (const auto& [tag, body] : sections) {
+    payload.insert(payload.end(), tag.begin(), tag.end());
+    put(payload, body.size(), 8);
+    payload.insert(payload.end(), body.begin(), body.end());
+  }
+  std::vector<char> file = {'F', 'R', 'R', 'G'};
+  put(file, version, 4);
+  put(file, payload.size(), 8);
+  file.insert(file.end(), payload.begin(), payload.end());
+  put(file, crc32(std::as_bytes(std::span(payload.data(), payload.size()))), 4);
+  for (const char c : {'G', 'R', 'R', 'F'}) file.push_back(c);
+  return file;
+}
+
+TEST_F(RigFile, EveryUnitRoundTrips) {
+  EXPECT_EQ(rig_->units, Units::Centimetres);
+  for (const Units units : {Units::Millimetres, Units::Centimetres, Units::Metres}) {
+    Rig rig = *rig_;
+    rig.units = units;
+    const std::filesystem::path path =
+        folder_ / (std::string("unit_") + units_name(units) + ".frrg");
+    write_rig(path, rig);
+    const Rig loaded = read_rig(path);
+    EXPECT_EQ(loaded.units, units) << units_name(units);
+    EXPECT_TRUE(loaded == rig) << units_name(units);
+    EXPECT_EQ(loaded == *rig_, units == Units::Centimetres) << units_name(units);
+  }
+  const auto sections = sections_of(read_bytes(folder_ / "unit_mm.frrg"));
+  const auto unit = std::find_if(sections.begin(), sections.end(),
+                                 [](const auto& s) { return s.first == "UNIT"; });
+  ASSERT_NE(unit, sections.end());
+  EXPECT_EQ(unit->second, (std::vector<char>{2, 0, 0, 0, 'm', 'm'}));  // the symbol, as a string
+}
+
+TEST_F(RigFile, VersionThreeIsReadInCentimetres) {
+  Rig rig = *rig_;
+  rig.units = Units::Millimetres;
+  std::vector<std::pair<std::string, std::vector<char>>> sections;
+  write_rig(folder_ / "v4_mm.frrg", rig);
+  for (const auto& section : sections_of(read_bytes(folder_ / "v4_mm.frrg")))
+    if (section.first != "UNIT") sections.push_back(section);
+  // A version-3 file as version 3 wrote it: no UNIT section.
+  write_bytes(folder_ / "v3.frrg", file_of(3, sections));
+  const Rig loaded = read_rig(folder_ / "v3.frrg");
+  EXPECT_EQ(loaded.units, Units::Centimetres);
+  EXPECT_TRUE(loaded == *rig_);
+  // Version 4 without it is refused.
+  write_bytes(folder_ / "v4_no_unit.frrg", file_of(4, sections));
+  const std::string message = read_error(folder_ / "v4_no_unit.frrg");
+  EXPECT_NE(message.find("required section 'UNIT' is missing"), std::string::npos) << message;
+}
+
+TEST_F(RigFile, UnknownUnitIsRefusedNamingIt) {
+  for (const std::string symbol : {"inch", "centimetres", ""}) {
+    auto sections = sections_of(read_bytes(path_));
+    for (auto& [tag, body] : sections) {
+      if (tag != "UNIT") continue;
+      body = {static_cast<char>(symbol.size()), 0, 0, 0};
+      body.insert(body.end(), symbol.begin(), symbol.end());
+    }
+    const std::filesystem::path path = folder_ / "bad_unit.frrg";
+    write_bytes(path, file_of(4, sections));
+    const std::string message = read_error(path);
+    EXPECT_NE(message.find("unknown unit '" + symbol + "'"), std::string::npos) << message;
+    EXPECT_NE(message.find("bad_unit.frrg"), std::string::npos) << message;
+  }
 }
 
 TEST_F(RigFile, BrokenCorrectionIsNotWritten) {
