@@ -1,0 +1,164 @@
+// facerelay-rig build: a rig file from a target mesh and a marker layout, with the
+// example correction when the target's example poses are given.
+
+#include <algorithm>
+#include <cstdint>
+#include <cstdio>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "clients/common/command_line.h"
+#include "clients/rig/commands.h"
+#include "clients/rig/rig_options.h"
+#include "core/errors.h"
+#include "core/example_correction.h"
+#include "core/face_kit.h"
+#include "core/marker_layout.h"
+#include "core/obj.h"
+#include "core/rig.h"
+#include "core/rig_builder.h"
+#include "core/rig_file.h"
+
+namespace facerelay::rig_tool {
+namespace {
+
+namespace fs = std::filesystem;
+using cli::Options;
+using cli::parse_count;
+using cli::parse_number;
+using cli::UsageError;
+
+const std::vector<std::string> kCorrectionValued = {"--examples", "--examples-neutral",
+                                                    "--correction-rank", "--correction-ridge"};
+
+/// The example correction's options of a build command line.
+struct CorrectionChoices {
+  std::optional<fs::path> examples;  ///< --examples DIR
+  std::optional<fs::path> neutral;   ///< --examples-neutral (default: the mesh)
+  ExampleCorrectionOptions fit;
+};
+
+CorrectionChoices correction_choices(const Options& options) {
+  CorrectionChoices c;
+  if (options.has("--examples")) c.examples = options.value("--examples");
+  for (const char* option : {"--examples-neutral", "--correction-rank", "--correction-ridge"}) {
+    if (options.has(option) && !c.examples) {
+      throw UsageError(std::string("option ") + option + " needs --examples");
+    }
+  }
+  if (options.has("--examples-neutral")) c.neutral = options.value("--examples-neutral");
+  if (options.has("--correction-rank")) {
+    const std::uint64_t n = parse_count("--correction-rank", options.value("--correction-rank"));
+    if (n == 0 || n > 1024) throw UsageError("option --correction-rank takes 1 to 1024");
+    c.fit.rank = static_cast<std::uint32_t>(n);
+  }
+  if (options.has("--correction-ridge")) {
+    const double x = parse_number("--correction-ridge", options.value("--correction-ridge"));
+    if (!(x > 0.0)) throw UsageError("option --correction-ridge needs a positive number");
+    c.fit.ridge = x;
+  }
+  return c;
+}
+
+/// The example motions of --examples: each *.obj of the folder (by name) minus the
+/// neutral, scaled by `scale` when given. Prints nothing; names the offending file.
+std::vector<Vertices> read_example_motions(const CorrectionChoices& c, const Vertices& mesh_rest,
+                                           const std::optional<Eigen::Vector3d>& scale,
+                                           std::vector<std::string>& names) {
+  if (!fs::is_directory(*c.examples)) {
+    throw InvalidInputError("build: --examples " + c.examples->string() + " is not a folder");
+  }
+  std::vector<fs::path> files;
+  for (const fs::directory_entry& entry : fs::directory_iterator(*c.examples)) {
+    if (entry.is_regular_file() && entry.path().extension() == ".obj")
+      files.push_back(entry.path());
+  }
+  std::sort(files.begin(), files.end());
+  if (files.empty()) {
+    throw InvalidInputError("build: --examples " + c.examples->string() + " holds no .obj file");
+  }
+  const Vertices neutral = c.neutral ? read_obj_vertices(*c.neutral) : mesh_rest;
+  if (neutral.rows() != mesh_rest.rows()) {
+    throw InvalidInputError("build: --examples-neutral " + c.neutral->string() + " has " +
+                            std::to_string(neutral.rows()) + " vertices, the mesh " +
+                            std::to_string(mesh_rest.rows()));
+  }
+  std::vector<Vertices> motions;
+  for (const fs::path& file : files) {
+    Vertices d = read_obj_vertices(file);
+    if (d.rows() != neutral.rows()) {
+      throw InvalidInputError("build: example " + file.string() + " has " +
+                              std::to_string(d.rows()) + " vertices, the mesh " +
+                              std::to_string(neutral.rows()));
+    }
+    d -= neutral;
+    if (scale) d = d * scale->asDiagonal();
+    motions.push_back(std::move(d));
+    names.push_back(file.stem().string());
+  }
+  return motions;
+}
+
+}  // namespace
+
+int run_build(const std::vector<std::string>& args) {
+  std::vector<std::string> valued = {"--mesh", "--layout", "--out"};
+  valued.insert(valued.end(), kBuildValued.begin(), kBuildValued.end());
+  valued.insert(valued.end(), kCorrectionValued.begin(), kCorrectionValued.end());
+  const Options options = cli::parse_options(args, valued, {}, kBuildFlags);
+  const fs::path mesh_path = options.required("build", "--mesh");
+  const fs::path layout_path = options.required("build", "--layout");
+  const fs::path out_path = options.required("build", "--out");
+  const BuildChoices choices = build_choices(options);
+  const CorrectionChoices correction = correction_choices(options);
+
+  Clock::time_point start = Clock::now();
+  PolygonMesh mesh = read_obj(mesh_path);
+  if (choices.scale) mesh.V = scaled_identity(mesh.V, *choices.scale);
+  const MarkerLayout layout = read_marker_layout(layout_path);
+  const double read_s = seconds_since(start);
+  std::string description;
+  const RigBuildOptions build = build_options(choices, mesh.vertex_count(), description);
+  const BuildResult result = build_weights(mesh, layout, build);
+  start = Clock::now();
+  Rig rig =
+      make_rig(mesh, layout, result, mesh_path.stem().string(), rig_build_options_summary(build));
+  std::vector<std::string> example_names;
+  double fit_s = 0.0;
+  if (correction.examples) {
+    const Clock::time_point fit_start = Clock::now();
+    const std::vector<Vertices> motions =
+        read_example_motions(correction, mesh.V, choices.scale, example_names);
+    rig.correction = fit_example_correction(rig.W, rig.marker_vertices, motions, correction.fit);
+    fit_s = seconds_since(fit_start);
+  }
+  if (out_path.has_parent_path()) fs::create_directories(out_path.parent_path());
+  write_rig(out_path, rig);
+  const double write_s = seconds_since(start);
+
+  std::printf("build %s -> %s\n", mesh_path.string().c_str(), out_path.string().c_str());
+  std::printf("  mesh         %zu vertices, %zu faces\n", mesh.vertex_count(), mesh.face_count());
+  if (choices.scale) {
+    std::printf("  scaled       by diag(%g, %g, %g) about its bounding-box centre (--scale)\n",
+                (*choices.scale)[0], (*choices.scale)[1], (*choices.scale)[2]);
+  }
+  std::printf("  layout       %s: %zu markers, %zu key triangles%s\n", layout.name.c_str(),
+              layout.markers.size(), static_cast<std::size_t>(result.key_triangles.rows()),
+              layout.key_triangles.empty() ? " (automatic: spherical Delaunay, pruned)" : "");
+  std::printf("  options      %s\n", description.c_str());
+  print_build_summary(result);
+  if (correction.examples) {
+    std::printf("  correction   %s (%s .. %s); fit %.3f s\n",
+                example_correction_summary(rig.correction).c_str(), example_names.front().c_str(),
+                example_names.back().c_str(), fit_s);
+  } else {
+    std::printf("  correction   none (no --examples: the paper's method alone)\n");
+  }
+  std::printf("  io time      read %.3f s, compile and write %.3f s (%ju bytes)\n", read_s, write_s,
+              static_cast<std::uintmax_t>(fs::file_size(out_path)));
+  return 0;
+}
+
+}  // namespace facerelay::rig_tool

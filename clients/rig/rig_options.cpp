@@ -1,0 +1,160 @@
+#include "clients/rig/rig_options.h"
+
+#include <cstdint>
+#include <cstdio>
+
+namespace facerelay::rig_tool {
+namespace {
+
+using cli::Options;
+using cli::parse_count;
+using cli::parse_number;
+using cli::UsageError;
+
+/// "A,B,C" as {"A", "B", "C"}; "none" as {}.
+std::vector<std::string> parse_names(const std::string& option, const std::string& text) {
+  std::vector<std::string> names;
+  if (text == "none") return names;
+  std::size_t begin = 0;
+  while (true) {
+    const std::size_t end = text.find(',', begin);
+    names.push_back(text.substr(begin, end == std::string::npos ? end : end - begin));
+    if (names.back().empty())
+      throw UsageError("option " + option + " has an empty marker name in '" + text + "'");
+    if (end == std::string::npos) return names;
+    begin = end + 1;
+  }
+}
+
+}  // namespace
+
+double seconds_since(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+BuildChoices build_choices(const Options& options) {
+  BuildChoices c;
+  c.is_ict_forced = options.has("--ict");
+  if (options.has("--band-width-key-edges")) {
+    const double x =
+        parse_number("--band-width-key-edges", options.value("--band-width-key-edges"));
+    if (!(x > 0.0)) throw UsageError("option --band-width-key-edges needs a positive number");
+    c.band_width_key_edges = x;
+  }
+  if (options.has("--smoothing")) {
+    const std::uint64_t n = parse_count("--smoothing", options.value("--smoothing"));
+    if (n > 1000) throw UsageError("option --smoothing takes at most 1000 sweeps");
+    c.smoothing = static_cast<int>(n);
+  }
+  c.has_lip_masks = !options.has("--no-lip-masks");
+  if (options.has("--scale")) c.scale = parse_scale("--scale", options.value("--scale"));
+  if (options.has("--jaw-markers")) {
+    c.jaw_markers = parse_names("--jaw-markers", options.value("--jaw-markers"));
+    if (c.jaw_markers->empty()) throw UsageError("option --jaw-markers needs at least one marker");
+  }
+  if (options.has("--jaw-hinge")) {
+    c.jaw_hinge = parse_names("--jaw-hinge", options.value("--jaw-hinge"));
+    if (c.jaw_hinge->size() != 0 && c.jaw_hinge->size() != 2)
+      throw UsageError("option --jaw-hinge takes two markers A,B or 'none'");
+  }
+  return c;
+}
+
+/// The build options for a mesh of `vertex_count` vertices, and a line saying which.
+RigBuildOptions build_options(const BuildChoices& c, std::size_t vertex_count,
+                              std::string& description) {
+  const bool is_ict = c.is_ict_forced || vertex_count == kIctVertexCount;
+  RigBuildOptions o = is_ict ? ict_rig_build_options() : RigBuildOptions{};
+  if (c.is_ict_forced) {
+    description = "ICT head (ict_rig_build_options, --ict)";
+  } else if (is_ict) {
+    description = "ICT head (ict_rig_build_options: the mesh has the ICT vertex count 26,719)";
+  } else {
+    description = "generic (every hole capped, off-skin parts follow the nearest skin vertex)";
+  }
+  if (c.band_width_key_edges) {
+    o.band.width = 0.0;
+    o.band.width_in_key_edges = *c.band_width_key_edges;
+  }
+  if (c.smoothing) o.smoothing_iterations = *c.smoothing;
+  o.apply_lip_masks = c.has_lip_masks;
+  if (c.jaw_markers) o.jaw.markers = *c.jaw_markers;
+  if (c.jaw_hinge) o.jaw.hinge_markers = *c.jaw_hinge;
+  char line[160];
+  std::snprintf(line, sizeof line, "; band %g key edges, smoothing %d, lip masks %s",
+                o.band.width_in_key_edges, o.smoothing_iterations,
+                o.apply_lip_masks ? "on" : "off");
+  description += line;
+  return o;
+}
+
+void print_build_summary(const BuildResult& r) {
+  std::size_t inside = 0, band_edge = 0, band_corner = 0, unmoved = 0, off_skin = 0;
+  std::size_t markers = 0, nearest = 0, part_marker = 0, still = 0, jaw = 0, upper = 0, lower = 0;
+  for (std::size_t v = 0; v < r.vertex_class.size(); ++v) {
+    const RowSource source = r.row_source[v];
+    const bool on_skin = source == RowSource::skin || source == RowSource::marker;
+    if (!on_skin) {
+      ++off_skin;
+    } else {
+      switch (r.vertex_class[v]) {
+        case VertexClass::inside:
+          ++inside;
+          break;
+        case VertexClass::band_edge:
+          ++band_edge;
+          break;
+        case VertexClass::band_corner:
+          ++band_corner;
+          break;
+        case VertexClass::unmoved:
+          ++unmoved;
+          break;
+      }
+    }
+    markers += source == RowSource::marker;
+    nearest += source == RowSource::nearest_skin;
+    part_marker += source == RowSource::part_marker;
+    still += source == RowSource::still;
+    jaw += source == RowSource::jaw;
+    if (r.lip_reached[v]) (r.lip_side[v] == LipSide::Lower ? lower : upper) += 1;
+  }
+  const RigBuildTimings& t = r.timings;
+  std::printf("  sphere       %d iterations, %d folded triangles\n", r.sphere_iterations, r.folded);
+  std::printf(
+      "  classes      skin: inside %zu, band edge %zu, band corner %zu, unmoved %zu; off the "
+      "skin %zu\n",
+      inside, band_edge, band_corner, unmoved, off_skin);
+  std::printf(
+      "  rows         %zu markers one-hot; off the skin: %zu nearest skin, %zu a part's "
+      "marker, %zu the jaw, %zu still\n",
+      markers, nearest, part_marker, jaw, still);
+  std::printf("  lips         %zu upper, %zu lower; %d mask fallbacks\n", upper, lower,
+              r.mask_fallbacks);
+  std::printf(
+      "  weights      %ld non-zeros (%.2f per vertex)\n", static_cast<long>(r.W.nonZeros()),
+      r.W.rows() ? static_cast<double>(r.W.nonZeros()) / static_cast<double>(r.W.rows()) : 0.0);
+  std::printf(
+      "  build time   %.3f s = prepare %.3f + sphere %.3f + locate %.3f + lips %.3f + smooth "
+      "%.3f + parts %.3f\n",
+      t.total, t.prepare, t.parameterize, t.locate, t.lips, t.smooth, t.parts);
+}
+
+Eigen::Vector3d parse_scale(const std::string& option, const std::string& text) {
+  Eigen::Vector3d scale;
+  std::size_t begin = 0;
+  for (int c = 0; c < 3; ++c) {
+    const std::size_t comma = text.find(',', begin);
+    if ((c < 2) != (comma != std::string::npos)) {
+      throw UsageError("option " + option + " needs three factors sx,sy,sz, got '" + text + "'");
+    }
+    scale[c] = parse_number(option, text.substr(begin, c < 2 ? comma - begin : std::string::npos));
+    if (!(scale[c] > 0.0)) {
+      throw UsageError("option " + option + " needs positive factors, got '" + text + "'");
+    }
+    begin = comma + 1;
+  }
+  return scale;
+}
+
+}  // namespace facerelay::rig_tool

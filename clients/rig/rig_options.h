@@ -1,0 +1,57 @@
+#pragma once
+// What facerelay-rig's commands share: the build options of a command line (build, and
+// inspect, which rebuilds with the same ones), the build summary both print, scale
+// factors (build --scale, eval --target-scale) and timing.
+
+#include <chrono>
+#include <cstddef>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "clients/common/command_line.h"
+#include "core/rig_builder.h"
+
+namespace facerelay::rig_tool {
+
+using Clock = std::chrono::steady_clock;
+
+/// Seconds from `start` to now.
+double seconds_since(Clock::time_point start);
+
+/// The vertex count of the ICT-FaceKit head, which gets ict_rig_build_options.
+inline constexpr std::size_t kIctVertexCount = 26719;
+
+/// The build options' names, for cli::parse_options.
+inline const std::vector<std::string> kBuildValued = {"--band-width-key-edges", "--smoothing",
+                                                      "--scale", "--jaw-markers", "--jaw-hinge"};
+inline const std::vector<std::string> kBuildFlags = {"--ict", "--no-lip-masks"};
+
+/// The build options of a command line, checked before any file is read.
+struct BuildChoices {
+  bool is_ict_forced = false;
+  std::optional<double> band_width_key_edges;
+  std::optional<int> smoothing;
+  bool has_lip_masks = true;
+  std::optional<Eigen::Vector3d> scale;  ///< --scale: the mesh scaled by scaled_identity first
+  std::optional<std::vector<std::string>> jaw_markers;  ///< --jaw-markers
+  std::optional<std::vector<std::string>> jaw_hinge;    ///< --jaw-hinge (empty: none)
+};
+
+/// The build options of `options`. \throw cli::UsageError naming the option.
+BuildChoices build_choices(const cli::Options& options);
+
+/// The build options for a mesh of `vertex_count` vertices, and a line saying which.
+RigBuildOptions build_options(const BuildChoices& c, std::size_t vertex_count,
+                              std::string& description);
+
+/// Prints fold count, vertex classes, rows and build time per step.
+void print_build_summary(const BuildResult& r);
+
+/// The diagonal of an anisotropic scale written "sx,sy,sz", each factor positive.
+/// \throw cli::UsageError naming `option` and `text` otherwise.
+Eigen::Vector3d parse_scale(const std::string& option, const std::string& text);
+
+}  // namespace facerelay::rig_tool
