@@ -559,10 +559,10 @@ void Control::restore() {
       }
     }
     if (const auto neutral = context_.neutrals.find(record.source_id())) {
-      rig->post_calibrate(neutral, [what](const std::string& error) {
-        if (!error.empty())
-          spdlog::error("{}: not calibrated, its neutral does not apply: {}", what, error);
-      });
+      const std::string error = rig->calibrate(*neutral);  // the io_context does not run yet
+      if (!error.empty()) {
+        spdlog::error("{}: not calibrated, its actor's neutral does not apply: {}", what, error);
+      }
     }
     spdlog::info("{}: restored, source {}", what, record.source_id());
     context_.rigs.add(std::move(rig));

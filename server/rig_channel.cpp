@@ -58,16 +58,20 @@ void RigChannel::post_calibrate(std::shared_ptr<const MarkerSample> neutral,
                                 std::function<void(std::string error)> done) {
   asio::post(strand_,
              [self = shared_from_this(), neutral = std::move(neutral), done = std::move(done)] {
-               std::string error;
-               try {
-                 self->gather(*neutral);
-                 self->stage_->calibrate(self->markers_, self->validity_);
-                 self->calibrated_source_.store(neutral->description->source_id);
-               } catch (const std::exception& e) {
-                 error = e.what();
-               }
+               std::string error = self->calibrate(*neutral);
                if (done) done(std::move(error));
              });
+}
+
+std::string RigChannel::calibrate(const MarkerSample& neutral) {
+  try {
+    gather(neutral);
+    stage_->calibrate(markers_, validity_);
+    calibrated_source_.store(neutral.description->source_id);
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return {};
 }
 
 void RigChannel::post_uncalibrate() {

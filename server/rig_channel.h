@@ -81,6 +81,9 @@ class RigChannel : public std::enable_shared_from_this<RigChannel> {
   /// Posts `sample` to the strand: gather, apply, encode, fan out.
   void post_frame(std::shared_ptr<const MarkerSample> sample);
 
+  /// Calibrates on `neutral` now: only before the daemon runs (restoring its state
+  /// directory) or on the strand. \return empty on success, else the stage's reason.
+  std::string calibrate(const MarkerSample& neutral);
   /// Posts a calibration on `neutral` to the strand; `done` is called there with an
   /// empty string on success, else the stage's reason (the earlier neutral then stays).
   void post_calibrate(std::shared_ptr<const MarkerSample> neutral,

@@ -107,7 +107,8 @@ class Client {
   std::optional<v1::RigInfo> find_rig(const std::string& name_or_id);
 
   /// Calibrates the actor of `source_id` on the newest frame the daemon received from it.
-  /// \throw RequestError (FAILED_PRECONDITION before any frame or with no rig bound).
+  /// Rigs bound to the source later are calibrated on the same neutral.
+  /// \throw RequestError (FAILED_PRECONDITION before any frame of the source).
   v1::CalibrateActorResult calibrate(std::uint32_t source_id);
 
   /// Calibrates the actor of `source_id` on `neutral`, a frame of that source's current
@@ -120,7 +121,8 @@ class Client {
   /// \throw RequestError (NOT_FOUND for an unknown rig).
   void bind_source(std::uint32_t source_id, std::span<const std::uint32_t> rig_ids);
 
-  /// Subscribes this connection to `rig_ids` in `encoding`, every `decimation`-th frame
+  /// Subscribes this connection to `rig_ids` in `encoding` (VERTEX_ENCODING_UNSPECIFIED is
+  /// float32, as the daemon takes it), every `decimation`-th frame
   /// (0 and 1: every frame). Keeps the rest poses a delta-int16 subscription returns.
   /// \throw RequestError (NOT_FOUND for an unknown rig, INVALID_ARGUMENT for no rigs or
   ///        a bad encoding); ProtocolError when a delta-int16 reply lacks a rig's rest pose.

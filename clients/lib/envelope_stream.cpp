@@ -114,6 +114,10 @@ EnvelopeStream::EnvelopeStream(const ConnectOptions& options)
     throw TimeoutError("EnvelopeStream: no Welcome from " + peer_ + " within " +
                        std::to_string(options_.timeout.count()) + " ms");
   }
+  if (answer.has_reply()) {  // the daemon refused the Hello (another protocol version)
+    throw ProtocolError("EnvelopeStream: " + peer_ +
+                        " refused the connection: " + answer.reply().message());
+  }
   if (!answer.has_welcome()) {
     throw ProtocolError("EnvelopeStream: " + peer_ + " answered Hello with envelope content " +
                         std::to_string(answer.content_case()) + ", not a Welcome");

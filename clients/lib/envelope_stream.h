@@ -52,7 +52,8 @@ class EnvelopeStream {
   /// \throw ConnectionError when the host does not resolve, the connection is refused or
   ///        closed before the Welcome.
   /// \throw TimeoutError when connecting or the Welcome takes longer than options.timeout.
-  /// \throw ProtocolError when the first message is not a Welcome.
+  /// \throw ProtocolError when the first message is not a Welcome (a daemon that does not
+  ///        speak the protocol version refuses with a Reply, whose message is passed on).
   explicit EnvelopeStream(const ConnectOptions& options);
   ~EnvelopeStream();
   EnvelopeStream(const EnvelopeStream&) = delete;

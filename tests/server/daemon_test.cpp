@@ -41,8 +41,8 @@
 #include "proto/wire/vertex_encoding.h"
 #include "server/daemon.h"
 #include "server/options.h"
-#include "tests/server/test_remap_stage.h"
 #include "test_data.h"
+#include "tests/server/test_remap_stage.h"
 
 namespace {
 
@@ -145,13 +145,14 @@ class Client {
   std::uint64_t next_request_id_ = 0;
 };
 
-v1::StreamDescription description(std::uint32_t revision = 1) {
+v1::StreamDescription description(std::uint32_t revision = 1,
+                                  v1::LengthUnit unit = v1::LENGTH_UNIT_CENTIMETER) {
   v1::StreamDescription d;
   d.set_source_id(kSourceId);
   d.set_revision(revision);
   d.set_source_name("test-source");
   for (const std::string& name : kSourceMarkers) d.add_marker_names(name);
-  d.set_unit(v1::LENGTH_UNIT_CENTIMETER);
+  d.set_unit(unit);
   d.set_frame_rate_hz(60.0);
   return d;
 }
@@ -166,12 +167,14 @@ std::array<float, 3> motion(std::uint64_t k) {
   return {static_cast<float>(k), -static_cast<float>(k), 0.5f * static_cast<float>(k)};
 }
 
-// A frame with every marker at neutral + motion(k), sequence `sequence`.
-v1::MarkerFrame frame(std::uint64_t sequence, std::uint64_t k) {
+// A frame with every marker at neutral + motion(k), sequence `sequence`; with `scale`,
+// the same frame in another unit (10: in millimetres for a centimetre take).
+v1::MarkerFrame frame(std::uint64_t sequence, std::uint64_t k, float scale = 1.0f) {
   const std::array<float, 3> d = motion(k);
   std::vector<float> positions(3 * kSourceMarkers.size());
   for (std::size_t m = 0; m < kSourceMarkers.size(); ++m) {
-    for (std::size_t a = 0; a < 3; ++a) positions[3 * m + a] = neutral_coordinate(m, a) + d[a];
+    for (std::size_t a = 0; a < 3; ++a)
+      positions[3 * m + a] = scale * (neutral_coordinate(m, a) + d[a]);
   }
   v1::MarkerFrame f;
   f.set_source_id(kSourceId);
@@ -218,7 +221,8 @@ class ServerTest : public ::testing::Test {
  protected:
   void SetUp() override {
     spdlog::set_level(spdlog::level::warn);
-    rig_path_ = facerelay::test::scratch_dir("facerelay_daemon_test") / "facerelay_server_test_rig.txt";
+    rig_path_ =
+        facerelay::test::scratch_dir("facerelay_daemon_test") / "facerelay_server_test_rig.txt";
     std::ofstream rig(rig_path_);
     rig << "vertices " << kVertexCount << "\nmarkers";
     for (const std::string& m : kRigMarkers) rig << ' ' << m;
@@ -653,7 +657,8 @@ TEST_F(ServerTest, ARigThatThrowsIsCountedAndTheOthersGoOn) {
   control.hello("control");
   const std::uint32_t good = set_up_rig(control);
   const std::filesystem::path throwing_path =
-      facerelay::test::scratch_dir("facerelay_daemon_test") / "facerelay_server_test_throwing_rig.txt";
+      facerelay::test::scratch_dir("facerelay_daemon_test") /
+      "facerelay_server_test_throwing_rig.txt";
   std::ofstream(throwing_path) << "vertices 10\nmarkers a b\nthrow_on_apply 1\n";
   v1::Request request;
   request.mutable_register_rig()->set_name("throwing");
@@ -676,6 +681,251 @@ TEST_F(ServerTest, ARigThatThrowsIsCountedAndTheOthersGoOn) {
   }
   EXPECT_TRUE(eventually([&] { return server_->bad_input_count(BadInput::kApplyFailed) == 3; }));
   std::filesystem::remove(throwing_path);
+}
+
+// Within float rounding of `expected` (relative to each coordinate, plus an absolute floor).
+bool is_close(const std::vector<float>& actual, const std::vector<float>& expected,
+              double tolerance = 1e-5) {
+  if (actual.size() != expected.size()) return false;
+  for (std::size_t i = 0; i < actual.size(); ++i) {
+    if (std::abs(double{actual[i]} - expected[i]) > tolerance * (1.0 + std::abs(expected[i]))) {
+      return false;
+    }
+  }
+  return true;
+}
+
+// Registers a test rig from `text` under `name`; returns its id.
+std::uint32_t register_rig(Client& control, const std::string& name,
+                           const std::filesystem::path& path, const std::string& text) {
+  std::ofstream(path) << text;
+  v1::Request request;
+  request.mutable_register_rig()->set_name(name);
+  request.mutable_register_rig()->set_rig_path(path.string());
+  const v1::Reply reply = control.request(request);
+  EXPECT_EQ(reply.status(), v1::STATUS_CODE_OK) << reply.message();
+  return reply.register_rig().rig_id();
+}
+
+v1::Reply bind(Client& control, std::uint32_t rig_id) {
+  v1::Request request;
+  request.mutable_bind_source()->set_source_id(kSourceId);
+  request.mutable_bind_source()->add_rig_ids(rig_id);
+  return control.request(request);
+}
+
+v1::Reply calibrate_current(Client& control) {
+  v1::Request request;
+  request.mutable_calibrate_actor()->set_source_id(kSourceId);
+  request.mutable_calibrate_actor()->mutable_current_frame();
+  return control.request(request);
+}
+
+std::optional<v1::RigInfo> rig_info(Client& control, std::uint32_t rig_id) {
+  v1::Request request;
+  request.mutable_list_rigs();
+  const v1::Reply reply = control.request(request);
+  for (const v1::RigInfo& info : reply.list_rigs().rigs()) {
+    if (info.rig_id() == rig_id) return info;
+  }
+  return std::nullopt;
+}
+
+// The same take in millimetres (values x10, unit millimetres) drives a centimetre rig
+// exactly like the centimetre take; a millimetre rig gets the motions x10.
+TEST_F(ServerTest, EverySourceIsConvertedIntoEachRigsUnit) {
+  Client control(io_, server_->tcp_port());
+  control.hello("control");
+  const auto dir = facerelay::test::scratch_dir("facerelay_daemon_test");
+  const std::uint32_t cm_rig = register_rig(control, "cm_rig", dir / "units_cm_rig.txt",
+                                            "vertices 100\nmarkers a b c d\nunits cm\n");
+  const std::uint32_t mm_rig = register_rig(control, "mm_rig", dir / "units_mm_rig.txt",
+                                            "vertices 100\nmarkers a b c d\nunits mm\n");
+  ASSERT_EQ(rig_info(control, cm_rig)->unit(), v1::LENGTH_UNIT_CENTIMETER);
+  ASSERT_EQ(rig_info(control, mm_rig)->unit(), v1::LENGTH_UNIT_MILLIMETER);
+  v1::Request request;
+  request.mutable_bind_source()->set_source_id(kSourceId);
+  request.mutable_bind_source()->add_rig_ids(cm_rig);
+  request.mutable_bind_source()->add_rig_ids(mm_rig);
+  ASSERT_EQ(control.request(request).status(), v1::STATUS_CODE_OK);
+  send_udp(description(1, v1::LENGTH_UNIT_MILLIMETER));
+  send_udp(frame(1, 0, 10.0f));
+  ASSERT_TRUE(eventually([&] { return frames_received() >= 1; }));
+  ASSERT_EQ(calibrate_current(control).status(), v1::STATUS_CODE_OK);
+
+  Client reader(io_, server_->tcp_port());
+  reader.hello("reader");
+  ASSERT_EQ(subscribe(reader, cm_rig, v1::VERTEX_ENCODING_FLOAT32).status(), v1::STATUS_CODE_OK);
+  ASSERT_EQ(subscribe(reader, mm_rig, v1::VERTEX_ENCODING_FLOAT32).status(), v1::STATUS_CODE_OK);
+  for (std::uint64_t k = 1; k <= 5; ++k) {
+    send_udp(frame(k + 1, k, 10.0f));
+    for (int n = 0; n < 2; ++n) {
+      const std::optional<v1::Envelope> received = reader.receive();
+      ASSERT_TRUE(received && received->has_vertex_frame()) << "frame " << k;
+      const v1::VertexFrame& f = received->vertex_frame();
+      std::vector<float> expected(3 * 100);
+      const std::array<float, 3> d = motion(k);
+      const float rig_scale = f.rig_id() == mm_rig ? 10.0f : 1.0f;
+      for (std::size_t i = 0; i < 100; ++i) {
+        for (std::size_t a = 0; a < 3; ++a) {
+          expected[3 * i + a] = facerelay::test::rest_coordinate(i, a) + rig_scale * d[a];
+        }
+      }
+      EXPECT_TRUE(is_close(decoded_vertices(f), expected))
+          << "rig " << f.rig_id() << " frame " << k;
+    }
+  }
+}
+
+TEST_F(ServerTest, ADescriptionWithoutAUnitIsRefusedAndCounted) {
+  Client control(io_, server_->tcp_port());
+  control.hello("control");
+  send_udp(description(1, v1::LENGTH_UNIT_UNSPECIFIED));
+  send_udp(frame(1, 0));
+  send_udp(frame(2, 1));
+  ASSERT_TRUE(eventually(
+      [&] { return server_->bad_input_count(BadInput::kUnspecifiedUnit) == 3; }));  // 1 + 2 frames
+  EXPECT_EQ(frames_received(), 0u);
+  const v1::Reply reply = calibrate_current(control);
+  EXPECT_EQ(reply.status(), v1::STATUS_CODE_FAILED_PRECONDITION);
+  EXPECT_NE(reply.message().find("no frame"), std::string::npos) << reply.message();
+}
+
+// Calibrating needs no bound rig; rigs bound later, rebound or registered again use the
+// actor's neutral.
+TEST_F(ServerTest, CalibrationBelongsToTheActor) {
+  Client control(io_, server_->tcp_port());
+  control.hello("control");
+  send_udp(description());
+  send_udp(frame(1, 0));
+  ASSERT_TRUE(eventually([&] { return frames_received() >= 1; }));
+  const v1::Reply calibrated = calibrate_current(control);
+  ASSERT_EQ(calibrated.status(), v1::STATUS_CODE_OK) << calibrated.message();
+  EXPECT_NE(calibrated.message().find("no rig is bound yet"), std::string::npos);
+
+  const auto dir = facerelay::test::scratch_dir("facerelay_daemon_test");
+  const std::string text = "vertices 100\nmarkers a b c d\n";
+  std::uint32_t rig = register_rig(control, "late", dir / "late_rig.txt", text);
+  EXPECT_FALSE(rig_info(control, rig)->is_calibrated());
+  const v1::Reply bound = bind(control, rig);
+  ASSERT_EQ(bound.status(), v1::STATUS_CODE_OK) << bound.message();
+  EXPECT_NE(bound.message().find("calibrated on its actor's neutral"), std::string::npos);
+  EXPECT_TRUE(rig_info(control, rig)->is_calibrated());
+
+  Client reader(io_, server_->tcp_port());
+  reader.hello("reader");
+  std::uint64_t sequence = 1;
+  const auto expect_frame = [&](std::uint32_t rig_id) {
+    ASSERT_EQ(subscribe(reader, rig_id, v1::VERTEX_ENCODING_FLOAT32).status(), v1::STATUS_CODE_OK);
+    send_udp(frame(++sequence, 4));
+    const std::optional<v1::Envelope> received = reader.receive();
+    ASSERT_TRUE(received && received->has_vertex_frame());
+    EXPECT_EQ(received->vertex_frame().rig_id(), rig_id);
+    EXPECT_TRUE(same_bits(decoded_vertices(received->vertex_frame()), expected_vertices(4, 100)));
+  };
+  expect_frame(rig);
+
+  // Unregistered and registered again under the same name: bound, it is calibrated.
+  v1::Request request;
+  request.mutable_unregister_rig()->set_rig_id(rig);
+  ASSERT_EQ(control.request(request).status(), v1::STATUS_CODE_OK);
+  rig = register_rig(control, "late", dir / "late_rig.txt", text);
+  ASSERT_EQ(bind(control, rig).status(), v1::STATUS_CODE_OK);
+  EXPECT_TRUE(rig_info(control, rig)->is_calibrated());
+  expect_frame(rig);
+
+  // Bound to a source whose actor has no neutral, the rig is not calibrated and its
+  // frames are counted, not applied with another actor's neutral.
+  request.Clear();
+  request.mutable_bind_source()->set_source_id(kSourceId + 1);
+  request.mutable_bind_source()->add_rig_ids(rig);
+  const v1::Reply rebound = control.request(request);
+  ASSERT_EQ(rebound.status(), v1::STATUS_CODE_OK);
+  EXPECT_NE(rebound.message().find("not calibrated yet"), std::string::npos) << rebound.message();
+  ASSERT_TRUE(eventually([&] { return !rig_info(control, rig)->is_calibrated(); }));
+}
+
+TEST_F(ServerTest, CalibrationRepliesNameTheCause) {
+  Client control(io_, server_->tcp_port());
+  control.hello("control");
+  v1::Request request;
+  request.mutable_calibrate_actor()->set_source_id(kSourceId);
+  *request.mutable_calibrate_actor()->mutable_frame() = frame(1, 0);
+  v1::Reply reply = control.request(request);
+  EXPECT_EQ(reply.status(), v1::STATUS_CODE_FAILED_PRECONDITION);
+  EXPECT_NE(reply.message().find("no StreamDescription"), std::string::npos) << reply.message();
+
+  send_udp(description(2));
+  ASSERT_TRUE(eventually([&] {
+    v1::MarkerFrame probe = frame(1, 0);
+    probe.set_description_revision(2);
+    v1::Request r;
+    r.mutable_calibrate_actor()->set_source_id(kSourceId);
+    *r.mutable_calibrate_actor()->mutable_frame() = probe;
+    return control.request(r).status() == v1::STATUS_CODE_OK;
+  }));
+  reply = control.request(request);  // names revision 1
+  EXPECT_EQ(reply.status(), v1::STATUS_CODE_INVALID_ARGUMENT);
+  EXPECT_NE(reply.message().find("revision 1"), std::string::npos) << reply.message();
+  EXPECT_NE(reply.message().find("revision 2"), std::string::npos) << reply.message();
+
+  v1::MarkerFrame short_frame = frame(1, 0);
+  short_frame.set_description_revision(2);
+  short_frame.set_marker_count(3);
+  *request.mutable_calibrate_actor()->mutable_frame() = short_frame;
+  reply = control.request(request);
+  EXPECT_EQ(reply.status(), v1::STATUS_CODE_INVALID_ARGUMENT);
+  EXPECT_NE(reply.message().find("3 markers"), std::string::npos) << reply.message();
+}
+
+TEST_F(ServerTest, AHelloOfAnotherProtocolVersionIsRefused) {
+  for (const std::uint32_t version : {0u, 2u}) {
+    Client client(io_, server_->tcp_port());
+    v1::Envelope hello;
+    hello.mutable_hello()->set_protocol_version(version);
+    hello.mutable_hello()->set_client_name("future-client");
+    client.send(hello);
+    const std::optional<v1::Envelope> answer = client.receive();
+    ASSERT_TRUE(answer && answer->has_reply()) << "version " << version;
+    EXPECT_EQ(answer->reply().status(), v1::STATUS_CODE_UNIMPLEMENTED);
+    EXPECT_NE(answer->reply().message().find("version " + std::to_string(version)),
+              std::string::npos)
+        << answer->reply().message();
+    // Then the daemon closes the connection.
+    boost::system::error_code ec;
+    std::array<char, 16> byte;
+    pollfd fd{client.socket().native_handle(), POLLIN, 0};
+    ASSERT_EQ(::poll(&fd, 1, 5000), 1);
+    EXPECT_EQ(client.socket().read_some(asio::buffer(byte), ec), 0u);
+    EXPECT_EQ(ec, asio::error::eof);
+  }
+  EXPECT_EQ(server_->bad_input_count(BadInput::kUnsupportedProtocol), 2u);
+}
+
+TEST_F(ServerTest, ASubscriptionWithoutAnEncodingGetsFloat32AndRepliesSayTheUnit) {
+  Client control(io_, server_->tcp_port());
+  control.hello("control");
+  v1::Request request;
+  request.mutable_register_rig()->set_name("target_a");
+  request.mutable_register_rig()->set_rig_path(rig_path_.string());
+  const v1::Reply registered = control.request(request);
+  ASSERT_EQ(registered.status(), v1::STATUS_CODE_OK);
+  EXPECT_EQ(registered.register_rig().unit(), v1::LENGTH_UNIT_CENTIMETER);
+  const std::uint32_t rig_id = registered.register_rig().rig_id();
+  ASSERT_EQ(bind(control, rig_id).status(), v1::STATUS_CODE_OK);
+  send_udp(description());
+  send_udp(frame(1, 0));
+  ASSERT_TRUE(eventually([&] { return frames_received() >= 1; }));
+  ASSERT_EQ(calibrate_current(control).status(), v1::STATUS_CODE_OK);
+  Client reader(io_, server_->tcp_port());
+  reader.hello("reader");
+  ASSERT_EQ(subscribe(reader, rig_id, v1::VERTEX_ENCODING_UNSPECIFIED).status(),
+            v1::STATUS_CODE_OK);
+  send_udp(frame(2, 1));
+  const std::optional<v1::Envelope> received = reader.receive();
+  ASSERT_TRUE(received && received->has_vertex_frame());
+  EXPECT_EQ(received->vertex_frame().encoding(), v1::VERTEX_ENCODING_FLOAT32);
+  EXPECT_TRUE(same_bits(decoded_vertices(received->vertex_frame()), expected_vertices(1)));
 }
 
 // One HTTP exchange with the metrics endpoint: sends `request` verbatim, reads to EOF.
@@ -915,7 +1165,8 @@ class PersistenceTest : public ::testing::Test {
     spdlog::set_level(spdlog::level::off);
     const std::string test = ::testing::UnitTest::GetInstance()->current_test_info()->name();
     state_ = facerelay::test::scratch_dir("facerelay_daemon_test") / ("facerelay_state_" + test);
-    rig_path_ = facerelay::test::scratch_dir("facerelay_daemon_test") / ("facerelay_rig_" + test + ".txt");
+    rig_path_ =
+        facerelay::test::scratch_dir("facerelay_daemon_test") / ("facerelay_rig_" + test + ".txt");
     std::filesystem::remove_all(state_);
     std::ofstream(rig_path_) << test_rig_text(kVertexCount);
     udp_.open(udp::v4());
@@ -1050,6 +1301,32 @@ TEST_F(PersistenceTest, RegistryAndCalibrationsSurviveARestart) {
   const v1::Reply c = register_upload(control, "target_c", test_rig_text(10));
   ASSERT_EQ(c.status(), v1::STATUS_CODE_OK) << c.message();
   EXPECT_GT(c.register_rig().rig_id(), std::max(id_a, id_b));
+}
+
+TEST_F(PersistenceTest, TheActorsNeutralSurvivesARestartForRigsRegisteredAfterIt) {
+  {
+    RunningServer server(state_);
+    Client control(io_, server->tcp_port());
+    control.hello("control");
+    send_udp(*server, description());
+    send_udp(*server, frame(1, 0));
+    ASSERT_TRUE(eventually([&] { return frames_received(*server) >= 1; }));
+    v1::Request request;
+    request.mutable_calibrate_actor()->set_source_id(kSourceId);
+    request.mutable_calibrate_actor()->mutable_current_frame();
+    ASSERT_EQ(control.request(request).status(), v1::STATUS_CODE_OK);  // no rig at all
+  }
+  RunningServer server(state_);
+  Client control(io_, server->tcp_port());
+  control.hello("control");
+  const v1::Reply registered = register_path(control, "target_a", rig_path_);
+  ASSERT_EQ(registered.status(), v1::STATUS_CODE_OK) << registered.message();
+  v1::Request request;
+  request.mutable_bind_source()->set_source_id(kSourceId);
+  request.mutable_bind_source()->add_rig_ids(registered.register_rig().rig_id());
+  ASSERT_EQ(control.request(request).status(), v1::STATUS_CODE_OK);
+  EXPECT_TRUE(list(control).rigs(0).is_calibrated());
+  expect_streams(*server, registered.register_rig().rig_id(), kVertexCount);
 }
 
 TEST_F(PersistenceTest, ACorruptFileIsSkippedAndTheRestLoads) {
