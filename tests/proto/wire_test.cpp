@@ -915,3 +915,94 @@ TEST(Messages, VertexFrameCarriesPayloadAsBytes) {
 }
 
 }  // namespace
+
+// ---------------------------------------------------------------------------------------
+// vertex_frame_framing
+
+#include "proto/wire/vertex_frame_framing.h"
+
+namespace {
+
+facerelay::v1::VertexFrame framing_header() {
+  facerelay::v1::VertexFrame f;
+  f.set_rig_id(3);
+  f.set_sequence(300);  // a two-byte varint
+  f.set_source_sequence(1ull << 40);
+  f.set_capture_time_ns(123456789);
+  f.set_publish_time_ns(987654321);
+  f.set_vertex_count(5);
+  f.mutable_head_pose()->mutable_rotation()->set_w(1.0f);
+  f.mutable_timecode()->set_frames(12);
+  return f;
+}
+
+}  // namespace
+
+TEST(VertexFrameFraming, IsTheDelimitedEnvelopeOfTheFrameWithItsPayload) {
+  namespace v1 = facerelay::v1;
+  for (const std::size_t payload_size : {std::size_t{0}, std::size_t{60}, std::size_t{200000}}) {
+    v1::VertexFrame header = framing_header();
+    header.set_encoding(v1::VERTEX_ENCODING_FLOAT32);
+    std::string bytes;
+    const facerelay::wire::VertexEnvelopeSlots slots =
+        facerelay::wire::frame_vertex_envelope(header, payload_size, false, bytes);
+    ASSERT_EQ(slots.payload.size(), payload_size);
+    EXPECT_TRUE(slots.scale.empty());
+    for (std::size_t i = 0; i < payload_size; ++i) slots.payload[i] = std::byte(i * 7);
+
+    v1::Envelope expected;
+    *expected.mutable_vertex_frame() = header;
+    std::string payload(payload_size, '\0');
+    for (std::size_t i = 0; i < payload_size; ++i) payload[i] = static_cast<char>(i * 7);
+    expected.mutable_vertex_frame()->set_payload(payload);
+    std::string reference;
+    facerelay::wire::append_delimited(expected, reference);
+    // Protobuf leaves out an empty payload; the layout keeps its tag and zero length.
+    EXPECT_EQ(bytes.size(), reference.size() + (payload_size == 0 ? 2 : 0)) << payload_size;
+
+    facerelay::wire::DelimitedDecoder decoder;
+    decoder.append(bytes);
+    const facerelay::wire::DecodeResult result = decoder.next();
+    ASSERT_EQ(result.status, facerelay::wire::DecodeStatus::kMessage);
+    v1::Envelope parsed;
+    ASSERT_TRUE(
+        parsed.ParseFromArray(result.message.data(), static_cast<int>(result.message.size())));
+    EXPECT_EQ(parsed.SerializeAsString(), expected.SerializeAsString()) << payload_size;
+    EXPECT_EQ(decoder.buffered_size(), 0u);
+  }
+}
+
+TEST(VertexFrameFraming, TheTrailingScaleIsReadAsTheFramesScale) {
+  namespace v1 = facerelay::v1;
+  v1::VertexFrame header = framing_header();
+  header.set_encoding(v1::VERTEX_ENCODING_DELTA_INT16);
+  std::string bytes;
+  const facerelay::wire::VertexEnvelopeSlots slots =
+      facerelay::wire::frame_vertex_envelope(header, 30, true, bytes);
+  ASSERT_EQ(slots.scale.size(), 4u);
+  facerelay::wire::write_scale(slots.scale, 0.00123f);
+  facerelay::wire::DelimitedDecoder decoder;
+  decoder.append(bytes);
+  const facerelay::wire::DecodeResult result = decoder.next();
+  ASSERT_EQ(result.status, facerelay::wire::DecodeStatus::kMessage);
+  v1::Envelope parsed;
+  ASSERT_TRUE(
+      parsed.ParseFromArray(result.message.data(), static_cast<int>(result.message.size())));
+  EXPECT_EQ(parsed.vertex_frame().scale(), 0.00123f);
+  EXPECT_EQ(parsed.vertex_frame().payload().size(), 30u);
+  EXPECT_EQ(parsed.vertex_frame().sequence(), 300u);
+}
+
+TEST(VertexFrameFraming, RefusesAHeaderWithAPayloadOrAScale) {
+  facerelay::v1::VertexFrame header = framing_header();
+  std::string bytes;
+  header.set_scale(1.0f);
+  EXPECT_THROW(facerelay::wire::frame_vertex_envelope(header, 6, true, bytes),
+               std::invalid_argument);
+  header.set_scale(0.0f);
+  header.set_payload("x");
+  EXPECT_THROW(facerelay::wire::frame_vertex_envelope(header, 6, false, bytes),
+               std::invalid_argument);
+  std::array<std::byte, 3> small{};
+  EXPECT_THROW(facerelay::wire::write_scale(small, 1.0f), std::invalid_argument);
+}
