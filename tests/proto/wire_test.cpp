@@ -25,6 +25,7 @@
 #include "proto/wire/marker_packing.h"
 #include "proto/wire/sequence_tracker.h"
 #include "proto/wire/vertex_encoding.h"
+#include "proto/wire/vertex_frame_framing.h"
 
 namespace {
 
@@ -918,8 +919,6 @@ TEST(Messages, VertexFrameCarriesPayloadAsBytes) {
 
 // ---------------------------------------------------------------------------------------
 // vertex_frame_framing
-
-#include "proto/wire/vertex_frame_framing.h"
 
 namespace {
 
