@@ -1,11 +1,23 @@
-# Shared by demo.sh, latency.sh and eval.sh (sourced, from the repository's root): the
-# bundled ICT data, the rigs they build, and the daemon they start on loopback.
+# Shared by demo.sh, latency.sh, load.sh and eval.sh (sourced, from the repository's
+# root): the bundled ICT data, the rigs they build, and the daemon they start on loopback.
+# A script that builds elsewhere than build/ sets `build` (FACERELAY_BUILD) first.
 
 kit=data/ict-facekit
 layout=$kit/markers/ict39.json
 # The target's example poses for the example correction (core/example_correction.h): the
 # kit's expression shapes, whose deltas from the generic neutral apply to any identity.
 ict_examples=(--examples "$kit/expressions" --examples-neutral "$kit/generic_neutral_mesh.obj")
+
+# absolute PATH: PATH made absolute against the current folder (the repository's root),
+# an absolute PATH as it is. Rigs are registered by absolute path (the daemon resolves a
+# relative one against its state directory), and FACERELAY_OUT may be either:
+# "$PWD/$out" named /repo//abs/out for an absolute out, a rig that never came.
+absolute() {
+  case "$1" in
+    /*) printf '%s\n' "$1" ;;
+    *) printf '%s\n' "$PWD/$1" ;;
+  esac
+}
 
 # build_rig TOOL RIG MESH [build options...]: builds RIG on MESH with the ict39 layout
 # (printing the build summary) when it is missing or older than the tool, the mesh or the
@@ -30,18 +42,28 @@ cleanup() {
 trap cleanup EXIT
 trap 'exit 130' INT TERM
 
-# start_daemon LOG [facerelayd options...]: starts facerelayd on ephemeral loopback ports
-# (stderr to LOG) and reads the ports from its first stdout line into udp, tcp, metrics
-# (and the whole line into listening).
+# start_daemon LOG [facerelayd options...]: starts ${build:-build}/server/facerelayd on
+# ephemeral loopback ports (stderr to LOG, its pid in daemon_PID) and reads the ports from
+# its first stdout line into udp, tcp, metrics (and the whole line into listening).
 start_daemon() {
   local log=$1
   shift
-  coproc daemon { exec build/server/facerelayd --udp-port 0 --tcp-port 0 --metrics-port 0 \
-    "$@" 2>"$log"; }
+  coproc daemon { exec "${build:-build}/server/facerelayd" --udp-port 0 --tcp-port 0 \
+    --metrics-port 0 "$@" 2>"$log"; }
   pids+=("$daemon_PID")
   read -r -t 10 listening <&"${daemon[0]}" ||
     { echo "$(basename "$0"): facerelayd did not start; see $log" >&2; exit 1; }
   udp=${listening#*udp=}; udp=${udp%% *}
   tcp=${listening#*tcp=}; tcp=${tcp%% *}
   metrics=${listening#*metrics=}; metrics=${metrics%% *}
+}
+
+# stop_daemon: stops the daemon start_daemon started (TERM, then waited for), so that a
+# script can start another.
+stop_daemon() {
+  local pid=$daemon_PID kept=() p
+  kill -TERM "$pid" 2>/dev/null || true
+  wait "$pid" 2>/dev/null || true
+  for p in "${pids[@]}"; do [ "$p" = "$pid" ] || kept+=("$p"); done
+  pids=("${kept[@]}")
 }

@@ -10,6 +10,10 @@
 #
 # Prints each subscriber's summary (per rig: frames, gaps, p50/p99/p99.9 µs, fps) and
 # the daemon's drop counters; JSON in out/latency/.
+#
+# Environment: FACERELAY_OUT (rigs, logs and JSON go to FACERELAY_OUT/latency, default
+# out/latency; relative to the repository's root, or absolute), FACERELAY_BUILD (build
+# folder, default build; configured and built with scripts/setup.sh when it is build).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -19,15 +23,21 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --seconds) seconds="$2"; shift 2 ;;
     --encoding) encoding="$2"; shift 2 ;;
-    -h|--help) sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "latency.sh: unknown argument '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
 
-bash scripts/setup.sh facerelayd facerelay-rig facerelay-replay facerelay-sub
+build=${FACERELAY_BUILD:-build}
+targets=(facerelayd facerelay-rig facerelay-replay facerelay-sub)
+if [ "$build" = build ]; then
+  bash scripts/setup.sh "${targets[@]}"
+else
+  cmake --build "$build" --target "${targets[@]}" -j 2
+fi
 source scripts/common.sh
-bin=build/clients
-out=${FACERELAY_OUT:-out}/latency
+bin=$build/clients
+out=$(absolute "${FACERELAY_OUT:-out}/latency")
 mkdir -p "$out"
 
 # The shipped rigs: with the example correction learnt from the kit's expression shapes.
@@ -42,7 +52,7 @@ build_rig "$bin/facerelay-rig" "$out/target_a_scaled.rig" "$kit/identities/targe
 start_daemon "$out/facerelayd.log"
 
 register=()
-for r in "${rigs[@]}"; do register+=(--register "$r=$PWD/$out/$r.rig"); done
+for r in "${rigs[@]}"; do register+=(--register "$r=$out/$r.rig"); done
 rig_args=()
 for r in "${rigs[@]}"; do rig_args+=(--rig "$r"); done
 
