@@ -17,7 +17,7 @@ target_link_libraries(facerelay-rig PRIVATE facerelay::cli facerelay::core facer
 
 # facerelay-render: PNG pictures of meshes, on a small rasterizer library (libpng).
 find_package(PNG REQUIRED)
-add_library(facerelay_render render/rasterizer.cpp render/png_image.cpp render/vertex_cache.cpp)
+add_library(facerelay_render render/rasterizer.cpp render/png_image.cpp)
 add_library(facerelay::render ALIAS facerelay_render)
 target_link_libraries(facerelay_render PUBLIC facerelay::core PRIVATE PNG::PNG facerelay::warnings)
 add_executable(facerelay-render render/facerelay_render.cpp)

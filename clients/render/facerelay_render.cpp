@@ -21,10 +21,10 @@
 
 #include "clients/render/png_image.h"
 #include "clients/render/rasterizer.h"
-#include "clients/render/vertex_cache.h"
 #include "core/errors.h"
 #include "core/obj.h"
 #include "core/ply.h"
+#include "core/vertex_cache.h"
 
 namespace {
 

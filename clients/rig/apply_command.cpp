@@ -6,10 +6,8 @@
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <limits>
 #include <memory>
-#include <span>
 #include <string>
 #include <vector>
 
@@ -26,6 +24,7 @@
 #include "core/rig_file.h"
 #include "core/take.h"
 #include "core/trc.h"
+#include "core/vertex_cache.h"
 
 namespace facerelay::rig_tool {
 namespace {
@@ -63,39 +62,6 @@ Options parse_options(const std::vector<std::string>& args, std::vector<std::str
   valued.push_back("--obj-dir");
   return cli::parse_options(rewritten, valued, {}, flags);
 }
-
-/// Streams an FRVC vertex cache (little-endian: "FRVC", uint32 version 1, uint32 frame
-/// count, uint32 vertex count, float64 rate in Hz, then float32 x, y, z per vertex per
-/// frame), frame after frame, without holding the take's frames.
-class FrvcWriter {
- public:
-  FrvcWriter(const fs::path& path, std::uint32_t frames, std::uint32_t vertices, double rate_hz)
-      : path_(path), file_(path, std::ios::binary) {
-    static_assert(std::endian::native == std::endian::little,
-                  "FRVC is little-endian; this writer copies host bytes");
-    if (!file_) throw IoError("apply: cannot open '" + path.string() + "' for writing");
-    const std::uint32_t version = 1;
-    file_.write("FRVC", 4);
-    write_bytes(&version, sizeof version);
-    write_bytes(&frames, sizeof frames);
-    write_bytes(&vertices, sizeof vertices);
-    write_bytes(&rate_hz, sizeof rate_hz);
-  }
-  void write_frame(std::span<const float> xyz) {
-    write_bytes(xyz.data(), xyz.size() * sizeof(float));
-  }
-  void close() {
-    file_.close();
-    if (!file_) throw IoError("apply: cannot write '" + path_.string() + "'");
-  }
-
- private:
-  void write_bytes(const void* data, std::size_t size) {
-    file_.write(static_cast<const char*>(data), static_cast<std::streamsize>(size));
-  }
-  fs::path path_;
-  std::ofstream file_;
-};
 
 Units parse_units(const std::string& text) {
   if (text == "mm") return Units::Millimetres;
@@ -202,8 +168,7 @@ int run_apply(const std::vector<std::string>& args) {
 
   if (out_path.has_parent_path()) fs::create_directories(out_path.parent_path());
   if (obj_every) fs::create_directories(obj_dir);
-  FrvcWriter writer(out_path, static_cast<std::uint32_t>(take.frame_count()), rig->vertex_count,
-                    take.rate_hz);
+  VertexCacheWriter writer(out_path, rig->vertex_count);
   std::vector<float> out(rig->rest);  // a lost first frame holds the rest pose
   std::size_t held = 0, filled = 0, pose_holds = 0, objs = 0;
   double apply_s = 0.0;
@@ -219,7 +184,7 @@ int run_apply(const std::vector<std::string>& args) {
       filled += static_cast<std::size_t>(r.filled);
       pose_holds += r.head_fit_ok ? 0 : 1;
     }
-    writer.write_frame(out);
+    writer.append(out);
     if (obj_every && f % obj_every == 0) {
       for (Eigen::Index v = 0; v < obj.V.rows(); ++v) {
         for (int c = 0; c < 3; ++c) obj.V(v, c) = out[static_cast<std::size_t>(3 * v + c)];
@@ -230,7 +195,7 @@ int run_apply(const std::vector<std::string>& args) {
       ++objs;
     }
   }
-  writer.close();
+  writer.close(take.rate_hz);
 
   const std::size_t applied = take.frame_count() - held;
   std::printf("apply %s to %s -> %s\n", rig_path.filename().string().c_str(),

@@ -14,7 +14,6 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <bit>
 #include <charconv>
 #include <chrono>
 #include <cmath>
@@ -28,7 +27,6 @@
 #include <map>
 #include <memory>
 #include <optional>
-#include <span>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -42,6 +40,7 @@
 #include "core/mesh.h"
 #include "core/obj.h"
 #include "core/ply.h"
+#include "core/vertex_cache.h"
 
 namespace {
 
@@ -75,8 +74,9 @@ options (defaults in brackets):
   --write-ply DIR         write received frames as DIR/<rig>_<NNNNNN>.ply
   --every N               with --write-obj/--write-ply: every N-th received frame [1]
   --mesh M.obj            faces of the written meshes (the rig's topology) [none]
-  --frvc OUT              write every received frame to the FRVC vertex cache OUT; with
-                          several rigs, one file per rig: OUT's stem + "_<rig>" + extension
+  --frvc OUT              write every received frame to the FRVC vertex cache OUT, put in
+                          place when the subscriber stops; with several rigs, one file per
+                          rig: OUT's stem + "_<rig>" + extension
   --name NAME             client name the daemon shows [facerelay-sub <pid>]
   --receive-buffer BYTES  SO_RCVBUF of the connection [system default]
   --quiet                 no per-second lines
@@ -101,46 +101,6 @@ Percentiles percentiles(std::vector<double> values) {
   return {quantile(values, 0.5), quantile(values, 0.99), quantile(values, 0.999)};
 }
 
-/// An FRVC vertex cache written frame by frame (the layout of clients/render/
-/// vertex_cache.h, whose writer takes a whole cache in memory; a subscriber cannot hold
-/// a long stream): the header's frame count and rate are written when it is closed.
-class FrvcStream {
- public:
-  FrvcStream(const fs::path& path, std::uint32_t vertex_count)
-      : path_(path), file_(path, std::ios::binary | std::ios::trunc), vertex_count_(vertex_count) {
-    static_assert(std::endian::native == std::endian::little,
-                  "FRVC is little-endian; this writer copies host bytes");
-    if (!file_) throw facerelay::IoError("facerelay-sub: cannot open '" + path.string() + "'");
-    write_header(0.0);
-  }
-  void write_frame(std::span<const float> xyz) {
-    file_.write(reinterpret_cast<const char*>(xyz.data()),
-                static_cast<std::streamsize>(xyz.size() * sizeof(float)));
-    ++frames_;
-  }
-  void close(double rate_hz) {
-    file_.seekp(0);
-    write_header(rate_hz);
-    file_.close();
-    if (!file_) throw facerelay::IoError("facerelay-sub: cannot write '" + path_.string() + "'");
-  }
-  const fs::path& path() const { return path_; }
-
- private:
-  void write_header(double rate_hz) {
-    const std::uint32_t version = 1;
-    file_.write("FRVC", 4);
-    file_.write(reinterpret_cast<const char*>(&version), sizeof version);
-    file_.write(reinterpret_cast<const char*>(&frames_), sizeof frames_);
-    file_.write(reinterpret_cast<const char*>(&vertex_count_), sizeof vertex_count_);
-    file_.write(reinterpret_cast<const char*>(&rate_hz), sizeof rate_hz);
-  }
-  fs::path path_;
-  std::ofstream file_;
-  std::uint32_t vertex_count_;
-  std::uint32_t frames_ = 0;
-};
-
 /// What is measured for one subscribed rig.
 struct RigState {
   v1::RigInfo info;
@@ -153,7 +113,7 @@ struct RigState {
   std::size_t window_start = 0;      ///< first latency of the current report window
   std::uint64_t window_missing = 0;
   Clock::time_point first_at, last_at;
-  std::unique_ptr<FrvcStream> frvc;
+  std::unique_ptr<facerelay::VertexCacheWriter> frvc;  ///< --frvc: in place at the end
   std::string file_name;  ///< for written meshes: the rig's name, or its id
 };
 
@@ -259,8 +219,8 @@ int run(const std::vector<std::string>& args) {
     const fs::path out = options.value("--frvc");
     if (out.has_parent_path()) fs::create_directories(out.parent_path());
     for (auto& [id, state] : rigs) {
-      state.frvc = std::make_unique<FrvcStream>(per_rig_path(out, state.file_name, rigs.size()),
-                                                state.info.vertex_count());
+      state.frvc = std::make_unique<facerelay::VertexCacheWriter>(
+          per_rig_path(out, state.file_name, rigs.size()), state.info.vertex_count());
     }
   }
 
@@ -347,7 +307,7 @@ int run(const std::vector<std::string>& args) {
       }
     }
     s.last_sequence = m.sequence();
-    if (s.frvc) s.frvc->write_frame(received.positions);
+    if (s.frvc) s.frvc->append(received.positions);
     if (writes_meshes && s.frames % every == 0) {
       out_mesh.V.resize(static_cast<Eigen::Index>(m.vertex_count()), 3);
       for (Eigen::Index v = 0; v < out_mesh.V.rows(); ++v) {

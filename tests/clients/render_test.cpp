@@ -9,7 +9,6 @@
 
 #include "clients/render/png_image.h"
 #include "clients/render/rasterizer.h"
-#include "clients/render/vertex_cache.h"
 #include "core/errors.h"
 #include "core/obj.h"
 #include "test_data.h"
@@ -227,73 +226,6 @@ TEST(Png, ErrorsNameTheFile) {
   }
   EXPECT_THROW(write_png(file.path(), Image()), InvalidInputError);
   EXPECT_THROW(write_png(fs::path("/nonexistent-dir/x.png"), Image(1, 1, Rgb{})), IoError);
-}
-
-VertexCache small_cache() {
-  VertexCache cache;
-  cache.rate_hz = 59.94;
-  for (int f = 0; f < 3; ++f) {
-    Vertices V(4, 3);
-    for (int v = 0; v < 4; ++v) V.row(v) << f + 0.25 * v, -1.5 * v, 100.0 + f;
-    cache.frames.push_back(V);
-  }
-  return cache;
-}
-
-TEST(VertexCache, RoundTripWholeAndOneFrame) {
-  const VertexCache cache = small_cache();
-  TempFile file("round.frvc");
-  write_vertex_cache(file.path(), cache);
-  EXPECT_EQ(fs::file_size(file.path()), 24u + 12u * 3u * 4u);
-  EXPECT_EQ(read_bytes(file.path()).substr(0, 4), "FRVC");
-
-  const VertexCacheHeader h = read_vertex_cache_header(file.path());
-  EXPECT_EQ(h.version, 1u);
-  EXPECT_EQ(h.frame_count, 3u);
-  EXPECT_EQ(h.vertex_count, 4u);
-  EXPECT_EQ(h.rate_hz, 59.94);
-
-  const VertexCache back = read_vertex_cache(file.path());
-  EXPECT_EQ(back.rate_hz, 59.94);
-  ASSERT_EQ(back.frames.size(), 3u);
-  for (int f = 0; f < 3; ++f) {
-    // The values are exact in float32.
-    EXPECT_EQ(back.frames[f], cache.frames[f]) << "frame " << f;
-  }
-  EXPECT_EQ(read_vertex_cache_frame(file.path(), 2), cache.frames[2]);
-  EXPECT_THROW(read_vertex_cache_frame(file.path(), 3), InvalidInputError);
-}
-
-TEST(VertexCache, RejectsBadMagicVersionAndSize) {
-  TempFile good("good.frvc");
-  write_vertex_cache(good.path(), small_cache());
-  const std::string bytes = read_bytes(good.path());
-  TempFile bad("bad.frvc");
-
-  const auto message = [&](const std::string& content) -> std::string {
-    write_bytes(bad.path(), content);
-    try {
-      read_vertex_cache(bad.path());
-    } catch (const InvalidInputError& e) {
-      return e.what();
-    }
-    return "(no error)";
-  };
-  std::string magic = bytes;
-  magic[0] = 'X';
-  EXPECT_NE(message(magic).find("FRVC"), std::string::npos) << message(magic);
-  std::string version = bytes;
-  version[4] = 2;
-  EXPECT_NE(message(version).find("version 2"), std::string::npos) << message(version);
-  const std::string truncated = bytes.substr(0, bytes.size() - 1);
-  EXPECT_NE(message(truncated).find("needs 168"), std::string::npos) << message(truncated);
-  EXPECT_NE(message(bytes + "x").find("169 bytes"), std::string::npos);
-  EXPECT_NE(message("FRVC").find("fewer than the 24"), std::string::npos);
-  EXPECT_THROW(read_vertex_cache(fs::path("/nonexistent-dir/x.frvc")), IoError);
-
-  VertexCache ragged = small_cache();
-  ragged.frames[1].conservativeResize(3, 3);
-  EXPECT_THROW(write_vertex_cache(bad.path(), ragged), InvalidInputError);
 }
 
 }  // namespace

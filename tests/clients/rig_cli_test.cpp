@@ -22,7 +22,6 @@
 #include <tuple>
 #include <vector>
 
-#include "clients/render/vertex_cache.h"
 #include "core/face_kit.h"
 #include "core/face_model.h"
 #include "core/live_link_csv.h"
@@ -32,6 +31,7 @@
 #include "core/rig.h"
 #include "core/rig_file.h"
 #include "core/trc.h"
+#include "core/vertex_cache.h"
 #include "test_data.h"
 
 namespace facerelay {
@@ -365,10 +365,10 @@ TEST_F(RigCli, ApplyWritesAVertexCache) {
   ASSERT_EQ(r.status, 0) << r.err;
   std::cout << r.out;
 
-  // The file as FRVC's own reader (clients/render/vertex_cache.h) sees it.
+  // The file as FRVC's own reader (core/vertex_cache.h) sees it.
   const std::uint32_t V = 26719;
   ASSERT_EQ(fs::file_size(cache), 24u + 12u * frames * V);
-  const render::VertexCacheHeader header = render::read_vertex_cache_header(cache);
+  const VertexCacheHeader header = read_vertex_cache_header(cache);
   EXPECT_EQ(header.version, 1u);
   EXPECT_EQ(header.frame_count, frames);
   EXPECT_EQ(header.vertex_count, V);
@@ -376,7 +376,7 @@ TEST_F(RigCli, ApplyWritesAVertexCache) {
 
   // The neutral frame gives the rig's rest pose; a later frame moves the mouth open.
   const Rig rig = read_rig(rig_path_);
-  const Vertices neutral = render::read_vertex_cache_frame(cache, 10);
+  const Vertices neutral = read_vertex_cache_frame(cache, 10);
   ASSERT_EQ(neutral.rows(), V);
   for (Eigen::Index v = 0; v < neutral.rows(); ++v) {
     for (int c = 0; c < 3; ++c)
@@ -384,7 +384,7 @@ TEST_F(RigCli, ApplyWritesAVertexCache) {
   }
   double moved = 0.0;
   for (std::uint32_t f = 0; f < frames; ++f) {
-    const Vertices frame = render::read_vertex_cache_frame(cache, f);
+    const Vertices frame = read_vertex_cache_frame(cache, f);
     ASSERT_TRUE(frame.allFinite()) << f;
     moved = std::max(moved, (frame - neutral).rowwise().norm().maxCoeff());
   }

@@ -35,13 +35,13 @@
 #include "clients/lib/client.h"
 #include "clients/lib/marker_source.h"
 #include "clients/lib/take_frames.h"
-#include "clients/render/vertex_cache.h"
 #include "core/c3d.h"
 #include "core/live_link_csv.h"
 #include "core/remapper.h"
 #include "core/rig.h"
 #include "core/rig_file.h"
 #include "core/take.h"
+#include "core/vertex_cache.h"
 #include "proto/wire/marker_packing.h"
 #include "test_data.h"
 
@@ -430,13 +430,13 @@ class ReplayTest : public ::testing::Test {
               << " us p99.9 " << r.at("p999_us") << " us\n";
 
     const fs::path received = dir_ / (name + ".frvc");
-    const render::VertexCacheHeader got = render::read_vertex_cache_header(received);
+    const VertexCacheHeader got = read_vertex_cache_header(received);
     ASSERT_EQ(got.frame_count, rig.reference.size());
     ASSERT_EQ(got.vertex_count, rig.rest.size() / 3);
     std::size_t differing_frames = 0;
     double worst_excess = -std::numeric_limits<double>::infinity();
     for (std::uint32_t k = 0; k < got.frame_count; ++k) {
-      const Vertices a = render::read_vertex_cache_frame(received, k);
+      const Vertices a = read_vertex_cache_frame(received, k);
       const std::vector<float>& b = rig.reference[k];
       if (!is_int16) {
         bool is_same = true;
