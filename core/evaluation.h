@@ -1,18 +1,26 @@
 #pragma once
-// Offline evaluation of a linear remapping on a face-kit take with exact ground truth
-// (SPEC.md, "How accuracy is measured"), and the three baselines built for an ICT target.
+// Offline evaluation on a face-kit take with exact ground truth (SPEC.md, "How accuracy
+// is measured"): of linear remappings, of a rig beside baselines (exactly or through the
+// runtime, on exact or perturbed markers), and the three baselines built for an ICT
+// target.
 
 #include <Eigen/Core>
 #include <cstddef>
+#include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
 
 #include "core/accuracy.h"
+#include "core/face_kit.h"
 #include "core/face_model.h"
 #include "core/marker_layout.h"
 #include "core/mesh.h"
+#include "core/remapper.h"
+#include "core/rig.h"
 #include "core/take.h"
+#include "core/units.h"
 
 namespace facerelay {
 
@@ -59,6 +67,132 @@ Accuracy evaluate_linear_map(const FaceModel& model, const MarkerLayout& layout,
                              const Vertices& actor, const Vertices& target, const Take& live_link,
                              const Eigen::MatrixXd& W, const std::string& method,
                              const EvaluationOptions& options = {});
+
+/// Which retargeting evaluate_rig() runs the maps with: one of them, or both in one run.
+enum class RetargetChoice { identity, eq6, both };
+
+/// What evaluate_rig() scores and how.
+struct RigEvaluationOptions {
+  /// The frames scored, the accuracy's vertex subsets and lip vertices, and the diagonal
+  /// A of the target's motion scale. `accuracy.millimetres_per_unit` is not read: the
+  /// rig's unit gives it.
+  EvaluationOptions evaluation;
+  /// How the actor's markers are perturbed (noise, head motion, dropouts and their seed;
+  /// face_kit.h). Default none: the exact markers.
+  SynthOptions perturbation;
+  /// Default identity. Eq. (6) (eq6, or both: every map with and without it, named
+  /// NAME_eq6 and NAME_identity) needs the runtime path.
+  RetargetChoice retarget = RetargetChoice::identity;
+  /// Also score every map on the clean markers, through the same runtime on the same
+  /// frames (named NAME_clean). Needs a perturbation. Default false.
+  bool compare_clean = false;
+  /// RemapperOptions::expression_aware_head_fit of the runtime path. Default true.
+  bool expression_aware_head_fit = true;
+  /// The unit of the face kit's lengths: the model's shapes and the actor, and so of the
+  /// markers synth() makes (Take::units). Default cm, the ICT kit's.
+  Units kit_units = Units::Centimetres;
+};
+
+/// Whether synth() with `options` changes the markers: noise, dropouts or head motion.
+bool perturbs(const SynthOptions& options);
+
+/// Which markers a scored method was given.
+enum class ScoredMarkers {
+  exact,      ///< no perturbation asked for
+  perturbed,  ///< the perturbed markers
+  clean,      ///< the clean markers, beside the perturbed ones (compare_clean)
+};
+
+/// One figure set divided by another, figure by figure (0 where the divisor is not
+/// positive).
+struct AccuracyRatio {
+  double rel_rms_narrow = 0.0;
+  double rel_rms_skin = 0.0;
+  double p95_mm = 0.0;
+  double lip_gap_p95_mm = 0.0;
+};
+
+/// One line of an evaluation: a map, with one retargeting, on one set of markers.
+struct ScoredMethod {
+  std::size_t map = 0;  ///< 0: the rig's W (and correction); i ≥ 1: baselines[i − 1]
+  Retarget retarget = Retarget::identity;
+  ScoredMarkers markers = ScoredMarkers::exact;
+  /// The figures, named after the map, + "_eq6" or "_identity" under RetargetChoice::both,
+  /// + "_clean" on the clean markers.
+  Accuracy accuracy;
+  /// On the perturbed markers with compare_clean: the index of the same map and
+  /// retargeting on the clean markers, and accuracy divided by that one's.
+  std::optional<std::size_t> clean;
+  std::optional<AccuracyRatio> ratio_to_clean;
+  /// For the rig's lines: the index of the baseline of the same retargeting and markers
+  /// with the lowest rel_rms_narrow (empty without baselines).
+  std::optional<std::size_t> best_baseline;
+};
+
+/// What the perturbations did to the markers on the scored frames, measured against the
+/// clean markers: the check that they perturb by the stated amounts.
+struct MeasuredPerturbation {
+  double noise_rms_mm = 0.0;        ///< RMS per axis of p − pose · clean over valid samples
+  double max_translation_mm = 0.0;  ///< largest |component| of the head pivot's travel
+  double max_rotation_deg = 0.0;    ///< largest |yaw|, |pitch| or |roll| of the head
+  double dropout_fraction = 0.0;    ///< of the marker samples of the scored frames
+};
+
+/// How far the runtime's fitted head poses are from the true ones over the scored
+/// frames: the angle of R_fit R_trueᵀ, and the distance between the two images of the
+/// head's pivot.
+struct PoseErrorSummary {
+  std::size_t frames = 0;  ///< 0: not measured
+  double rms_deg = 0.0;
+  double max_deg = 0.0;
+  double rms_mm = 0.0;
+  double max_mm = 0.0;
+};
+
+/// What evaluate_rig() found.
+struct RigEvaluation {
+  /// The maps' names, by map index: "method" (the rig), then the baselines'.
+  std::vector<std::string> maps;
+  /// Map by map in order, for each the retargetings (eq6 before identity), for each the
+  /// perturbed markers before the clean ones.
+  std::vector<ScoredMethod> methods;
+  bool is_perturbed = false;   ///< the options perturb the markers
+  bool is_runtime = false;     ///< every map ran through its own Remapper
+  std::size_t filled = 0;      ///< markers the first line's Remapper filled (gaps)
+  std::size_t pose_holds = 0;  ///< frames where it held the previous head pose
+  std::optional<MeasuredPerturbation> perturbation;  ///< when is_perturbed
+  /// The rig's Remapper of the first retargeting: on the perturbed markers against the
+  /// true poses, and (compare_clean) on the clean markers, whose true pose is still.
+  PoseErrorSummary perturbed_pose_error;
+  PoseErrorSummary clean_pose_error;
+};
+
+/// Scores a rig and baselines on one take, all on the same frames in one pass: the take
+/// drives the actor (the markers, synth() with `options.perturbation`) and the target
+/// (the truth, target + A Σ_e w_e Δ_e on the vertices the figures read).
+///
+/// Exact path (no perturbation, identity retargeting): each map predicts
+/// p = target + W · m from m = markers − actor neutral, the rig's map with its example
+/// correction added as the runtime adds it, on complete frames only, as
+/// evaluate_linear_maps does. Runtime path (a perturbation or eq. (6)): every map runs
+/// through its own Remapper of the rig (a baseline with the rig's marker model but not
+/// its vertex correction), calibrated on the actor's exact neutral; gaps are filled.
+///
+/// Lengths: the rig, `target` and the figures' millimetres are in the rig's unit
+/// (Rig::units); the model, the actor and the markers synth() makes in
+/// `options.kit_units`, converted to the rig's.
+/// \param actor #V by 3 the identity wearing the markers (kit units)
+/// \param target #V by 3 the mesh the rig was built on (rig units), scaled by A if one is
+///        given (scaled_identity)
+/// \param baselines each W #V by #K, reported under their names
+/// \throw InvalidInputError when the rig does not fit the target (vertex count, rest
+///        positions more than 1 µm apart) or the layout (marker names in order), a
+///        baseline is not #V by #K, compare_clean is asked without a perturbation, and
+///        whatever synth() and the Remapper throw.
+RigEvaluation evaluate_rig(const FaceModel& model, const MarkerLayout& layout,
+                           const Vertices& actor, const Vertices& target, const Take& live_link,
+                           std::shared_ptr<const Rig> rig, std::span<const LinearMap> baselines,
+                           const RigEvaluationOptions& options = {});
 
 /// The skin surface of a mesh for the bi-Laplacian baseline: the faces whose corners
 /// all lie in [0, last_vertex] (ICT face and head: 11247), triangulated.

@@ -8,11 +8,15 @@
 #include <string>
 #include <vector>
 
+#include "core/errors.h"
 #include "core/face_model.h"
 #include "core/live_link_csv.h"
 #include "core/marker_layout.h"
 #include "core/mesh_topology.h"
 #include "core/obj.h"
+#include "core/rig.h"
+#include "core/rig_builder.h"
+#include "core/weight_matrix.h"
 #include "test_data.h"
 
 namespace facerelay {
@@ -124,6 +128,102 @@ TEST_F(Evaluation, BaselinesOnTheFirst300FramesOfAlexRom3) {
   EXPECT_LT(find(results, "rbf").rel_rms_narrow, 1.0);
   EXPECT_DOUBLE_EQ(find(results, "nothing").rel_rms_narrow, 1.0);
   EXPECT_DOUBLE_EQ(find(results, "nothing").rel_rms_skin, 1.0);
+}
+
+/// The ICT rig of target_a (ict39, no correction), built once for the tests below.
+const Rig& target_a_rig(const PolygonMesh& target, const MarkerLayout& layout) {
+  static const Rig rig = [&] {
+    const BuildResult build = build_weights(target, layout, ict_rig_build_options());
+    return make_rig(target, layout, build, "target_a");
+  }();
+  return rig;
+}
+
+// On exact markers the rig's line is the rig's W scored as a linear map, and the baselines'
+// lines are theirs: evaluate_rig and evaluate_linear_maps run the same loop.
+TEST_F(Evaluation, RigOnExactMarkersScoresAsItsLinearMap) {
+  const auto rig = std::make_shared<const Rig>(target_a_rig(*target_, *layout_));
+  RigEvaluationOptions options;
+  options.evaluation.frame_count = 100;
+  const std::vector<LinearMap> baselines(maps_->begin(), maps_->begin() + 3);
+  const RigEvaluation result =
+      evaluate_rig(*model_, *layout_, *actor_, target_->V, *take_, rig, baselines, options);
+  EXPECT_FALSE(result.is_runtime);
+  EXPECT_FALSE(result.perturbation);
+  ASSERT_EQ(result.methods.size(), 4u);
+  ASSERT_EQ(result.maps,
+            (std::vector<std::string>{"method", "nearest_marker", "rbf", "biharmonic"}));
+
+  std::vector<LinearMap> maps = {{"method", Eigen::MatrixXd(to_sparse(rig->W))}};
+  maps.insert(maps.end(), baselines.begin(), baselines.end());
+  const std::vector<Accuracy> linear = evaluate_linear_maps(*model_, *layout_, *actor_, target_->V,
+                                                            *take_, maps, options.evaluation);
+  for (std::size_t i = 0; i < 4; ++i) {
+    const ScoredMethod& line = result.methods[i];
+    EXPECT_EQ(line.map, i);
+    EXPECT_EQ(line.markers, ScoredMarkers::exact);
+    EXPECT_EQ(line.accuracy.method, maps[i].method);
+    EXPECT_EQ(line.accuracy.frames, linear[i].frames);
+    EXPECT_NEAR(line.accuracy.rel_rms_narrow, linear[i].rel_rms_narrow, 1e-12) << maps[i].method;
+    EXPECT_NEAR(line.accuracy.rel_rms_skin, linear[i].rel_rms_skin, 1e-12) << maps[i].method;
+    EXPECT_NEAR(line.accuracy.p95_mm, linear[i].p95_mm, 1e-9) << maps[i].method;
+  }
+  // The best baseline of the rig's line has the lowest narrow error of the three.
+  ASSERT_TRUE(result.methods[0].best_baseline);
+  for (std::size_t i = 1; i < 4; ++i) {
+    EXPECT_LE(result.methods[*result.methods[0].best_baseline].accuracy.rel_rms_narrow,
+              result.methods[i].accuracy.rel_rms_narrow);
+  }
+}
+
+// The same rig, target and figures in millimetres: the kit's centimetres are converted,
+// and every figure is the centimetre rig's.
+TEST_F(Evaluation, RigInMillimetresScoresAsInCentimetres) {
+  const Rig& cm = target_a_rig(*target_, *layout_);
+  Rig mm = cm;
+  mm.units = Units::Millimetres;
+  for (float& x : mm.rest) x *= 10.0f;
+  mm.key_rest *= 10.0;
+  const Vertices target_mm = 10.0 * target_->V;
+  RigEvaluationOptions options;
+  options.evaluation.frame_count = 60;
+  options.perturbation.noise_mm = 0.5;  // through the runtime, noise stated in mm
+  options.compare_clean = true;
+  const std::vector<LinearMap> none;
+  const RigEvaluation a = evaluate_rig(*model_, *layout_, *actor_, target_->V, *take_,
+                                       std::make_shared<const Rig>(cm), none, options);
+  const RigEvaluation b = evaluate_rig(*model_, *layout_, *actor_, target_mm, *take_,
+                                       std::make_shared<const Rig>(mm), none, options);
+  ASSERT_EQ(a.methods.size(), 2u);  // the rig on the perturbed and on the clean markers
+  ASSERT_EQ(b.methods.size(), 2u);
+  EXPECT_TRUE(b.is_runtime);
+  for (std::size_t i = 0; i < 2; ++i) {
+    const Accuracy& x = a.methods[i].accuracy;
+    const Accuracy& y = b.methods[i].accuracy;
+    EXPECT_EQ(x.frames, y.frames);
+    EXPECT_NEAR(y.rel_rms_narrow, x.rel_rms_narrow, 1e-5 * x.rel_rms_narrow) << x.method;
+    EXPECT_NEAR(y.rel_rms_skin, x.rel_rms_skin, 1e-5 * x.rel_rms_skin) << x.method;
+    EXPECT_NEAR(y.p95_mm, x.p95_mm, 0.0021) << x.method;  // two histogram bins
+    EXPECT_NEAR(y.max_mm, x.max_mm, 1e-3) << x.method;
+  }
+  ASSERT_TRUE(a.perturbation && b.perturbation);
+  EXPECT_NEAR(b.perturbation->noise_rms_mm, a.perturbation->noise_rms_mm, 1e-6);
+  EXPECT_NEAR(a.perturbation->noise_rms_mm, 0.5, 0.05);
+  ASSERT_TRUE(a.methods[0].ratio_to_clean);
+  EXPECT_EQ(a.methods[0].clean, 1u);
+  EXPECT_NEAR(a.methods[0].ratio_to_clean->rel_rms_narrow,
+              a.methods[0].accuracy.rel_rms_narrow / a.methods[1].accuracy.rel_rms_narrow, 1e-12);
+
+  // A rig in millimetres against the target in centimetres was built on another mesh.
+  EXPECT_THROW(evaluate_rig(*model_, *layout_, *actor_, target_->V, *take_,
+                            std::make_shared<const Rig>(mm), none, options),
+               InvalidInputError);
+  // Clean markers to compare with need a perturbation.
+  RigEvaluationOptions exact;
+  exact.compare_clean = true;
+  EXPECT_THROW(evaluate_rig(*model_, *layout_, *actor_, target_->V, *take_,
+                            std::make_shared<const Rig>(cm), none, exact),
+               InvalidInputError);
 }
 
 // The whole take and 200 random four-expression frames are commands, not tests:
