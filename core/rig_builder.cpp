@@ -351,7 +351,7 @@ std::vector<std::uint8_t> jaw_labels(const PolygonMesh& mesh, const JawOptions& 
 
 }  // namespace
 
-RigBuildOptions ict_rig_build_options(const std::string& chin_marker) {
+RigBuildOptions ict_rig_build_options(const std::string& chin_marker, Units units) {
   RigBuildOptions options;
   for (int v = 11248; v <= 14061; ++v) options.surface.excluded_vertices.push_back(v);
   options.parts = {
@@ -368,7 +368,9 @@ RigBuildOptions ict_rig_build_options(const std::string& chin_marker) {
   options.jaw.hinge_markers = {"JAW_R_BACK", "JAW_L_BACK"};
   // The kit's jawOpen hinge on the generic neutral, (0, -0.55, 1.82) cm, from the
   // JAW_*_BACK midpoint (0, -2.36, 5.17) cm.
-  options.jaw.hinge_offset = Eigen::Vector3d(0.0, 1.81, -3.35);
+  const double cm = unit_scale(Units::Centimetres, units);
+  options.jaw.hinge_offset = cm * Eigen::Vector3d(0.0, 1.81, -3.35);
+  options.jaw.seed_distance = cm * JawOptions{}.seed_distance;
   options.jaw.jaw_reference = {19247, 21450};
   options.jaw.head_reference = {17039, 19246};
   return options;

@@ -18,6 +18,7 @@
 #include "core/spherical_parameterization.h"
 #include "core/surface_preparation.h"
 #include "core/transition_band.h"
+#include "core/units.h"
 
 namespace facerelay {
 
@@ -156,7 +157,11 @@ struct RigBuildOptions {
 /// lip; the kit's mouthClose alone (lips shut over a still jaw) moves them up to 34 mm
 /// where the truth holds them (one-hot 4.7 mm, CHIN_C alone 3.6 mm), and the take's
 /// largest lower-teeth error is 23.2 mm (one-hot 22.9, CHIN_C alone 14.2).
-RigBuildOptions ict_rig_build_options(const std::string& chin_marker = "CHIN_C");
+///
+/// The kit is in centimetres; for the head in other `units` (the same mesh scaled), the
+/// options' lengths (the hinge offset, the jaw's seed distance) are converted to them.
+RigBuildOptions ict_rig_build_options(const std::string& chin_marker = "CHIN_C",
+                                      Units units = Units::Centimetres);
 
 /// How a vertex's row of W was made.
 enum class RowSource : std::uint8_t {

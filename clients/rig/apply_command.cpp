@@ -63,13 +63,6 @@ Options parse_options(const std::vector<std::string>& args, std::vector<std::str
   return cli::parse_options(rewritten, valued, {}, flags);
 }
 
-Units parse_units(const std::string& text) {
-  if (text == "mm") return Units::Millimetres;
-  if (text == "cm") return Units::Centimetres;
-  if (text == "m") return Units::Metres;
-  throw UsageError("option --rig-units takes mm, cm or m, got '" + text + "'");
-}
-
 }  // namespace
 
 int run_apply(const std::vector<std::string>& args) {
@@ -92,8 +85,11 @@ int run_apply(const std::vector<std::string>& args) {
   }
   if (options.has("--mesh") && obj_every == 0)
     throw UsageError("option --mesh gives the faces of --obj-every's OBJ files; give both");
-  const Units rig_units =
-      options.has("--rig-units") ? parse_units(options.value("--rig-units")) : Units::Centimetres;
+  if (options.has("--rig-units")) {
+    throw UsageError(
+        "option --rig-units is no longer taken: the rig carries its unit (rig files of version 3 "
+        "and older: cm), and the take's positions are converted to it");
+  }
   RemapperOptions remapper_options;
   remapper_options.apply_head_pose = options.has("--apply-head-pose");
   if (options.has("--retarget")) {
@@ -114,7 +110,9 @@ int run_apply(const std::vector<std::string>& args) {
 
   Clock::time_point start = Clock::now();
   auto rig = std::make_shared<const Rig>(read_rig(rig_path));
-  const Take take = ext == ".c3d" ? read_c3d(take_path) : read_trc(take_path);
+  Take take = ext == ".c3d" ? read_c3d(take_path) : read_trc(take_path);
+  const Units take_units = take.units;
+  convert_units(take, rig->units);
   PolygonMesh faces;
   if (options.has("--mesh")) {
     faces = read_obj(options.value("--mesh"));
@@ -146,7 +144,6 @@ int run_apply(const std::vector<std::string>& args) {
     throw InvalidInputError("apply: neutral frame " + std::to_string(neutral_frame) +
                             " lost tracking (no valid marker)");
   }
-  const double scale = millimetres_per_unit(take.units) / millimetres_per_unit(rig_units);
   std::vector<Eigen::Vector3d> markers(K);
   std::vector<std::uint8_t> validity(K);
   const auto load_frame = [&](std::size_t f) {
@@ -155,7 +152,7 @@ int run_apply(const std::vector<std::string>& args) {
       const auto m = static_cast<std::size_t>(column[k]);
       validity[k] = take.is_valid(f, m) ? 1 : 0;
       markers[k] = validity[k]
-                       ? Eigen::Vector3d(scale * take.position(f, m))
+                       ? Eigen::Vector3d(take.position(f, m))
                        : Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
       valid += validity[k];
     }
@@ -201,9 +198,9 @@ int run_apply(const std::vector<std::string>& args) {
   std::printf("apply %s to %s -> %s\n", rig_path.filename().string().c_str(),
               take_path.string().c_str(), out_path.string().c_str());
   std::printf(
-      "  take         %zu frames at %g Hz, %zu of its markers used (units %g mm -> rig %g mm)\n",
-      take.frame_count(), take.rate_hz, K, millimetres_per_unit(take.units),
-      millimetres_per_unit(rig_units));
+      "  take         %zu frames at %g Hz, %zu of its markers used (in %s, converted to the "
+      "rig's %s)\n",
+      take.frame_count(), take.rate_hz, K, units_name(take_units), units_name(rig->units));
   std::printf("  calibrated   on frame %zu; retarget %s; head pose %s\n", neutral_frame,
               remapper_options.retarget == Retarget::eq6 ? "eq6" : "identity",
               remapper_options.apply_head_pose ? "applied to the output" : "removed (rig frame)");

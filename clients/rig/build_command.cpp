@@ -20,6 +20,7 @@
 #include "core/rig.h"
 #include "core/rig_builder.h"
 #include "core/rig_file.h"
+#include "core/units.h"
 
 namespace facerelay::rig_tool {
 namespace {
@@ -104,7 +105,7 @@ std::vector<Vertices> read_example_motions(const CorrectionChoices& c, const Ver
 }  // namespace
 
 int run_build(const std::vector<std::string>& args) {
-  std::vector<std::string> valued = {"--mesh", "--layout", "--out"};
+  std::vector<std::string> valued = {"--mesh", "--layout", "--out", "--mesh-units"};
   valued.insert(valued.end(), kBuildValued.begin(), kBuildValued.end());
   valued.insert(valued.end(), kCorrectionValued.begin(), kCorrectionValued.end());
   const Options options = cli::parse_options(args, valued, {}, kBuildFlags);
@@ -113,18 +114,31 @@ int run_build(const std::vector<std::string>& args) {
   const fs::path out_path = options.required("build", "--out");
   const BuildChoices choices = build_choices(options);
   const CorrectionChoices correction = correction_choices(options);
+  // OBJ (the only mesh format build reads) states no unit: --mesh-units, or the ICT kit's.
+  Units units = Units::Centimetres;
+  if (options.has("--mesh-units")) {
+    const std::optional<Units> parsed = parse_units(options.value("--mesh-units"));
+    if (!parsed) {
+      throw UsageError("option --mesh-units takes mm, cm or m, got '" +
+                       options.value("--mesh-units") + "'");
+    }
+    units = *parsed;
+  }
 
   Clock::time_point start = Clock::now();
   PolygonMesh mesh = read_obj(mesh_path);
   if (choices.scale) mesh.V = scaled_identity(mesh.V, *choices.scale);
   const MarkerLayout layout = read_marker_layout(layout_path);
+  check_layout_units("build", layout, layout_path, units,
+                     options.has("--mesh-units") ? "--mesh-units" : "--mesh-units' default");
   const double read_s = seconds_since(start);
   std::string description;
-  const RigBuildOptions build = build_options(choices, mesh.vertex_count(), description);
+  const RigBuildOptions build = build_options(choices, mesh.vertex_count(), units, description);
   const BuildResult result = build_weights(mesh, layout, build);
   start = Clock::now();
   Rig rig =
       make_rig(mesh, layout, result, mesh_path.stem().string(), rig_build_options_summary(build));
+  rig.units = units;
   std::vector<std::string> example_names;
   double fit_s = 0.0;
   if (correction.examples) {
@@ -139,7 +153,9 @@ int run_build(const std::vector<std::string>& args) {
   const double write_s = seconds_since(start);
 
   std::printf("build %s -> %s\n", mesh_path.string().c_str(), out_path.string().c_str());
-  std::printf("  mesh         %zu vertices, %zu faces\n", mesh.vertex_count(), mesh.face_count());
+  std::printf("  mesh         %zu vertices, %zu faces, in %s (%s); the rig's unit\n",
+              mesh.vertex_count(), mesh.face_count(), units_name(units),
+              options.has("--mesh-units") ? "--mesh-units" : "the default, the ICT kit's");
   if (choices.scale) {
     std::printf("  scaled       by diag(%g, %g, %g) about its bounding-box centre (--scale)\n",
                 (*choices.scale)[0], (*choices.scale)[1], (*choices.scale)[2]);

@@ -15,7 +15,8 @@
 namespace {
 
 constexpr const char* kUsage = R"(usage:
-  facerelay-rig build   --mesh M.obj --layout L.json --out R.rig [build options]
+  facerelay-rig build   --mesh M.obj --layout L.json --out R.rig [--mesh-units mm|cm|m]
+                        [build options]
   facerelay-rig inspect --rig R.rig --mesh M.obj --layout L.json --out DIR [--key NAME]
                         [build options]
   facerelay-rig eval    --rig R.rig --kit DIR --layout L.json --actor A.obj --target T.obj
@@ -26,7 +27,14 @@ constexpr const char* kUsage = R"(usage:
                         [--rigid-head-fit]
   facerelay-rig apply   --rig R.rig --take T.{c3d,trc} --out X.frvc [--neutral-frame N]
                         [--apply-head-pose] [--obj-every N DIR] [--mesh M.obj]
-                        [--rig-units cm|mm|m] [--retarget identity|eq6]
+                        [--retarget identity|eq6]
+
+Units: a rig carries the unit of its mesh (rig file version 4; older rigs are in cm), and
+  so of every frame it outputs. build takes it from --mesh-units [cm, the ICT kit's]: OBJ
+  states no unit. The layout's "units" must agree (its vertices index that mesh); with the
+  ICT options, their lengths (the jaw's hinge offset) are converted. build and inspect print
+  it; apply converts the take's positions (C3D and TRC state theirs) to it; eval reads the
+  target in it, converts the face kit's cm and reports millimetres from it.
 
 build options (defaults in brackets):
   --ict                     the ICT-FaceKit head's options (ict_rig_build_options) [on when
@@ -83,7 +91,7 @@ eval scores the rig ("method") and the baselines nearest, rbf and biharmonic on 
 apply calibrates on frame --neutral-frame [0] and writes every frame to an FRVC vertex
   cache (lost frames hold the previous output); --obj-every N DIR also writes every N-th
   frame as DIR/frame_NNNNNN.obj (faces from --mesh, else vertices only). The take's
-  positions are converted to --rig-units [cm, the ICT kit's].
+  positions are converted to the rig's unit.
 )";
 
 }  // namespace

@@ -25,6 +25,7 @@
 #include "core/rig.h"
 #include "core/rig_builder.h"
 #include "core/rig_file.h"
+#include "core/units.h"
 #include "core/weight_matrix.h"
 
 namespace facerelay::rig_tool {
@@ -68,6 +69,7 @@ int run_inspect(const std::vector<std::string>& args) {
   PolygonMesh mesh = read_obj(mesh_path);
   if (choices.scale) mesh.V = scaled_identity(mesh.V, *choices.scale);
   const MarkerLayout layout = read_marker_layout(layout_path);
+  check_layout_units("inspect", layout, layout_path, rig.units, "the rig's unit");
   if (rig.vertex_count != mesh.vertex_count() || rig.marker_names.size() != layout.markers.size()) {
     throw InvalidInputError(
         "inspect: rig '" + rig_path.string() + "' has " + std::to_string(rig.vertex_count) +
@@ -84,7 +86,7 @@ int run_inspect(const std::vector<std::string>& args) {
     }
   }
   std::string description;
-  const RigBuildOptions build = build_options(choices, mesh.vertex_count(), description);
+  const RigBuildOptions build = build_options(choices, mesh.vertex_count(), rig.units, description);
   const BuildResult result = build_weights(mesh, layout, build);
 
   // The rebuilt weights against the rig file's (float, entries under 1e-7 dropped).
@@ -195,6 +197,7 @@ int run_inspect(const std::vector<std::string>& args) {
     std::printf("  rig file     built with: %s; %d folded, %d sphere iterations, total %.3f s\n",
                 m.options.c_str(), m.folded, m.sphere_iterations, m.timings.total);
   }
+  std::printf("  unit         %s (the rig's; the mesh is read in it)\n", units_name(rig.units));
   std::printf("  correction   %s\n", example_correction_summary(rig.correction).c_str());
   std::printf("  rebuilt      %s\n", description.c_str());
   print_build_summary(result);

@@ -3,6 +3,8 @@
 #include <cstdint>
 #include <cstdio>
 
+#include "core/errors.h"
+
 namespace facerelay::rig_tool {
 namespace {
 
@@ -27,6 +29,17 @@ std::vector<std::string> parse_names(const std::string& option, const std::strin
 }
 
 }  // namespace
+
+void check_layout_units(const std::string& command, const MarkerLayout& layout,
+                        const std::filesystem::path& path, Units units,
+                        const std::string& units_source) {
+  if (layout.units == units) return;
+  throw InvalidInputError(command + ": layout '" + layout.name + "' (" + path.string() +
+                          ") indexes a mesh in " + units_name(layout.units) + ", the mesh is in " +
+                          units_name(units) + " (" + units_source +
+                          "): a layout's vertices index one mesh, so one of the two units is "
+                          "wrong; correct it or the layout's \"units\"");
+}
 
 double seconds_since(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
@@ -61,16 +74,19 @@ BuildChoices build_choices(const Options& options) {
 }
 
 /// The build options for a mesh of `vertex_count` vertices, and a line saying which.
-RigBuildOptions build_options(const BuildChoices& c, std::size_t vertex_count,
+RigBuildOptions build_options(const BuildChoices& c, std::size_t vertex_count, Units units,
                               std::string& description) {
   const bool is_ict = c.is_ict_forced || vertex_count == kIctVertexCount;
-  RigBuildOptions o = is_ict ? ict_rig_build_options() : RigBuildOptions{};
+  RigBuildOptions o = is_ict ? ict_rig_build_options("CHIN_C", units) : RigBuildOptions{};
   if (c.is_ict_forced) {
     description = "ICT head (ict_rig_build_options, --ict)";
   } else if (is_ict) {
     description = "ICT head (ict_rig_build_options: the mesh has the ICT vertex count 26,719)";
   } else {
     description = "generic (every hole capped, off-skin parts follow the nearest skin vertex)";
+  }
+  if (is_ict && units != Units::Centimetres) {
+    description += std::string(", its lengths in ") + units_name(units);
   }
   if (c.band_width_key_edges) {
     o.band.width = 0.0;

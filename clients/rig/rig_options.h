@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <cstddef>
+#include <filesystem>
 #include <optional>
 #include <string>
 #include <vector>
@@ -12,7 +13,9 @@
 #include <Eigen/Core>
 
 #include "clients/common/command_line.h"
+#include "core/marker_layout.h"
 #include "core/rig_builder.h"
+#include "core/units.h"
 
 namespace facerelay::rig_tool {
 
@@ -43,9 +46,19 @@ struct BuildChoices {
 /// The build options of `options`. \throw cli::UsageError naming the option.
 BuildChoices build_choices(const cli::Options& options);
 
-/// The build options for a mesh of `vertex_count` vertices, and a line saying which.
-RigBuildOptions build_options(const BuildChoices& c, std::size_t vertex_count,
+/// The build options for a mesh of `vertex_count` vertices in `units`, and a line saying
+/// which.
+RigBuildOptions build_options(const BuildChoices& c, std::size_t vertex_count, Units units,
                               std::string& description);
+
+/// Checks that `layout` (read from `path`) was made for a mesh in `units`: a layout holds
+/// vertex indices of one mesh and states that mesh's unit, so a mesh in another unit is
+/// another mesh, or one of the two files states the wrong unit. Nothing is converted.
+/// \throw InvalidInputError naming `command`, the layout, both units and where the mesh's
+///        unit came from (`units_source`).
+void check_layout_units(const std::string& command, const MarkerLayout& layout,
+                        const std::filesystem::path& path, Units units,
+                        const std::string& units_source);
 
 /// Prints fold count, vertex classes, rows and build time per step.
 void print_build_summary(const BuildResult& r);

@@ -131,9 +131,13 @@ TEST_F(RigCli, BuildWritesARigOfTheMesh) {
   EXPECT_NE(build_.out.find("ICT vertex count 26,719"), std::string::npos) << build_.out;
   EXPECT_NE(build_.out.find(" 0 folded triangles"), std::string::npos) << build_.out;
   EXPECT_NE(build_.out.find("band corner"), std::string::npos);
+  EXPECT_NE(build_.out.find("in cm (the default, the ICT kit's); the rig's unit"),
+            std::string::npos)
+      << build_.out;
   const Rig rig = read_rig(rig_path_);
   EXPECT_EQ(rig.vertex_count, 26719u);
   EXPECT_EQ(rig.marker_count(), 39u);
+  EXPECT_EQ(rig.units, Units::Centimetres);
   ASSERT_TRUE(rig.metadata.has_value());
   EXPECT_EQ(rig.metadata->folded, 0);
 }
@@ -398,6 +402,117 @@ TEST_F(RigCli, ApplyWritesAVertexCache) {
   }
 }
 
+// target_a in millimetres: the rig carries the unit, its weights are the centimetre rig's,
+// inspect prints it, eval scores it as the centimetre rig and apply converts a take to it.
+TEST_F(RigCli, RigInMillimetresCarriesItsUnitThroughEveryCommand) {
+  ASSERT_EQ(build_.status, 0) << build_.err;
+  PolygonMesh mesh = read_obj(target_path());
+  mesh.V *= 10.0;
+  const fs::path mesh_mm = dir_ / "target_a_mm.obj";
+  write_obj(mesh_mm, mesh);
+  const fs::path rig_mm = dir_ / "target_a_mm.rig";
+  const std::string build_mm = "build --mesh " + quoted(mesh_mm.string()) + " --out " +
+                               quoted(rig_mm.string()) + " --mesh-units mm --layout ";
+
+  // ict39 says its mesh is in cm: a clear error, nothing written.
+  const CliRun refused = run(build_mm + quoted(layout_path().string()));
+  EXPECT_EQ(refused.status, 1);
+  EXPECT_NE(refused.err.find("indexes a mesh in cm, the mesh is in mm (--mesh-units)"),
+            std::string::npos)
+      << refused.err;
+  EXPECT_FALSE(fs::exists(rig_mm));
+
+  MarkerLayout layout = read_marker_layout(layout_path());
+  layout.units = Units::Millimetres;
+  const fs::path layout_mm = dir_ / "ict39_mm.json";
+  write_marker_layout(layout_mm, layout);
+  const CliRun b = run(build_mm + quoted(layout_mm.string()));
+  ASSERT_EQ(b.status, 0) << b.err;
+  EXPECT_NE(b.out.find("in mm (--mesh-units)"), std::string::npos) << b.out;
+  EXPECT_NE(b.out.find("its lengths in mm"), std::string::npos) << b.out;
+  const Rig mm = read_rig(rig_mm);
+  const Rig cm = read_rig(rig_path_);
+  EXPECT_EQ(mm.units, Units::Millimetres);
+  ASSERT_EQ(mm.W.weight.size(), cm.W.weight.size());
+  float worst = 0.0f;
+  for (std::size_t i = 0; i < mm.W.weight.size(); ++i)
+    worst = std::max(worst, std::abs(mm.W.weight[i] - cm.W.weight[i]));
+  EXPECT_LT(worst, 1e-5f);
+  EXPECT_NEAR(mm.rest[3 * 5533 + 1], 10.0f * cm.rest[3 * 5533 + 1], 1e-3f);
+
+  const CliRun inspect = run("inspect --rig " + quoted(rig_mm.string()) + " --mesh " +
+                             quoted(mesh_mm.string()) + " --layout " + quoted(layout_mm.string()) +
+                             " --out " + quoted((dir_ / "inspect_mm").string()) + " --key CHIN_C");
+  ASSERT_EQ(inspect.status, 0) << inspect.err;
+  EXPECT_NE(inspect.out.find("unit         mm (the rig's"), std::string::npos) << inspect.out;
+  EXPECT_NE(inspect.out.find("(the same weights)"), std::string::npos) << inspect.out;
+
+  // eval: the target in the rig's mm, the kit's cm converted; the figures are the cm rig's.
+  const fs::path json_cm = dir_ / "eval_units_cm.json";
+  const fs::path json_mm = dir_ / "eval_units_mm.json";
+  ASSERT_EQ(run(eval_args(json_cm, "--frames 60")).status, 0);
+  const std::string eval_mm = "eval --rig " + quoted(rig_mm.string()) + " --kit " +
+                              quoted(test::ict_kit().string()) + " --layout " +
+                              quoted(layout_mm.string()) + " --actor " +
+                              quoted((test::ict_kit() / "identities/actor.obj").string()) +
+                              " --target " + quoted(mesh_mm.string()) + " --take " +
+                              quoted(test::data_path("takes/arkit/alex_rom_3.csv").string()) +
+                              " --json " + quoted(json_mm.string()) + " --frames 60";
+  const CliRun e = run(eval_mm);
+  ASSERT_EQ(e.status, 0) << e.err;
+  EXPECT_NE(e.out.find("rig and target in mm, the kit's cm converted"), std::string::npos) << e.out;
+  auto a = eval_objects(json_cm);
+  auto c = eval_objects(json_mm);
+  ASSERT_EQ(a.size(), 4u);
+  ASSERT_EQ(c.size(), 4u);
+  for (const char* method : {"method", "nearest", "rbf", "biharmonic"}) {
+    for (const char* field : {"rel_rms_narrow", "rel_rms_skin"}) {
+      const double x = a[method].at(field).get<double>();
+      EXPECT_NEAR(c[method].at(field).get<double>(), x, 1e-4 * x) << method << " " << field;
+    }
+    for (const char* field : {"p95_mm", "max_mm", "lip_gap_p95_mm"}) {
+      EXPECT_NEAR(c[method].at(field).get<double>(), a[method].at(field).get<double>(), 0.005)
+          << method << " " << field;
+    }
+  }
+
+  // apply: a take in cm through the mm rig gives the cm rig's frames times ten.
+  const FaceModel model(test::ict_kit());
+  const Vertices actor = read_obj_vertices(test::ict_kit() / "identities/actor.obj");
+  Take live_link = read_live_link_csv(test::data_path("takes/arkit/alex_rom_3.csv"));
+  const std::size_t frames = 20;
+  live_link.timestamps_s.resize(frames);
+  live_link.timecodes.resize(frames);
+  live_link.frame_valid.resize(frames);
+  live_link.channels.resize(frames * live_link.channel_count());
+  const Take markers = synth(model, read_marker_layout(layout_path()), actor, live_link).markers;
+  ASSERT_EQ(markers.units, Units::Centimetres);
+  const fs::path take = dir_ / "units.trc";
+  write_trc(take, markers);
+  const fs::path cache_cm = dir_ / "units_cm.frvc";
+  const fs::path cache_mm = dir_ / "units_mm.frvc";
+  ASSERT_EQ(run("apply --rig " + quoted(rig_path_.string()) + " --take " + quoted(take.string()) +
+                " --out " + quoted(cache_cm.string()))
+                .status,
+            0);
+  const CliRun ap = run("apply --rig " + quoted(rig_mm.string()) + " --take " +
+                        quoted(take.string()) + " --out " + quoted(cache_mm.string()));
+  ASSERT_EQ(ap.status, 0) << ap.err;
+  EXPECT_NE(ap.out.find("(in cm, converted to the rig's mm)"), std::string::npos) << ap.out;
+  for (const std::uint32_t f : {0u, 10u, 19u}) {
+    const Vertices x = read_vertex_cache_frame(cache_cm, f);
+    const Vertices y = read_vertex_cache_frame(cache_mm, f);
+    EXPECT_LT((y - 10.0 * x).cwiseAbs().maxCoeff(), 2e-3) << "frame " << f;  // mm
+  }
+
+  // --rig-units is gone: the rig carries its unit.
+  const CliRun old =
+      run("apply --rig " + quoted(rig_mm.string()) + " --take " + quoted(take.string()) +
+          " --out " + quoted(cache_mm.string()) + " --rig-units cm");
+  EXPECT_EQ(old.status, 2);
+  EXPECT_NE(old.err.find("the rig carries its unit"), std::string::npos) << old.err;
+}
+
 TEST_F(RigCli, BadArgumentsExitTwoWithUsage) {
   for (const std::string args :
        {"", "frobnicate", "build", "build --mesh", "build --mesh a.obj --layout b.json",
@@ -414,7 +529,9 @@ TEST_F(RigCli, BadArgumentsExitTwoWithUsage) {
         "--json o.json --retarget sideways",
         "eval --rig a.rig --kit k --layout b.json --actor a.obj --target t.obj --take t.csv "
         "--json o.json --head-rotation-deg -1",
-        "build --mesh a.obj --layout b.json --out c.rig --scale 1,1"}) {
+        "build --mesh a.obj --layout b.json --out c.rig --scale 1,1",
+        "build --mesh a.obj --layout b.json --out c.rig --mesh-units inch",
+        "apply --rig a.rig --take t.trc --out x.frvc --rig-units cm"}) {
     const CliRun r = run(args);
     EXPECT_EQ(r.status, 2) << args;
     EXPECT_EQ(r.err.rfind("facerelay-rig: ", 0), 0u) << args << ": " << r.err;

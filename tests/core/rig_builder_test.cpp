@@ -226,6 +226,25 @@ TEST_F(RigBuilder, RejectsAnUnknownPartMarker) {
   EXPECT_THROW(build_weights(*target_, *layout_, bad_hinge), InvalidInputError);
 }
 
+// The same head in millimetres: the ICT options' lengths follow the unit, and the method
+// is scale-free, so the weights are the centimetre head's.
+TEST_F(RigBuilder, IctOptionsInMillimetresBuildTheSameWeightsOnTheHeadInMillimetres) {
+  const RigBuildOptions cm = ict_rig_build_options();
+  const RigBuildOptions mm = ict_rig_build_options("CHIN_C", Units::Millimetres);
+  EXPECT_EQ(mm.jaw.hinge_offset, 10.0 * cm.jaw.hinge_offset);
+  EXPECT_EQ(mm.jaw.seed_distance, 10.0 * cm.jaw.seed_distance);
+  EXPECT_EQ(ict_rig_build_options("CHIN_C", Units::Metres).jaw.hinge_offset,
+            0.01 * cm.jaw.hinge_offset);
+  PolygonMesh millimetres = *target_;
+  millimetres.V *= 10.0;
+  const BuildResult a = build_weights(*target_, *layout_, cm);
+  const BuildResult b = build_weights(millimetres, *layout_, mm);
+  ASSERT_EQ(a.W.rows(), b.W.rows());
+  const double difference = Eigen::MatrixXd(a.W - b.W).cwiseAbs().maxCoeff();
+  std::cout << "max |W_cm - W_mm| = " << difference << "\n";
+  EXPECT_LT(difference, 1e-6);
+}
+
 // The optical layout: no key mesh (the automatic one is built on the sphere), no jaw-back
 // markers (the jaw parts translate with the chin).
 TEST_F(RigBuilder, AnimFaceLayoutGetsTheAutomaticKeyMeshAndAHingelessJaw) {
