@@ -13,6 +13,25 @@ SequenceEvent SequenceTracker::observe(std::uint64_t sequence) {
     return {SequenceClass::kFirst, 0};
   }
 
+  const std::uint64_t distance = sequence > highest_ ? sequence - highest_ : highest_ - sequence;
+  const bool is_restart_number =
+      sequence < highest_ && distance > kWindow && sequence <= options_.restart_max_sequence;
+  if (distance > options_.max_jump && !is_restart_number) {
+    if (has_pending_jump_ && sequence == pending_jump_ + 1) {
+      has_pending_jump_ = false;
+      highest_ = sequence;
+      run_start_ = sequence;
+      seen_ = 1;
+      ++counters_.restarts;
+      return {SequenceClass::kRestart, 0};
+    }
+    has_pending_jump_ = true;
+    pending_jump_ = sequence;
+    ++counters_.jumps;
+    return {SequenceClass::kJump, 0};
+  }
+  has_pending_jump_ = false;
+
   if (sequence > highest_) {
     const std::uint64_t step = sequence - highest_;
     seen_ = (step >= kWindow ? 0 : seen_ << step) | 1u;

@@ -13,7 +13,10 @@ enum class SequenceClass {
   kGap,        ///< beyond the highest plus one: `SequenceEvent::missing` numbers skipped
   kDuplicate,  ///< seen already (within the last `SequenceTracker::kWindow` numbers)
   kLate,       ///< below the highest and not seen yet (or too old to tell)
-  kRestart,    ///< back near zero after a high value: the source restarted
+  kRestart,    ///< back near zero after a high value, or a confirmed jump: a new run
+  kJump,       ///< more than `SequenceTrackerOptions::max_jump` away from the highest:
+               ///< dropped, the highest kept (a spoofed or corrupt number), unless the
+               ///< next number follows it (then that one is a kRestart)
 };
 
 /// The classification of one sequence number.
@@ -36,6 +39,12 @@ struct SequenceTrackerOptions {
   /// above it, is a restart. Default 16: a source that restarts starts at 0 or 1, a few
   /// of its first frames may be lost.
   std::uint64_t restart_max_sequence = 16;
+  /// A number more than this above or below the highest is a jump: dropped without
+  /// moving the highest, so one spoofed datagram with sequence 2^63 cannot make every
+  /// later real frame stale. When the number right after a jump continues it (jump + 1),
+  /// the source really moved there: that number starts a new run (kRestart), so a
+  /// genuine jump costs one frame. Default 65536 (18 minutes at 60 Hz).
+  std::uint64_t max_jump = 65536;
 };
 
 /// What a `SequenceTracker` counted.
@@ -47,6 +56,7 @@ struct SequenceCounters {
   std::uint64_t duplicates = 0;  ///< kDuplicate
   std::uint64_t late = 0;        ///< kLate
   std::uint64_t restarts = 0;    ///< kRestart
+  std::uint64_t jumps = 0;       ///< kJump
 };
 
 /// Tracks one source's sequence numbers. Keeps the highest number seen and a bit per
@@ -56,6 +66,8 @@ struct SequenceCounters {
 /// A restart is recognised when a number at most `restart_max_sequence` follows a
 /// highest more than `kWindow` above it; a source that restarts earlier than that has
 /// its first numbers classed as duplicates or late until it passes its old highest.
+/// A number further than `max_jump` from the highest is a kJump (see the options); two
+/// numbers in a row that continue each other beyond it are a restart at the second.
 class SequenceTracker {
  public:
   /// Numbers below the highest that are remembered as seen or not.
@@ -82,6 +94,9 @@ class SequenceTracker {
   std::uint64_t run_start_ = 0;
   // Bit k set: number highest_ − k was seen (bit 0 is highest_ itself).
   std::uint64_t seen_ = 0;
+  // The last number classed kJump, while the next observation may confirm it.
+  bool has_pending_jump_ = false;
+  std::uint64_t pending_jump_ = 0;
 };
 
 }  // namespace facerelay::wire
