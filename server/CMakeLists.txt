@@ -20,8 +20,10 @@ add_library(facerelay_server
   registry_writer.cpp
   remap_stage.cpp
   rig_channel.cpp
+  rig_file_access.cpp
   rig_registry.cpp
   session.cpp
+  upload_prefix.cpp
 )
 add_library(facerelay::server ALIAS facerelay_server)
 target_include_directories(facerelay_server PUBLIC ${PROJECT_SOURCE_DIR})

@@ -32,6 +32,32 @@ std::string_view bad_input_name(BadInput reason) {
       return "apply_failed";
     case BadInput::kUnsupportedProtocol:
       return "unsupported_protocol";
+    case BadInput::kConnectionLimit:
+      return "connection_limit";
+    case BadInput::kAcceptError:
+      return "accept_error";
+    case BadInput::kMessageTooLarge:
+      return "message_too_large";
+    case BadInput::kBufferBudget:
+      return "buffer_budget";
+    case BadInput::kMessageTimeout:
+      return "message_timeout";
+    case BadInput::kHandshakeTimeout:
+      return "handshake_timeout";
+    case BadInput::kIdleTimeout:
+      return "idle_timeout";
+    case BadInput::kReplyBacklog:
+      return "reply_backlog";
+    case BadInput::kSequenceJump:
+      return "sequence_jump";
+    case BadInput::kImplausibleMarkers:
+      return "implausible_markers";
+    case BadInput::kUnauthorized:
+      return "unauthorized";
+    case BadInput::kRigPathRefused:
+      return "rig_path_refused";
+    case BadInput::kMetricsEvicted:
+      return "metrics_evicted";
     case BadInput::kCount:
       break;
   }

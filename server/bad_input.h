@@ -30,6 +30,20 @@ enum class BadInput : std::size_t {
   kUncalibrated,         ///< a frame for a rig whose bound source has no neutral yet
   kApplyFailed,          ///< the rig's `RemapStage` threw on a frame
   kUnsupportedProtocol,  ///< a Hello announcing a protocol version the daemon does not speak
+  // The limits of ServerOptions (options.h); each closes or refuses what it names.
+  kConnectionLimit,     ///< a TCP connection past max_connections, refused
+  kAcceptError,         ///< accept failed (descriptors exhausted): retried after a backoff
+  kMessageTooLarge,     ///< a length over max_message_size that is not an allowed upload
+  kBufferBudget,        ///< incomplete messages over max_buffered_bytes: connection closed
+  kMessageTimeout,      ///< a message not complete within message_timeout
+  kHandshakeTimeout,    ///< no Hello within handshake_timeout
+  kIdleTimeout,         ///< a silent connection past idle_timeout
+  kReplyBacklog,        ///< replies over max_reply_bytes queued for a connection not reading
+  kSequenceJump,        ///< a frame's sequence beyond max_sequence_jump: dropped
+  kImplausibleMarkers,  ///< a valid marker out of the plausible range: used as invalid
+  kUnauthorized,        ///< a request without the control token (or not from loopback)
+  kRigPathRefused,      ///< a rig_path outside the rig directory, too big, or no rig file
+  kMetricsEvicted,      ///< an idle metrics connection closed to let a new one in
   kCount
 };
 

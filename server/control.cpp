@@ -1,10 +1,9 @@
 #include "server/control.h"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <exception>
 #include <mutex>
+#include <optional>
 #include <system_error>
 #include <utility>
 #include <vector>
@@ -16,6 +15,7 @@
 #include "proto/wire/vertex_encoding.h"
 #include "server/actor_store.h"
 #include "server/registry_store.h"
+#include "server/rig_file_access.h"
 #include "server/session.h"
 
 namespace facerelay::server {
@@ -156,38 +156,34 @@ void Control::register_rig(const v1::RegisterRigRequest& request, v1::Reply repl
   if (is_upload && uploaded.empty()) {
     return refuse(v1::STATUS_CODE_INVALID_ARGUMENT, what + ": the upload is empty");
   }
-  if (is_upload && uploaded.size() > wire::kDefaultMaxMessageSize) {
-    return refuse(v1::STATUS_CODE_INVALID_ARGUMENT,
-                  what + ": the upload has " + std::to_string(uploaded.size()) +
-                      " bytes, more than Welcome.max_message_size " +
-                      std::to_string(wire::kDefaultMaxMessageSize));
+  if (is_upload && uploaded.size() > context_.max_upload_size) {
+    return refuse(v1::STATUS_CODE_INVALID_ARGUMENT, what + ": the upload has " +
+                                                        std::to_string(uploaded.size()) +
+                                                        " bytes, more than max_upload_size " +
+                                                        std::to_string(context_.max_upload_size));
+  }
+  if (!is_upload && context_.rig_directory.empty()) {
+    context_.rig_context.bad_input.report(BadInput::kRigPathRefused,
+                                          what + ": a rig_path, but no rig directory is set");
+    return refuse(v1::STATUS_CODE_FAILED_PRECONDITION,
+                  what +
+                      ": this daemon reads no rig paths (it was started without "
+                      "--rig-directory): upload the rig file instead");
   }
   if (const std::uint32_t other = context_.rigs.id_of(request.name()); other != 0) {
     return refuse(v1::STATUS_CODE_ALREADY_EXISTS, "register_rig: a rig named '" + request.name() +
                                                       "' exists (id " + std::to_string(other) +
                                                       ")");
   }
-  fs::path path;
-  if (!is_upload) {
-    path = request.rig_path();
-    if (path.is_relative() && !context_.state_directory.empty()) {
-      path = context_.state_directory / path;
-    }
-    std::error_code file_error;
-    if (!fs::is_regular_file(path, file_error)) {
-      return refuse(v1::STATUS_CODE_NOT_FOUND,
-                    "register_rig: no rig file at '" + path.string() + "'");
-    }
-  }
   const std::uint32_t id = context_.rigs.reserve_id();  // a failed registration's id is not reused
   context_.writer.run(
-      [this, id, request, path, reply = std::move(reply), done = std::move(done)]() mutable {
-        load_and_commit(id, request, path, std::move(reply), done);
+      [this, id, request, reply = std::move(reply), done = std::move(done)]() mutable {
+        load_and_commit(id, request, std::move(reply), done);
       });
 }
 
 void Control::load_and_commit(std::uint32_t id, const v1::RegisterRigRequest& request,
-                              const fs::path& path, v1::Reply reply, const Done& done) {
+                              v1::Reply reply, const Done& done) {
   const std::string what = "register_rig '" + request.name() + "'";
   const bool is_upload = request.source_case() == v1::RegisterRigRequest::kUpload;
   const std::string& uploaded = request.upload().rig_file();
@@ -196,85 +192,95 @@ void Control::load_and_commit(std::uint32_t id, const v1::RegisterRigRequest& re
     set_status(reply, status, std::move(message));
     done(std::move(reply));
   };
-
-  // Store. The stage loads from the state directory's copy of the rig file, so what is
-  // stored is what runs; without a state directory, from the given path or, for an
-  // upload, from a temporary file that is removed once loaded.
-  fs::path load_path = path;
-  fs::path temporary;
-  try {
-    if (store) {
-      load_path = store->rig_file_path(id);
-      if (is_upload) {
-        store->store_rig_file(id, uploaded);
-      } else {
-        store->copy_rig_file(id, path);
-      }
-    } else if (is_upload) {
-      temporary = fs::temp_directory_path() / ("facerelayd-upload-" + std::to_string(::getpid()) +
-                                               "-" + std::to_string(id) + ".rig");
-      write_file_atomically(temporary, uploaded);
-      load_path = temporary;
-    }
-  } catch (const std::exception& e) {
-    return refuse(v1::STATUS_CODE_INTERNAL, what + ": cannot store the rig file: " + e.what());
-  }
-  const auto discard = [&] {
-    std::error_code ignored;
-    if (!temporary.empty()) fs::remove(temporary, ignored);
-    if (store) {
-      try {
-        store->remove(id);
-      } catch (const std::exception& e) {
-        spdlog::error("{}: {}", what, e.what());
-      }
-    }
+  // Error texts for the client: the daemon's folders named by role, not by path.
+  const auto for_client = [this](std::string text) {
+    text = redacted(std::move(text), context_.state_directory, "state directory");
+    text = redacted(std::move(text), context_.staging_directory, "staging directory");
+    return redacted(std::move(text), context_.rig_directory, "rig directory");
   };
+
+  // Stage: the bytes in a 0600 file of a random name, never at a name a client could
+  // predict, and never the final rigs/<id>.rig before they loaded.
+  std::uint64_t size = uploaded.size();
+  std::optional<StagedRigFile> staged;
+  try {
+    const fs::path folder =
+        store ? store->rig_file_path(id).parent_path() : context_.staging_directory;
+    if (is_upload) {
+      staged.emplace(folder, std::to_string(id) + ".rig");
+      staged->write(uploaded);
+    } else {
+      OpenedRigFile file = open_rig_file(context_.rig_directory, request.rig_path(),
+                                         context_.max_rig_file_size, context_.rig_file_check);
+      if (!file.is_open()) {
+        context_.rig_context.bad_input.report(BadInput::kRigPathRefused,
+                                              what + ": " + file.error());
+        return refuse(
+            file.is_not_found() ? v1::STATUS_CODE_NOT_FOUND : v1::STATUS_CODE_INVALID_ARGUMENT,
+            what + ": " + file.error());
+      }
+      size = file.size();
+      staged.emplace(folder, std::to_string(id) + ".rig");
+      staged->copy_from(file.fd(), file.size());
+    }
+    staged->finish();
+  } catch (const std::exception& e) {
+    spdlog::error("{}: cannot stage the rig file: {}", what, e.what());
+    return refuse(v1::STATUS_CODE_INTERNAL,
+                  what + ": cannot stage the rig file: " + for_client(e.what()));
+  }
+  const std::string named = is_upload ? "the uploaded " + std::to_string(size) + "-byte rig file"
+                                      : "the rig file '" + request.rig_path() + "'";
 
   // Load.
   std::unique_ptr<RemapStage> stage;
   try {
-    stage = context_.factory(load_path);
+    stage = context_.factory(staged->path());
   } catch (const std::exception& e) {
-    discard();
-    if (is_upload) {
-      return refuse(v1::STATUS_CODE_INVALID_ARGUMENT,
-                    what + ": the uploaded " + std::to_string(uploaded.size()) +
-                        "-byte rig file is not a valid rig: " + e.what());
-    }
-    return refuse(v1::STATUS_CODE_INTERNAL, what + ": " + e.what());
-  }
-  if (!temporary.empty()) {
-    std::error_code ignored;
-    fs::remove(temporary, ignored);
+    spdlog::warn("{}: {} does not load: {}", what, named, e.what());
+    return refuse(v1::STATUS_CODE_INVALID_ARGUMENT,
+                  what + ": " + named + " is not a valid rig: " + for_client(e.what()));
   }
   if (!stage) {
-    discard();
     return refuse(v1::STATUS_CODE_INTERNAL, what + ": the rig loader returned nothing");
   }
 
-  // Commit.
-  auto rig = std::make_shared<RigChannel>(
-      context_.io, id, request.name(), load_path.filename().string(),
-      is_upload ? std::string("upload") : path.string(), std::move(stage), context_.rig_context);
+  // Commit: the checked file takes its name; without a state directory the stage keeps
+  // what it loaded and the staged file goes.
+  const fs::path rig_file =
+      store ? store->rig_file_path(id) : fs::path(std::to_string(id) + ".rig");
+  const auto discard = [&] {
+    if (!store) return;
+    try {
+      store->remove(id);
+    } catch (const std::exception& e) {
+      spdlog::error("{}: {}", what, e.what());
+    }
+  };
+  auto rig =
+      std::make_shared<RigChannel>(context_.io, id, request.name(), rig_file.filename().string(),
+                                   is_upload ? std::string("upload") : request.rig_path(),
+                                   std::move(stage), context_.rig_context);
   if (store) {
     try {
+      staged->commit(rig_file);
       store->save(record_of(*rig));
     } catch (const std::exception& e) {
+      spdlog::error("{}: cannot save the registry: {}", what, e.what());
       discard();
-      return refuse(v1::STATUS_CODE_INTERNAL, what + ": cannot save the registry: " + e.what());
+      return refuse(v1::STATUS_CODE_INTERNAL,
+                    what + ": cannot save the registry: " + for_client(e.what()));
     }
     context_.writer.save_next_rig_id(id + 1);
   }
+  staged.reset();
   if (const std::uint32_t other = context_.rigs.add(rig); other != 0) {  // registered meanwhile
     discard();
     return refuse(v1::STATUS_CODE_ALREADY_EXISTS, "register_rig: a rig named '" + request.name() +
                                                       "' exists (id " + std::to_string(other) +
                                                       ")");
   }
-  spdlog::info("rig {} '{}': registered from {}, {} vertices in {}", id, request.name(),
-               is_upload ? "an upload of " + std::to_string(uploaded.size()) + " bytes"
-                         : "'" + path.string() + "'",
+  spdlog::info("rig {} '{}': registered from {}, {} vertices in {}", id, request.name(), named,
                rig->vertex_count(), units_name(rig->units()));
   reply.mutable_register_rig()->set_rig_id(id);
   reply.mutable_register_rig()->set_vertex_count(static_cast<std::uint32_t>(rig->vertex_count()));

@@ -6,10 +6,15 @@
 // that calibrate or touch the state directory. Sessions run one request at a time, so a
 // connection's replies keep its requests' order.
 //
-// register_rig in four steps: resolve (name, path or upload, checked on the session's
-// strand), store (the rig file copied into the state directory) and load (the
-// RemapStage compiled) on the registry writer's thread, commit (the record saved, the
-// rig added, unless its name was taken meanwhile).
+// register_rig in four steps: resolve (name, upload size, checked on the session's
+// strand), stage (a rig_path opened inside the rig directory and checked by header and
+// size, rig_file_access.h; the bytes written to a 0600 file of a random name in the
+// state directory's rigs/ folder, or without one in the daemon's private staging
+// folder) and load (the RemapStage compiled from the staged file) on the registry
+// writer's thread, commit (the staged file renamed to rigs/<id>.rig, the record saved,
+// the rig added, unless its name was taken meanwhile). Replies never quote a file's
+// bytes nor the absolute path of the state, rig or staging directory; a rig_path outside
+// the rig directory is answered like a missing one; refusals count as rig_path_refused.
 //
 // Calibration belongs to the actor: calibrate_actor keeps the source's neutral
 // (ActorNeutrals, persisted), whether or not a rig is bound, and calibrates every rig
@@ -45,8 +50,18 @@ struct ControlContext {
   RegistryWriter& writer;
   RemapStageFactory factory;
   RigChannelContext rig_context;
-  /// Relative rig paths are resolved against it (the working directory when empty).
+  /// The state directory (for redacting error texts); empty when nothing persists.
   std::filesystem::path state_directory;
+  /// The only folder rig paths are read from; empty: every rig_path is refused.
+  std::filesystem::path rig_directory;
+  /// Largest rig file read from the rig directory.
+  std::uint64_t max_rig_file_size = 256u << 20;
+  /// Largest upload.
+  std::size_t max_upload_size = 64u << 20;
+  /// The header check of the factory's rig files; empty: none.
+  RigFileCheck rig_file_check;
+  /// Where rig files are staged without a state directory: a private (0700) folder.
+  std::filesystem::path staging_directory;
   /// The daemon's counters, for get_stats.
   std::function<v1::GetStatsResult()> stats;
 };
@@ -78,8 +93,8 @@ class Control {
   void calibrate_actor(const v1::CalibrateActorRequest& request, v1::Reply reply, Done done);
 
   // register_rig's store, load and commit steps, on the writer's thread.
-  void load_and_commit(std::uint32_t id, const v1::RegisterRigRequest& request,
-                       const std::filesystem::path& path, v1::Reply reply, const Done& done);
+  void load_and_commit(std::uint32_t id, const v1::RegisterRigRequest& request, v1::Reply reply,
+                       const Done& done);
 
   state::v1::RigRecord record_of(const RigChannel& rig) const;
 

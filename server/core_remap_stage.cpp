@@ -68,9 +68,25 @@ std::unique_ptr<RemapStage> load_core_remap_stage(const std::filesystem::path& p
 }
 
 RemapStageFactory core_remap_stage_factory(const RemapperOptions& options) {
-  return [options](const std::filesystem::path& path) {
-    return load_core_remap_stage(path, options);
-  };
+  return
+      [options](const std::filesystem::path& path) { return load_core_remap_stage(path, options); };
+}
+
+}  // namespace facerelay::server
+
+namespace facerelay::server {
+
+std::string core_rig_file_check(std::string_view head) {
+  if (head.size() < kRigFileCheckSize) {
+    return "shorter than a rig file's " + std::to_string(kRigFileCheckSize) + "-byte header";
+  }
+  if (head.substr(0, 4) != "FRRG") return "no rig file magic";
+  std::uint32_t version = 0;
+  for (int i = 3; i >= 0; --i) version = (version << 8) | static_cast<unsigned char>(head[4 + i]);
+  if (version < 1 || version > rig_file_version) {
+    return "rig file format version " + std::to_string(version) + " is not supported";
+  }
+  return {};
 }
 
 }  // namespace facerelay::server

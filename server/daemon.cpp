@@ -1,6 +1,12 @@
 #include "server/daemon.h"
 
+#include <sys/resource.h>
+#include <cstdlib>
+
 #include <algorithm>
+#include <fstream>
+#include <sstream>
+#include <system_error>
 #include <thread>
 #include <utility>
 
@@ -9,6 +15,7 @@
 #include <boost/asio/buffer.hpp>
 #include <boost/asio/post.hpp>
 
+#include "core/errors.h"
 #include "server/metrics.h"
 #include "server/session.h"
 
@@ -23,28 +30,95 @@ namespace {
 
 constexpr std::string_view kServerName = "facerelayd";
 
+constexpr auto kMaxAcceptBackoff = std::chrono::milliseconds(1000);
+constexpr auto kFirstAcceptBackoff = std::chrono::milliseconds(10);
+
 ServerOptions normalized(ServerOptions options) {
   options.worker_threads = std::max<std::size_t>(options.worker_threads, 1);
   options.subscriber_queue_depth = std::max<std::size_t>(options.subscriber_queue_depth, 1);
+  options.max_connections = std::max<std::size_t>(options.max_connections, 1);
   return options;
+}
+
+std::string control_token(const std::filesystem::path& file) {
+  if (file.empty()) return {};
+  std::ifstream in(file);
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (!in) throw IoError("facerelayd: the control token file cannot be read");
+  std::string token = text.str();
+  const auto first = token.find_first_not_of(" \t\r\n");
+  if (first == std::string::npos) throw IoError("facerelayd: the control token file is empty");
+  token = token.substr(first, token.find_last_not_of(" \t\r\n") - first + 1);
+  if (token.size() < 16) {
+    spdlog::warn("{}: the control token has {} characters; use at least 16 random ones",
+                 kServerName, token.size());
+  }
+  return token;
+}
+
+SessionLimits session_limits(const ServerOptions& options) {
+  SessionLimits limits;
+  limits.max_message_size = options.max_message_size;
+  limits.max_upload_size = options.max_upload_size;
+  limits.max_buffered_bytes = options.max_buffered_bytes;
+  limits.max_reply_bytes = options.max_reply_bytes;
+  limits.handshake_timeout = options.handshake_timeout;
+  limits.message_timeout = options.message_timeout;
+  limits.idle_timeout = options.idle_timeout;
+  limits.control_token = control_token(options.control_token_file);
+  return limits;
+}
+
+// Canonical, so that confinement compares resolved paths. \throw IoError when it is set
+// but is no folder.
+std::filesystem::path canonical_rig_directory(const std::filesystem::path& directory) {
+  if (directory.empty()) return {};
+  std::error_code ec;
+  std::filesystem::path canonical = std::filesystem::canonical(directory, ec);
+  if (ec || !std::filesystem::is_directory(canonical, ec)) {
+    throw IoError("facerelayd: the rig directory '" + directory.string() + "' is no folder");
+  }
+  return canonical;
+}
+
+// A private folder for staging uploads when nothing persists: mkdtemp, mode 0700.
+std::filesystem::path private_staging_directory() {
+  std::string pattern = (std::filesystem::temp_directory_path() / "facerelayd-XXXXXX").string();
+  if (::mkdtemp(pattern.data()) == nullptr) {
+    throw IoError("facerelayd: cannot create a private staging folder: " +
+                  std::generic_category().message(errno));
+  }
+  return pattern;
 }
 
 }  // namespace
 
-Server::Server(ServerOptions options, RemapStageFactory factory)
+Server::Server(ServerOptions options, RemapStageFactory factory, RigFileCheck rig_file_check)
     : options_(normalized(std::move(options))),
       start_time_(std::chrono::steady_clock::now()),
+      limits_(session_limits(options_)),
+      staging_{options_.state_directory.empty() ? private_staging_directory()
+                                                : std::filesystem::path()},
       io_(static_cast<int>(options_.worker_threads)),
       writer_(options_.state_directory),
       ingest_(
           bad_input_,
-          [this](const std::shared_ptr<const MarkerSample>& sample) { rigs_.dispatch(sample); }),
-      control_(ControlContext{io_, rigs_, neutrals_, ingest_, writer_, std::move(factory),
-                              RigChannelContext{bad_input_, latencies_}, options_.state_directory,
-                              [this] { return stats(); }}),
+          [this](const std::shared_ptr<const MarkerSample>& sample) { rigs_.dispatch(sample); },
+          IngestOptions{&neutrals_, options_.marker_range_factor, options_.max_marker_coordinate_m,
+                        options_.max_sequence_jump}),
+      control_(ControlContext{
+          io_, rigs_, neutrals_, ingest_, writer_, std::move(factory),
+          RigChannelContext{bad_input_, latencies_},
+          options_.state_directory.empty() ? std::filesystem::path()
+                                           : std::filesystem::absolute(options_.state_directory),
+          canonical_rig_directory(options_.rig_directory), options_.max_rig_file_size,
+          options_.max_upload_size, std::move(rig_file_check), staging_.path,
+          [this] { return stats(); }}),
       strand_(asio::make_strand(io_)),
       signals_(io_, SIGINT, SIGTERM),
       acceptor_(strand_),
+      accept_timer_(strand_),
       udp_socket_(strand_),
       udp_buffer_(64 * 1024) {
   const asio::ip::address address = asio::ip::make_address(options_.bind_address);
@@ -61,17 +135,51 @@ Server::Server(ServerOptions options, RemapStageFactory factory)
   udp_socket_.bind(udp_endpoint);
   udp_port_ = udp_socket_.local_endpoint().port();
 
-  metrics_ = std::make_unique<MetricsEndpoint>(io_, tcp::endpoint(address, options_.metrics_port),
-                                               [this] { return metrics_text(); });
+  metrics_ = std::make_unique<MetricsEndpoint>(
+      io_, tcp::endpoint(address, options_.metrics_port), [this] { return metrics_text(); },
+      &bad_input_);
   metrics_port_ = metrics_->port();
 
   control_.restore();
+  const bool is_loopback = address.is_loopback();
+  if (!limits_.control_token.empty()) {
+    spdlog::info("{}: control requests need the control token (Hello.control_token)", kServerName);
+  } else if (is_loopback) {
+    spdlog::info("{}: no control token: control requests only from loopback peers", kServerName);
+  } else {
+    spdlog::warn(
+        "{}: bound to {}, reachable beyond this host, without a control token: control "
+        "requests are served from loopback peers only (set --control-token-file to allow "
+        "others), but anyone who reaches the ports can send marker frames, which are not "
+        "authenticated; put TLS in front for traffic over a network (README, Security)",
+        kServerName, options_.bind_address);
+  }
+  if (!is_loopback && !limits_.control_token.empty()) {
+    spdlog::warn(
+        "{}: bound to {}, reachable beyond this host: the control token travels in "
+        "clear text unless a TLS tunnel carries it (README, Security)",
+        kServerName, options_.bind_address);
+  }
+  rlimit files{};
+  if (::getrlimit(RLIMIT_NOFILE, &files) == 0 && files.rlim_cur != RLIM_INFINITY &&
+      files.rlim_cur < options_.max_connections + 64) {
+    spdlog::warn(
+        "{}: the descriptor limit ({}) is below max_connections ({}) plus 64; lower "
+        "max_connections or raise ulimit -n",
+        kServerName, files.rlim_cur, options_.max_connections);
+  }
   spdlog::info("{}: TCP {}:{}, UDP {}:{}, metrics http://{}:{}/metrics, {} worker thread(s)",
                kServerName, options_.bind_address, tcp_port_, options_.bind_address, udp_port_,
                options_.bind_address, metrics_port_, options_.worker_threads);
 }
 
 Server::~Server() { writer_.stop(); }
+
+Server::StagingFolder::~StagingFolder() {
+  if (path.empty()) return;
+  std::error_code ignored;
+  std::filesystem::remove_all(path, ignored);
+}
 
 void Server::run(std::function<void()> on_serving) {
   asio::post(strand_, [this, on_serving = std::move(on_serving)] {
@@ -99,6 +207,7 @@ void Server::stop() {
     spdlog::info("{}: stopping", kServerName);
     error_code ignored;
     acceptor_.close(ignored);
+    accept_timer_.cancel();
     udp_socket_.close(ignored);
     signals_.cancel(ignored);
     metrics_->stop();
@@ -125,21 +234,85 @@ void Server::do_accept() {
       asio::bind_executor(strand_, [this](error_code ec, tcp::socket socket) {
         if (ec == asio::error::operation_aborted || is_stopping_) return;
         if (ec) {
-          spdlog::warn("{}: accept: {}", kServerName, ec.message());
-        } else {
-          auto session = std::make_shared<Session>(
-              std::move(socket),
-              SessionContext{ingest_, control_, bad_input_, latencies_, subscriber_queue_drops_,
-                             options_.subscriber_queue_depth});
-          {
-            std::lock_guard lock(sessions_mutex_);
-            std::erase_if(sessions_, [](const std::weak_ptr<Session>& s) { return s.expired(); });
+          // Out of descriptors (EMFILE, ENFILE) or memory: retrying at once would spin.
+          accept_backoff_ = std::clamp(2 * accept_backoff_, kFirstAcceptBackoff, kMaxAcceptBackoff);
+          bad_input_.report(BadInput::kAcceptError,
+                            std::string(kServerName) + ": accept: " + ec.message() +
+                                "; retrying in " + std::to_string(accept_backoff_.count()) + " ms");
+          accept_timer_.expires_after(accept_backoff_);
+          accept_timer_.async_wait([this](error_code timer_error) {
+            if (!timer_error && !is_stopping_) do_accept();
+          });
+          return;
+        }
+        accept_backoff_ = std::chrono::milliseconds(0);
+        std::shared_ptr<Session> session;
+        std::shared_ptr<Session> evicted;
+        std::size_t open = 0;
+        {
+          std::lock_guard lock(sessions_mutex_);
+          std::erase_if(sessions_, [](const std::weak_ptr<Session>& s) { return s.expired(); });
+          open = sessions_.size();
+          if (open >= options_.max_connections) {
+            // The oldest connection that has not said Hello yet makes room: idle
+            // connections cannot keep a real client out.
+            for (auto it = sessions_.begin(); it != sessions_.end(); ++it) {
+              auto live = it->lock();
+              if (live && live->is_handshaking()) {
+                evicted = std::move(live);
+                sessions_.erase(it);
+                break;
+              }
+            }
+          }
+          if (open < options_.max_connections || evicted) {
+            session = std::make_shared<Session>(
+                std::move(socket),
+                SessionContext{ingest_, control_, bad_input_, latencies_, subscriber_queue_drops_,
+                               options_.subscriber_queue_depth, limits_, buffered_bytes_});
             sessions_.push_back(session);
           }
+        }
+        if (evicted) {
+          evicted->stop();
+          bad_input_.report(BadInput::kConnectionLimit,
+                            std::string(kServerName) + ": " + std::to_string(open) +
+                                " connections open, the oldest without a Hello closed");
+        }
+        if (session) {
           session->start();
+        } else {
+          refuse_connection(std::move(socket), open);
         }
         do_accept();
       }));
+}
+
+// One small reply written without waiting (a full socket buffer loses it), then closed.
+void Server::refuse_connection(tcp::socket socket, std::size_t open) {
+  error_code ec;
+  const tcp::endpoint peer = socket.remote_endpoint(ec);
+  const std::string message = std::string(kServerName) + ": " + std::to_string(open) +
+                              " connections are open, max_connections " +
+                              std::to_string(options_.max_connections) + "; try again later";
+  bad_input_.report(BadInput::kConnectionLimit,
+                    (ec ? std::string("a peer") : peer.address().to_string()) + ": " + message);
+  v1::Envelope refusal;
+  refusal.mutable_reply()->set_request_id(0);
+  refusal.mutable_reply()->set_status(v1::STATUS_CODE_RESOURCE_EXHAUSTED);
+  refusal.mutable_reply()->set_message(message);
+  std::string bytes;
+  wire::append_delimited(refusal, bytes);
+  socket.non_blocking(true, ec);
+  socket.write_some(asio::buffer(bytes), ec);
+  socket.shutdown(tcp::socket::shutdown_both, ec);
+  socket.close(ec);
+}
+
+std::size_t Server::session_count() const {
+  std::lock_guard lock(sessions_mutex_);
+  return static_cast<std::size_t>(std::count_if(sessions_.begin(), sessions_.end(),
+                                                [](const auto& s) { return !s.expired(); }));
 }
 
 void Server::do_receive() {

@@ -14,6 +14,15 @@
 //
 // The per-frame path reads ingest -> rig_channel -> session.
 //
+// Limits (ServerOptions, README "Security"): at most `max_connections` TCP connections;
+// when all are taken, the oldest one that has not said Hello is closed to make room, and
+// when all said Hello, the new one gets a RESOURCE_EXHAUSTED Reply and is closed (both
+// counted as connection_limit); an accept that fails (no
+// descriptor left) is retried after a backoff of 10 ms doubling to 1 s, its log line
+// rate-limited; the sessions enforce the per-connection limits (session.h). Without a
+// control token only loopback peers may send requests, and the daemon says so at start;
+// binding a non-loopback address without a token is warned about.
+//
 // Errors. Construction (binding the sockets, reading the state directory) throws;
 // afterwards nothing a peer sends throws: bad input is counted per `BadInput` reason and
 // logged at a rate limit, and a request that cannot be served is answered with a status
@@ -22,6 +31,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <filesystem>
 #include <functional>
 #include <memory>
 #include <mutex>
@@ -32,6 +42,7 @@
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/ip/udp.hpp>
 #include <boost/asio/signal_set.hpp>
+#include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
 
 #include "proto/facerelay.pb.h"
@@ -45,6 +56,7 @@
 #include "server/remap_stage.h"
 #include "server/rig_channel.h"
 #include "server/rig_registry.h"
+#include "server/session.h"
 
 namespace facerelay::server {
 
@@ -59,8 +71,11 @@ class Server {
   /// `options.state_directory` is set, reloads the registry and the actors' neutrals saved
   /// there (rigs that do not load are logged and skipped).
   /// \throw boost::system::system_error when an address does not parse or a port cannot
-  ///        be bound; facerelay::IoError when the state directory cannot be created.
-  Server(ServerOptions options, RemapStageFactory factory);
+  ///        be bound; facerelay::IoError when the state directory cannot be created or
+  ///        the control token file cannot be read (or is empty).
+  /// \param rig_file_check checks a rig file's header before it is copied from the rig
+  ///        directory (core_rig_file_check for core's rigs); empty: no header check.
+  Server(ServerOptions options, RemapStageFactory factory, RigFileCheck rig_file_check = {});
   ~Server();
   Server(const Server&) = delete;
   Server& operator=(const Server&) = delete;
@@ -81,6 +96,11 @@ class Server {
   /// The HTTP port of `GET /metrics`.
   std::uint16_t metrics_port() const { return metrics_port_; }
 
+  /// Bytes of incomplete messages and waiting requests over every connection now.
+  std::size_t buffered_bytes() const { return buffered_bytes_.load(); }
+  /// TCP sessions alive now.
+  std::size_t session_count() const;
+
   /// How many inputs were dropped for `reason` since the start.
   std::uint64_t bad_input_count(BadInput reason) const { return bad_input_.count(reason); }
 
@@ -100,12 +120,22 @@ class Server {
 
  private:
   void do_accept();
+  void refuse_connection(boost::asio::ip::tcp::socket socket, std::size_t open);
   void do_receive();
   void do_await_signal();
   std::vector<std::shared_ptr<Session>> live_sessions() const;
 
   ServerOptions options_;
   std::chrono::steady_clock::time_point start_time_;
+  SessionLimits limits_;
+  std::atomic<std::size_t> buffered_bytes_{0};
+  // Without a state directory: the private (0700) folder uploads are staged in, removed
+  // with the server (also when a later member's construction throws).
+  struct StagingFolder {
+    std::filesystem::path path;
+    ~StagingFolder();
+  };
+  StagingFolder staging_;
 
   BadInputCounters bad_input_;
   StageLatencies latencies_;
@@ -122,6 +152,8 @@ class Server {
   boost::asio::strand<boost::asio::io_context::executor_type> strand_;
   boost::asio::signal_set signals_;
   boost::asio::ip::tcp::acceptor acceptor_;
+  boost::asio::steady_timer accept_timer_;  // the backoff after a failed accept
+  std::chrono::milliseconds accept_backoff_{0};
   boost::asio::ip::udp::socket udp_socket_;
   boost::asio::ip::udp::endpoint udp_sender_;
   std::vector<char> udp_buffer_;

@@ -1,8 +1,11 @@
 #include "server/ingest.h"
 
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <utility>
+#include <vector>
 
 #include <spdlog/spdlog.h>
 
@@ -24,8 +27,79 @@ CheckedFrame refused(BadInput reason, std::string error) {
 
 }  // namespace
 
-Ingest::Ingest(BadInputCounters& bad_input, FrameSink sink)
-    : bad_input_(bad_input), sink_(std::move(sink)) {}
+Ingest::Ingest(BadInputCounters& bad_input, FrameSink sink, IngestOptions options)
+    : bad_input_(bad_input), sink_(std::move(sink)), options_(options) {}
+
+std::size_t Ingest::drop_implausible(MarkerSample& sample) const {
+  const Units units = *sample.description->units;
+  const double limit =
+      options_.max_marker_coordinate_m * unit_scale(Units::Metres, units);  // in the frame's unit
+  std::size_t dropped = 0;
+  const std::size_t count = sample.validity.size();
+  for (std::size_t i = 0; i < count; ++i) {
+    if (sample.validity[i] == 0) continue;
+    const float* p = &sample.positions[3 * i];
+    if (std::abs(p[0]) > limit || std::abs(p[1]) > limit || std::abs(p[2]) > limit) {
+      sample.validity[i] = 0;
+      ++dropped;
+    }
+  }
+  const std::shared_ptr<const MarkerSample> neutral =
+      options_.neutrals ? options_.neutrals->find(sample.description->source_id) : nullptr;
+  if (!neutral || !neutral->description->units) return dropped;
+
+  // The neutral's radius, in the frame's unit.
+  std::array<double, 3> centroid = {0.0, 0.0, 0.0};
+  std::size_t neutral_valid = 0;
+  for (std::size_t i = 0; i < neutral->validity.size(); ++i) {
+    if (neutral->validity[i] == 0) continue;
+    for (std::size_t a = 0; a < 3; ++a) centroid[a] += neutral->positions[3 * i + a];
+    ++neutral_valid;
+  }
+  if (neutral_valid == 0) return dropped;
+  for (double& c : centroid) c /= static_cast<double>(neutral_valid);
+  double radius = 0.0;
+  for (std::size_t i = 0; i < neutral->validity.size(); ++i) {
+    if (neutral->validity[i] == 0) continue;
+    double d2 = 0.0;
+    for (std::size_t a = 0; a < 3; ++a) {
+      const double d = neutral->positions[3 * i + a] - centroid[a];
+      d2 += d * d;
+    }
+    radius = std::max(radius, std::sqrt(d2));
+  }
+  radius = std::max(radius * unit_scale(*neutral->description->units, units),
+                    unit_scale(Units::Centimetres, units));
+  const double bound = options_.marker_range_factor * radius;
+
+  // The frame's median marker, per axis.
+  std::array<double, 3> median = {0.0, 0.0, 0.0};
+  std::vector<float> axis;
+  axis.reserve(count);
+  for (std::size_t a = 0; a < 3; ++a) {
+    axis.clear();
+    for (std::size_t i = 0; i < count; ++i) {
+      if (sample.validity[i] != 0) axis.push_back(sample.positions[3 * i + a]);
+    }
+    if (axis.empty()) return dropped;
+    const auto middle = axis.begin() + static_cast<std::ptrdiff_t>(axis.size() / 2);
+    std::nth_element(axis.begin(), middle, axis.end());
+    median[a] = *middle;
+  }
+  for (std::size_t i = 0; i < count; ++i) {
+    if (sample.validity[i] == 0) continue;
+    double d2 = 0.0;
+    for (std::size_t a = 0; a < 3; ++a) {
+      const double d = sample.positions[3 * i + a] - median[a];
+      d2 += d * d;
+    }
+    if (d2 > bound * bound) {
+      sample.validity[i] = 0;
+      ++dropped;
+    }
+  }
+  return dropped;
+}
 
 void Ingest::datagram(std::string_view bytes) {
   v1::Datagram datagram;
@@ -73,7 +147,13 @@ void Ingest::description(const v1::StreamDescription& description) {
                                  description.marker_names().end());
   published->units = wire::units_of(description.unit());
   std::lock_guard lock(mutex_);
-  Source& source = sources_[description.source_id()];
+  const auto [found, is_new] = sources_.try_emplace(description.source_id());
+  Source& source = found->second;
+  if (is_new) {
+    wire::SequenceTrackerOptions tracker;
+    tracker.max_jump = options_.max_sequence_jump;
+    source.tracker = wire::SequenceTracker(tracker);
+  }
   if (source.description && source.description->revision == published->revision &&
       source.description->marker_names == published->marker_names &&
       source.description->units == published->units) {
@@ -152,6 +232,7 @@ CheckedFrame Ingest::check(const v1::MarkerFrame& frame) const {
     if (!(std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2])))
       sample.validity[i] = 0;
   }
+  drop_implausible(sample);
   return result;
 }
 
@@ -169,7 +250,14 @@ void Ingest::frame(const v1::MarkerFrame& frame) {
       sample.validity[i] = 0;
       ++non_finite;
     }
-    if (sample.validity[i] == 0) ++source.markers_invalid;
+  }
+  const std::size_t implausible = drop_implausible(sample);
+  for (const std::uint8_t valid : sample.validity) source.markers_invalid += valid == 0;
+  if (implausible > 0) {
+    bad_input_.report(BadInput::kImplausibleMarkers,
+                      "source " + std::to_string(frame.source_id()) + ": frame " +
+                          std::to_string(frame.sequence()) + " has " + std::to_string(implausible) +
+                          " valid marker(s) outside the plausible range");
   }
   if (non_finite > 0) {
     bad_input_.report(BadInput::kNanPositions,
@@ -178,7 +266,15 @@ void Ingest::frame(const v1::MarkerFrame& frame) {
                           " valid marker(s) with NaN or infinite coordinates");
   }
   ++source.frames_received;
-  if (!source.tracker.observe(frame.sequence()).is_newest()) {
+  const wire::SequenceEvent event = source.tracker.observe(frame.sequence());
+  if (event.kind == wire::SequenceClass::kJump) {
+    return bad_input_.report(BadInput::kSequenceJump,
+                             "source " + std::to_string(frame.source_id()) + ": frame " +
+                                 std::to_string(frame.sequence()) + " jumps more than " +
+                                 std::to_string(options_.max_sequence_jump) + " from " +
+                                 std::to_string(source.tracker.highest()) + "; dropped");
+  }
+  if (!event.is_newest()) {
     return bad_input_.report(BadInput::kStaleFrame, "source " + std::to_string(frame.source_id()) +
                                                         ": frame " +
                                                         std::to_string(frame.sequence()) +

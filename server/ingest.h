@@ -10,6 +10,17 @@
 // A description with LENGTH_UNIT_UNSPECIFIED is kept, but its frames are refused
 // (BadInput::kUnspecifiedUnit): a stream of unknown scale would be remapped wrong.
 //
+// Plausibility: a valid marker with a non-finite coordinate, a coordinate beyond
+// `max_marker_coordinate_m` metres, or (once the actor is calibrated) further than
+// `marker_range_factor` times the neutral's radius from the frame's median marker (the
+// per-axis median of the valid markers, which a few absurd markers cannot move) is used
+// as invalid, and counted (nan_positions, implausible_markers). The neutral's radius is
+// the largest distance of its valid markers from their centroid (at least 1 cm).
+//
+// Sequence: each source's SequenceTracker drops a frame whose sequence jumps further
+// than `max_sequence_jump` without moving its highest (sequence_jump), so one spoofed
+// frame cannot make the real ones stale.
+//
 // Thread-safe. One lock guards the sources and the reassembler; the sink is called under
 // it, so every rig sees one source's frames in arrival order across the UDP socket and
 // the TCP sessions. The sink must not block (the daemon's posts to the rigs' strands).
@@ -25,6 +36,7 @@
 #include "proto/facerelay.pb.h"
 #include "proto/wire/fragmentation.h"
 #include "proto/wire/sequence_tracker.h"
+#include "server/actor_neutrals.h"
 #include "server/bad_input.h"
 #include "server/marker_sample.h"
 #include "server/metrics.h"
@@ -38,11 +50,20 @@ struct CheckedFrame {
   std::string error;                     ///< with a null sample: the cause, for a human
 };
 
+/// The limits of Ingest, from ServerOptions (options.h documents each).
+struct IngestOptions {
+  /// The actors' neutrals, for the plausible range; null: the absolute bound only.
+  const ActorNeutrals* neutrals = nullptr;
+  std::uint32_t marker_range_factor = 10;
+  std::uint32_t max_marker_coordinate_m = 1000;
+  std::uint64_t max_sequence_jump = 65536;
+};
+
 class Ingest {
  public:
   using FrameSink = std::function<void(const std::shared_ptr<const MarkerSample>&)>;
 
-  Ingest(BadInputCounters& bad_input, FrameSink sink);
+  Ingest(BadInputCounters& bad_input, FrameSink sink, IngestOptions options = {});
 
   /// One UDP datagram: a `Datagram` (a description, a frame or a fragment).
   void datagram(std::string_view bytes);
@@ -74,8 +95,12 @@ class Ingest {
 
   CheckedFrame checked(const v1::MarkerFrame& frame) const;  // under mutex_
 
+  // Marks the implausible valid markers of `sample` invalid; returns how many.
+  std::size_t drop_implausible(MarkerSample& sample) const;
+
   BadInputCounters& bad_input_;
   FrameSink sink_;
+  IngestOptions options_;
   mutable std::mutex mutex_;
   std::map<std::uint32_t, Source> sources_;
   wire::Reassembler reassembler_;

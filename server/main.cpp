@@ -39,7 +39,8 @@ int main(int argc, char* argv[]) {
     }
     const facerelay::server::ServerOptions& options = command_line.options;
     spdlog::set_level(spdlog::level::from_str(options.log_level));
-    facerelay::server::Server server(options, facerelay::server::core_remap_stage_factory());
+    facerelay::server::Server server(options, facerelay::server::core_remap_stage_factory(),
+                                     facerelay::server::core_rig_file_check);
     server.run([&server] {
       std::printf("facerelayd listening udp=%u tcp=%u metrics=%u\n",
                   static_cast<unsigned>(server.udp_port()),

@@ -1,5 +1,7 @@
 #include "server/metrics_endpoint.h"
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <optional>
 #include <utility>
@@ -41,6 +43,13 @@ class MetricsEndpoint::Session : public std::enable_shared_from_this<Session> {
     asio::post(stream_.get_executor(), [self = shared_from_this()] { self->close(); });
   }
 
+  /// True while the connection waits for a request (not while it answers one). Thread-safe.
+  bool is_waiting() const { return is_waiting_.load(); }
+  std::chrono::steady_clock::time_point waiting_since() const {
+    return std::chrono::steady_clock::time_point(
+        std::chrono::steady_clock::duration(waiting_since_.load()));
+  }
+
  private:
   void do_read() {
     if (is_closed_) return;
@@ -48,12 +57,15 @@ class MetricsEndpoint::Session : public std::enable_shared_from_this<Session> {
     parser_->body_limit(kBodyLimit);
     parser_->header_limit(kHeaderLimit);
     stream_.expires_after(kIdleTimeout);
+    waiting_since_.store(std::chrono::steady_clock::now().time_since_epoch().count());
+    is_waiting_.store(true);
     http::async_read(
         stream_, buffer_, *parser_,
         [self = shared_from_this()](error_code ec, std::size_t) { self->on_read(ec); });
   }
 
   void on_read(error_code ec) {
+    is_waiting_.store(false);
     if (ec == http::error::end_of_stream || ec == beast::error::timeout ||
         ec == asio::error::operation_aborted || ec == asio::error::connection_reset) {
       return close();
@@ -118,11 +130,18 @@ class MetricsEndpoint::Session : public std::enable_shared_from_this<Session> {
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
   bool is_closed_ = false;
+  std::atomic<bool> is_waiting_{false};
+  std::atomic<std::chrono::steady_clock::rep> waiting_since_{0};
 };
 
 MetricsEndpoint::MetricsEndpoint(asio::io_context& io, const tcp::endpoint& endpoint,
-                                 std::function<std::string()> render)
-    : io_(io), strand_(asio::make_strand(io)), acceptor_(strand_), render_(std::move(render)) {
+                                 std::function<std::string()> render, BadInputCounters* bad_input)
+    : io_(io),
+      strand_(asio::make_strand(io)),
+      acceptor_(strand_),
+      accept_timer_(strand_),
+      render_(std::move(render)),
+      bad_input_(bad_input) {
   acceptor_.open(endpoint.protocol());
   acceptor_.set_option(tcp::acceptor::reuse_address(true));
   acceptor_.bind(endpoint);
@@ -144,6 +163,7 @@ void MetricsEndpoint::stop() {
     is_stopping_ = true;
     error_code ignored;
     acceptor_.close(ignored);
+    accept_timer_.cancel();
     std::vector<std::shared_ptr<Session>> sessions;
     {
       std::lock_guard lock(sessions_mutex_);
@@ -162,24 +182,61 @@ void MetricsEndpoint::do_accept() {
       asio::bind_executor(strand_, [this](error_code ec, tcp::socket socket) {
         if (ec == asio::error::operation_aborted || is_stopping_) return;
         if (ec) {
-          spdlog::warn("metrics: accept: {}", ec.message());
-          return do_accept();
+          accept_backoff_ = std::clamp(2 * accept_backoff_, std::chrono::milliseconds(10),
+                                       std::chrono::milliseconds(1000));
+          const std::string detail = "metrics: accept: " + ec.message() + "; retrying in " +
+                                     std::to_string(accept_backoff_.count()) + " ms";
+          if (bad_input_) {
+            bad_input_->report(BadInput::kAcceptError, detail);
+          }
+          accept_timer_.expires_after(accept_backoff_);
+          accept_timer_.async_wait([this](error_code timer_error) {
+            if (!timer_error && !is_stopping_) do_accept();
+          });
+          return;
         }
-        std::shared_ptr<Session> session;
+        accept_backoff_ = std::chrono::milliseconds(0);
+        std::shared_ptr<Session> evicted;
+        bool is_full = false;
+        auto session = std::make_shared<Session>(std::move(socket), render_);
         {
           std::lock_guard lock(sessions_mutex_);
           std::erase_if(sessions_, [](const std::weak_ptr<Session>& s) { return s.expired(); });
-          if (sessions_.size() < kMaxConnections) {
-            session = std::make_shared<Session>(std::move(socket), render_);
-            sessions_.push_back(session);
+          if (sessions_.size() >= kMaxConnections) {
+            // The oldest connection waiting for a request makes room.
+            auto oldest = sessions_.end();
+            std::shared_ptr<Session> candidate;
+            for (auto it = sessions_.begin(); it != sessions_.end(); ++it) {
+              auto live = it->lock();
+              if (!live || !live->is_waiting()) continue;
+              if (!candidate || live->waiting_since() < candidate->waiting_since()) {
+                candidate = std::move(live);
+                oldest = it;
+              }
+            }
+            if (candidate) {
+              evicted = std::move(candidate);
+              sessions_.erase(oldest);
+            } else {
+              is_full = true;
+            }
+          }
+          if (!is_full) sessions_.push_back(session);
+        }
+        if (evicted) {
+          evicted->stop();
+          if (bad_input_) {
+            bad_input_->report(BadInput::kMetricsEvicted,
+                               "metrics: " + std::to_string(kMaxConnections) +
+                                   " connections open, the oldest idle one closed");
           }
         }
-        if (session) {
-          session->start();
+        if (is_full) {
+          spdlog::warn("metrics: {} connections open and answering, refusing another",
+                       kMaxConnections);
+          session.reset();  // closes the socket
         } else {
-          spdlog::warn("metrics: {} connections open, refusing another", kMaxConnections);
-          error_code ignored;
-          socket.close(ignored);
+          session->start();
         }
         do_accept();
       }));

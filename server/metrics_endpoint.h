@@ -3,9 +3,13 @@
 // (format 0.0.4) that a render function returns; any other path is 404, another method
 // 405, a request that does not parse (or has a body over 4 KiB, or headers over 8 KiB)
 // 400. Boost.Beast on the daemon's io_context, callbacks on strands like the rest of
-// server/; at most `kMaxConnections` connections at once (more are closed on accept),
-// each closed after 10 s without a complete request.
+// server/; at most `kMaxConnections` connections at once, each closed after 10 s without
+// a complete request. When all are taken, the oldest connection waiting for a request is
+// closed to let the new one in (counted as metrics_evicted), so idle connections cannot
+// keep a scrape out; a connection that is answering is never evicted. A failed accept (no
+// descriptor left) is retried after a backoff of 10 ms doubling to 1 s.
 
+#include <chrono>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -16,7 +20,10 @@
 
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
+
+#include "server/bad_input.h"
 
 namespace facerelay::server {
 
@@ -25,10 +32,11 @@ class MetricsEndpoint {
   static constexpr std::size_t kMaxConnections = 16;
 
   /// Binds and listens on `endpoint` (port 0: ephemeral). `render` is called on one of
-  /// the io_context's threads per scrape and must be thread-safe.
+  /// the io_context's threads per scrape and must be thread-safe. `bad_input` (may be
+  /// null) counts evictions and accept errors.
   /// \throw boost::system::system_error when the endpoint cannot be bound.
   MetricsEndpoint(boost::asio::io_context& io, const boost::asio::ip::tcp::endpoint& endpoint,
-                  std::function<std::string()> render);
+                  std::function<std::string()> render, BadInputCounters* bad_input = nullptr);
   ~MetricsEndpoint();
   MetricsEndpoint(const MetricsEndpoint&) = delete;
   MetricsEndpoint& operator=(const MetricsEndpoint&) = delete;
@@ -47,7 +55,10 @@ class MetricsEndpoint {
   boost::asio::io_context& io_;
   boost::asio::strand<boost::asio::io_context::executor_type> strand_;
   boost::asio::ip::tcp::acceptor acceptor_;
+  boost::asio::steady_timer accept_timer_;
+  std::chrono::milliseconds accept_backoff_{0};  // on strand_
   std::function<std::string()> render_;
+  BadInputCounters* bad_input_;
   std::uint16_t port_ = 0;
   bool is_stopping_ = false;  // on strand_
 

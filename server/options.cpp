@@ -75,6 +75,61 @@ const std::vector<Field>& fields() {
        [](const std::string& v, const std::string& where, ServerOptions& o) {
          o.subscriber_queue_depth = parse_unsigned(v, 1, 4096, where);
        }},
+      {"max_connections", "TCP connections at once; more are refused (256)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.max_connections = parse_unsigned(v, 1, 1u << 20, where);
+       }},
+      {"max_message_size", "largest envelope but a rig upload, bytes (1048576)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.max_message_size = parse_unsigned(v, 1024, 1u << 30, where);
+       }},
+      {"max_upload_size", "largest register_rig upload envelope, bytes (67108864)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.max_upload_size = parse_unsigned(v, 1024, 1u << 30, where);
+       }},
+      {"max_buffered_bytes", "incomplete-message bytes over all connections (268435456)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.max_buffered_bytes = parse_unsigned(v, 1024, std::uint64_t{1} << 40, where);
+       }},
+      {"max_reply_bytes", "reply bytes queued per connection before it is closed (16777216)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.max_reply_bytes = parse_unsigned(v, 1024, std::uint64_t{1} << 40, where);
+       }},
+      {"handshake_timeout_ms", "ms to send Hello (5000)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.handshake_timeout = std::chrono::milliseconds(parse_unsigned(v, 10, 86400000, where));
+       }},
+      {"message_timeout_ms", "ms for a started message to complete (30000)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.message_timeout = std::chrono::milliseconds(parse_unsigned(v, 10, 86400000, where));
+       }},
+      {"idle_timeout_ms", "ms a silent non-subscriber connection is kept (120000)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.idle_timeout = std::chrono::milliseconds(parse_unsigned(v, 10, 86400000, where));
+       }},
+      {"control_token_file", "file with the control token (empty: control from loopback only)",
+       [](const std::string& v, const std::string&, ServerOptions& o) {
+         o.control_token_file = v;
+       }},
+      {"rig_directory", "the folder register_rig may read rig_path from (empty: none)",
+       [](const std::string& v, const std::string&, ServerOptions& o) { o.rig_directory = v; }},
+      {"max_rig_file_size", "largest rig file read from the rig directory, bytes (268435456)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.max_rig_file_size = parse_unsigned(v, 16, std::uint64_t{1} << 40, where);
+       }},
+      {"marker_range_factor", "neutral radii a marker may lie from the frame's median (10)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.marker_range_factor = static_cast<std::uint32_t>(parse_unsigned(v, 1, 1000000, where));
+       }},
+      {"max_marker_coordinate_m", "largest plausible marker coordinate, metres (1000)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.max_marker_coordinate_m =
+             static_cast<std::uint32_t>(parse_unsigned(v, 1, 1000000000, where));
+       }},
+      {"max_sequence_jump", "sequence distance beyond which a frame is a jump (65536)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.max_sequence_jump = parse_unsigned(v, 64, std::uint64_t{1} << 62, where);
+       }},
       {"log_level", "trace, debug, info, warning, error, critical or off (default info)",
        [](const std::string& v, const std::string& where, ServerOptions& o) {
          static const char* const levels[] = {"trace", "debug",    "info", "warning",

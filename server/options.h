@@ -2,6 +2,7 @@
 // The daemon's configuration: one plain struct with its defaults, read from a
 // `key = value` file and from command-line flags (flags win over the file).
 
+#include <chrono>
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
@@ -51,6 +52,71 @@ struct ServerOptions {
   /// spdlog level: trace, debug, info, warning, error, critical, off. Key `log_level`,
   /// flag `--log-level`. Default info.
   std::string log_level = "info";
+
+  // Limits on what the network can make the daemon hold (README, "Security"). Every
+  // refusal is counted by reason in facerelay_drops_total (bad_input.h).
+
+  /// TCP connections open at once on the envelope port. One more closes the oldest
+  /// connection that has not said Hello yet, or, when every one has, is answered with a
+  /// Reply (request id 0, RESOURCE_EXHAUSTED) and closed (reason connection_limit). Key
+  /// `max_connections`, flag `--max-connections`. Default 256: keep it below the
+  /// descriptor limit (`ulimit -n`), which the daemon checks at start.
+  std::size_t max_connections = 256;
+  /// Largest envelope, bytes, other than a register_rig upload: a longer length prefix
+  /// closes the connection (reason message_too_large). Key `max_message_size`, flag
+  /// `--max-message-size`. Default 1 MiB.
+  std::size_t max_message_size = 1u << 20;
+  /// Largest register_rig upload envelope, bytes, accepted only on a connection allowed
+  /// to control (see `control_token_file`) whose message starts as an upload. Key
+  /// `max_upload_size`, flag `--max-upload-size`. Default 64 MiB.
+  std::size_t max_upload_size = 64u << 20;
+  /// Bytes of incomplete messages and of requests waiting to be served, summed over
+  /// every connection; the connection whose bytes pass it is closed (reason
+  /// buffer_budget). Key `max_buffered_bytes`, flag `--max-buffered-bytes`. Default 256 MiB.
+  std::size_t max_buffered_bytes = 256u << 20;
+  /// Reply bytes queued for one connection (a client that sends requests but does not
+  /// read); past it the connection is closed (reason reply_backlog). Key
+  /// `max_reply_bytes`, flag `--max-reply-bytes`. Default 16 MiB.
+  std::size_t max_reply_bytes = 16u << 20;
+  /// A connection must send its Hello within this (reason handshake_timeout). Key
+  /// `handshake_timeout_ms`, flag `--handshake-timeout-ms`. Default 5000.
+  std::chrono::milliseconds handshake_timeout{5000};
+  /// A message whose first byte arrived must be complete within this (reason
+  /// message_timeout). Key `message_timeout_ms`, flag `--message-timeout-ms`. Default 30000.
+  std::chrono::milliseconds message_timeout{30000};
+  /// A connection that is no subscriber, has no request running and sent nothing for
+  /// this long is closed (reason idle_timeout). Key `idle_timeout_ms`, flag
+  /// `--idle-timeout-ms`. Default 120000.
+  std::chrono::milliseconds idle_timeout{120000};
+  /// A file holding the control token (surrounding whitespace ignored). With it, only a
+  /// connection whose Hello carries the token (`Hello.control_token`) may send requests;
+  /// without it, only connections from a loopback address may (others: reason
+  /// unauthorized, PERMISSION_DENIED). Key `control_token_file`, flag
+  /// `--control-token-file`. Default: empty (loopback only).
+  std::filesystem::path control_token_file;
+  /// The only folder `register_rig` reads a `rig_path` from: the path is resolved against
+  /// it, canonicalised (symlinks followed), and must stay inside it. Key `rig_directory`,
+  /// flag `--rig-directory`. Default: empty, which refuses every rig_path (upload the
+  /// rig instead).
+  std::filesystem::path rig_directory;
+  /// Largest rig file read from `rig_directory`, bytes (reason rig_path_refused). Key
+  /// `max_rig_file_size`, flag `--max-rig-file-size`. Default 256 MiB.
+  std::size_t max_rig_file_size = 256u << 20;
+  /// A valid marker further than this many times the neutral's radius (the largest
+  /// distance of a neutral marker from the neutral's centroid) from the frame's median
+  /// marker is implausible: used as invalid, like NaN, and counted (reason
+  /// implausible_markers). Key `marker_range_factor`, flag `--marker-range-factor`.
+  /// Default 10. Before the actor is calibrated only the absolute bound below applies.
+  std::uint32_t marker_range_factor = 10;
+  /// A valid marker with a coordinate beyond this many metres (in any unit) is
+  /// implausible likewise, calibrated or not. Key `max_marker_coordinate_m`, flag
+  /// `--max-marker-coordinate-m`. Default 1000.
+  std::uint32_t max_marker_coordinate_m = 1000;
+  /// A marker frame whose sequence is further than this from the source's highest is
+  /// dropped without moving it, unless the next frame continues it (a restart there):
+  /// SequenceTrackerOptions::max_jump (reason sequence_jump). Key `max_sequence_jump`,
+  /// flag `--max-sequence-jump`. Default 65536.
+  std::uint64_t max_sequence_jump = 65536;
 
   /// The defaults above, with `worker_threads` resolved to the hardware's.
   static ServerOptions defaults();

@@ -5,8 +5,10 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
+#include <set>
 #include <span>
 #include <sstream>
+#include <string>
 #include <system_error>
 
 #include <spdlog/spdlog.h>
@@ -25,6 +27,7 @@ constexpr std::uint32_t kVersion = 1;
 constexpr std::size_t kHeaderSize = 16;
 constexpr std::string_view kTempSuffix = ".tmp";  // AtomicFile's temporary files
 constexpr std::string_view kRecordSuffix = ".record";
+constexpr std::string_view kRigSuffix = ".rig";
 constexpr std::string_view kHeaderName = "registry.header";
 
 std::string system_reason() { return std::strerror(errno); }
@@ -228,6 +231,20 @@ StoredRegistry RegistryStore::load() const {
     registry.next_rig_id = std::max(registry.next_rig_id, record.rig_id() + 1);
     registry.rigs.push_back(std::move(record));
   }
+  // Rig files without a record file (a registration killed between storing the file and
+  // saving its record) belong to nothing: removed. One whose record is corrupt stays,
+  // for whoever repairs the record.
+  std::set<std::string> recorded;
+  for (const fs::path& path : records) recorded.insert(path.stem().string());
+  for (fs::directory_iterator it(rigs_directory_, ec), end; !ec && it != end; it.increment(ec)) {
+    const fs::path& path = it->path();
+    if (path.extension() != kRigSuffix || recorded.count(path.stem().string()) != 0) continue;
+    spdlog::warn("state directory: removing 'rigs/{}', a rig file without a record",
+                 path.filename().string());
+    std::error_code ignored;
+    fs::remove(path, ignored);
+  }
+
   std::sort(registry.rigs.begin(), registry.rigs.end(),
             [](const auto& a, const auto& b) { return a.rig_id() < b.rig_id(); });
   return registry;

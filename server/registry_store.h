@@ -85,7 +85,8 @@ class RegistryStore {
   /// Reads the registry. Never throws for a bad file: a record that is unreadable,
   /// truncated, corrupt, names another id than its file name, or whose rig file is
   /// missing is logged with spdlog::error (file and reason), listed in `skipped` and left
-  /// out; stray temporary files are removed.
+  /// out; stray temporary files are removed, and so is a `rigs/<id>.rig` without a
+  /// `rigs/<id>.record` (left by a registration killed before its record was saved).
   StoredRegistry load() const;
 
  private:

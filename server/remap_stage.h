@@ -11,6 +11,7 @@
 #include <memory>
 #include <span>
 #include <string>
+#include <string_view>
 
 #include "core/units.h"
 
@@ -74,5 +75,13 @@ class RemapStage {
 ///        message naming the file when it cannot be loaded.
 using RemapStageFactory =
     std::function<std::unique_ptr<RemapStage>(const std::filesystem::path& path)>;
+
+/// Bytes of a rig file's start that a `RigFileCheck` gets.
+inline constexpr std::size_t kRigFileCheckSize = 16;
+
+/// Checks the first kRigFileCheckSize bytes of a rig file (fewer for a shorter file)
+/// before the daemon copies it from the rig directory: empty when they may start a rig
+/// file of the factory's format, else why not, without quoting the bytes.
+using RigFileCheck = std::function<std::string(std::string_view head)>;
 
 }  // namespace facerelay::server

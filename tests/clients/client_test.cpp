@@ -126,6 +126,7 @@ class ClientTest : public ::testing::Test {
     options.metrics_port = 0;
     options.worker_threads = 2;
     options.subscriber_queue_depth = 8;
+    options.rig_directory = rig_path_.parent_path();
     server_ = std::make_unique<server::Server>(options, test::load_test_rig);
     stopped_ = std::async(std::launch::async, [s = server_.get()] { s->run(); });
   }

@@ -329,7 +329,9 @@ class ReplayTest : public ::testing::Test {
                                      "--tcp-port",
                                      "0",
                                      "--metrics-port",
-                                     "0"};
+                                     "0",
+                                     "--rig-directory",
+                                     dir_.string()};
     if (!state.empty()) argv.insert(argv.end(), {"--state-directory", state.string()});
     daemon_ = std::make_unique<Child>(argv, dir_ / (name + ".out"), dir_ / (name + ".err"));
     const std::regex listening(R"(facerelayd listening udp=(\d+) tcp=(\d+) metrics=(\d+))");

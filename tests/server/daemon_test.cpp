@@ -236,6 +236,7 @@ class ServerTest : public ::testing::Test {
     options.metrics_port = 0;
     options.worker_threads = 2;
     options.subscriber_queue_depth = 8;
+    options.rig_directory = rig_path_.parent_path();
     server_ = std::make_unique<Server>(options, facerelay::test::load_test_rig);
     ASSERT_NE(server_->tcp_port(), 0);
     ASSERT_NE(server_->udp_port(), 0);
@@ -1141,6 +1142,7 @@ class RunningServer {
     options.metrics_port = 0;
     options.worker_threads = 2;
     options.state_directory = state_directory;
+    options.rig_directory = facerelay::test::scratch_dir("facerelay_daemon_test");
     server_ = std::make_unique<Server>(options, facerelay::test::load_test_rig);
     stopped_ = std::async(std::launch::async, [s = server_.get()] { s->run(); });
   }
