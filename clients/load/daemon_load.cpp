@@ -217,14 +217,11 @@ void DaemonLoad::stream(const StreamPlan& plan, RunTally& tally) {
 
 std::vector<FloorFrame> DaemonLoad::probe(const std::atomic<bool>& interrupted) {
   client::Client subscriber(connect_options(options_.control, "facerelay-load probe"));
-  std::vector<std::uint32_t> ids;
-  for (const LoadRig& r : rigs_) ids.push_back(r.id);
-  subscriber.subscribe(ids, options_.encoding);
   std::atomic<bool> stop{false};
   StreamPlan plan;
   plan.is_paced = true;
   plan.rate_hz = options_.is_as_fast_as_possible ? 120.0 : options_.rate_hz;
-  plan.window = RunWindow::starting_now(0.0, 10.0);
+  plan.window = RunWindow::starting_now(0.0, 3600.0);
   plan.stop = &stop;
   RunTally ignored;
   std::exception_ptr error;
@@ -235,18 +232,29 @@ std::vector<FloorFrame> DaemonLoad::probe(const std::atomic<bool>& interrupted) 
       error = std::current_exception();
     }
   });
-  std::map<std::uint32_t, FloorFrame> got;
+  // One rig at a time: a subscription of many rigs can lose a rig's frames to a full
+  // queue again and again (fanout32), one of a single rig does not.
+  std::vector<FloorFrame> frames;
   const Clock::time_point settled = Clock::now() + std::chrono::milliseconds(500);
   client::ReceivedFrame received;
   try {
-    while (got.size() < rigs_.size() && Clock::now() < plan.window.count_until &&
-           !interrupted.load()) {
-      if (!subscriber.receive_frame(received, std::chrono::milliseconds(100))) continue;
-      if (Clock::now() < settled) continue;
-      const std::uint32_t id = received.message.rig_id();
-      if (got.count(id) || std::find(ids.begin(), ids.end(), id) == ids.end()) continue;
-      const std::span<const float> rest = subscriber.rest_pose(id);
-      got[id] = {received.message, std::vector<float>(rest.begin(), rest.end())};
+    for (const LoadRig& r : rigs_) {
+      const std::uint32_t id[] = {r.id};
+      subscriber.subscribe(id, options_.encoding);
+      const Clock::time_point deadline = std::max(settled, Clock::now()) + std::chrono::seconds(5);
+      bool has_frame = false;
+      while (!has_frame && Clock::now() < deadline && !interrupted.load()) {
+        if (!subscriber.receive_frame(received, std::chrono::milliseconds(100))) continue;
+        if (Clock::now() < settled || received.message.rig_id() != r.id) continue;
+        const std::span<const float> rest = subscriber.rest_pose(r.id);
+        frames.push_back({received.message, std::vector<float>(rest.begin(), rest.end())});
+        has_frame = true;
+      }
+      subscriber.unsubscribe(id);
+      if (!has_frame && !interrupted.load()) {
+        throw client::TimeoutError("facerelay-load: rig " + std::to_string(r.id) + " '" + r.name +
+                                   "' sent no frame within 5 s of streaming (is it calibrated?)");
+      }
     }
   } catch (...) {
     stop = true;
@@ -256,15 +264,8 @@ std::vector<FloorFrame> DaemonLoad::probe(const std::atomic<bool>& interrupted) 
   stop = true;
   source.join();
   if (error) std::rethrow_exception(error);
-  std::vector<FloorFrame> frames;
-  for (const LoadRig& r : rigs_) {
-    const auto it = got.find(r.id);
-    if (it == got.end()) {
-      throw client::TimeoutError("facerelay-load: rig " + std::to_string(r.id) + " '" + r.name +
-                                 "' sent no frame within 10 s of streaming (is it calibrated?)");
-    }
-    frames.push_back(std::move(it->second));
-  }
+  if (frames.size() < rigs_.size())
+    throw client::ClientError("facerelay-load: interrupted while probing the rigs' frames");
   return frames;
 }
 

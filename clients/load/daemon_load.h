@@ -45,10 +45,11 @@ class DaemonLoad {
 
   const std::vector<LoadRig>& rigs() const { return rigs_; }
 
-  /// Streams at the options' rate (120 Hz as fast as possible) on a subscriber of
-  /// every rig until each rig has sent a frame after half a second of streaming, and
-  /// returns those frames with their subscription's rest poses: what the floor sends.
-  /// \throw client::TimeoutError when a rig sends nothing within 10 s.
+  /// Streams at the options' rate (120 Hz as fast as possible) and subscribes to one
+  /// rig after the other until it sends a frame (after half a second of streaming),
+  /// returning those frames with their subscription's rest poses: what the floor sends.
+  /// \throw client::TimeoutError when a rig sends nothing within 5 s;
+  ///        client::ClientError when `interrupted` is set meanwhile.
   std::vector<FloorFrame> probe(const std::atomic<bool>& interrupted);
 
   /// One measured run (`index` names its subscribers: "facerelay-load run INDEX sub J").
