@@ -104,6 +104,7 @@ void print_run(const char* kind, std::size_t k, const LoadOptions& options,
   std::printf(", %.1f MB/s, tool CPU %.0f %%", megabytes_per_second(run.total_bytes(), run.seconds),
               run.tool_cpu_percent);
   if (run.daemon_cpu_percent) std::printf(", daemon CPU %.0f %%", *run.daemon_cpu_percent);
+  if (run.load_average) std::printf(", load average %.1f", *run.load_average);
   if (is_daemon) {
     std::printf(", daemon queue drops %llu (GetStats)",
                 static_cast<unsigned long long>(sum(run.queue_drops)));
@@ -114,6 +115,11 @@ void print_run(const char* kind, std::size_t k, const LoadOptions& options,
     std::printf(", sender drops %llu", static_cast<unsigned long long>(run.sender_drops));
   }
   std::printf("\n");
+  if (!is_daemon && (run.sender_drops > 0 || run.total_missing() > 0)) {
+    std::printf(
+        "   the floor itself did not keep up (frames dropped or missed): ratios to it understate "
+        "the daemon's cost\n");
+  }
   // The worst rig (highest p99) always; every rig unless --quiet.
   std::size_t worst = 0;
   for (std::size_t i = 0; i < lat.size(); ++i) {
@@ -147,6 +153,7 @@ json run_json(const char* kind, std::size_t k, const std::vector<LoadRig>& rigs,
   j["late_mean_ms"] = run.mean_late_ms;
   j["late_max_ms"] = run.max_late_ms;
   j["tool_cpu_percent"] = run.tool_cpu_percent;
+  if (run.load_average) j["load_average"] = *run.load_average;
   if (run.daemon_cpu_percent) j["daemon_cpu_percent"] = *run.daemon_cpu_percent;
   j["mb_per_s"] = megabytes_per_second(run.total_bytes(), run.seconds);
   j["missing"] = run.total_missing();

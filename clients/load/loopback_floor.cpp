@@ -413,6 +413,7 @@ RunTally loopback_floor(std::span<const FloorFrame> frames, const FloorOptions& 
     if (r.error) std::rethrow_exception(r.error);
   }
   tally.tool_cpu_percent = cpu.tool_cpu_percent;
+  tally.load_average = cpu.load_average;
   tally.daemon_cpu_percent = cpu.daemon_cpu_percent;
   tally.rigs.resize(frames.size());
   for (const Receiver& r : receivers) {

@@ -52,6 +52,21 @@ double cpu_percent(const ProcessCpu& before, const ProcessCpu& after, double sec
   return 100.0 * used_s / seconds;
 }
 
+std::optional<double> parse_load_average(std::string_view text) {
+  const std::string_view first = text.substr(0, text.find_first_of(" \n"));
+  double value = 0.0;
+  const auto [ptr, ec] = std::from_chars(first.data(), first.data() + first.size(), value);
+  if (first.empty() || ec != std::errc() || ptr != first.data() + first.size()) return std::nullopt;
+  return value;
+}
+
+std::optional<double> read_load_average() {
+  std::ifstream in("/proc/loadavg");
+  if (!in) return std::nullopt;
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  return parse_load_average(text);
+}
+
 long clock_ticks_per_second() {
   const long ticks = ::sysconf(_SC_CLK_TCK);
   return ticks > 0 ? ticks : 100;

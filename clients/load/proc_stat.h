@@ -30,6 +30,14 @@ std::optional<ProcessCpu> read_process_cpu(int pid);
 double cpu_percent(const ProcessCpu& before, const ProcessCpu& after, double seconds,
                    long ticks_per_second);
 
+/// The 1-minute load average, the first field of /proc/loadavg ("0.52 0.58 0.59 1/467
+/// 12345"): how busy the shared machine was around a run.
+/// \return empty when the text does not start with a number.
+std::optional<double> parse_load_average(std::string_view text);
+
+/// Reads /proc/loadavg. \return empty when it cannot be read or parsed.
+std::optional<double> read_load_average();
+
 /// sysconf(_SC_CLK_TCK): clock ticks per second (100 on Linux); 100 when unknown.
 long clock_ticks_per_second();
 

@@ -118,6 +118,7 @@ void measure_cpu(const RunWindow& window, std::optional<int> daemon_pid,
   sleep_until(window.count_until, interrupted);
   const double seconds = std::chrono::duration<double>(Clock::now() - from).count();
   const long ticks = clock_ticks_per_second();
+  tally.load_average = read_load_average();
   if (const std::optional<ProcessCpu> after = read_process_cpu(0); self_before && after)
     tally.tool_cpu_percent = cpu_percent(*self_before, *after, seconds, ticks);
   if (daemon_pid) {

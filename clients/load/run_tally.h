@@ -61,6 +61,9 @@ struct RunTally {
   double max_late_ms = 0.0;    ///< and maximum
   std::optional<double> daemon_cpu_percent;  ///< with --daemon-pid: 100 = one core
   double tool_cpu_percent = 0.0;             ///< this process, every thread
+  /// The machine's 1-minute load average at the window's end (/proc/loadavg): other
+  /// work on this shared machine moves both the floor and the daemon.
+  std::optional<double> load_average;
   /// Daemon runs: frames the daemon dropped for each subscriber connection because its
   /// queue was full (GetStats' SubscriberStats.frames_dropped); empty for the floor.
   std::vector<std::uint64_t> queue_drops;
@@ -103,7 +106,8 @@ std::vector<RigTally> receive_frames(client::Client& subscriber, const ReceiveOp
 
 /// CPU shares over a run's counted window: sleeps until `window.count_from`, reads the
 /// CPU time of this process and of `daemon_pid`, sleeps until `window.count_until`
-/// (returning early when `interrupted` is set) and reads them again into `tally`.
+/// (returning early when `interrupted` is set) and reads them again into `tally`, with
+/// the machine's load average.
 void measure_cpu(const RunWindow& window, std::optional<int> daemon_pid,
                  const std::atomic<bool>& interrupted, RunTally& tally);
 

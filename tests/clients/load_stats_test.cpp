@@ -133,6 +133,14 @@ TEST(ProcStat, ReadsThisProcess) {
   EXPECT_GT(clock_ticks_per_second(), 0);
 }
 
+TEST(ProcStat, LoadAverage) {
+  EXPECT_EQ(parse_load_average("0.52 0.58 0.59 1/467 12345\n"), 0.52);
+  EXPECT_EQ(parse_load_average("12.00 1 1 1/1 1"), 12.0);
+  EXPECT_FALSE(parse_load_average("").has_value());
+  EXPECT_FALSE(parse_load_average("x 1 1").has_value());
+  EXPECT_TRUE(read_load_average().has_value());
+}
+
 TEST(ProcStat, CpuPercentOfOneCore) {
   const ProcessCpu before{100, 50}, after{250, 100};
   EXPECT_DOUBLE_EQ(cpu_percent(before, after, 2.0, 100), 100.0);  // 2 s of CPU in 2 s
