@@ -36,7 +36,7 @@ done
 
 # Ephemeral ports: the daemon prints the ones it got on its first stdout line.
 rm -rf "$out/state"
-start_daemon "$out/facerelayd.log" --state-directory "$out/state"
+start_daemon "$out/facerelayd.log" --state-directory "$out/state" --rig-directory "$out"
 echo "demo: $listening (log: $out/facerelayd.log)"
 echo "demo: Prometheus metrics at http://127.0.0.1:$metrics/metrics"
 
