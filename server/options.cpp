@@ -103,7 +103,7 @@ const std::vector<Field>& fields() {
        [](const std::string& v, const std::string& where, ServerOptions& o) {
          o.message_timeout = std::chrono::milliseconds(parse_unsigned(v, 10, 86400000, where));
        }},
-      {"idle_timeout_ms", "ms a silent non-subscriber connection is kept (120000)",
+      {"idle_timeout_ms", "ms a silent non-subscriber connection is kept (600000)",
        [](const std::string& v, const std::string& where, ServerOptions& o) {
          o.idle_timeout = std::chrono::milliseconds(parse_unsigned(v, 10, 86400000, where));
        }},

@@ -86,8 +86,9 @@ struct ServerOptions {
   std::chrono::milliseconds message_timeout{30000};
   /// A connection that is no subscriber, has no request running and sent nothing for
   /// this long is closed (reason idle_timeout). Key `idle_timeout_ms`, flag
-  /// `--idle-timeout-ms`. Default 120000.
-  std::chrono::milliseconds idle_timeout{120000};
+  /// `--idle-timeout-ms`. Default 600000 (10 min: a controller may wait long between
+  /// requests; connections are capped anyway).
+  std::chrono::milliseconds idle_timeout{600000};
   /// A file holding the control token (surrounding whitespace ignored). With it, only a
   /// connection whose Hello carries the token (`Hello.control_token`) may send requests;
   /// without it, only connections from a loopback address may (others: reason

@@ -60,7 +60,7 @@ struct SessionLimits {
   std::size_t max_reply_bytes = 16u << 20;
   std::chrono::milliseconds handshake_timeout{5000};
   std::chrono::milliseconds message_timeout{30000};
-  std::chrono::milliseconds idle_timeout{120000};
+  std::chrono::milliseconds idle_timeout{600000};
   /// Empty: requests only from loopback peers.
   std::string control_token;
 };
