@@ -56,9 +56,10 @@ std::optional<DropCounters> read_drops(const std::optional<HostPort>& metrics) {
 }  // namespace
 
 DaemonLoad::DaemonLoad(const LoadOptions& options, const Take& take)
-    : options_(options),
-      take_(take),
-      control_(connect_options(options.control, "facerelay-load control")) {
+    : options_(options), take_(take) {
+  // A control connection for the setup only: one left idle through the runs would be
+  // closed by the daemon's idle timeout; each run asks for its stats on a new one.
+  client::Client control(connect_options(options.control, "facerelay-load control"));
   if (take.frame_count() == 0 || take.marker_count() == 0)
     throw InvalidInputError("DaemonLoad: the take holds no marker frames");
   auto add_rig = [&](const v1::RigInfo& info, const std::string& file) {
@@ -66,9 +67,9 @@ DaemonLoad::DaemonLoad(const LoadOptions& options, const Take& take)
   };
   for (const RigRegistration& r : options.registers) {
     try {
-      const v1::RegisterRigResult result =
-          options.is_upload ? control_.upload_rig(r.name, fs::path(r.path))
-                            : control_.register_rig(r.name, fs::absolute(r.path));
+      const v1::RegisterRigResult result = options.is_upload
+                                               ? control.upload_rig(r.name, fs::path(r.path))
+                                               : control.register_rig(r.name, fs::absolute(r.path));
       v1::RigInfo info;
       info.set_rig_id(result.rig_id());
       info.set_name(r.name);
@@ -76,20 +77,20 @@ DaemonLoad::DaemonLoad(const LoadOptions& options, const Take& take)
       add_rig(info, r.path);
     } catch (const client::RequestError& e) {
       if (e.status() != v1::STATUS_CODE_ALREADY_EXISTS) throw;
-      const std::optional<v1::RigInfo> existing = control_.find_rig(r.name);
+      const std::optional<v1::RigInfo> existing = control.find_rig(r.name);
       if (!existing) throw;
       add_rig(*existing, r.path);
     }
   }
   for (const std::string& name : options.rigs) {
-    const std::optional<v1::RigInfo> info = control_.find_rig(name);
+    const std::optional<v1::RigInfo> info = control.find_rig(name);
     if (!info)
       throw client::ClientError("facerelay-load: no rig '" + name + "' on " +
-                                client::peer_name(control_.options()));
+                                client::peer_name(control.options()));
     add_rig(*info, "");
   }
   if (options.rig_count > 0) {
-    std::vector<v1::RigInfo> listed = control_.list_rigs();
+    std::vector<v1::RigInfo> listed = control.list_rigs();
     std::sort(listed.begin(), listed.end(),
               [](const v1::RigInfo& a, const v1::RigInfo& b) { return a.rig_id() < b.rig_id(); });
     if (listed.size() < options.rig_count) {
@@ -119,12 +120,12 @@ DaemonLoad::DaemonLoad(const LoadOptions& options, const Take& take)
   for (Source& source : sources_) {
     std::vector<std::uint32_t> ids;
     for (std::size_t i : source.rigs) ids.push_back(rigs_[i].id);
-    control_.bind_source(source.id, ids);
+    control.bind_source(source.id, ids);
     // The daemon calibrates a source whose description it holds: wait until it lists
     // the source, describing again every 100 ms (UDP may lose the description).
     const Clock::time_point deadline = Clock::now() + std::chrono::seconds(3);
     for (;;) {
-      const v1::GetStatsResult stats = control_.stats();
+      const v1::GetStatsResult stats = control.stats();
       if (std::any_of(stats.sources().begin(), stats.sources().end(),
                       [&](const v1::SourceStats& s) { return s.source_id() == source.id; }))
         break;
@@ -136,7 +137,7 @@ DaemonLoad::DaemonLoad(const LoadOptions& options, const Take& take)
       source.udp->describe(source.description);
     }
     client::marker_frame(take, 0, source.description, 0, client::realtime_ns(), frame_);
-    control_.calibrate(source.id, frame_);
+    control.calibrate(source.id, frame_);
   }
 }
 
@@ -368,7 +369,8 @@ RunTally DaemonLoad::run(std::size_t index, const std::atomic<bool>& interrupted
   }
 
   // The daemon's own counters, while the subscribers are still connected.
-  const v1::GetStatsResult stats = control_.stats();
+  const v1::GetStatsResult stats =
+      client::Client(connect_options(options_.control, "facerelay-load stats")).stats();
   tally.queue_drops.assign(connections, 0);
   for (const v1::SubscriberStats& s : stats.subscribers()) {
     const auto it = std::find(names.begin(), names.end(), s.client_name());

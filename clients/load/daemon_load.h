@@ -82,7 +82,6 @@ class DaemonLoad {
 
   const LoadOptions& options_;
   const Take& take_;
-  client::Client control_;
   std::vector<LoadRig> rigs_;
   std::vector<Source> sources_;
   std::size_t next_frame_ = 0;  ///< the take's frame the next tick sends

@@ -54,8 +54,8 @@ the daemon (defaults in brackets):
 rigs (at least one of --rig / --register, or --rigs):
   --rig NAME|ID           a registered rig; repeatable
   --rigs R                the first R registered rigs, by id
-  --register NAME=PATH    register the rig file PATH as NAME (reused when registered
-                          already); repeatable
+  --register NAME=PATH    register the rig file PATH (inside the daemon's --rig-directory)
+                          as NAME (reused when registered already); repeatable
   --upload                upload the --register files instead of naming their paths
   --apply-rig PATH        time the Remapper on this rig file too (--register files are
                           timed anyway); repeatable

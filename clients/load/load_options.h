@@ -23,7 +23,9 @@ struct HostPort {
 /// A rig the tool registers before its runs: `--register NAME=PATH`.
 struct RigRegistration {
   std::string name;
-  std::string path;  ///< a rig file on this host (the daemon's, since runs are on loopback)
+  /// A rig file on this host (the daemon's, since runs are on loopback), inside the
+  /// daemon's --rig-directory unless uploaded (`is_upload`).
+  std::string path;
 };
 
 /// Everything facerelay-load is told.
