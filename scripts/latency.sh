@@ -49,7 +49,8 @@ done
 build_rig "$bin/facerelay-rig" "$out/target_a_scaled.rig" "$kit/identities/target_a.obj" \
   --scale 1.15,0.9,1.05 "${ict_examples[@]}" >/dev/null
 
-start_daemon "$out/facerelayd.log"
+# The daemon reads rig files from its --rig-directory only.
+start_daemon "$out/facerelayd.log" --rig-directory "$out"
 
 register=()
 for r in "${rigs[@]}"; do register+=(--register "$r=$out/$r.rig"); done

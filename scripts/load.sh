@@ -97,7 +97,7 @@ run_scenario() {
   [ -z "$seconds" ] || duration=$seconds
   local dir="$out/$name"
   mkdir -p "$dir"
-  start_daemon "$dir/facerelayd.log"
+  start_daemon "$dir/facerelayd.log" --rig-directory "$out"  # rig files are read from there only
   echo "== load.sh $name: commit $commit, facerelayd pid $daemon_PID ($listening), $duration s" \
     "per run, $repeat floor/daemon pair(s)"
   "$bin/facerelay-load" --control "127.0.0.1:$tcp" --udp "127.0.0.1:$udp" \
