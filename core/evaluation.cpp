@@ -110,6 +110,30 @@ struct ScoringInputs {
   double kit_scale = 1.0;          ///< kit units → the target's
 };
 
+ScoringInputs inputs(const FaceModel& model, const MarkerLayout& layout, const Vertices& actor,
+                     const Vertices& target, const Take& live_link) {
+  ScoringInputs in;
+  in.model = &model;
+  in.layout = &layout;
+  in.actor = &actor;
+  in.target = &target;
+  in.live_link = &live_link;
+  return in;
+}
+
+/// Throws InvalidInputError "<what> "NAME" is R by C, expected rows by cols" for the first
+/// map of another shape.
+void check_maps(const std::string& what, std::span<const LinearMap> maps, Eigen::Index rows,
+                Eigen::Index cols) {
+  for (const LinearMap& map : maps) {
+    if (map.W.rows() != rows || map.W.cols() != cols) {
+      throw InvalidInputError(what + " \"" + map.method + "\" is " + std::to_string(map.W.rows()) +
+                              " by " + std::to_string(map.W.cols()) + ", expected " +
+                              std::to_string(rows) + " by " + std::to_string(cols));
+    }
+  }
+}
+
 /// The scoring loop of evaluate_linear_maps and evaluate_rig.
 RigEvaluation score(const ScoringInputs& in, const RigEvaluationOptions& options) {
   const FaceModel& model = *in.model;
@@ -383,24 +407,13 @@ std::vector<Accuracy> evaluate_linear_maps(const FaceModel& model, const MarkerL
                                            const EvaluationOptions& options) {
   const auto V = static_cast<Eigen::Index>(model.vertex_count());
   const auto K = static_cast<Eigen::Index>(layout.markers.size());
-  for (const LinearMap& map : maps) {
-    if (map.W.rows() != V || map.W.cols() != K) {
-      throw InvalidInputError("evaluate_linear_maps: map \"" + map.method + "\" is " +
-                              std::to_string(map.W.rows()) + " by " + std::to_string(map.W.cols()) +
-                              ", expected " + std::to_string(V) + " by " + std::to_string(K));
-    }
-  }
+  check_maps("evaluate_linear_maps: map", maps, V, K);
   if (target.rows() != V) {
     throw InvalidInputError("evaluate_linear_maps: the target has " +
                             std::to_string(target.rows()) + " vertices, the model " +
                             std::to_string(V));
   }
-  ScoringInputs in;
-  in.model = &model;
-  in.layout = &layout;
-  in.actor = &actor;
-  in.target = &target;
-  in.live_link = &live_link;
+  ScoringInputs in = inputs(model, layout, actor, target, live_link);
   in.maps.assign(maps.begin(), maps.end());
   in.accuracy = options.accuracy;
   RigEvaluationOptions rig_options;
@@ -446,22 +459,10 @@ RigEvaluation evaluate_rig(const FaceModel& model, const MarkerLayout& layout,
     throw InvalidInputError(who + " was not built on this target: rest positions differ by up to " +
                             std::to_string(rest_difference) + " " + units_name(rig->units));
   }
-  const auto K = static_cast<Eigen::Index>(layout.markers.size());
-  for (const LinearMap& map : baselines) {
-    if (map.W.rows() != target.rows() || map.W.cols() != K) {
-      throw InvalidInputError("evaluate_rig: baseline \"" + map.method + "\" is " +
-                              std::to_string(map.W.rows()) + " by " + std::to_string(map.W.cols()) +
-                              ", expected " + std::to_string(target.rows()) + " by " +
-                              std::to_string(K));
-    }
-  }
+  check_maps("evaluate_rig: baseline", baselines, target.rows(),
+             static_cast<Eigen::Index>(layout.markers.size()));
 
-  ScoringInputs in;
-  in.model = &model;
-  in.layout = &layout;
-  in.actor = &actor;
-  in.target = &target;
-  in.live_link = &live_link;
+  ScoringInputs in = inputs(model, layout, actor, target, live_link);
   in.maps.push_back({"method", Eigen::MatrixXd(to_sparse(rig->W))});
   in.maps.insert(in.maps.end(), baselines.begin(), baselines.end());
   in.rig = std::move(rig);

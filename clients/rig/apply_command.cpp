@@ -29,12 +29,6 @@
 namespace facerelay::rig_tool {
 namespace {
 
-namespace fs = std::filesystem;
-using cli::Options;
-using cli::parse_count;
-using cli::parse_number;
-using cli::UsageError;
-
 /// cli::parse_options for one command of this tool, where `--obj-every N DIR` (when in
 /// `valued`) takes two values: DIR is passed on as `--obj-dir`, which is not an option of
 /// its own.

@@ -25,12 +25,6 @@
 namespace facerelay::rig_tool {
 namespace {
 
-namespace fs = std::filesystem;
-using cli::Options;
-using cli::parse_count;
-using cli::parse_number;
-using cli::UsageError;
-
 const std::vector<std::string> kCorrectionValued = {"--examples", "--examples-neutral",
                                                     "--correction-rank", "--correction-ridge"};
 

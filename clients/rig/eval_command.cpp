@@ -30,12 +30,6 @@
 namespace facerelay::rig_tool {
 namespace {
 
-namespace fs = std::filesystem;
-using cli::Options;
-using cli::parse_count;
-using cli::parse_number;
-using cli::UsageError;
-
 /// The names eval reports the baselines under.
 std::string report_name(const std::string& baseline) {
   return baseline == "nearest_marker" ? "nearest" : baseline;

@@ -31,12 +31,6 @@
 namespace facerelay::rig_tool {
 namespace {
 
-namespace fs = std::filesystem;
-using cli::Options;
-using cli::parse_count;
-using cli::parse_number;
-using cli::UsageError;
-
 using Colour = Eigen::Matrix<std::uint8_t, 1, 3>;
 
 Colour rgb(int r, int g, int b) {

@@ -8,11 +8,6 @@
 namespace facerelay::rig_tool {
 namespace {
 
-using cli::Options;
-using cli::parse_count;
-using cli::parse_number;
-using cli::UsageError;
-
 /// "A,B,C" as {"A", "B", "C"}; "none" as {}.
 std::vector<std::string> parse_names(const std::string& option, const std::string& text) {
   std::vector<std::string> names;

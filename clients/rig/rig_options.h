@@ -19,6 +19,13 @@
 
 namespace facerelay::rig_tool {
 
+namespace fs = std::filesystem;
+// The commands read their command lines with the tools' parser (clients/common).
+using cli::Options;
+using cli::parse_count;
+using cli::parse_number;
+using cli::UsageError;
+
 using Clock = std::chrono::steady_clock;
 
 /// Seconds from `start` to now.
@@ -44,7 +51,7 @@ struct BuildChoices {
 };
 
 /// The build options of `options`. \throw cli::UsageError naming the option.
-BuildChoices build_choices(const cli::Options& options);
+BuildChoices build_choices(const Options& options);
 
 /// The build options for a mesh of `vertex_count` vertices in `units`, and a line saying
 /// which.

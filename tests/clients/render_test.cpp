@@ -12,6 +12,7 @@
 #include "core/errors.h"
 #include "core/obj.h"
 #include "test_data.h"
+#include "test_files.h"
 
 namespace facerelay::render {
 namespace {
@@ -24,30 +25,9 @@ ScreenVertex corner(double x, double y, double depth, Eigen::Vector3d colour) {
   return {Eigen::Vector3d(x, y, depth), colour};
 }
 
-/// A file in the test's temporary folder, removed when the fixture ends.
-class TempFile {
- public:
-  explicit TempFile(const std::string& name)
-      : path_(fs::temp_directory_path() / ("facerelay_render_test_" + name)) {}
-  ~TempFile() {
-    std::error_code ec;
-    fs::remove(path_, ec);
-  }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
-
-void write_bytes(const fs::path& path, const std::string& bytes) {
-  std::ofstream out(path, std::ios::binary);
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-}
-
-std::string read_bytes(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
+using test::read_bytes;
+using test::TempFile;
+using test::write_bytes;
 
 TEST(Rasterizer, SingleTriangleCoversExactlyThePixelCentresInside) {
   // Legs along x = 10 and y = 10, hypotenuse x + y = 60: a centre (i + .5, j + .5) is inside
