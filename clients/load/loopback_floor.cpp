@@ -402,6 +402,7 @@ RunTally loopback_floor(std::span<const FloorFrame> frames, const FloorOptions& 
     }
   });
   RunTally cpu;
+  cpu.seconds = tally.seconds;
   measure_cpu(window, options.daemon_pid, *options.interrupted, cpu);
   sender.join();
   // Frames in flight when the sender stopped are received and counted.
@@ -414,6 +415,7 @@ RunTally loopback_floor(std::span<const FloorFrame> frames, const FloorOptions& 
   }
   tally.tool_cpu_percent = cpu.tool_cpu_percent;
   tally.load_average = cpu.load_average;
+  tally.seconds = cpu.seconds;
   tally.daemon_cpu_percent = cpu.daemon_cpu_percent;
   tally.rigs.resize(frames.size());
   for (const Receiver& r : receivers) {

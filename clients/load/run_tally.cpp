@@ -117,6 +117,8 @@ void measure_cpu(const RunWindow& window, std::optional<int> daemon_pid,
       daemon_pid ? read_process_cpu(*daemon_pid) : std::nullopt;
   sleep_until(window.count_until, interrupted);
   const double seconds = std::chrono::duration<double>(Clock::now() - from).count();
+  // Interrupted: only the frames captured so far were counted.
+  if (interrupted.load()) tally.seconds = std::max(0.0, std::min(tally.seconds, seconds));
   const long ticks = clock_ticks_per_second();
   tally.load_average = read_load_average();
   if (const std::optional<ProcessCpu> after = read_process_cpu(0); self_before && after)

@@ -107,7 +107,8 @@ std::vector<RigTally> receive_frames(client::Client& subscriber, const ReceiveOp
 /// CPU shares over a run's counted window: sleeps until `window.count_from`, reads the
 /// CPU time of this process and of `daemon_pid`, sleeps until `window.count_until`
 /// (returning early when `interrupted` is set) and reads them again into `tally`, with
-/// the machine's load average.
+/// the machine's load average; when interrupted, `tally.seconds` is cut to the time that
+/// was counted. \pre tally.seconds holds the window's length
 void measure_cpu(const RunWindow& window, std::optional<int> daemon_pid,
                  const std::atomic<bool>& interrupted, RunTally& tally);
 
