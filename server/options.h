@@ -46,7 +46,8 @@ struct ServerOptions {
   /// Threads that run the I/O and the rigs. Key `worker_threads`, flag
   /// `--worker-threads`. Default std::thread::hardware_concurrency() (1 if unknown).
   std::size_t worker_threads = 0;
-  /// Frames queued per subscriber; when full, the oldest is dropped (and counted). Key
+  /// Frames queued per subscriber and subscribed rig; when a rig's share is full, its
+  /// oldest frame is dropped (and counted), the other rigs' frames stay. Key
   /// `subscriber_queue_depth`, flag `--subscriber-queue-depth`. Default 8, at least 1.
   std::size_t subscriber_queue_depth = 8;
   /// spdlog level: trace, debug, info, warning, error, critical, off. Key `log_level`,

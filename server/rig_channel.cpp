@@ -181,7 +181,7 @@ void RigChannel::process(const MarkerSample& sample) {
       bytes = encode(sample, output, subscription.encoding);
       context_.latencies.encode.observe(std::chrono::steady_clock::now() - encode_started);
     }
-    subscriber->deliver(bytes);
+    subscriber->deliver(id_, bytes);
   }
   snapshot_.clear();
 }

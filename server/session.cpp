@@ -95,20 +95,25 @@ void Session::stop() {
   asio::post(socket_.get_executor(), [self = shared_from_this()] { self->close(); });
 }
 
-void Session::deliver(std::shared_ptr<const std::string> frame) {
+void Session::deliver(std::uint32_t rig_id, std::shared_ptr<const std::string> frame) {
   const auto queued_at = std::chrono::steady_clock::now();
-  asio::post(socket_.get_executor(),
-             [self = shared_from_this(), frame = std::move(frame), queued_at] {
-               if (self->is_stopped_) return;
-               if (self->frames_.size() >= self->context_.queue_depth) {
-                 self->frames_.pop_front();
-                 self->frames_dropped_.fetch_add(1, std::memory_order_relaxed);
-                 self->context_.subscriber_queue_drops.fetch_add(1, std::memory_order_relaxed);
-               }
-               self->frames_.push_back({std::move(frame), queued_at});
-               self->queued_.store(self->frames_.size(), std::memory_order_relaxed);
-               if (!self->is_writing_) self->do_write();
-             });
+  asio::post(socket_.get_executor(), [self = shared_from_this(), rig_id, frame = std::move(frame),
+                                      queued_at] {
+    if (self->is_stopped_) return;
+    // Each rig's frames have `queue_depth` places: a subscriber of many rigs
+    // loses nothing when each rig's frame arrives in the same instant, and a
+    // slow one drops the oldest frame of the rig that overflowed.
+    const auto of_rig = [rig_id](const QueuedFrame& f) { return f.rig_id == rig_id; };
+    if (static_cast<std::size_t>(std::count_if(self->frames_.begin(), self->frames_.end(),
+                                               of_rig)) >= self->context_.queue_depth) {
+      self->frames_.erase(std::find_if(self->frames_.begin(), self->frames_.end(), of_rig));
+      self->frames_dropped_.fetch_add(1, std::memory_order_relaxed);
+      self->context_.subscriber_queue_drops.fetch_add(1, std::memory_order_relaxed);
+    }
+    self->frames_.push_back({rig_id, std::move(frame), queued_at});
+    self->queued_.store(self->frames_.size(), std::memory_order_relaxed);
+    if (!self->is_writing_) self->do_write();
+  });
 }
 
 void Session::send_reply(v1::Reply reply) {

@@ -10,9 +10,10 @@
 // connection is closed.
 //
 // Writing: replies and the rigs' frames wait in two queues; replies go first and are
-// never dropped; the frame queue holds `queue_depth` frames and drops the oldest when
-// full (counted). Whatever is queued is written in one gathered write. TCP_NODELAY is set:
-// a frame's last segment must not wait for the peer's delayed acknowledgement.
+// never dropped; the frame queue holds `queue_depth` frames of each subscribed rig and,
+// when a rig's share is full, drops that rig's oldest frame (counted). Whatever is queued is
+// written in one gathered write. TCP_NODELAY is set: a frame's last segment must not wait for the
+// peer's delayed acknowledgement.
 //
 // Limits (SessionLimits, from ServerOptions): a message longer than max_message_size is
 // allowed, up to max_upload_size, only on a connection that may send requests and only
@@ -72,7 +73,7 @@ struct SessionContext {
   BadInputCounters& bad_input;
   StageLatencies& latencies;
   std::atomic<std::uint64_t>& subscriber_queue_drops;  ///< all sessions' frame drops
-  std::size_t queue_depth;                             ///< frames per subscriber, >= 1
+  std::size_t queue_depth;                             ///< frames queued per subscribed rig, >= 1
   const SessionLimits& limits;
   /// Bytes of incomplete messages and waiting requests of every session.
   std::atomic<std::size_t>& buffered_bytes;
@@ -93,7 +94,7 @@ class Session final : public Subscriber, public std::enable_shared_from_this<Ses
   void stop();
 
   /// Queues a frame's wire bytes, dropping the oldest queued frame when full. Thread-safe.
-  void deliver(std::shared_ptr<const std::string> frame) override;
+  void deliver(std::uint32_t rig_id, std::shared_ptr<const std::string> frame) override;
   /// Queues a reply (never dropped). Thread-safe.
   void send_reply(v1::Reply reply);
 
@@ -112,6 +113,7 @@ class Session final : public Subscriber, public std::enable_shared_from_this<Ses
 
  private:
   struct QueuedFrame {
+    std::uint32_t rig_id = 0;
     std::shared_ptr<const std::string> bytes;
     std::chrono::steady_clock::time_point queued_at;
   };

@@ -778,6 +778,51 @@ TEST_F(ServerTest, EverySourceIsConvertedIntoEachRigsUnit) {
   }
 }
 
+// A subscriber of more rigs than the queue depth gets every rig's frame: the queue's
+// depth is per rig, and the frames of one marker frame arrive in one burst.
+TEST_F(ServerTest, ASubscriberOfManyRigsLosesNoFrameOfTheSameInstant) {
+  Client control(io_, server_->tcp_port());
+  control.hello("control");
+  const auto dir = facerelay::test::scratch_dir("facerelay_daemon_test");
+  constexpr int kRigs = 24;  // three times the queue depth of 8
+  v1::Request request;
+  request.mutable_bind_source()->set_source_id(kSourceId);
+  for (int r = 0; r < kRigs; ++r) {
+    const std::string name = "many_" + std::to_string(r);
+    request.mutable_bind_source()->add_rig_ids(
+        register_rig(control, name, dir / (name + ".txt"), "vertices 100\nmarkers a b c d\n"));
+  }
+  ASSERT_EQ(control.request(request).status(), v1::STATUS_CODE_OK);
+  send_udp(description());
+  send_udp(frame(1, 0));
+  ASSERT_TRUE(eventually([&] { return frames_received() >= 1; }));
+  ASSERT_EQ(calibrate_current(control).status(), v1::STATUS_CODE_OK);
+
+  Client reader(io_, server_->tcp_port());
+  reader.hello("many-reader");
+  v1::Request subscribe_all;
+  *subscribe_all.mutable_subscribe()->mutable_rig_ids() = request.bind_source().rig_ids();
+  subscribe_all.mutable_subscribe()->set_encoding(v1::VERTEX_ENCODING_FLOAT32);
+  ASSERT_EQ(reader.request(subscribe_all).status(), v1::STATUS_CODE_OK);
+  constexpr std::uint64_t kFrames = 10;
+  std::map<std::uint32_t, std::uint64_t> received;
+  for (std::uint64_t k = 1; k <= kFrames; ++k) {
+    send_udp(frame(k + 1, k));
+    for (int r = 0; r < kRigs; ++r) {
+      const std::optional<v1::Envelope> envelope = reader.receive();
+      ASSERT_TRUE(envelope && envelope->has_vertex_frame()) << "frame " << k << ", " << r;
+      ++received[envelope->vertex_frame().rig_id()];
+    }
+  }
+  EXPECT_EQ(received.size(), static_cast<std::size_t>(kRigs));
+  for (const auto& [rig_id, count] : received) EXPECT_EQ(count, kFrames) << "rig " << rig_id;
+  EXPECT_EQ(server_->bad_input_count(BadInput::kStaleFrame), 0u);
+  const v1::GetStatsResult stats = server_->stats();
+  for (const v1::SubscriberStats& s : stats.subscribers()) {
+    if (s.client_name() == "many-reader") EXPECT_EQ(s.frames_dropped(), 0u);
+  }
+}
+
 TEST_F(ServerTest, ADescriptionWithoutAUnitIsRefusedAndCounted) {
   Client control(io_, server_->tcp_port());
   control.hello("control");
