@@ -819,7 +819,9 @@ TEST_F(ServerTest, ASubscriberOfManyRigsLosesNoFrameOfTheSameInstant) {
   EXPECT_EQ(server_->bad_input_count(BadInput::kStaleFrame), 0u);
   const v1::GetStatsResult stats = server_->stats();
   for (const v1::SubscriberStats& s : stats.subscribers()) {
-    if (s.client_name() == "many-reader") EXPECT_EQ(s.frames_dropped(), 0u);
+    if (s.client_name() == "many-reader") {
+      EXPECT_EQ(s.frames_dropped(), 0u);
+    }
   }
 }
 
