@@ -25,6 +25,20 @@ CheckedFrame refused(BadInput reason, std::string error) {
   return {nullptr, reason, std::move(error)};
 }
 
+// Marks every valid marker with a NaN or infinite coordinate invalid; returns how many.
+std::size_t drop_non_finite(MarkerSample& sample) {
+  std::size_t dropped = 0;
+  for (std::size_t i = 0; i < sample.validity.size(); ++i) {
+    const float* p = &sample.positions[3 * i];
+    if (sample.validity[i] != 0 &&
+        !(std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]))) {
+      sample.validity[i] = 0;
+      ++dropped;
+    }
+  }
+  return dropped;
+}
+
 }  // namespace
 
 Ingest::Ingest(BadInputCounters& bad_input, FrameSink sink, IngestOptions options)
@@ -227,11 +241,7 @@ CheckedFrame Ingest::check(const v1::MarkerFrame& frame) const {
   CheckedFrame result = checked(frame);
   if (!result.sample) return result;
   MarkerSample& sample = *result.sample;
-  for (std::size_t i = 0; i < sample.validity.size(); ++i) {
-    const float* p = &sample.positions[3 * i];
-    if (!(std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2])))
-      sample.validity[i] = 0;
-  }
+  drop_non_finite(sample);
   drop_implausible(sample);
   return result;
 }
@@ -242,15 +252,7 @@ void Ingest::frame(const v1::MarkerFrame& frame) {
   if (!result.sample) return bad_input_.report(result.reason, result.error);
   MarkerSample& sample = *result.sample;
   Source& source = sources_[frame.source_id()];
-  std::size_t non_finite = 0;
-  for (std::size_t i = 0; i < sample.validity.size(); ++i) {
-    const float* p = &sample.positions[3 * i];
-    if (sample.validity[i] != 0 &&
-        !(std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]))) {
-      sample.validity[i] = 0;
-      ++non_finite;
-    }
-  }
+  const std::size_t non_finite = drop_non_finite(sample);
   const std::size_t implausible = drop_implausible(sample);
   for (const std::uint8_t valid : sample.validity) source.markers_invalid += valid == 0;
   if (implausible > 0) {

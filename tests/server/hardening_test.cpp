@@ -81,6 +81,20 @@ std::string delimited(const v1::Envelope& envelope) {
   return bytes;
 }
 
+// `count` delta-int16 subscribe requests of `rig`, pipelined: each reply carries the rig's
+// rest pose.
+std::string pipelined_int16_subscribes(std::uint32_t rig, int count) {
+  std::string pipelined;
+  for (int i = 0; i < count; ++i) {
+    v1::Envelope e;
+    e.mutable_request()->set_request_id(static_cast<std::uint64_t>(i + 1));
+    e.mutable_request()->mutable_subscribe()->add_rig_ids(rig);
+    e.mutable_request()->mutable_subscribe()->set_encoding(v1::VERTEX_ENCODING_DELTA_INT16);
+    pipelined += delimited(e);
+  }
+  return pipelined;
+}
+
 // A blocking client of the Envelope stream; reads wait at most a timeout.
 class Client {
  public:
@@ -508,15 +522,7 @@ TEST_F(HardeningTest, RepliesUnreadPastTheirBoundCloseTheConnection) {
   // int16 subscriptions: each reply carries the 240 kB rest pose; never read.
   Client hog(io_, port(), 4096);
   ASSERT_TRUE(hog.hello());
-  std::string pipelined;
-  for (int i = 0; i < 200; ++i) {
-    v1::Envelope e;
-    e.mutable_request()->set_request_id(static_cast<std::uint64_t>(i + 1));
-    e.mutable_request()->mutable_subscribe()->add_rig_ids(rig);
-    e.mutable_request()->mutable_subscribe()->set_encoding(v1::VERTEX_ENCODING_DELTA_INT16);
-    pipelined += delimited(e);
-  }
-  hog.send_bytes(pipelined);
+  hog.send_bytes(pipelined_int16_subscribes(rig, 200));
   EXPECT_TRUE(eventually([&] { return count(BadInput::kReplyBacklog) == 1; }));
   EXPECT_TRUE(answers_control());
 }
@@ -976,15 +982,7 @@ TEST_F(HardeningTest, TheGoodStreamSurvivesEveryAttack) {
   run("200 pipelined int16 subscribes, never read", [&] {
     Client hog(io_, port(), 4096);
     if (!hog.hello()) return std::string("no hello");
-    std::string pipelined;
-    for (int i = 0; i < 200; ++i) {
-      v1::Envelope e;
-      e.mutable_request()->set_request_id(static_cast<std::uint64_t>(i + 1));
-      e.mutable_request()->mutable_subscribe()->add_rig_ids(rig);
-      e.mutable_request()->mutable_subscribe()->set_encoding(v1::VERTEX_ENCODING_DELTA_INT16);
-      pipelined += delimited(e);
-    }
-    hog.send_bytes(pipelined);
+    hog.send_bytes(pipelined_int16_subscribes(rig, 200));
     eventually([&] { return count(BadInput::kReplyBacklog) >= 1; }, 3000ms);
     return "reply_backlog closes " + std::to_string(count(BadInput::kReplyBacklog));
   });
