@@ -387,6 +387,16 @@ TEST_F(ServerTest, FramesReachEverySubscriberInOrderAndAStalledOneOnlyLosesItsOw
     EXPECT_TRUE(same_bits(decoded_vertices(vf), expected_vertices(k))) << "frame " << k;
   }
 
+  // A frame counts as sent when its write completes, which may be just after the reader
+  // has it: wait for the reader's count before looking at the stats.
+  const auto reader_frames_sent = [&] {
+    const v1::GetStatsResult now = server_->stats();
+    for (const v1::SubscriberStats& s : now.subscribers()) {
+      if (s.client_name() == "reader") return s.frames_sent();
+    }
+    return std::uint64_t{0};
+  };
+  EXPECT_TRUE(eventually([&] { return reader_frames_sent() == kFrames; }));
   const v1::GetStatsResult stats = server_->stats();
   ASSERT_EQ(stats.subscribers_size(), 2);
   for (const v1::SubscriberStats& s : stats.subscribers()) {
