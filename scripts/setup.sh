@@ -2,14 +2,25 @@
 # Installs facerelay's Debian packages when any is missing (idempotent; runs as root,
 # uses sudo only when not root), then configures and builds the project in build/.
 #   scripts/setup.sh [cmake target...]
+#   scripts/setup.sh --packages-only [extra Debian package...]   (installs, builds nothing;
+#                                      fuzz.sh and sanitize.sh add clang this way)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+packages_only=0
+extra_packages=()
+if [ "${1:-}" = "--packages-only" ]; then
+  packages_only=1
+  shift
+  extra_packages=("$@")
+  set --
+fi
 
 packages=(
   build-essential cmake ninja-build pkg-config git
   libeigen3-dev libboost-all-dev libprotobuf-dev protobuf-compiler libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev libtinyobjloader-dev nlohmann-json3-dev libpng-dev
 )
+packages+=("${extra_packages[@]}")
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -22,6 +33,8 @@ if [ ${#missing[@]} -gt 0 ]; then
   "${sudo_cmd[@]}" apt-get update -qq
   "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
+
+[ "$packages_only" -eq 0 ] || exit 0
 
 jobs=$(nproc 2>/dev/null || echo 2)
 cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
