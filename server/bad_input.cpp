@@ -58,6 +58,14 @@ std::string_view bad_input_name(BadInput reason) {
       return "rig_path_refused";
     case BadInput::kMetricsEvicted:
       return "metrics_evicted";
+    case BadInput::kWriteTimeout:
+      return "write_timeout";
+    case BadInput::kTextMessage:
+      return "websocket_text";
+    case BadInput::kOriginRefused:
+      return "origin_refused";
+    case BadInput::kViewerPathRefused:
+      return "viewer_path_refused";
     case BadInput::kCount:
       break;
   }

@@ -44,6 +44,10 @@ enum class BadInput : std::size_t {
   kUnauthorized,        ///< a request without the control token (or not from loopback)
   kRigPathRefused,      ///< a rig_path outside the rig directory, too big, or no rig file
   kMetricsEvicted,      ///< an idle metrics connection closed to let a new one in
+  kWriteTimeout,        ///< a write not done within message_timeout (a peer not reading)
+  kTextMessage,         ///< a WebSocket text message (envelopes are binary messages)
+  kOriginRefused,       ///< a WebSocket upgrade from another origin's page (websocket_origin.h)
+  kViewerPathRefused,   ///< a viewer path outside the viewer directory, or too large a file
   kCount
 };
 
