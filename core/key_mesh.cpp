@@ -94,8 +94,9 @@ std::array<int, 4> initial_simplex(const char* function, const Vertices& P) {
   const int b = argmax([&](int i) { return (row(P, i) - row(P, a)).norm(); }).first;
   const Vector3d ab = row(P, b) - row(P, a);
   const auto [c, c_score] = argmax([&](int i) { return ab.cross(row(P, i) - row(P, a)).norm(); });
-  const auto [d, d_score] =
-      argmax([&](int i) { return std::abs(orient(row(P, a), row(P, b), row(P, c), row(P, i))); });
+  const int c_index = c;  // clang 14 cannot capture a structured binding (a C++20 feature)
+  const auto [d, d_score] = argmax(
+      [&](int i) { return std::abs(orient(row(P, a), row(P, b), row(P, c_index), row(P, i))); });
   // All points on one circle of the sphere (coplanar): the triangulation is not defined.
   if (!(c_score > 1e-12) || !(d_score > 1e-12)) {
     throw InvalidInputError(std::string(function) +
