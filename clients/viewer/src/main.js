@@ -127,7 +127,16 @@ function teardown() {
   controls.setPaused(false);
 }
 
+/** Main-thread milliseconds spent per job, for the bench (window.facerelayViewer.state()). */
+const busyMs = { receive: 0, draw: 0, render: 0 };
+
 function receive(envelope, byteLength) {
+  const t0 = performance.now();
+  receiveEnvelope(envelope, byteLength);
+  busyMs.receive += performance.now() - t0;
+}
+
+function receiveEnvelope(envelope, byteLength) {
   const { case: kind, value } = envelope.content;
   const now = Date.now();
   if (kind === "vertexFrame") {
@@ -163,6 +172,7 @@ let lastHudMs = 0;
 function animate() {
   requestAnimationFrame(animate);
   const now = Date.now();
+  const t0 = performance.now();
   try {
     for (const rig of rigs.values()) {
       if (!paused && rig.stream.newest) draw(rig, rig.stream.newest);
@@ -173,11 +183,14 @@ function animate() {
     console.error(error);
     setStatus("down", error.message);
   }
+  const t1 = performance.now();
+  busyMs.draw += t1 - t0;
   if (now - lastHudMs > 250) {
     lastHudMs = now;
     for (const rig of rigs.values()) rig.hud.update(rig.stream, rig.drawn.perSecond(now), now);
   }
   stage.render();
+  busyMs.render += performance.now() - t1;
 }
 
 function pause() {
@@ -213,6 +226,7 @@ function step(delta) {
 window.facerelayViewer = {
   state: () => ({
     isConnected: connection.isReady,
+    busyMs: { ...busyMs },
     paused: paused ? { index: paused.index, length: paused.sequences.length } : null,
     rigs: order.map((name) => {
       const r = rigs.get(name), s = r.stream.stats, now = Date.now();
