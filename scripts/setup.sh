@@ -19,7 +19,11 @@ packages=(
   build-essential cmake ninja-build pkg-config git
   libeigen3-dev libboost-all-dev libprotobuf-dev protobuf-compiler libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev libtinyobjloader-dev nlohmann-json3-dev libpng-dev
+  chromium
 )
+# The browser viewer (clients/viewer/) is built with node and npm: Debian's when the machine
+# has none of its own.
+command -v npm >/dev/null 2>&1 || packages+=(nodejs npm)
 packages+=("${extra_packages[@]}")
 missing=()
 for p in "${packages[@]}"; do
@@ -35,6 +39,21 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 
 [ "$packages_only" -eq 0 ] || exit 0
+
+# The viewer: its npm packages (npm ci, from the committed lockfile) when missing or older
+# than the lockfile, and its build into clients/viewer/dist when older than its sources.
+viewer=clients/viewer
+if [ ! -f "$viewer/node_modules/.package-lock.json" ] ||
+   [ "$viewer/node_modules/.package-lock.json" -ot "$viewer/package-lock.json" ]; then
+  echo "setup: npm ci in $viewer"
+  (cd "$viewer" && npm ci --no-audit --no-fund --loglevel=error)
+fi
+if [ ! -f "$viewer/dist/index.html" ] || [ -n "$(find "$viewer/src" "$viewer/index.html" \
+     "$viewer/package-lock.json" proto/facerelay.proto -newer "$viewer/dist/index.html" \
+     -not -path "$viewer/src/gen/*" -print -quit)" ]; then
+  echo "setup: building the viewer into $viewer/dist"
+  (cd "$viewer" && npm run build --silent >/dev/null)
+fi
 
 jobs=$(nproc 2>/dev/null || echo 2)
 cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo >/dev/null
