@@ -1,0 +1,9 @@
+# The viewer's tests (clients/viewer/; scripts/setup.sh runs npm ci and npm run build there
+# and installs Debian's chromium): vitest's unit tests, and the viewer in headless Chromium
+# against a daemon started by the test on ephemeral loopback ports.
+add_test(NAME viewer_unit_test COMMAND npm test
+  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/clients/viewer)
+add_test(NAME viewer_browser_test
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/browser_test.sh ${CMAKE_BINARY_DIR}
+    ${CMAKE_CURRENT_BINARY_DIR}/browser_test)
+set_tests_properties(viewer_browser_test PROPERTIES TIMEOUT 300)
