@@ -58,17 +58,33 @@ const connection = new Connection(`ws://${location.host}/ws`, {
   onError: (message) => setStatus("down", message),
 });
 
+/** What of the rig list matters to the views: a change re-fetches and re-subscribes. */
+const rigSignature = (r) => `${r.rigId}:${r.name}:${r.vertexCount}:${r.unit}:${r.sourceId}`;
+let listSignature = "";
+const RIG_LIST_POLL_MS = 2000;
+
+/** Lists the daemon's rigs, now and every 2 s while connected (rigs registered, bound or
+ *  removed later show up). */
 async function refreshRigs() {
   const g = generation;
   try {
     const result = await connection.request("listRigs", {});
     if (g !== generation) return;
-    available = result.rigs;
-    controls.setRigList(available.map((r) => r.name), chosenNames());
-    await applySelection();
+    const signature = result.rigs.map(rigSignature).join(",");
+    if (signature !== listSignature) {
+      listSignature = signature;
+      available = result.rigs;
+      for (const [name, rig] of rigs) {
+        const now = available.find((r) => r.name === name);
+        if (!now || rigSignature(now) !== rigSignature(rig.info)) removeRig(name);
+      }
+      controls.setRigList(available.map((r) => r.name), chosenNames());
+      await applySelection();
+    }
   } catch (error) {
     if (g === generation) setStatus("down", error.message);
   }
+  if (g === generation) setTimeout(() => { if (g === generation) refreshRigs(); }, RIG_LIST_POLL_MS);
 }
 
 function chosenNames() {
@@ -76,7 +92,14 @@ function chosenNames() {
   return wanted ? wanted.filter((n) => names.includes(n)) : names.slice(0, 4);
 }
 
-async function applySelection() {
+/** Selection changes run one after another (a checkbox and the rig list's poll). */
+let selecting = Promise.resolve();
+function applySelection() {
+  selecting = selecting.then(applySelectionNow);
+  return selecting;
+}
+
+async function applySelectionNow() {
   const g = generation;
   const names = chosenNames();
   for (const name of [...rigs.keys()]) if (!names.includes(name)) removeRig(name);
@@ -119,6 +142,7 @@ function removeRig(name) {
 }
 
 function teardown() {
+  listSignature = "";
   for (const name of [...rigs.keys()]) removeRig(name);
   order = [];
   stage.setViews([]);
