@@ -1,0 +1,38 @@
+// Measures the viewer in headless Chromium (software GL): for the rigs named, frames
+// received and drawn per second, bytes per second per rig on the WebSocket, and the
+// latency the HUD shows, over a window after a warm-up. Prints one JSON object.
+//   node tests/bench.mjs --url URL --rigs a,b [--seconds 10] [--encoding int16|float32]
+import { launchChromium, waitForState } from "./chromium.mjs";
+
+const args = Object.fromEntries(process.argv.slice(2).reduce((pairs, a, i, all) => (a.startsWith("--") ? [...pairs, [a.slice(2), all[i + 1]]] : pairs), []));
+const names = (args.rigs ?? "").split(",").filter(Boolean);
+const seconds = Number(args.seconds ?? 10);
+if (!args.url || names.length === 0 || !(seconds > 0)) {
+  console.error("usage: bench.mjs --url URL --rigs a,b [--seconds S] [--encoding int16|float32]");
+  process.exit(2);
+}
+const browser = await launchChromium();
+const { page } = browser;
+const url = `${args.url}?rigs=${names.join(",")}${args.encoding === "float32" ? "&encoding=float32" : ""}`;
+await page.goto(url);
+await waitForState(page, (s) => s.rigs.length === names.length && s.rigs.every((r) => r.frames >= 60), `${names.length} rigs with 60 frames`, 120000);
+await page.waitForTimeout(2000);
+const snapshot = () => page.evaluate(() => window.facerelayViewer.state());
+const a = await snapshot();
+const t0 = Date.now();
+await page.waitForTimeout(1000 * seconds);
+const b = await snapshot();
+const s = (Date.now() - t0) / 1000;
+const rigs = b.rigs.map((r, i) => ({
+  name: r.name,
+  vertices: r.vertexCount,
+  receivedPerSecond: +((r.frames - a.rigs[i].frames) / s).toFixed(1),
+  drawnPerSecond: +((r.drawn - a.rigs[i].drawn) / s).toFixed(1),
+  bytesPerSecond: Math.round((r.bytes - a.rigs[i].bytes) / s),
+  hudLatencyP50Ms: +r.latencyP50Ms.toFixed(1),
+  hudLatencyP99Ms: +r.latencyP99Ms.toFixed(1),
+  gaps: r.gaps - a.rigs[i].gaps,
+}));
+const busy = Object.fromEntries(Object.keys(b.busyMs).map((k) => [k, +(((b.busyMs[k] - a.busyMs[k]) / s) / 10).toFixed(1)]));
+console.log(JSON.stringify({ seconds: +s.toFixed(1), rigs, mainThreadBusyPercent: busy }));
+await browser.close();
