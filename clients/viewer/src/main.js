@@ -2,7 +2,7 @@
 // ones side by side from their vertex frames, with a HUD each.
 import { Connection } from "./connection.js";
 import { VertexEncoding } from "./gen/facerelay_pb.js";
-import { validMarkers, vertexPositions } from "./decoders.js";
+import { float32Array, validMarkers, vertexPositions } from "./decoders.js";
 import { rigMesh } from "./mesh.js";
 import { RigView } from "./rig_view.js";
 import { RigStream } from "./rig_stream.js";
@@ -127,7 +127,7 @@ async function applySelectionNow() {
     if (g !== generation) return;
     for (const pose of result.restPoses) {
       const rig = [...rigs.values()].find((r) => r.info.rigId === pose.rigId);
-      if (rig) rig.stream.rest = rig.view.mesh.rest.slice(); // RigRestPose equals the mesh's rest
+      if (rig) rig.stream.rest = float32Array(pose.positions, 3 * pose.vertexCount, undefined, "RigRestPose.positions");
     }
   } catch (error) {
     if (g === generation) setStatus("down", error.message);
