@@ -4,7 +4,8 @@
 # 120 Hz (alex_rom_3 resampled by the face kit, looped). For each count it prints, per rig:
 # frames received and drawn per second, bytes per second on the WebSocket, the HUD's
 # latency p50/p99 (capture stamp vs the browser's clock: one host here), and beside it
-# facerelay-sub's p50/p99 on the same rigs at the same time (TCP, the same encoding).
+# facerelay-sub's p50/p99 on the same rigs at the same time (TCP, the same encoding), and
+# screenshots of the page (960 x 540 pixels), plain and with the heat map.
 #
 #   scripts/viewer_bench.sh [--seconds S] [--encoding int16|float32]   defaults: 10, int16
 #
@@ -64,7 +65,8 @@ for count in 1 2 4; do
   names=$(IFS=,; echo "${rigs[*]}")
   echo "== $count rig(s), 120 Hz input, $encoding, $seconds s"
   node clients/viewer/tests/bench.mjs --url "http://127.0.0.1:$metrics/" --rigs "$names" \
-    --seconds "$seconds" --encoding "$encoding" | tee "$out/viewer_$count.json"
+    --seconds "$seconds" --encoding "$encoding" --screenshot "$out/viewer_$count.png" \
+    --heat-map-screenshot "$out/viewer_${count}_heat_map.png" | tee "$out/viewer_$count.json"
   wait "$sub" || true
   grep 'facerelay-sub: rig' "$out/sub_$count.txt" || cat "$out/sub_$count.txt"
   kill -TERM "$replay" 2>/dev/null || true

@@ -2,6 +2,7 @@
 // received and drawn per second, bytes per second per rig on the WebSocket, and the
 // latency the HUD shows, over a window after a warm-up. Prints one JSON object.
 //   node tests/bench.mjs --url URL --rigs a,b [--seconds 10] [--encoding int16|float32]
+//                        [--screenshot FILE.png] [--heat-map-screenshot FILE.png]
 import { launchChromium, waitForState } from "./chromium.mjs";
 
 const args = Object.fromEntries(process.argv.slice(2).reduce((pairs, a, i, all) => (a.startsWith("--") ? [...pairs, [a.slice(2), all[i + 1]]] : pairs), []));
@@ -11,7 +12,7 @@ if (!args.url || names.length === 0 || !(seconds > 0)) {
   console.error("usage: bench.mjs --url URL --rigs a,b [--seconds S] [--encoding int16|float32]");
   process.exit(2);
 }
-const browser = await launchChromium();
+const browser = await launchChromium({ width: 960, height: 540 });
 const { page } = browser;
 const url = `${args.url}?rigs=${names.join(",")}${args.encoding === "float32" ? "&encoding=float32" : ""}`;
 await page.goto(url);
@@ -34,5 +35,11 @@ const rigs = b.rigs.map((r, i) => ({
   gaps: r.gaps - a.rigs[i].gaps,
 }));
 const busy = Object.fromEntries(Object.keys(b.busyMs).map((k) => [k, +(((b.busyMs[k] - a.busyMs[k]) / s) / 10).toFixed(1)]));
+if (args.screenshot) await page.screenshot({ path: args.screenshot });
+if (args["heat-map-screenshot"]) {
+  await page.click("#heatmap");
+  await page.waitForTimeout(1000);
+  await page.screenshot({ path: args["heat-map-screenshot"] });
+}
 console.log(JSON.stringify({ seconds: +s.toFixed(1), rigs, mainThreadBusyPercent: busy }));
 await browser.close();

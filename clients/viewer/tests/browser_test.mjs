@@ -34,7 +34,7 @@ function differingFraction(a, b, rect) {
   return total === 0 ? 0 : differing / total;
 }
 
-const browser = await launchChromium();
+const browser = await launchChromium({ width: 960, height: 540 }); // software GL: fewer pixels, more frames
 const { page } = browser;
 const consoleErrors = [];
 let daemonKilled = false;
