@@ -27,7 +27,7 @@ add_library(facerelay_core
   evaluation.cpp
   rig_builder.cpp
   key_mesh.cpp
-  atomic_file.cpp crc32.cpp rig.cpp rig_file.cpp remapper.cpp vertex_cache.cpp
+  atomic_file.cpp crc32.cpp drawable_mesh.cpp rig.cpp rig_file.cpp remapper.cpp vertex_cache.cpp
   cpu_features.cpp example_correction.cpp
 )
 add_library(facerelay::core ALIAS facerelay_core)

@@ -1,12 +1,17 @@
 #include "core/obj.h"
 
 #include <charconv>
+#include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <fstream>
+#include <map>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <string_view>
 #include <system_error>
+#include <utility>
 #include <vector>
 
 #include <tiny_obj_loader.h>
@@ -51,10 +56,27 @@ bool is_blank(char c) { return c == ' ' || c == '\t'; }
 /// where the files agree). It is also the fast path: one linear scan, no allocation per
 /// line.
 struct Scan {
-  std::vector<double> xyz;             ///< 3 per vertex, file order
-  std::vector<std::size_t> face_lines;  ///< 1-based line of each `f` statement
+  std::vector<double> xyz;               ///< 3 per vertex, file order
+  std::vector<std::size_t> face_lines;   ///< 1-based line of each `f` statement
   std::vector<std::size_t> face_starts;  ///< offset of each `f` statement in the text
+  /// Each `usemtl` and `g` statement: its 1-based line and the name it gives.
+  std::vector<std::pair<std::size_t, std::string>> materials;
+  std::vector<std::pair<std::size_t, std::string>> groups;
 };
+
+/// The statement's argument: the text after `keyword` up to the end of the line, without
+/// surrounding blanks, or nullopt when the line is not that statement.
+std::optional<std::string> statement_argument(const char* q, const char* eol,
+                                              std::string_view keyword) {
+  const auto n = static_cast<std::size_t>(eol - q);
+  if (n < keyword.size() || std::string_view(q, keyword.size()) != keyword) return std::nullopt;
+  q += keyword.size();
+  if (q < eol && !is_blank(*q) && *q != '\r') return std::nullopt;
+  while (q < eol && is_blank(*q)) ++q;
+  const char* e = eol;
+  while (e > q && (is_blank(e[-1]) || e[-1] == '\r')) --e;
+  return std::string(q, e);
+}
 
 Scan scan(std::string_view text, const std::filesystem::path& path, const char* function,
           bool want_faces) {
@@ -65,7 +87,8 @@ Scan scan(std::string_view text, const std::filesystem::path& path, const char* 
   std::size_t line = 0;
   while (p < end) {
     ++line;
-    const char* eol = static_cast<const char*>(std::memchr(p, '\n', static_cast<std::size_t>(end - p)));
+    const char* eol =
+        static_cast<const char*>(std::memchr(p, '\n', static_cast<std::size_t>(end - p)));
     if (eol == nullptr) eol = end;
     const char* q = p;
     while (q < eol && is_blank(*q)) ++q;
@@ -83,9 +106,16 @@ Scan scan(std::string_view text, const std::filesystem::path& path, const char* 
         q = next;
       }
       // Anything after x y z (a w, or a vertex colour extension) is not kept.
-    } else if (want_faces && q < eol && q[0] == 'f' && (q + 1 == eol || is_blank(q[1]) || q[1] == '\r')) {
+    } else if (want_faces && q < eol && q[0] == 'f' &&
+               (q + 1 == eol || is_blank(q[1]) || q[1] == '\r')) {
       result.face_lines.push_back(line);
       result.face_starts.push_back(static_cast<std::size_t>(q - text.data()));
+    } else if (want_faces && q < eol && (q[0] == 'u' || q[0] == 'g')) {
+      if (auto name = statement_argument(q, eol, "usemtl")) {
+        result.materials.emplace_back(line, std::move(*name));
+      } else if (auto group = statement_argument(q, eol, "g")) {
+        result.groups.emplace_back(line, std::move(*group));
+      }
     }
     p = eol + 1;
   }
@@ -111,9 +141,78 @@ std::size_t corners_on_line(std::string_view text, std::size_t begin) {
   return count;
 }
 
+/// The part of each face: the name of the last `usemtl` before it (of the last `g` when
+/// the file has no `usemtl`), "" before the first; nothing when the file has neither.
+void face_parts(const Scan& scan, MeshAttributes& out) {
+  const auto& statements = scan.materials.empty() ? scan.groups : scan.materials;
+  out.part_names.clear();
+  out.face_parts.clear();
+  if (statements.empty()) return;
+  std::map<std::string, std::uint32_t> index;
+  const auto part = [&](const std::string& name) {
+    const auto [it, is_new] =
+        index.emplace(name, static_cast<std::uint32_t>(out.part_names.size()));
+    if (is_new) out.part_names.push_back(name);
+    return it->second;
+  };
+  std::size_t next = 0;
+  std::uint32_t current = 0;
+  bool has_current = false;
+  out.face_parts.reserve(scan.face_lines.size());
+  for (const std::size_t line : scan.face_lines) {
+    while (next < statements.size() && statements[next].first < line) {
+      current = part(statements[next].second);
+      has_current = true;
+      ++next;
+    }
+    out.face_parts.push_back(has_current ? current : part(""));
+  }
+}
+
+/// Per-vertex unit normals from the corners' `vn` indices: the normalized mean of the
+/// normals of a vertex's corners ((0, 0, 0) for a vertex no face uses); empty when a
+/// corner has no normal or the file none.
+std::vector<float> vertex_normals(const tinyobj::attrib_t& attrib, const std::vector<int>& corners,
+                                  const std::vector<int>& normal_indices, std::size_t V) {
+  if (attrib.normals.empty() || corners.empty()) return {};
+  const std::size_t N = attrib.normals.size() / 3;
+  std::vector<double> sum(3 * V, 0.0);
+  for (std::size_t c = 0; c < corners.size(); ++c) {
+    const int n = normal_indices[c];
+    if (n < 0 || static_cast<std::size_t>(n) >= N) return {};
+    for (int k = 0; k < 3; ++k) {
+      sum[3 * static_cast<std::size_t>(corners[c]) + static_cast<std::size_t>(k)] +=
+          attrib.normals[3 * static_cast<std::size_t>(n) + static_cast<std::size_t>(k)];
+    }
+  }
+  std::vector<float> normals(3 * V, 0.0f);
+  for (std::size_t v = 0; v < V; ++v) {
+    const double length = std::sqrt(sum[3 * v] * sum[3 * v] + sum[3 * v + 1] * sum[3 * v + 1] +
+                                    sum[3 * v + 2] * sum[3 * v + 2]);
+    if (!(length > 0.0) || !std::isfinite(length)) continue;
+    for (std::size_t k = 0; k < 3; ++k)
+      normals[3 * v + k] = static_cast<float>(sum[3 * v + k] / length);
+  }
+  return normals;
+}
+
+/// (u, v) per corner from the corners' `vt` indices; empty when a corner has none.
+std::vector<float> corner_uvs(const tinyobj::attrib_t& attrib, const std::vector<int>& uv_indices) {
+  const std::size_t U = attrib.texcoords.size() / 2;
+  if (U == 0 || uv_indices.empty()) return {};
+  std::vector<float> uvs;
+  uvs.reserve(2 * uv_indices.size());
+  for (const int t : uv_indices) {
+    if (t < 0 || static_cast<std::size_t>(t) >= U) return {};
+    uvs.push_back(static_cast<float>(attrib.texcoords[2 * static_cast<std::size_t>(t)]));
+    uvs.push_back(static_cast<float>(attrib.texcoords[2 * static_cast<std::size_t>(t) + 1]));
+  }
+  return uvs;
+}
+
 }  // namespace
 
-PolygonMesh read_obj(const std::filesystem::path& path) {
+PolygonMesh read_obj(const std::filesystem::path& path, MeshAttributes* attributes) {
   constexpr const char* function = "read_obj";
   const std::string text = file_text(path, function);
   Scan positions = scan(text, path, function, true);
@@ -129,7 +228,8 @@ PolygonMesh read_obj(const std::filesystem::path& path) {
   if (!tinyobj::LoadObj(&attrib, &shapes, &materials, &warning, &error, &stream, nullptr,
                         /*triangulate=*/false, /*default_vcols_fallback=*/false)) {
     std::string message = error + warning;
-    while (!message.empty() && (message.back() == '\n' || message.back() == ' ')) message.pop_back();
+    while (!message.empty() && (message.back() == '\n' || message.back() == ' '))
+      message.pop_back();
     malformed(function, path, 0, "tinyobjloader: " + message);
   }
 
@@ -163,6 +263,8 @@ PolygonMesh read_obj(const std::filesystem::path& path) {
                   std::to_string(positions.face_lines.size()) + " `f` lines: " + warning);
   }
 
+  std::vector<int> uv_indices;
+  std::vector<int> normal_indices;
   mesh.corners.reserve(corner_count);
   mesh.offsets.reserve(face_count + 1);
   std::size_t f = 0;
@@ -187,11 +289,20 @@ PolygonMesh read_obj(const std::filesystem::path& path) {
                         std::to_string(vertex_count));
         }
         mesh.corners.push_back(v);
+        if (attributes != nullptr) {
+          uv_indices.push_back(shape.mesh.indices[c].texcoord_index);
+          normal_indices.push_back(shape.mesh.indices[c].normal_index);
+        }
       }
       mesh.offsets.push_back(static_cast<int>(mesh.corners.size()));
       next += n;
       ++f;
     }
+  }
+  if (attributes != nullptr) {
+    attributes->corner_uvs = corner_uvs(attrib, uv_indices);
+    attributes->normals = vertex_normals(attrib, mesh.corners, normal_indices, mesh.vertex_count());
+    face_parts(positions, *attributes);
   }
   return mesh;
 }
@@ -230,6 +341,69 @@ void write_obj(const std::filesystem::path& path, const PolygonMesh& mesh) {
   file.write(out.data(), static_cast<std::streamsize>(out.size()));
   file.close();
   if (!file) throw IoError("write_obj: cannot write '" + path.string() + "'");
+}
+
+namespace {
+
+void append_number(std::string& out, double x) {
+  char buffer[64];
+  buffer[0] = ' ';
+  const auto result = std::to_chars(buffer + 1, buffer + sizeof buffer, x);
+  out.append(buffer, result.ptr);
+}
+
+void write_text_file(const std::filesystem::path& path, const std::string& out) {
+  std::ofstream file(path, std::ios::binary);
+  if (!file) throw IoError("write_obj: cannot open '" + path.string() + "' for writing");
+  file.write(out.data(), static_cast<std::streamsize>(out.size()));
+  file.close();
+  if (!file) throw IoError("write_obj: cannot write '" + path.string() + "'");
+}
+
+}  // namespace
+
+void write_obj(const std::filesystem::path& path, const Vertices& V, const DrawableMesh& mesh) {
+  if (static_cast<std::size_t>(V.rows()) != mesh.vertex_count) {
+    throw InvalidInputError("write_obj: " + std::to_string(V.rows()) +
+                            " positions for a drawable mesh of " +
+                            std::to_string(mesh.vertex_count) + " vertices");
+  }
+  const bool has_uvs = !mesh.corner_uvs.empty();
+  const bool has_normals = !mesh.normals.empty();
+  std::string out;
+  out.reserve(static_cast<std::size_t>(V.rows()) * 60 + mesh.triangles.size() * 30 + 64);
+  out += "# facerelay write_obj (drawable mesh)\n";
+  for (Eigen::Index i = 0; i < V.rows(); ++i) {
+    out += 'v';
+    for (int k = 0; k < 3; ++k) append_number(out, V(i, k));
+    out += '\n';
+  }
+  for (std::size_t i = 0; has_uvs && i + 1 < mesh.corner_uvs.size(); i += 2) {
+    out += "vt";
+    append_number(out, mesh.corner_uvs[i]);
+    append_number(out, mesh.corner_uvs[i + 1]);
+    out += '\n';
+  }
+  for (std::size_t i = 0; has_normals && i + 2 < mesh.normals.size(); i += 3) {
+    out += "vn";
+    for (std::size_t k = 0; k < 3; ++k) append_number(out, mesh.normals[i + k]);
+    out += '\n';
+  }
+  for (const DrawablePart& part : mesh.parts) {
+    if (!part.name.empty()) out += "usemtl " + part.name + "\n";
+    for (std::size_t t = part.first_triangle; t < part.first_triangle + part.triangle_count; ++t) {
+      out += 'f';
+      for (std::size_t c = 3 * t; c < 3 * t + 3; ++c) {
+        const std::string v = std::to_string(mesh.triangles[c] + 1);
+        out += ' ' + v;
+        if (has_uvs || has_normals) out += '/';
+        if (has_uvs) out += std::to_string(c + 1);
+        if (has_normals) out += '/' + v;
+      }
+      out += '\n';
+    }
+  }
+  write_text_file(path, out);
 }
 
 }  // namespace facerelay
