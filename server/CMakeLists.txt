@@ -11,9 +11,11 @@ add_library(facerelay_server
   control.cpp
   core_remap_stage.cpp
   daemon.cpp
+  http_endpoint.cpp
+  http_session.cpp
   ingest.cpp
+  marker_forwarder.cpp
   metrics.cpp
-  metrics_endpoint.cpp
   options.cpp
   rate_limiter.cpp
   registry_store.cpp
@@ -23,7 +25,11 @@ add_library(facerelay_server
   rig_file_access.cpp
   rig_registry.cpp
   session.cpp
+  static_files.cpp
+  tcp_session.cpp
   upload_prefix.cpp
+  websocket_origin.cpp
+  websocket_session.cpp
 )
 add_library(facerelay::server ALIAS facerelay_server)
 target_include_directories(facerelay_server PUBLIC ${PROJECT_SOURCE_DIR})

@@ -124,6 +124,7 @@ void Control::handle(const std::shared_ptr<Session>& session, const v1::Request&
 
 void Control::session_closed(const Session& session) {
   for (const auto& rig : context_.rigs.all()) rig->unsubscribe(&session);
+  if (context_.markers) context_.markers->unsubscribe(&session);
 }
 
 state::v1::RigRecord Control::record_of(const RigChannel& rig) const {
@@ -377,8 +378,19 @@ void Control::subscribe(const std::shared_ptr<Session>& session,
     return set_status(reply, v1::STATUS_CODE_INVALID_ARGUMENT,
                       "subscribe: unknown encoding " + std::to_string(request.encoding()));
   }
-  if (request.rig_ids().empty()) {
-    return set_status(reply, v1::STATUS_CODE_INVALID_ARGUMENT, "subscribe: no rig ids");
+  if (request.rig_ids().empty() && request.marker_source_ids().empty()) {
+    return set_status(reply, v1::STATUS_CODE_INVALID_ARGUMENT,
+                      "subscribe: no rig ids and no marker source ids");
+  }
+  if (!request.marker_source_ids().empty() && !context_.markers) {
+    return set_status(reply, v1::STATUS_CODE_UNIMPLEMENTED,
+                      "subscribe: this daemon forwards no marker frames");
+  }
+  if (static_cast<std::size_t>(request.marker_source_ids_size()) > MarkerForwarder::kMaxSources) {
+    return set_status(reply, v1::STATUS_CODE_INVALID_ARGUMENT,
+                      "subscribe: " + std::to_string(request.marker_source_ids_size()) +
+                          " marker source ids, more than " +
+                          std::to_string(MarkerForwarder::kMaxSources));
   }
   std::vector<std::shared_ptr<RigChannel>> rigs;
   for (const std::uint32_t id : request.rig_ids()) {
@@ -404,10 +416,19 @@ void Control::subscribe(const std::shared_ptr<Session>& session,
       wire::encode_float32(rig->rest_positions(), as_writable_bytes(positions));
     }
   }
+  if (!request.marker_source_ids().empty()) {
+    const std::vector<std::uint32_t> sources(request.marker_source_ids().begin(),
+                                             request.marker_source_ids().end());
+    context_.markers->subscribe(session, sources);
+  }
   session->mark_subscriber();
   set_status(reply, v1::STATUS_CODE_OK,
              "subscribe: " + std::to_string(rigs.size()) + " rig(s) in " +
-                 v1::VertexEncoding_Name(encoding));
+                 v1::VertexEncoding_Name(encoding) +
+                 (request.marker_source_ids().empty()
+                      ? std::string()
+                      : ", the marker frames of " +
+                            std::to_string(request.marker_source_ids_size()) + " source(s)"));
 }
 
 void Control::unsubscribe(const Session& session, const v1::UnsubscribeRequest& request,

@@ -18,6 +18,8 @@
 #include "core/errors.h"
 #include "server/metrics.h"
 #include "server/session.h"
+#include "server/tcp_session.h"
+#include "server/websocket_session.h"
 
 namespace facerelay::server {
 
@@ -104,7 +106,10 @@ Server::Server(ServerOptions options, RemapStageFactory factory, RigFileCheck ri
       writer_(options_.state_directory),
       ingest_(
           bad_input_,
-          [this](const std::shared_ptr<const MarkerSample>& sample) { rigs_.dispatch(sample); },
+          [this](const std::shared_ptr<const MarkerSample>& sample) {
+            rigs_.dispatch(sample);
+            markers_.forward(sample);
+          },
           IngestOptions{&neutrals_, options_.marker_range_factor, options_.max_marker_coordinate_m,
                         options_.max_sequence_jump}),
       control_(ControlContext{
@@ -114,7 +119,7 @@ Server::Server(ServerOptions options, RemapStageFactory factory, RigFileCheck ri
                                            : std::filesystem::absolute(options_.state_directory),
           canonical_rig_directory(options_.rig_directory), options_.max_rig_file_size,
           options_.max_upload_size, std::move(rig_file_check), staging_.path,
-          [this] { return stats(); }}),
+          [this] { return stats(); }, &markers_}),
       strand_(asio::make_strand(io_)),
       signals_(io_, SIGINT, SIGTERM),
       acceptor_(strand_),
@@ -135,10 +140,19 @@ Server::Server(ServerOptions options, RemapStageFactory factory, RigFileCheck ri
   udp_socket_.bind(udp_endpoint);
   udp_port_ = udp_socket_.local_endpoint().port();
 
-  metrics_ = std::make_unique<MetricsEndpoint>(
-      io_, tcp::endpoint(address, options_.metrics_port), [this] { return metrics_text(); },
-      &bad_input_);
-  metrics_port_ = metrics_->port();
+  HttpRoutes routes;
+  routes.metrics = [this] { return metrics_text(); };
+  if (!options_.viewer_directory.empty()) {
+    routes.viewer = std::make_shared<const StaticFiles>(options_.viewer_directory);
+  }
+  routes.upgrade = [this](boost::beast::tcp_stream& stream,
+                          boost::beast::http::request<boost::beast::http::string_body>& request) {
+    return accept_websocket(stream, request);
+  };
+  const bool has_viewer = routes.viewer != nullptr;
+  http_ = std::make_unique<HttpEndpoint>(io_, tcp::endpoint(address, options_.metrics_port),
+                                         std::move(routes), &bad_input_);
+  metrics_port_ = http_->port();
 
   control_.restore();
   const bool is_loopback = address.is_loopback();
@@ -168,9 +182,12 @@ Server::Server(ServerOptions options, RemapStageFactory factory, RigFileCheck ri
         "max_connections or raise ulimit -n",
         kServerName, files.rlim_cur, options_.max_connections);
   }
-  spdlog::info("{}: TCP {}:{}, UDP {}:{}, metrics http://{}:{}/metrics, {} worker thread(s)",
-               kServerName, options_.bind_address, tcp_port_, options_.bind_address, udp_port_,
-               options_.bind_address, metrics_port_, options_.worker_threads);
+  spdlog::info(
+      "{}: TCP {}:{}, UDP {}:{}, HTTP http://{}:{}/ (metrics, WebSocket /ws, viewer {}), {} "
+      "worker thread(s)",
+      kServerName, options_.bind_address, tcp_port_, options_.bind_address, udp_port_,
+      options_.bind_address, metrics_port_, has_viewer ? "served" : "not installed",
+      options_.worker_threads);
 }
 
 Server::~Server() { writer_.stop(); }
@@ -187,7 +204,7 @@ void Server::run(std::function<void()> on_serving) {
     do_await_signal();
     do_accept();
     do_receive();
-    metrics_->start();
+    http_->start();
     if (on_serving) on_serving();
   });
   std::vector<std::thread> threads;
@@ -210,11 +227,13 @@ void Server::stop() {
     accept_timer_.cancel();
     udp_socket_.close(ignored);
     signals_.cancel(ignored);
-    metrics_->stop();
+    http_->stop();
     std::vector<std::shared_ptr<Session>> sessions = live_sessions();
     {
       std::lock_guard lock(sessions_mutex_);
       sessions_.clear();
+      websocket_sessions_.clear();
+      is_closing_sessions_ = true;
     }
     for (const auto& session : sessions) session->stop();
   });
@@ -266,7 +285,7 @@ void Server::do_accept() {
             }
           }
           if (open < options_.max_connections || evicted) {
-            session = std::make_shared<Session>(
+            session = std::make_shared<TcpSession>(
                 std::move(socket),
                 SessionContext{ingest_, control_, bad_input_, latencies_, subscriber_queue_drops_,
                                options_.subscriber_queue_depth, limits_, buffered_bytes_});
@@ -315,6 +334,43 @@ std::size_t Server::session_count() const {
                                                 [](const auto& s) { return !s.expired(); }));
 }
 
+std::size_t Server::websocket_count() const {
+  std::lock_guard lock(sessions_mutex_);
+  return static_cast<std::size_t>(std::count_if(websocket_sessions_.begin(),
+                                                websocket_sessions_.end(),
+                                                [](const auto& s) { return !s.expired(); }));
+}
+
+// On the HTTP connection's strand, which the WebSocket session keeps.
+bool Server::accept_websocket(
+    boost::beast::tcp_stream& stream,
+    boost::beast::http::request<boost::beast::http::string_body>& request) {
+  std::shared_ptr<Session> session;
+  std::size_t open = 0;
+  {
+    std::lock_guard lock(sessions_mutex_);
+    std::erase_if(websocket_sessions_, [](const std::weak_ptr<Session>& s) { return s.expired(); });
+    open = websocket_sessions_.size();
+    if (is_closing_sessions_) return false;
+    if (open < options_.max_websocket_connections) {
+      session = std::make_shared<WebSocketSession>(
+          std::move(stream), std::move(request),
+          SessionContext{ingest_, control_, bad_input_, latencies_, subscriber_queue_drops_,
+                         options_.subscriber_queue_depth, limits_, buffered_bytes_});
+      websocket_sessions_.push_back(session);
+    }
+  }
+  if (!session) {
+    bad_input_.report(BadInput::kConnectionLimit,
+                      std::string(kServerName) + ": " + std::to_string(open) +
+                          " WebSocket connections are open, max_websocket_connections " +
+                          std::to_string(options_.max_websocket_connections) + "; refused");
+    return false;
+  }
+  session->start();
+  return true;
+}
+
 void Server::do_receive() {
   udp_socket_.async_receive_from(asio::buffer(udp_buffer_), udp_sender_,
                                  asio::bind_executor(strand_, [this](error_code ec, std::size_t n) {
@@ -332,6 +388,9 @@ std::vector<std::shared_ptr<Session>> Server::live_sessions() const {
   std::vector<std::shared_ptr<Session>> sessions;
   std::lock_guard lock(sessions_mutex_);
   for (const auto& weak : sessions_) {
+    if (auto session = weak.lock()) sessions.push_back(std::move(session));
+  }
+  for (const auto& weak : websocket_sessions_) {
     if (auto session = weak.lock()) sessions.push_back(std::move(session));
   }
   return sessions;

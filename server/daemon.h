@@ -1,25 +1,31 @@
 #pragma once
 // facerelayd's server object, after Asio's http/server and Beast's chat-multi examples:
 // it owns the io_context, the signal set, the UDP socket, the TCP acceptor and the
-// metrics endpoint, and wires the objects that do the work, each in its own file:
+// HTTP endpoint, and wires the objects that do the work, each in its own file:
 //
 //   ingest.h        sockets' bytes to checked marker samples (reassembly, descriptions,
 //                   units, sequence)
 //   rig_channel.h   one rig's strand: gather, RemapStage, encode once, fan out
-//   session.h       one TCP connection: envelopes, bounded queues, gathered writes
+//   marker_forwarder.h  accepted marker frames to the connections that asked for them
+//   session.h       one connection's protocol: envelopes, bounded queues, limits; its
+//                   transports tcp_session.h (the TCP port) and websocket_session.h
+//   http_endpoint.h the HTTP port: /metrics, /ws (WebSocket), the viewer's files
 //   control.h       the control requests; actor_neutrals.h the actors' calibrations
 //   rig_registry.h  the rigs by id and name, and the hand-off from ingest to the rigs
 //   registry_writer.h  the state directory's writes and the rig loading, on a thread of
 //                   their own, off the frame path
 //
-// The per-frame path reads ingest -> rig_channel -> session.
+// The per-frame path reads ingest -> rig_channel -> session (and ingest ->
+// marker_forwarder -> session for forwarded marker frames).
 //
 // Limits (ServerOptions, README "Security"): at most `max_connections` TCP connections;
 // when all are taken, the oldest one that has not said Hello is closed to make room, and
 // when all said Hello, the new one gets a RESOURCE_EXHAUSTED Reply and is closed (both
 // counted as connection_limit); an accept that fails (no
 // descriptor left) is retried after a backoff of 10 ms doubling to 1 s, its log line
-// rate-limited; the sessions enforce the per-connection limits (session.h). Without a
+// rate-limited; the sessions enforce the per-connection limits (session.h). WebSocket
+// connections have a cap of their own, `max_websocket_connections` (one more is answered
+// 503, counted as connection_limit), and the same limits per connection. Without a
 // control token only loopback peers may send requests, and the daemon says so at start;
 // binding a non-loopback address without a token is warned about.
 //
@@ -49,14 +55,16 @@
 #include "server/actor_neutrals.h"
 #include "server/bad_input.h"
 #include "server/control.h"
+#include "server/http_endpoint.h"
 #include "server/ingest.h"
-#include "server/metrics_endpoint.h"
+#include "server/marker_forwarder.h"
 #include "server/options.h"
 #include "server/registry_writer.h"
 #include "server/remap_stage.h"
 #include "server/rig_channel.h"
 #include "server/rig_registry.h"
 #include "server/session.h"
+#include "server/static_files.h"
 
 namespace facerelay::server {
 
@@ -93,13 +101,17 @@ class Server {
   /// The ports actually bound (the ephemeral ones when 0 was asked for).
   std::uint16_t udp_port() const { return udp_port_; }
   std::uint16_t tcp_port() const { return tcp_port_; }
-  /// The HTTP port of `GET /metrics`.
+  /// The HTTP port: `GET /metrics`, `GET /ws`, the viewer.
   std::uint16_t metrics_port() const { return metrics_port_; }
 
   /// Bytes of incomplete messages and waiting requests over every connection now.
   std::size_t buffered_bytes() const { return buffered_bytes_.load(); }
   /// TCP sessions alive now.
   std::size_t session_count() const;
+  /// WebSocket sessions alive now.
+  std::size_t websocket_count() const;
+  /// (subscriber, source) pairs of marker forwarding now.
+  std::size_t marker_subscription_count() const { return markers_.subscription_count(); }
 
   /// How many inputs were dropped for `reason` since the start.
   std::uint64_t bad_input_count(BadInput reason) const { return bad_input_.count(reason); }
@@ -120,6 +132,9 @@ class Server {
 
  private:
   void do_accept();
+  // Takes an upgraded `/ws` connection unless max_websocket_connections are open.
+  bool accept_websocket(boost::beast::tcp_stream& stream,
+                        boost::beast::http::request<boost::beast::http::string_body>& request);
   void refuse_connection(boost::asio::ip::tcp::socket socket, std::size_t open);
   void do_receive();
   void do_await_signal();
@@ -144,6 +159,7 @@ class Server {
   boost::asio::io_context io_;
   RegistryWriter writer_;
   RigRegistry rigs_;
+  MarkerForwarder markers_;
   ActorNeutrals neutrals_;
   Ingest ingest_;
   Control control_;
@@ -160,11 +176,13 @@ class Server {
   std::uint16_t udp_port_ = 0;
   std::uint16_t tcp_port_ = 0;
   std::uint16_t metrics_port_ = 0;
-  std::unique_ptr<MetricsEndpoint> metrics_;
+  std::unique_ptr<HttpEndpoint> http_;
   bool is_stopping_ = false;  // on strand_
 
   mutable std::mutex sessions_mutex_;
-  std::vector<std::weak_ptr<Session>> sessions_;
+  std::vector<std::weak_ptr<Session>> sessions_;            // the TCP port's
+  std::vector<std::weak_ptr<Session>> websocket_sessions_;  // the HTTP port's /ws
+  bool is_closing_sessions_ = false;  // under sessions_mutex_: stop() came, no more sessions
 };
 
 }  // namespace facerelay::server

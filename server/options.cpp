@@ -65,6 +65,12 @@ const std::vector<Field>& fields() {
        [](const std::string& v, const std::string& where, ServerOptions& o) {
          o.metrics_port = parse_port(v, where);
        }},
+      {"viewer_directory", "folder of the built viewer served on the HTTP port (empty: none)",
+       [](const std::string& v, const std::string&, ServerOptions& o) { o.viewer_directory = v; }},
+      {"max_websocket_connections", "WebSocket connections (/ws on the HTTP port) at once (32)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.max_websocket_connections = parse_unsigned(v, 1, 1u << 16, where);
+       }},
       {"state_directory", "where the rig registry is saved (empty: nothing persisted)",
        [](const std::string& v, const std::string&, ServerOptions& o) { o.state_directory = v; }},
       {"worker_threads", "I/O and rig threads (default: hardware concurrency)",

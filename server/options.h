@@ -34,8 +34,19 @@ struct ServerOptions {
   /// subscribers. Key `tcp_port`, flag `--tcp-port`. Default 7401.
   std::uint16_t tcp_port = 7401;
   /// HTTP port of the metrics endpoint. Key `metrics_port`, flag `--metrics-port`.
-  /// Default 7402. Serves `GET /metrics` in Prometheus' text format.
+  /// Default 7402. Serves `GET /metrics` in Prometheus' text format, the WebSocket
+  /// transport `GET /ws` and the viewer's files (`viewer_directory`).
   std::uint16_t metrics_port = 7402;
+  /// The built viewer (clients/viewer/dist) served on the HTTP port: `GET /` is its
+  /// index.html (server/static_files.h: no path out of it, GET and HEAD only). Key
+  /// `viewer_directory`, flag `--viewer-directory`. Default: empty, and `/` answers a short
+  /// page saying the viewer is not installed.
+  std::filesystem::path viewer_directory;
+  /// WebSocket connections (`GET /ws` on the HTTP port) open at once, apart from the 16
+  /// HTTP connections of scrapes and files; one more is answered 503 (reason
+  /// connection_limit). Key `max_websocket_connections`, flag
+  /// `--max-websocket-connections`. Default 32.
+  std::size_t max_websocket_connections = 32;
   /// Directory of the daemon's state: the rig registry (rig file copies, ids, names,
   /// bindings, calibrations; layout in server/registry_store.h) is saved there and
   /// reloaded on start, and a relative rig path in `register_rig` is resolved against it.

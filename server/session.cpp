@@ -1,14 +1,10 @@
 #include "server/session.h"
 
 #include <algorithm>
-#include <optional>
-#include <string_view>
 #include <utility>
 
 #include <spdlog/spdlog.h>
-#include <boost/asio/buffer.hpp>
 #include <boost/asio/post.hpp>
-#include <boost/asio/write.hpp>
 
 #include "server/control.h"
 #include "server/ingest.h"
@@ -30,10 +26,6 @@ std::shared_ptr<const std::string> serialized(const v1::Envelope& envelope) {
   return bytes;
 }
 
-// Bytes of a partial message kept to check it against the limits: its length prefix
-// and the first bytes an upload is recognised by.
-constexpr std::size_t kHeadSize = wire::kMaxVarint32Size + kUploadPrefixSize;
-
 // Compares without an early exit, so the time taken does not tell how much matched.
 bool same_token(std::string_view given, std::string_view token) {
   unsigned char difference = given.size() == token.size() ? 0 : 1;
@@ -43,34 +35,18 @@ bool same_token(std::string_view given, std::string_view token) {
   return difference == 0;
 }
 
-// The length prefix of `head`, or nullopt while it is incomplete.
-std::optional<std::pair<std::uint64_t, std::size_t>> length_prefix(std::string_view head) {
-  std::uint64_t length = 0;
-  for (std::size_t i = 0; i < head.size() && i < wire::kMaxVarint32Size; ++i) {
-    const auto byte = static_cast<unsigned char>(head[i]);
-    length |= static_cast<std::uint64_t>(byte & 0x7fu) << (7 * i);
-    if ((byte & 0x80u) == 0) return std::make_pair(length, i + 1);
-  }
-  return std::nullopt;  // incomplete, or too long: the decoder fails the latter
-}
-
 }  // namespace
 
-Session::Session(tcp::socket socket, SessionContext context)
-    : socket_(std::move(socket)),
-      context_(context),
-      read_buffer_(64 * 1024),
-      decoder_(wire::DelimitedDecoderOptions{
-          std::max(context.limits.max_message_size, context.limits.max_upload_size)}),
-      timer_(socket_.get_executor()) {
+Session::Session(asio::any_io_executor strand, SessionContext context)
+    : context_(context), timer_(std::move(strand)) {
   context_.queue_depth = std::max<std::size_t>(context_.queue_depth, 1);
   connected_at_ = last_read_at_ = std::chrono::steady_clock::now();
 }
 
 void Session::start() {
-  asio::post(socket_.get_executor(), [self = shared_from_this()] {
+  asio::post(timer_.get_executor(), [self = shared_from_this()] {
     error_code ec;
-    const tcp::endpoint peer = self->socket_.remote_endpoint(ec);
+    const tcp::endpoint peer = self->remote_endpoint(ec);
     self->peer_ = ec ? std::string("unknown peer")
                      : peer.address().to_string() + ":" + std::to_string(peer.port());
     self->is_loopback_peer_ =
@@ -83,43 +59,73 @@ void Session::start() {
       std::lock_guard lock(self->name_mutex_);
       self->peer_label_ = self->peer_;
     }
-    self->socket_.set_option(tcp::no_delay(true), ec);
-    if (ec) spdlog::warn("session {}: TCP_NODELAY: {}", self->peer_, ec.message());
-    spdlog::info("session {}: connected", self->peer_);
-    self->do_read();
+    spdlog::info("{} {}: connected", self->kind(), self->peer_);
+    self->begin();
     self->do_tick();
   });
 }
 
 void Session::stop() {
-  asio::post(socket_.get_executor(), [self = shared_from_this()] { self->close(); });
+  asio::post(timer_.get_executor(), [self = shared_from_this()] { self->close(); });
 }
 
 void Session::deliver(std::uint32_t rig_id, std::shared_ptr<const std::string> frame) {
   const auto queued_at = std::chrono::steady_clock::now();
-  asio::post(socket_.get_executor(), [self = shared_from_this(), rig_id, frame = std::move(frame),
-                                      queued_at] {
+  asio::post(timer_.get_executor(),
+             [self = shared_from_this(), rig_id, frame = std::move(frame), queued_at]() mutable {
+               if (self->is_stopped_) return;
+               self->enqueue(rig_id, std::move(frame), true, queued_at);
+               if (!self->is_writing_) self->do_write();
+             });
+}
+
+void Session::deliver_markers(std::uint32_t source_id,
+                              std::shared_ptr<const std::string> description,
+                              std::shared_ptr<const std::string> frame) {
+  const auto queued_at = std::chrono::steady_clock::now();
+  asio::post(timer_.get_executor(), [self = shared_from_this(), source_id,
+                                     description = std::move(description), frame = std::move(frame),
+                                     queued_at]() mutable {
     if (self->is_stopped_) return;
-    // Each rig's frames have `queue_depth` places: a subscriber of many rigs
-    // loses nothing when each rig's frame arrives in the same instant, and a
-    // slow one drops the oldest frame of the rig that overflowed.
-    const auto of_rig = [rig_id](const QueuedFrame& f) { return f.rig_id == rig_id; };
-    if (static_cast<std::size_t>(std::count_if(self->frames_.begin(), self->frames_.end(),
-                                               of_rig)) >= self->context_.queue_depth) {
-      self->frames_.erase(std::find_if(self->frames_.begin(), self->frames_.end(), of_rig));
-      self->frames_dropped_.fetch_add(1, std::memory_order_relaxed);
-      self->context_.subscriber_queue_drops.fetch_add(1, std::memory_order_relaxed);
+    const std::uint64_t share = kMarkerShare | source_id;
+    if (description) {
+      // A new description: what the share still holds belongs to the old one. Dropping
+      // it keeps the share bounded (one description, queue_depth frames).
+      const auto dropped = std::erase_if(self->frames_, [share](const QueuedFrame& f) {
+        return f.share == share && f.is_droppable;
+      });
+      std::erase_if(self->frames_, [share](const QueuedFrame& f) { return f.share == share; });
+      self->frames_dropped_.fetch_add(dropped, std::memory_order_relaxed);
+      self->context_.subscriber_queue_drops.fetch_add(dropped, std::memory_order_relaxed);
+      self->frames_.push_back({share, std::move(description), queued_at, false, false});
     }
-    self->frames_.push_back({rig_id, std::move(frame), queued_at});
-    self->queued_.store(self->frames_.size(), std::memory_order_relaxed);
+    self->enqueue(share, std::move(frame), false, queued_at);
     if (!self->is_writing_) self->do_write();
   });
+}
+
+// Each share has `queue_depth` places: a subscriber of many rigs loses nothing when each
+// rig's frame arrives in the same instant, and a slow one drops the oldest frame of the
+// share that overflowed.
+void Session::enqueue(std::uint64_t share, std::shared_ptr<const std::string> bytes,
+                      bool is_vertex_frame, std::chrono::steady_clock::time_point queued_at) {
+  const auto of_share = [share](const QueuedFrame& f) {
+    return f.share == share && f.is_droppable;
+  };
+  if (static_cast<std::size_t>(std::count_if(frames_.begin(), frames_.end(), of_share)) >=
+      context_.queue_depth) {
+    frames_.erase(std::find_if(frames_.begin(), frames_.end(), of_share));
+    frames_dropped_.fetch_add(1, std::memory_order_relaxed);
+    context_.subscriber_queue_drops.fetch_add(1, std::memory_order_relaxed);
+  }
+  frames_.push_back({share, std::move(bytes), queued_at, is_vertex_frame, true});
+  queued_.store(frames_.size(), std::memory_order_relaxed);
 }
 
 void Session::send_reply(v1::Reply reply) {
   v1::Envelope envelope;
   *envelope.mutable_reply() = std::move(reply);
-  asio::post(socket_.get_executor(), [self = shared_from_this(), bytes = serialized(envelope)] {
+  asio::post(timer_.get_executor(), [self = shared_from_this(), bytes = serialized(envelope)] {
     self->queue_control(bytes);
   });
 }
@@ -142,111 +148,51 @@ std::string Session::metric_labels() const {
          MetricsText::label("client", client_name_);
 }
 
-void Session::do_read() {
-  socket_.async_read_some(
-      asio::buffer(read_buffer_),
-      [self = shared_from_this()](error_code ec, std::size_t n) { self->on_read(ec, n); });
+void Session::on_bytes_read() { last_read_at_ = std::chrono::steady_clock::now(); }
+
+bool Session::on_message(std::string_view bytes) {
+  v1::Envelope envelope;
+  if (!envelope.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
+    context_.bad_input.report(BadInput::kMalformedEnvelope, std::string(kind()) + " " + peer_ +
+                                                                ": a " +
+                                                                std::to_string(bytes.size()) +
+                                                                "-byte message is not an Envelope");
+    return false;
+  }
+  handle(envelope);
+  return true;
 }
 
-void Session::on_read(error_code ec, std::size_t n) {
-  if (ec) return fail(ec, "read");
-  if (is_stopped_ || is_closing_after_write_) return;
-  const std::string_view chunk(read_buffer_.data(), n);
-  const std::uint64_t chunk_start = stream_in_;
-  stream_in_ += n;
-  last_read_at_ = std::chrono::steady_clock::now();
-  decoder_.append(chunk);
-  for (;;) {
-    const std::size_t before = decoder_.buffered_size();
-    const wire::DecodeResult result = decoder_.next();
-    if (result.status == wire::DecodeStatus::kNeedMoreData) break;
-    if (result.status == wire::DecodeStatus::kFailed) {
-      const bool is_too_large = decoder_.error().find("exceeds") != std::string::npos;
-      context_.bad_input.report(
-          is_too_large ? BadInput::kMessageTooLarge : BadInput::kMalformedEnvelope,
-          "session " + peer_ + ": broken stream, closing: " + decoder_.error());
-      return close();
-    }
-    stream_out_ += before - decoder_.buffered_size();
-    if (!is_head_allowed_ && !allows_message(result.message.size(), result.message, true)) return;
-    is_head_allowed_ = false;
-    v1::Envelope envelope;
-    if (!envelope.ParseFromArray(result.message.data(), static_cast<int>(result.message.size()))) {
-      context_.bad_input.report(BadInput::kMalformedEnvelope,
-                                "session " + peer_ + ": a " +
-                                    std::to_string(result.message.size()) +
-                                    "-byte message is not an Envelope");
-      continue;
-    }
-    handle(envelope);
-    if (is_stopped_ || is_closing_after_write_) return;
-  }
-  if (decoder_.buffered_size() == 0) {
-    head_start_ = stream_out_;
-    head_.clear();
-  } else {
-    remember_head(chunk, chunk_start);
-    if (!is_head_allowed_) {
-      if (const auto prefix = length_prefix(head_)) {
-        if (!allows_message(prefix->first, std::string_view(head_).substr(prefix->second), false)) {
-          return;
-        }
-      }
-    }
-  }
-  account_buffered();
-  if (is_stopped_) return;
-  do_read();
-}
-
-void Session::remember_head(std::string_view chunk, std::uint64_t chunk_start) {
-  if (head_start_ != stream_out_) {  // a new partial message began in this chunk
-    head_start_ = stream_out_;
-    head_.assign(chunk.substr(static_cast<std::size_t>(stream_out_ - chunk_start), kHeadSize));
-    is_head_allowed_ = false;
-    message_started_at_ = last_read_at_;
-  } else if (head_.empty()) {  // it begins at this chunk
-    head_.assign(chunk.substr(0, kHeadSize));
-    message_started_at_ = last_read_at_;
-  } else if (head_.size() < kHeadSize) {
-    head_.append(chunk.substr(0, kHeadSize - head_.size()));
-  }
-}
-
-bool Session::allows_message(std::uint64_t length, std::string_view head, bool is_whole) {
-  if (length <= context_.limits.max_message_size) {
-    is_head_allowed_ = !is_whole;
-    return true;
-  }
-  const std::string what = "session " + peer_ + ": a message of " + std::to_string(length) +
-                           " bytes, over max_message_size " +
+Session::SizeCheck Session::check_size(std::uint64_t length, std::string_view head, bool is_whole) {
+  if (length <= context_.limits.max_message_size) return SizeCheck::kAllowed;
+  const std::string what = std::string(kind()) + " " + peer_ + ": a message of " +
+                           std::to_string(length) + " bytes, over max_message_size " +
                            std::to_string(context_.limits.max_message_size);
   if (!may_control_) {
     refuse(BadInput::kMessageTooLarge, what + " (only uploads by a controller may be), closing");
-    return false;
+    return SizeCheck::kRefused;
   }
   if (length > context_.limits.max_upload_size) {
     refuse(BadInput::kMessageTooLarge, what + " and max_upload_size " +
                                            std::to_string(context_.limits.max_upload_size) +
                                            ", closing");
-    return false;
+    return SizeCheck::kRefused;
   }
   switch (upload_prefix(head)) {
     case UploadPrefix::kUpload:
-      is_head_allowed_ = !is_whole;
-      return true;
+      return SizeCheck::kAllowed;
     case UploadPrefix::kNeedMore:
-      if (!is_whole && head.size() < kUploadPrefixSize) return true;  // decided on more bytes
+      if (!is_whole && head.size() < kUploadPrefixSize) return SizeCheck::kUndecided;
       [[fallthrough]];
     case UploadPrefix::kNotUpload:
       break;
   }
   refuse(BadInput::kMessageTooLarge, what + ", and it is no register_rig upload, closing");
-  return false;
+  return SizeCheck::kRefused;
 }
 
 void Session::account_buffered() {
-  const std::size_t mine = decoder_.buffered_size() + pending_request_bytes_;
+  const std::size_t mine = partial_message_bytes() + pending_request_bytes_;
   if (mine >= accounted_bytes_) {
     context_.buffered_bytes.fetch_add(mine - accounted_bytes_);
   } else {
@@ -257,7 +203,7 @@ void Session::account_buffered() {
   const std::size_t total = context_.buffered_bytes.load();
   if (has_grown && total > context_.limits.max_buffered_bytes) {
     refuse(BadInput::kBufferBudget,
-           "session " + peer_ + ": " + std::to_string(total) +
+           std::string(kind()) + " " + peer_ + ": " + std::to_string(total) +
                " bytes of incomplete messages and waiting requests over all connections, over "
                "max_buffered_bytes " +
                std::to_string(context_.limits.max_buffered_bytes) + "; closing this one (" +
@@ -284,25 +230,30 @@ void Session::do_tick() {
       return std::to_string(std::chrono::duration_cast<std::chrono::milliseconds>(d).count());
     };
     const SessionLimits& limits = self->context_.limits;
+    const std::string who = std::string(self->kind()) + " " + self->peer_;
     if (!self->has_hello_ && now - self->connected_at_ >= limits.handshake_timeout) {
-      return self->refuse(BadInput::kHandshakeTimeout,
-                          "session " + self->peer_ + ": no Hello within " +
-                              ms(limits.handshake_timeout) + " ms, closing");
+      return self->refuse(
+          BadInput::kHandshakeTimeout,
+          who + ": no Hello within " + ms(limits.handshake_timeout) + " ms, closing");
     }
-    if (self->decoder_.buffered_size() > 0 &&
-        now - self->message_started_at_ >= limits.message_timeout) {
+    const std::size_t partial = self->partial_message_bytes();
+    if (partial > 0 && now - self->message_started_at_ >= limits.message_timeout) {
       return self->refuse(BadInput::kMessageTimeout,
-                          "session " + self->peer_ + ": a message begun " +
-                              ms(now - self->message_started_at_) + " ms ago is still " +
-                              "incomplete (" + std::to_string(self->decoder_.buffered_size()) +
+                          who + ": a message begun " + ms(now - self->message_started_at_) +
+                              " ms ago is still incomplete (" + std::to_string(partial) +
                               " bytes), closing");
+    }
+    if (self->is_writing_ && now - self->write_started_at_ >= limits.message_timeout) {
+      return self->refuse(BadInput::kWriteTimeout,
+                          who + ": a write begun " + ms(now - self->write_started_at_) +
+                              " ms ago is not done (the peer does not read), closing");
     }
     const bool is_busy = self->is_request_running_ || self->is_subscriber();
     if (!is_busy) {
       if (now - self->last_read_at_ >= limits.idle_timeout) {
-        return self->refuse(BadInput::kIdleTimeout, "session " + self->peer_ + ": nothing for " +
-                                                        ms(now - self->last_read_at_) +
-                                                        " ms, closing");
+        return self->refuse(
+            BadInput::kIdleTimeout,
+            who + ": nothing for " + ms(now - self->last_read_at_) + " ms, closing");
       }
     } else {
       self->last_read_at_ = std::max(self->last_read_at_, now - limits.idle_timeout / 2);
@@ -323,7 +274,8 @@ void Session::handle(const v1::Envelope& envelope) {
       return context_.ingest.frame(envelope.marker_frame());
     default:
       return context_.bad_input.report(BadInput::kMalformedEnvelope,
-                                       "session " + peer_ + ": unexpected envelope content " +
+                                       std::string(kind()) + " " + peer_ +
+                                           ": unexpected envelope content " +
                                            std::to_string(envelope.content_case()));
   }
 }
@@ -338,7 +290,8 @@ void Session::handle_hello(const v1::Hello& hello) {
         "hello: this daemon speaks protocol version " + std::to_string(wire::kProtocolVersion) +
         " only, the client '" + hello.client_name() + "' announced version " +
         std::to_string(hello.protocol_version()) + "; closing the connection";
-    context_.bad_input.report(BadInput::kUnsupportedProtocol, "session " + peer_ + ": " + message);
+    context_.bad_input.report(BadInput::kUnsupportedProtocol,
+                              std::string(kind()) + " " + peer_ + ": " + message);
     v1::Envelope refusal;
     refusal.mutable_reply()->set_request_id(0);
     refusal.mutable_reply()->set_status(v1::STATUS_CODE_UNIMPLEMENTED);
@@ -352,7 +305,8 @@ void Session::handle_hello(const v1::Hello& hello) {
       !same_token(hello.control_token(), token)) {
     const std::string message = "hello: the control token of the client '" + hello.client_name() +
                                 "' is wrong; closing the connection";
-    context_.bad_input.report(BadInput::kUnauthorized, "session " + peer_ + ": " + message);
+    context_.bad_input.report(BadInput::kUnauthorized,
+                              std::string(kind()) + " " + peer_ + ": " + message);
     v1::Envelope refusal;
     refusal.mutable_reply()->set_request_id(0);
     refusal.mutable_reply()->set_status(v1::STATUS_CODE_PERMISSION_DENIED);
@@ -389,7 +343,8 @@ void Session::queue_request(const v1::Request& request) {
                       (context_.limits.control_token.empty()
                            ? "this daemon serves requests from loopback peers only"
                            : "the Hello did not carry the daemon's control token"));
-    context_.bad_input.report(BadInput::kUnauthorized, "session " + peer_ + ": " + reply.message());
+    context_.bad_input.report(BadInput::kUnauthorized,
+                              std::string(kind()) + " " + peer_ + ": " + reply.message());
     return send_reply(std::move(reply));
   }
   if (requests_.size() >= kMaxPendingRequests) {
@@ -422,7 +377,7 @@ void Session::run_next_request() {
         // Any thread: the reply is queued first, then the next request starts, both on the strand.
         v1::Envelope envelope;
         *envelope.mutable_reply() = std::move(reply);
-        asio::post(self->socket_.get_executor(), [self, bytes = serialized(envelope)] {
+        asio::post(self->timer_.get_executor(), [self, bytes = serialized(envelope)] {
           self->queue_control(bytes);
           self->run_next_request();
         });
@@ -434,7 +389,7 @@ void Session::queue_control(std::shared_ptr<const std::string> bytes) {
   reply_bytes_ += bytes->size();
   if (reply_bytes_ > context_.limits.max_reply_bytes) {
     return refuse(BadInput::kReplyBacklog,
-                  "session " + peer_ + ": " + std::to_string(reply_bytes_) +
+                  std::string(kind()) + " " + peer_ + ": " + std::to_string(reply_bytes_) +
                       " reply bytes unread, over max_reply_bytes " +
                       std::to_string(context_.limits.max_reply_bytes) + ", closing");
   }
@@ -454,7 +409,7 @@ void Session::do_write() {
   }
   while (!frames_.empty() && in_flight_.size() < kMaxGatheredWrites) {
     in_flight_.push_back(std::move(frames_.front().bytes));
-    in_flight_frames_.push_back(frames_.front().queued_at);
+    if (frames_.front().is_vertex_frame) in_flight_frames_.push_back(frames_.front().queued_at);
     frames_.pop_front();
   }
   queued_.store(frames_.size(), std::memory_order_relaxed);
@@ -464,27 +419,26 @@ void Session::do_write() {
     return;
   }
   is_writing_ = true;
-  std::vector<asio::const_buffer> buffers;
-  buffers.reserve(in_flight_.size());
-  for (const auto& bytes : in_flight_) buffers.push_back(asio::buffer(*bytes));
-  asio::async_write(socket_, buffers, [self = shared_from_this()](error_code ec, std::size_t) {
-    if (ec) return self->fail(ec, "write");
-    self->reply_bytes_ -= self->in_flight_reply_bytes_;
-    const auto now = std::chrono::steady_clock::now();
-    for (const auto queued_at : self->in_flight_frames_) {
-      self->context_.latencies.write.observe(now - queued_at);
-    }
-    self->frames_sent_.fetch_add(self->in_flight_frames_.size(), std::memory_order_relaxed);
-    self->do_write();
-  });
+  write_started_at_ = std::chrono::steady_clock::now();
+  write(in_flight_);
+}
+
+void Session::on_written(error_code ec) {
+  if (ec) return fail(ec, "write");
+  if (is_stopped_) return;
+  reply_bytes_ -= in_flight_reply_bytes_;
+  const auto now = std::chrono::steady_clock::now();
+  for (const auto queued_at : in_flight_frames_) context_.latencies.write.observe(now - queued_at);
+  frames_sent_.fetch_add(in_flight_frames_.size(), std::memory_order_relaxed);
+  do_write();
 }
 
 void Session::fail(error_code ec, const char* what) {
   if (ec == asio::error::operation_aborted) return;
   if (ec == asio::error::eof || ec == asio::error::connection_reset) {
-    spdlog::info("session {}: closed by peer", peer_);
+    spdlog::info("{} {}: closed by peer", kind(), peer_);
   } else {
-    spdlog::warn("session {}: {}: {}", peer_, what, ec.message());
+    spdlog::warn("{} {}: {}: {}", kind(), peer_, what, ec.message());
   }
   close();
 }
@@ -497,14 +451,10 @@ void Session::close() {
   frames_.clear();
   requests_.clear();
   pending_request_bytes_ = 0;
-  decoder_ = wire::DelimitedDecoder();  // frees a partial message's bytes at once
-  head_ = std::string();
+  close_transport();  // frees a partial message's bytes at once
   account_buffered();
   queued_.store(0, std::memory_order_relaxed);
   timer_.cancel();
-  error_code ignored;
-  socket_.shutdown(tcp::socket::shutdown_both, ignored);
-  socket_.close(ignored);
 }
 
 }  // namespace facerelay::server

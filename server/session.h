@@ -1,33 +1,39 @@
 #pragma once
-// One TCP connection: a controller, a TCP capture source and/or a subscriber, speaking
-// length-delimited `Envelope`s (proto/facerelay.proto).
+// One client connection's protocol, whatever carries its bytes: a controller, a capture
+// source and/or a subscriber speaking `Envelope`s (proto/facerelay.proto). The transports
+// derive from it: TcpSession (tcp_session.h, varint-delimited envelopes on a TCP stream)
+// and WebSocketSession (websocket_session.h, one envelope per binary WebSocket message on
+// the HTTP port's `/ws`). This class is what they share; they only move bytes.
 //
-// Reading: envelopes are decoded as they arrive; descriptions and marker frames go to
-// ingest at once, requests to `Control` one at a time, in order, so replies come back in
-// the order of the requests (at most kMaxPendingRequests wait; more are refused with
-// RESOURCE_EXHAUSTED). A Hello announcing another protocol version than this daemon's is
-// answered with a Reply (request id 0, UNIMPLEMENTED, naming both versions) and the
-// connection is closed.
+// Reading: the transport hands over each whole message (`on_message`); descriptions and
+// marker frames go to ingest at once, requests to `Control` one at a time, in order, so
+// replies come back in the order of the requests (at most kMaxPendingRequests wait; more
+// are refused with RESOURCE_EXHAUSTED). A Hello announcing another protocol version than
+// this daemon's is answered with a Reply (request id 0, UNIMPLEMENTED, naming both
+// versions) and the connection is closed.
 //
-// Writing: replies and the rigs' frames wait in two queues; replies go first and are
-// never dropped; the frame queue holds `queue_depth` frames of each subscribed rig and,
-// when a rig's share is full, drops that rig's oldest frame (counted). Whatever is queued is
-// written in one gathered write. TCP_NODELAY is set: a frame's last segment must not wait for the
-// peer's delayed acknowledgement.
+// Writing: replies and the queued frames wait in two queues; replies go first and are
+// never dropped; the frame queue holds `queue_depth` frames of each share (a subscribed
+// rig's vertex frames, or a forwarded source's marker frames, marker_forwarder.h) and,
+// when a share is full, drops that share's oldest frame (counted). A source's
+// StreamDescription is queued in the frame queue in order but never dropped; a newer one
+// replaces what its share still holds. Whatever is queued goes to the transport in one
+// write of up to kMaxGatheredWrites messages.
 //
 // Limits (SessionLimits, from ServerOptions): a message longer than max_message_size is
 // allowed, up to max_upload_size, only on a connection that may send requests and only
 // when its first bytes show a register_rig upload (upload_prefix.h); the bytes of
 // incomplete messages and waiting requests count against one budget shared by every
 // connection; queued replies are bounded per connection. A Hello must come within the
-// handshake timeout, a started message must complete within the message timeout, and a
+// handshake timeout, a started message must complete within the message timeout, a
+// write must complete within the message timeout too (a peer that never reads), and a
 // connection that is no subscriber and has no request running is closed after the idle
 // timeout without a byte. Each closing is counted by its BadInput reason.
 //
 // Access: requests need the control token in the Hello when the daemon has one, else a
 // loopback peer; others are answered PERMISSION_DENIED (counted as unauthorized).
 //
-// Everything but the thread-safe entry points runs on the socket's strand.
+// Everything but the thread-safe entry points runs on the connection's strand.
 
 #include <atomic>
 #include <chrono>
@@ -37,14 +43,17 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <string_view>
 #include <vector>
 
+#include <boost/asio/any_io_executor.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/steady_timer.hpp>
 
 #include "proto/facerelay.pb.h"
 #include "proto/wire/framing.h"
 #include "server/bad_input.h"
+#include "server/marker_forwarder.h"
 #include "server/rig_channel.h"
 #include "server/subscriber.h"
 
@@ -73,28 +82,36 @@ struct SessionContext {
   BadInputCounters& bad_input;
   StageLatencies& latencies;
   std::atomic<std::uint64_t>& subscriber_queue_drops;  ///< all sessions' frame drops
-  std::size_t queue_depth;                             ///< frames queued per subscribed rig, >= 1
+  std::size_t queue_depth;                             ///< frames queued per share, >= 1
   const SessionLimits& limits;
   /// Bytes of incomplete messages and waiting requests of every session.
   std::atomic<std::size_t>& buffered_bytes;
 };
 
-class Session final : public Subscriber, public std::enable_shared_from_this<Session> {
+class Session : public Subscriber,
+                public MarkerSubscriber,
+                public std::enable_shared_from_this<Session> {
  public:
   /// Requests waiting for their turn, beyond which a request is refused.
   static constexpr std::size_t kMaxPendingRequests = 64;
-  /// Buffers gathered into one write.
+  /// Messages handed to the transport in one write.
   static constexpr std::size_t kMaxGatheredWrites = 16;
 
-  Session(boost::asio::ip::tcp::socket socket, SessionContext context);
+  ~Session() override = default;
+  Session(const Session&) = delete;
+  Session& operator=(const Session&) = delete;
 
-  /// Starts reading, on the socket's strand.
+  /// Starts the transport and the timeouts, on the strand.
   void start();
   /// Closes the connection. Thread-safe; idempotent.
   void stop();
 
-  /// Queues a frame's wire bytes, dropping the oldest queued frame when full. Thread-safe.
+  /// Queues a rig's frame (delimited wire bytes), dropping the rig's oldest queued frame
+  /// when its share is full. Thread-safe.
   void deliver(std::uint32_t rig_id, std::shared_ptr<const std::string> frame) override;
+  /// Queues a source's marker frame, after its description when one is given. Thread-safe.
+  void deliver_markers(std::uint32_t source_id, std::shared_ptr<const std::string> description,
+                       std::shared_ptr<const std::string> frame) override;
   /// Queues a reply (never dropped). Thread-safe.
   void send_reply(v1::Reply reply);
 
@@ -111,49 +128,84 @@ class Session final : public Subscriber, public std::enable_shared_from_this<Ses
   /// Frames waiting in the queue now.
   std::size_t queued() const { return queued_.load(std::memory_order_relaxed); }
 
+ protected:
+  /// `strand` is the executor of the transport's socket.
+  Session(boost::asio::any_io_executor strand, SessionContext context);
+
+  // The transport's part, on the strand.
+
+  /// Starts reading (after a handshake of its own, if any). The peer is set before.
+  virtual void begin() = 0;
+  /// Writes `messages` (each a delimited envelope, kept alive by the caller until done)
+  /// in order, then calls `on_written`.
+  virtual void write(const std::vector<std::shared_ptr<const std::string>>& messages) = 0;
+  /// Frees what the transport holds and closes the socket, at once.
+  virtual void close_transport() = 0;
+  /// Bytes of the message being read now (0 between messages).
+  virtual std::size_t partial_message_bytes() const = 0;
+  /// The peer's address and port, read before `begin`.
+  virtual boost::asio::ip::tcp::endpoint remote_endpoint(boost::system::error_code& ec) const = 0;
+  /// "session" or "websocket", for the logs.
+  virtual const char* kind() const = 0;
+
+  // For the transport, on the strand.
+
+  /// What the limits say of a message of `length` bytes whose first bytes are `head`.
+  enum class SizeCheck { kAllowed, kUndecided, kRefused };
+  /// kRefused is counted and closes the connection; kUndecided (not `is_whole`) waits for
+  /// more of the head to tell an upload.
+  SizeCheck check_size(std::uint64_t length, std::string_view head, bool is_whole);
+  /// Handles one whole serialized Envelope; false (counted) when it does not parse.
+  bool on_message(std::string_view bytes);
+  /// Called after every read of `n` bytes.
+  void on_bytes_read();
+  /// Called when the first bytes of a new message arrived.
+  void on_message_started() { message_started_at_ = last_read_at_; }
+  /// Called when `write` is done.
+  void on_written(boost::system::error_code ec);
+  /// Recounts this session's part of the shared buffer budget (may close the connection).
+  void account_buffered();
+  /// Counts `reason`, logs `detail` and closes.
+  void refuse(BadInput reason, const std::string& detail);
+  /// Closes, logging `ec` unless it is a cancellation or the peer's close.
+  void fail(boost::system::error_code ec, const char* what);
+  void close();
+  /// False once closed or closing after the last write: stop reading.
+  bool is_reading() const { return !is_stopped_ && !is_closing_after_write_; }
+  bool is_stopped() const { return is_stopped_; }
+  const std::string& peer() const { return peer_; }
+  const SessionContext& context() const { return context_; }
+
  private:
   struct QueuedFrame {
-    std::uint32_t rig_id = 0;
+    std::uint64_t share = 0;  // a rig id, or kMarkerShare | source id
     std::shared_ptr<const std::string> bytes;
     std::chrono::steady_clock::time_point queued_at;
+    bool is_vertex_frame = true;  // counted as sent, timed as written
+    bool is_droppable = true;     // false for a description
   };
+  static constexpr std::uint64_t kMarkerShare = std::uint64_t{1} << 32;
 
-  void do_read();
-  void on_read(boost::system::error_code ec, std::size_t n);
+  void enqueue(std::uint64_t share, std::shared_ptr<const std::string> bytes, bool is_vertex_frame,
+               std::chrono::steady_clock::time_point queued_at);
   void do_tick();
-  // Tracks the first bytes of the partial message after a read of `chunk`.
-  void remember_head(std::string_view chunk, std::uint64_t chunk_start);
-  // False when a message of `length` bytes whose first bytes are `head` is refused
-  // (counted, the connection closing); `is_whole` when `head` is the whole message.
-  bool allows_message(std::uint64_t length, std::string_view head, bool is_whole);
-  void account_buffered();
-  void refuse(BadInput reason, const std::string& detail);
   void handle(const v1::Envelope& envelope);
   void handle_hello(const v1::Hello& hello);
   void queue_request(const v1::Request& request);
   void run_next_request();
   void queue_control(std::shared_ptr<const std::string> bytes);
   void do_write();
-  void fail(boost::system::error_code ec, const char* what);
-  void close();
 
-  boost::asio::ip::tcp::socket socket_;  // its executor is this session's strand
   SessionContext context_;
   std::string peer_;
   bool is_loopback_peer_ = false;
-  std::vector<char> read_buffer_;
-  wire::DelimitedDecoder decoder_;
   boost::asio::steady_timer timer_;
 
   // Only on the strand: the limits' state.
   std::chrono::steady_clock::time_point connected_at_;
   std::chrono::steady_clock::time_point last_read_at_;
   std::chrono::steady_clock::time_point message_started_at_;
-  std::uint64_t stream_in_ = 0;   // bytes read
-  std::uint64_t stream_out_ = 0;  // bytes of the whole messages decoded
-  std::uint64_t head_start_ = 0;  // the stream offset of head_
-  std::string head_;              // the partial message's first bytes (its length prefix on)
-  bool is_head_allowed_ = false;  // the partial message was checked against the limits
+  std::chrono::steady_clock::time_point write_started_at_;
   std::size_t pending_request_bytes_ = 0;
   std::size_t accounted_bytes_ = 0;  // this session's part of context_.buffered_bytes
   std::size_t reply_bytes_ = 0;      // queued and in-flight reply bytes
