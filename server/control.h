@@ -32,6 +32,7 @@
 #include "proto/facerelay.pb.h"
 #include "server/actor_neutrals.h"
 #include "server/ingest.h"
+#include "server/marker_forwarder.h"
 #include "server/registry_writer.h"
 #include "server/remap_stage.h"
 #include "server/rig_channel.h"
@@ -64,6 +65,8 @@ struct ControlContext {
   std::filesystem::path staging_directory;
   /// The daemon's counters, for get_stats.
   std::function<v1::GetStatsResult()> stats;
+  /// Where subscribe's marker_source_ids go; null: refused as unimplemented.
+  MarkerForwarder* markers = nullptr;
 };
 
 class Control {
