@@ -806,9 +806,11 @@ std::vector<v1::Envelope> every_envelope(std::mt19937& rng) {
     s.add_rig_ids(1);
     s.set_encoding(v1::VERTEX_ENCODING_DELTA_INT16);
     s.set_decimation(2);
+    s.add_marker_source_ids(7);
   }
   request(9).mutable_unsubscribe();
   request(10).mutable_get_stats();
+  request(12).mutable_get_rig_mesh()->set_rig_id(1);
 
   const auto reply = [&](std::uint64_t id) -> v1::Reply& {
     v1::Reply& r = *all.emplace_back().mutable_reply();
@@ -838,6 +840,19 @@ std::vector<v1::Envelope> every_envelope(std::mt19937& rng) {
     stats.add_sources()->set_frames_missing(3);
     stats.add_rigs()->set_apply_time_p99_ns(40000);
     stats.add_subscribers()->set_frames_dropped(2);
+  }
+  {
+    v1::GetRigMeshResult& mesh = *reply(12).mutable_get_rig_mesh();
+    mesh.set_rig_id(1);
+    mesh.set_vertex_count(3);
+    mesh.set_unit(v1::LENGTH_UNIT_CENTIMETER);
+    mesh.set_rest_positions(std::string(36, '\2'));
+    mesh.set_triangle_count(1);
+    mesh.set_triangles(std::string("\0\0\0\0\1\0\0\0\2\0\0\0", 12));
+    mesh.set_corner_uvs(std::string(24, '\3'));
+    v1::MeshPart& part = *mesh.add_parts();
+    part.set_name("M_Face");
+    part.set_triangle_count(1);
   }
   {
     v1::Reply& failed = *all.emplace_back().mutable_reply();
