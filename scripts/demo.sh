@@ -2,8 +2,10 @@
 # The main job, live: sets up and builds, compiles the bundled ICT rigs (target_a and
 # target_b, ict39 layout), starts facerelayd on loopback, replays the bundled Live Link
 # Face take alex_rom_3 into it over UDP (through the face kit: the actor's 39 markers
-# with head motion, 0.5 mm noise and 2% dropouts, looped) and runs a subscriber that
-# prints, every second, each rig's frame rate, drops and end-to-end latency.
+# with head motion, 0.5 mm noise and 2% dropouts, looped), serves the browser viewer
+# (clients/viewer/dist, built by setup.sh) on the daemon's HTTP port and prints its
+# address, and runs a subscriber that prints, every second, each rig's frame rate, drops
+# and end-to-end latency.
 #
 #   scripts/demo.sh [--duration S]     stop after S seconds; default: run until Ctrl-C
 #
@@ -16,7 +18,7 @@ duration=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --duration) duration="$2"; shift 2 ;;
-    -h|--help) sed -n '2,11p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "demo.sh: unknown argument '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -36,8 +38,10 @@ done
 
 # Ephemeral ports: the daemon prints the ones it got on its first stdout line.
 rm -rf "$out/state"
-start_daemon "$out/facerelayd.log" --state-directory "$out/state" --rig-directory "$out"
+start_daemon "$out/facerelayd.log" --state-directory "$out/state" --rig-directory "$out" \
+  --viewer-directory clients/viewer/dist
 echo "demo: $listening (log: $out/facerelayd.log)"
+echo "demo: the viewer: open http://127.0.0.1:$metrics/ (target_a and target_b side by side)"
 echo "demo: Prometheus metrics at http://127.0.0.1:$metrics/metrics"
 
 "$bin/facerelay-replay" --take data/takes/arkit/alex_rom_3.csv --udp "127.0.0.1:$udp" \
