@@ -84,6 +84,13 @@ void Rig::check(const std::string& what) const {
     if (!std::isfinite(W.weight[e])) fail(what, "W entry " + std::to_string(e) + " is not finite");
   }
   correction.check(what, vertex_count, static_cast<std::uint32_t>(K));
+  if (mesh) {
+    if (mesh->vertex_count != V) {
+      fail(what, "drawable mesh of " + std::to_string(mesh->vertex_count) +
+                     " vertices, the rig has " + std::to_string(V));
+    }
+    mesh->check(what);
+  }
 }
 
 bool operator==(const RigMetadata& a, const RigMetadata& b) {
@@ -100,7 +107,7 @@ bool operator==(const Rig& a, const Rig& b) {
          a.marker_vertices == b.marker_vertices && a.rigid_markers == b.rigid_markers &&
          same_matrix(a.key_triangles, b.key_triangles) && a.vertex_count == b.vertex_count &&
          a.units == b.units && a.rest == b.rest && same_matrix(a.key_rest, b.key_rest) &&
-         a.W == b.W && a.correction == b.correction && a.metadata == b.metadata;
+         a.W == b.W && a.correction == b.correction && a.metadata == b.metadata && a.mesh == b.mesh;
 }
 
 std::string rig_build_options_summary(const RigBuildOptions& options) {
@@ -117,7 +124,7 @@ std::string rig_build_options_summary(const RigBuildOptions& options) {
 }
 
 Rig make_rig(const PolygonMesh& target, const MarkerLayout& layout, const BuildResult& build,
-             std::string name, std::string options_summary) {
+             std::string name, std::string options_summary, const MeshAttributes& attributes) {
   const std::size_t V = target.vertex_count();
   const std::size_t K = layout.markers.size();
   try {
@@ -157,6 +164,7 @@ Rig make_rig(const PolygonMesh& target, const MarkerLayout& layout, const BuildR
                              .mask_fallbacks = build.mask_fallbacks,
                              .timings = build.timings,
                              .options = std::move(options_summary)};
+  if (target.face_count() > 0) rig.mesh = drawable_mesh(target, attributes);
   rig.check("make_rig");
   return rig;
 }

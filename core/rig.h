@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "core/drawable_mesh.h"
 #include "core/example_correction.h"
 #include "core/marker_layout.h"
 #include "core/mesh.h"
@@ -52,11 +53,15 @@ struct Rig {
   /// (example_correction.h); empty (rank 0) for the paper's method alone.
   ExampleCorrection correction;
   std::optional<RigMetadata> metadata;  ///< empty when not known
+  /// The target's faces for drawing (its #V vertices, positions in `rest`); empty for a
+  /// rig from a file of version 4 or older, or a target without faces.
+  std::optional<DrawableMesh> mesh;
 
   std::size_t marker_count() const { return marker_names.size(); }
   /// Checks the invariants every consumer relies on: sizes agree (rest 3·#V, key_rest
   /// #K by 3, W #V by #K with well-formed rows and columns below #K), indices in range,
-  /// positions and weights finite.
+  /// positions and weights finite, the drawable mesh (if any) of #V vertices and valid
+  /// (DrawableMesh::check).
   /// \throw InvalidInputError naming `what` (a function or file) and the broken field.
   void check(const std::string& what) const;
 };
@@ -68,14 +73,20 @@ bool operator==(const Rig& a, const Rig& b);
 std::string rig_build_options_summary(const RigBuildOptions& options);
 
 /// Assembles a rig: marker names, vertices and rigid markers from `layout`, the key
-/// triangles build_weights used (the layout's or the automatic ones); rest positions from `target`
-/// (float for the kernel, the key points' in double); W compiled by weight_matrix(build.W);
-/// metadata from `build` (with `options_summary` as its text). \param target the mesh build_weights
-/// was given, #V vertices \param layout the layout build_weights was given (#K markers) \param
-/// build  build_weights(target, layout, …) \param name   the rig's name (free text) \throw
-/// InvalidInputError naming make_rig when W is not #V by #K, the layout does not
-///        fit the mesh (MarkerLayout::check) or the build has no key triangles.
+/// triangles build_weights used (the layout's or the automatic ones); rest positions from
+/// `target` (float for the kernel, the key points' in double); W compiled by
+/// weight_matrix(build.W); metadata from `build` (with `options_summary` as its text); the
+/// drawable mesh drawable_mesh(target, attributes) when the target has faces.
+/// \param target     the mesh build_weights was given, #V vertices
+/// \param layout     the layout build_weights was given (#K markers)
+/// \param build      build_weights(target, layout, …)
+/// \param name       the rig's name (free text)
+/// \param attributes the target file's UVs, normals and parts (read_obj), or none
+/// \throw InvalidInputError naming make_rig when W is not #V by #K, the layout does not
+///        fit the mesh (MarkerLayout::check) or the build has no key triangles; naming
+///        drawable_mesh when `attributes` do not fit the target.
 Rig make_rig(const PolygonMesh& target, const MarkerLayout& layout, const BuildResult& build,
-             std::string name = {}, std::string options_summary = {});
+             std::string name = {}, std::string options_summary = {},
+             const MeshAttributes& attributes = {});
 
 }  // namespace facerelay

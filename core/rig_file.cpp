@@ -207,6 +207,24 @@ std::vector<std::byte> encode(const Rig& rig) {
     for (const float x : c.marker_model) s.f32(x);
     section(payload, tag("EXCR"), std::move(s));
   }
+  if (rig.mesh) {
+    const DrawableMesh& m = *rig.mesh;
+    Encoder s;
+    s.u32(m.vertex_count);
+    s.count(m.triangle_count());
+    for (const std::uint32_t v : m.triangles) s.u32(v);
+    s.count(m.normals.size());
+    for (const float x : m.normals) s.f32(x);
+    s.count(m.corner_uvs.size());
+    for (const float x : m.corner_uvs) s.f32(x);
+    s.count(m.parts.size());
+    for (const DrawablePart& part : m.parts) {
+      s.str(part.name);
+      s.u32(part.first_triangle);
+      s.u32(part.triangle_count);
+    }
+    section(payload, tag("DMSH"), std::move(s));
+  }
   if (rig.metadata) {
     const RigMetadata& m = *rig.metadata;
     const RigBuildTimings& t = m.timings;
@@ -300,6 +318,22 @@ void decode_section(const Tag& t, std::uint32_t version, Decoder& d, Rig& rig,
     for (std::uint16_t& x : c.basis) x = d.u16();
     c.marker_model.resize(d.count(4));
     for (float& x : c.marker_model) x = d.f32();
+  } else if (t == tag("DMSH") && version >= 5) {
+    DrawableMesh m;
+    m.vertex_count = d.u32();
+    m.triangles.resize(3 * d.count(12));
+    for (std::uint32_t& v : m.triangles) v = d.u32();
+    m.normals.resize(d.count(4));
+    for (float& x : m.normals) x = d.f32();
+    m.corner_uvs.resize(d.count(4));
+    for (float& x : m.corner_uvs) x = d.f32();
+    m.parts.resize(d.count(12));
+    for (DrawablePart& part : m.parts) {
+      part.name = d.str();
+      part.first_triangle = d.u32();
+      part.triangle_count = d.u32();
+    }
+    rig.mesh = std::move(m);
   } else if (t == tag("META")) {
     RigMetadata m;
     m.folded = d.i32();
@@ -337,7 +371,7 @@ Rig decode(std::span<const std::byte> file, const std::string& where) {
   }
   if (version < 1 || version > rig_file_version) {
     throw InvalidInputError(what + ": format version " + std::to_string(version) +
-                            " is not supported (this build reads versions 1, 3 and " +
+                            " is not supported (this build reads versions 1, 3, 4 and " +
                             std::to_string(rig_file_version) + ")");
   }
   const std::uint64_t payload_bytes = header.u64();

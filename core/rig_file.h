@@ -4,7 +4,7 @@
 //
 // Binary, little-endian:
 //
-//   header   "FRRG" · uint32 format version (4) · uint64 payload bytes P
+//   header   "FRRG" · uint32 format version (5) · uint64 payload bytes P
 //   payload  P bytes of sections, each: 4-character tag · uint64 length L · L bytes
 //   trailer  uint32 CRC-32 (crc32.h) of the P payload bytes · "GRRF"
 //
@@ -18,11 +18,15 @@
 // the projection (count, float32s), the runs (count, then first and count uint32 each),
 // the basis (count, IEEE binary16 values as uint16), the marker model (count, float32s).
 // Version 4 adds UNIT (required): the unit of every length of the rig (Rig::units), one
-// string, "mm", "cm" or "m".
+// string, "mm", "cm" or "m". Version 5 adds DMSH (optional, the drawable mesh,
+// Rig::mesh): #V (uint32), #T then 3·#T uint32 vertex indices, a count (0 or 3·#V) of
+// float32 normals, a count (0 or 6·#T) of float32 corner UVs, the parts (count, then per
+// part its name string and first triangle and triangle count, uint32).
 //
 // Older versions: a version-3 or version-1 file is read in centimetres, the only unit
 // rigs were built in before version 4 (the ICT kit's), and a UNIT section in one is
-// skipped like any unknown tag; a version-1 file is read as a rig without correction.
+// skipped like any unknown tag; a version-1 file is read as a rig without correction. A
+// file of version 4 or older is read with no drawable mesh (a DMSH in one is skipped).
 // An older reader refuses a newer version, so no reader drops a correction or takes a
 // rig's unit for centimetres unseen. Readers skip sections with unknown tags.
 
@@ -32,10 +36,10 @@
 
 namespace facerelay {
 
-/// The format version write_rig writes; read_rig reads it and versions 3 and 1 (in
-/// centimetres; version 2, a development format of a few hours, is refused with a message
-/// to rebuild the rig).
-inline constexpr std::uint32_t rig_file_version = 4;
+/// The format version write_rig writes; read_rig reads it and versions 4 (no drawable
+/// mesh), 3 and 1 (in centimetres; version 2, a development format of a few hours, is
+/// refused with a message to rebuild the rig).
+inline constexpr std::uint32_t rig_file_version = 5;
 
 /// Writes `rig` to `path` atomically (write_file_atomically, core/atomic_file.h): a
 /// reader sees the old file or the new one, never a part.
@@ -50,7 +54,8 @@ void write_rig(const std::filesystem::path& path, const Rig& rig);
 ///        than the header says ("truncated"), a wrong magic, an unknown format version
 ///        (named), a wrong trailer, a CRC-32 that does not match ("checksum mismatch"), a
 ///        section that ends early or repeats, a required section missing, a UNIT that is
-///        not "mm", "cm" or "m" (named), or a rig that fails Rig::check.
+///        not "mm", "cm" or "m" (named), a DMSH whose counts exceed its bytes ("ends
+///        early"), or a rig that fails Rig::check (a drawable mesh index out of range).
 Rig read_rig(const std::filesystem::path& path);
 
 }  // namespace facerelay

@@ -96,10 +96,28 @@ std::vector<Vertices> read_example_motions(const CorrectionChoices& c, const Ver
   return motions;
 }
 
+/// --drawable-from: the UVs, normals and materials of another OBJ of the same faces (the
+/// ICT kit's identities have none; its generic_neutral_mesh.obj has them all).
+MeshAttributes drawable_attributes(const Options& options, const PolygonMesh& mesh) {
+  const fs::path path = options.value("--drawable-from");
+  MeshAttributes attributes;
+  const PolygonMesh source = read_obj(path, &attributes);
+  if (source.vertex_count() != mesh.vertex_count() || source.offsets != mesh.offsets ||
+      source.corners != mesh.corners) {
+    throw InvalidInputError(
+        "build: --drawable-from '" + path.string() + "' has " +
+        std::to_string(source.vertex_count()) + " vertices and " +
+        std::to_string(source.face_count()) + " faces, not the same faces as the mesh's " +
+        std::to_string(mesh.vertex_count()) + " and " + std::to_string(mesh.face_count()));
+  }
+  return attributes;
+}
+
 }  // namespace
 
 int run_build(const std::vector<std::string>& args) {
-  std::vector<std::string> valued = {"--mesh", "--layout", "--out", "--mesh-units"};
+  std::vector<std::string> valued = {"--mesh", "--layout", "--out", "--mesh-units",
+                                     "--drawable-from"};
   valued.insert(valued.end(), kBuildValued.begin(), kBuildValued.end());
   valued.insert(valued.end(), kCorrectionValued.begin(), kCorrectionValued.end());
   const Options options = cli::parse_options(args, valued, {}, kBuildFlags);
@@ -120,8 +138,24 @@ int run_build(const std::vector<std::string>& args) {
   }
 
   Clock::time_point start = Clock::now();
-  PolygonMesh mesh = read_obj(mesh_path);
-  if (choices.scale) mesh.V = scaled_identity(mesh.V, *choices.scale);
+  MeshAttributes attributes;  // UVs, normals and materials, for the rig's drawable mesh
+  PolygonMesh mesh = read_obj(mesh_path, &attributes);
+  if (options.has("--drawable-from")) attributes = drawable_attributes(options, mesh);
+  if (choices.scale) {
+    mesh.V = scaled_identity(mesh.V, *choices.scale);
+    // Normals of x' = S x transform by S^-1 (then renormalized).
+    for (std::size_t i = 0; i + 2 < attributes.normals.size(); i += 3) {
+      Eigen::Vector3d n;
+      for (std::size_t k = 0; k < 3; ++k) {
+        n[static_cast<Eigen::Index>(k)] =
+            attributes.normals[i + k] / (*choices.scale)[static_cast<Eigen::Index>(k)];
+      }
+      if (n.norm() > 0.0) n.normalize();
+      for (std::size_t k = 0; k < 3; ++k) {
+        attributes.normals[i + k] = static_cast<float>(n[static_cast<Eigen::Index>(k)]);
+      }
+    }
+  }
   const MarkerLayout layout = read_marker_layout(layout_path);
   check_layout_units("build", layout, layout_path, units,
                      options.has("--mesh-units") ? "--mesh-units" : "--mesh-units' default");
@@ -130,8 +164,8 @@ int run_build(const std::vector<std::string>& args) {
   const RigBuildOptions build = build_options(choices, mesh.vertex_count(), units, description);
   const BuildResult result = build_weights(mesh, layout, build);
   start = Clock::now();
-  Rig rig =
-      make_rig(mesh, layout, result, mesh_path.stem().string(), rig_build_options_summary(build));
+  Rig rig = make_rig(mesh, layout, result, mesh_path.stem().string(),
+                     rig_build_options_summary(build), attributes);
   rig.units = units;
   std::vector<std::string> example_names;
   double fit_s = 0.0;
@@ -154,6 +188,8 @@ int run_build(const std::vector<std::string>& args) {
     std::printf("  scaled       by diag(%g, %g, %g) about its bounding-box centre (--scale)\n",
                 (*choices.scale)[0], (*choices.scale)[1], (*choices.scale)[2]);
   }
+  std::printf("  drawable     %s\n",
+              rig.mesh ? drawable_mesh_summary(*rig.mesh).c_str() : "none (the mesh has no faces)");
   std::printf("  layout       %s: %zu markers, %zu key triangles%s\n", layout.name.c_str(),
               layout.markers.size(), static_cast<std::size_t>(result.key_triangles.rows()),
               layout.key_triangles.empty() ? " (automatic: spherical Delaunay, pruned)" : "");

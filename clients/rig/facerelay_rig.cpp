@@ -16,7 +16,7 @@ namespace {
 
 constexpr const char* kUsage = R"(usage:
   facerelay-rig build   --mesh M.obj --layout L.json --out R.rig [--mesh-units mm|cm|m]
-                        [build options]
+                        [--drawable-from D.obj] [build options]
   facerelay-rig inspect --rig R.rig --mesh M.obj --layout L.json --out DIR [--key NAME]
                         [build options]
   facerelay-rig eval    --rig R.rig --kit DIR --layout L.json --actor A.obj --target T.obj
@@ -50,6 +50,12 @@ build options (defaults in brackets):
   --jaw-hinge A,B|none      two markers whose line is parallel to the jaw's hinge, or none:
                             the jaw parts translate with the jaw markers' mean (a layout
                             without jaw-back markers, e.g. animface41) [JAW_R_BACK,JAW_L_BACK]
+
+drawable mesh (build only; served by the daemon's GetRigMesh, rig file version 5):
+  the rig keeps M.obj's faces as triangles with its UVs (vt), normals (vn) and parts
+  (usemtl, else g). --drawable-from D.obj takes the UVs, normals and parts from D.obj
+  instead, which must have the same faces: for the ICT kit's identities (no vt, no
+  usemtl), its generic_neutral_mesh.obj [M.obj]
 
 example correction (build only; beyond the paper, see example_correction.h):
   --examples DIR            learn a correction from the target's example poses: every

@@ -57,11 +57,15 @@ class RigFile : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     const PolygonMesh target = read_obj(test::ict_kit() / "identities/target_a.obj");
+    // The identity has no UVs or materials; the kit's neutral, of the same faces, has.
+    MeshAttributes attributes;
+    const PolygonMesh neutral = read_obj(test::ict_kit() / "generic_neutral_mesh.obj", &attributes);
+    ASSERT_EQ(neutral.corners, target.corners);
     const MarkerLayout layout = read_marker_layout(test::ict_kit() / "markers/ict39.json");
     const RigBuildOptions options = ict_rig_build_options();
     const BuildResult build = build_weights(target, layout, options);
-    rig_ = std::make_unique<Rig>(
-        make_rig(target, layout, build, "target_a", rig_build_options_summary(options)));
+    rig_ = std::make_unique<Rig>(make_rig(target, layout, build, "target_a",
+                                          rig_build_options_summary(options), attributes));
     folder_ = std::filesystem::temp_directory_path() /
               ("facerelay_rig_file_test_" + std::to_string(::getpid()));
     std::filesystem::create_directories(folder_);
@@ -169,9 +173,9 @@ TEST_F(RigFile, WrongMagicIsRejected) {
 }
 
 TEST_F(RigFile, FutureVersionIsNamed) {
-  const auto path = edited("future.frrg", [](std::vector<char>& b) { b[4] = 5; });
+  const auto path = edited("future.frrg", [](std::vector<char>& b) { b[4] = 6; });
   const std::string message = read_error(path);
-  EXPECT_NE(message.find("format version 5 is not supported"), std::string::npos) << message;
+  EXPECT_NE(message.find("format version 6 is not supported"), std::string::npos) << message;
   const auto development = edited("development.frrg", [](std::vector<char>& b) { b[4] = 2; });
   EXPECT_NE(read_error(development).find("format version 2"), std::string::npos);
   EXPECT_NE(read_error(development).find("rebuild the rig"), std::string::npos);
@@ -218,7 +222,7 @@ TEST_F(RigFile, CorrectionRoundTripsExactly) {
   const std::vector<char> bytes = read_bytes(path);
   ASSERT_GE(bytes.size(), 8u);
   EXPECT_EQ(std::string(bytes.data(), 4), "FRRG");
-  EXPECT_EQ(bytes[4], 4);  // uint32 version 4, little-endian
+  EXPECT_EQ(bytes[4], 5);  // uint32 version 5, little-endian
   EXPECT_EQ(bytes[5] | bytes[6] | bytes[7], 0);
   const Rig loaded = read_rig(path);
   EXPECT_TRUE(loaded.correction == rig.correction);
@@ -248,11 +252,13 @@ TEST_F(RigFile, VersionOneIsReadAsARigWithoutCorrection) {
   ASSERT_TRUE(rig_->correction.empty());
   ASSERT_TRUE(rig_->correction.marker_model.empty());
   const auto path = edited("version1.frrg", [](std::vector<char>& b) {
-    ASSERT_EQ(b[4], 4);
+    ASSERT_EQ(b[4], 5);
     b[4] = 1;  // the version is not under the CRC (payload only): nothing else changes
   });
   const Rig loaded = read_rig(path);
-  EXPECT_TRUE(loaded == *rig_);
+  Rig without_mesh = *rig_;
+  without_mesh.mesh.reset();  // a DMSH in a version-1 file is skipped
+  EXPECT_TRUE(loaded == without_mesh);
   EXPECT_TRUE(loaded.correction.empty());
   EXPECT_TRUE(loaded.correction.marker_model.empty());
 
@@ -333,7 +339,9 @@ TEST_F(RigFile, VersionThreeIsReadInCentimetres) {
   write_bytes(folder_ / "v3.frrg", file_of(3, sections));
   const Rig loaded = read_rig(folder_ / "v3.frrg");
   EXPECT_EQ(loaded.units, Units::Centimetres);
-  EXPECT_TRUE(loaded == *rig_);
+  Rig without_mesh = *rig_;
+  without_mesh.mesh.reset();
+  EXPECT_TRUE(loaded == without_mesh);
   // Version 4 without it is refused.
   write_bytes(folder_ / "v4_no_unit.frrg", file_of(4, sections));
   const std::string message = read_error(folder_ / "v4_no_unit.frrg");
@@ -349,11 +357,62 @@ TEST_F(RigFile, UnknownUnitIsRefusedNamingIt) {
       body.insert(body.end(), symbol.begin(), symbol.end());
     }
     const std::filesystem::path path = folder_ / "bad_unit.frrg";
-    write_bytes(path, file_of(4, sections));
+    write_bytes(path, file_of(rig_file_version, sections));
     const std::string message = read_error(path);
     EXPECT_NE(message.find("unknown unit '" + symbol + "'"), std::string::npos) << message;
     EXPECT_NE(message.find("bad_unit.frrg"), std::string::npos) << message;
   }
+}
+
+TEST_F(RigFile, DrawableMeshRoundTrips) {
+  ASSERT_TRUE(rig_->mesh.has_value());
+  const DrawableMesh& m = *rig_->mesh;
+  EXPECT_GT(m.triangle_count(), 0u);
+  EXPECT_EQ(m.corner_uvs.size(), 6 * m.triangle_count());
+  EXPECT_GT(m.parts.size(), 1u);
+  const Rig loaded = read_rig(path_);
+  ASSERT_TRUE(loaded.mesh.has_value());
+  EXPECT_TRUE(*loaded.mesh == m);
+  EXPECT_TRUE(loaded == *rig_);
+}
+
+TEST_F(RigFile, VersionFourIsReadWithoutDrawableMesh) {
+  std::vector<std::pair<std::string, std::vector<char>>> sections;
+  for (const auto& section : sections_of(read_bytes(path_)))
+    if (section.first != "DMSH") sections.push_back(section);
+  write_bytes(folder_ / "v4.frrg", file_of(4, sections));
+  const Rig loaded = read_rig(folder_ / "v4.frrg");
+  EXPECT_FALSE(loaded.mesh.has_value());
+  Rig without_mesh = *rig_;
+  without_mesh.mesh.reset();
+  EXPECT_TRUE(loaded == without_mesh);
+  // Version 5 without one is a rig without a drawable mesh too (the section is optional).
+  write_bytes(folder_ / "v5_no_mesh.frrg", file_of(5, sections));
+  EXPECT_FALSE(read_rig(folder_ / "v5_no_mesh.frrg").mesh.has_value());
+}
+
+TEST_F(RigFile, BrokenDrawableMeshIsRefused) {
+  const auto with_mesh_body = [&](void (*edit)(std::vector<char>&)) {
+    auto sections = sections_of(read_bytes(path_));
+    for (auto& [tag, body] : sections)
+      if (tag == "DMSH") edit(body);
+    const std::filesystem::path path = folder_ / "bad_mesh.frrg";
+    write_bytes(path, file_of(rig_file_version, sections));
+    return read_error(path);
+  };
+  // Short: the triangles end early.
+  std::string message = with_mesh_body([](std::vector<char>& b) { b.resize(20); });
+  EXPECT_NE(message.find("section 'DMSH' ends early"), std::string::npos) << message;
+  // A triangle count beyond the section's bytes.
+  message = with_mesh_body([](std::vector<char>& b) { b[7] = 0x7F; });
+  EXPECT_NE(message.find("section 'DMSH' ends early"), std::string::npos) << message;
+  // The first triangle's first index out of range (bytes 8..11).
+  message = with_mesh_body([](std::vector<char>& b) {
+    for (int i = 8; i < 12; ++i) b[i] = static_cast<char>(0xFF);
+  });
+  EXPECT_NE(message.find("drawable mesh triangle 0 names vertex 4294967295"), std::string::npos)
+      << message;
+  EXPECT_NE(message.find("bad_mesh.frrg"), std::string::npos) << message;
 }
 
 TEST_F(RigFile, BrokenCorrectionIsNotWritten) {
