@@ -49,13 +49,17 @@ Scalar scalar_type(const std::string& name, const std::string& where) {
 std::size_t scalar_size(Scalar type) {
   switch (type) {
     case Scalar::int8:
-    case Scalar::uint8: return 1;
+    case Scalar::uint8:
+      return 1;
     case Scalar::int16:
-    case Scalar::uint16: return 2;
+    case Scalar::uint16:
+      return 2;
     case Scalar::int32:
     case Scalar::uint32:
-    case Scalar::float32: return 4;
-    case Scalar::float64: return 8;
+    case Scalar::float32:
+      return 4;
+    case Scalar::float64:
+      return 8;
   }
   return 0;
 }
@@ -84,7 +88,8 @@ class ValueSource {
   double next(Scalar type) {
     if (!is_binary_) {
       double value = 0.0;
-      if (!(text_ >> value)) throw InvalidInputError(where_ + ": truncated or malformed ASCII data");
+      if (!(text_ >> value))
+        throw InvalidInputError(where_ + ": truncated or malformed ASCII data");
       return value;
     }
     const std::size_t size = scalar_size(type);
@@ -95,12 +100,18 @@ class ValueSource {
     }
     at_ += size;
     switch (type) {
-      case Scalar::int8: return static_cast<std::int8_t>(bits);
-      case Scalar::uint8: return static_cast<std::uint8_t>(bits);
-      case Scalar::int16: return static_cast<std::int16_t>(bits);
-      case Scalar::uint16: return static_cast<std::uint16_t>(bits);
-      case Scalar::int32: return static_cast<std::int32_t>(bits);
-      case Scalar::uint32: return static_cast<std::uint32_t>(bits);
+      case Scalar::int8:
+        return static_cast<std::int8_t>(bits);
+      case Scalar::uint8:
+        return static_cast<std::uint8_t>(bits);
+      case Scalar::int16:
+        return static_cast<std::int16_t>(bits);
+      case Scalar::uint16:
+        return static_cast<std::uint16_t>(bits);
+      case Scalar::int32:
+        return static_cast<std::int32_t>(bits);
+      case Scalar::uint32:
+        return static_cast<std::uint32_t>(bits);
       case Scalar::float32: {
         const auto word = static_cast<std::uint32_t>(bits);
         float value = 0.0f;
@@ -154,9 +165,9 @@ void write_ply(const std::filesystem::path& path, const PolygonMesh& mesh,
                const VertexColours& colours) {
   const bool has_colours = colours.rows() > 0;
   if (has_colours && static_cast<std::size_t>(colours.rows()) != mesh.vertex_count()) {
-    throw InvalidInputError("write_ply: '" + path.string() + "': " + std::to_string(colours.rows()) +
-                            " colour rows for " + std::to_string(mesh.vertex_count()) +
-                            " vertices");
+    throw InvalidInputError("write_ply: '" + path.string() +
+                            "': " + std::to_string(colours.rows()) + " colour rows for " +
+                            std::to_string(mesh.vertex_count()) + " vertices");
   }
   std::string out = "ply\nformat binary_little_endian 1.0\ncomment facerelay write_ply\n";
   out += "element vertex " + std::to_string(mesh.vertex_count()) + "\n";
@@ -190,7 +201,8 @@ void write_ply(const std::filesystem::path& path, const PolygonMesh& mesh,
   if (!file) throw IoError("write_ply: cannot write '" + path.string() + "'");
 }
 
-PolygonMesh read_ply(const std::filesystem::path& path, VertexColours* colours) {
+PolygonMesh read_ply(const std::filesystem::path& path, VertexColours* colours,
+                     MeshAttributes* attributes) {
   const std::string where = "read_ply: '" + path.string() + "'";
   std::ifstream file(path, std::ios::binary);
   if (!file) throw IoError("read_ply: cannot open '" + path.string() + "'");
@@ -261,6 +273,10 @@ PolygonMesh read_ply(const std::filesystem::path& path, VertexColours* colours) 
 
   PolygonMesh mesh;
   VertexColours rgb;
+  std::vector<float> normals;     // 3 per vertex, when the vertices have nx ny nz
+  std::vector<float> vertex_uvs;  // 2 per vertex, when they have s t (u v, texture_u …)
+  std::vector<float> face_uvs;    // 2 per corner, from a face list "texcoord"
+  bool has_face_uvs = false;
   ValueSource source(data, at, is_binary, where);
   bool has_vertices = false;
   for (const Element& element : elements) {
@@ -268,10 +284,14 @@ PolygonMesh read_ply(const std::filesystem::path& path, VertexColours* colours) 
     const bool is_face = element.name == "face";
     std::array<int, 3> xyz{-1, -1, -1};
     std::array<int, 3> colour{-1, -1, -1};
+    std::array<int, 3> normal{-1, -1, -1};
+    std::array<int, 2> uv{-1, -1};
     int indices = -1;
+    int texcoords = -1;
     if (is_vertex) {
       has_vertices = true;
-      xyz = {find_property(element, {"x"}), find_property(element, {"y"}), find_property(element, {"z"})};
+      xyz = {find_property(element, {"x"}), find_property(element, {"y"}),
+             find_property(element, {"z"})};
       if (*std::min_element(xyz.begin(), xyz.end()) < 0) {
         throw InvalidInputError(where + ": vertex element lacks x, y or z");
       }
@@ -281,14 +301,26 @@ PolygonMesh read_ply(const std::filesystem::path& path, VertexColours* colours) 
       if (colour[0] >= 0 && colour[1] >= 0 && colour[2] >= 0) {
         rgb.resize(static_cast<Eigen::Index>(element.count), 3);
       }
+      normal = {find_property(element, {"nx"}), find_property(element, {"ny"}),
+                find_property(element, {"nz"})};
+      if (*std::min_element(normal.begin(), normal.end()) >= 0) normals.resize(3 * element.count);
+      uv = {find_property(element, {"s", "u", "texture_u", "texture_s"}),
+            find_property(element, {"t", "v", "texture_v", "texture_t"})};
+      if (uv[0] >= 0 && uv[1] >= 0) vertex_uvs.resize(2 * element.count);
     }
     if (is_face) {
       indices = find_property(element, {"vertex_indices", "vertex_index"});
       if (indices < 0 || !element.properties[static_cast<std::size_t>(indices)].is_list) {
         throw InvalidInputError(where + ": face element lacks a vertex_indices list");
       }
+      texcoords = find_property(element, {"texcoord"});
+      if (texcoords >= 0 && !element.properties[static_cast<std::size_t>(texcoords)].is_list) {
+        texcoords = -1;
+      }
+      has_face_uvs = texcoords >= 0;
     }
     std::vector<int> face;
+    std::vector<float> list_values;
     for (std::size_t item = 0; item < element.count; ++item) {
       for (std::size_t p = 0; p < element.properties.size(); ++p) {
         const Property& property = element.properties[p];
@@ -299,8 +331,10 @@ PolygonMesh read_ply(const std::filesystem::path& path, VertexColours* colours) 
             throw InvalidInputError(where + ": bad list length in element '" + element.name + "'");
           }
           face.clear();
+          list_values.clear();
           for (int k = 0; k < static_cast<int>(n); ++k) {
             const double v = source.next(property.type);
+            list_values.push_back(static_cast<float>(v));
             // An index that does not fit an int is out of range anyway (checked below).
             face.push_back(v >= 0.0 && v < 2147483647.0 ? static_cast<int>(v) : -1);
           }
@@ -311,11 +345,22 @@ PolygonMesh read_ply(const std::filesystem::path& path, VertexColours* colours) 
             }
             mesh.add_face(face);
           }
+          if (is_face && index == texcoords) {
+            // (u, v) per corner, in the corners' order.
+            face_uvs.insert(face_uvs.end(), list_values.begin(), list_values.end());
+          }
           continue;
         }
         const double value = source.next(property.type);
         if (!is_vertex) continue;
         const auto row = static_cast<Eigen::Index>(item);
+        for (std::size_t k = 0; k < 3; ++k) {
+          if (!normals.empty() && index == normal[k])
+            normals[3 * item + k] = static_cast<float>(value);
+          if (k < 2 && !vertex_uvs.empty() && index == uv[k]) {
+            vertex_uvs[2 * item + k] = static_cast<float>(value);
+          }
+        }
         for (int k = 0; k < 3; ++k) {
           if (index == xyz[static_cast<std::size_t>(k)]) mesh.V(row, k) = value;
           if (rgb.rows() > 0 && index == colour[static_cast<std::size_t>(k)]) {
@@ -337,6 +382,28 @@ PolygonMesh read_ply(const std::filesystem::path& path, VertexColours* colours) 
     }
   }
   if (colours != nullptr) *colours = rgb;
+  if (attributes != nullptr) {
+    *attributes = MeshAttributes();
+    if (has_face_uvs && face_uvs.size() == 2 * mesh.corners.size()) {
+      attributes->corner_uvs = std::move(face_uvs);
+    } else if (!vertex_uvs.empty()) {
+      for (const int v : mesh.corners) {
+        attributes->corner_uvs.push_back(vertex_uvs[2 * static_cast<std::size_t>(v)]);
+        attributes->corner_uvs.push_back(vertex_uvs[2 * static_cast<std::size_t>(v) + 1]);
+      }
+    }
+    for (std::size_t v = 0; v + 2 < normals.size(); v += 3) {
+      const double length =
+          std::sqrt(double(normals[v]) * normals[v] + double(normals[v + 1]) * normals[v + 1] +
+                    double(normals[v + 2]) * normals[v + 2]);
+      for (std::size_t k = 0; k < 3; ++k) {
+        normals[v + k] = length > 0.0 && std::isfinite(length)
+                             ? static_cast<float>(normals[v + k] / length)
+                             : 0.0f;
+      }
+    }
+    attributes->normals = std::move(normals);
+  }
   return mesh;
 }
 

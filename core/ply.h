@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <filesystem>
 
+#include "core/drawable_mesh.h"
 #include "core/mesh.h"
 
 namespace facerelay {
@@ -24,10 +25,14 @@ void write_ply(const std::filesystem::path& path, const PolygonMesh& mesh,
 /// optional red, green, blue; faces as a list property). Used by tests and tools that
 /// check inspection output. Other elements and properties are skipped. `colours`, when
 /// given, receives #V by 3 colours or an empty matrix when the file has none.
+/// `attributes`, when given, receives per-vertex normals from vertex nx ny nz (normalized)
+/// and corner UVs from a face list `texcoord` (2 per corner, MeshLab's) or else from
+/// vertex s t (or u v, texture_u texture_v); PLY names no materials (no parts).
 /// \throw IoError when the file cannot be read.
 /// \throw InvalidInputError naming the file when the header or data is malformed, a face
 ///        has fewer than three corners or an index is out of range.
-PolygonMesh read_ply(const std::filesystem::path& path, VertexColours* colours = nullptr);
+PolygonMesh read_ply(const std::filesystem::path& path, VertexColours* colours = nullptr,
+                     MeshAttributes* attributes = nullptr);
 
 /// Maps a scalar in [lo, hi] to a perceptual blue–yellow colour ramp (viridis-like);
 /// values outside are clamped. NaN, and any value when `hi <= lo`, give the low end.

@@ -9,6 +9,7 @@
 
 #include "core/errors.h"
 #include "core/obj.h"
+#include "core/ply.h"
 #include "test_data.h"
 
 namespace facerelay {
@@ -134,6 +135,58 @@ TEST(DrawableMesh, ObjWithGroupsOnlyAndNoUvs) {
   ASSERT_EQ(d.parts.size(), 2u);
   EXPECT_EQ(d.parts[0], (DrawablePart{"", 0, 1}));
   EXPECT_EQ(d.parts[1], (DrawablePart{"lid", 1, 1}));
+}
+
+TEST(DrawableMesh, WrittenObjReadsBackWithItsUvsNormalsAndParts) {
+  PolygonMesh mesh = square_and_pentagon();
+  MeshAttributes a;
+  for (std::size_t c = 0; c < mesh.corners.size(); ++c) {
+    a.corner_uvs.push_back(0.25f * static_cast<float>(c));
+    a.corner_uvs.push_back(0.5f);
+  }
+  a.normals.assign(27, 0.0f);
+  for (std::size_t v = 0; v < 9; ++v) a.normals[3 * v + v % 3] = 1.0f;
+  a.part_names = {"M_Quad", "M_Pentagon"};
+  a.face_parts = {0, 1};
+  const DrawableMesh d = drawable_mesh(mesh, a);
+  test::ScratchDir dir("drawable_mesh_write");
+  write_obj(dir.path() / "out.obj", mesh.V, d);
+  MeshAttributes b;
+  const PolygonMesh back = read_obj(dir.path() / "out.obj", &b);
+  EXPECT_EQ(back.V, mesh.V);
+  EXPECT_EQ(back.face_count(), d.triangle_count());
+  EXPECT_TRUE(drawable_mesh(back, b) == d);
+  EXPECT_THROW(write_obj(dir.path() / "short.obj", mesh.V.topRows(8), d), InvalidInputError);
+}
+
+TEST(DrawableMesh, PlyWithNormalsAndUvs) {
+  test::ScratchDir dir("drawable_mesh_ply");
+  const std::string header =
+      "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+      "property float z\nproperty float nx\nproperty float ny\nproperty float nz\n"
+      "property float s\nproperty float t\n";
+  const std::string vertices =
+      "0 0 0 0 0 2 0 0\n1 0 0 0 0 2 1 0\n1 1 0 0 0 2 1 1\n0 1 0 0 0 2 0 1\n";
+  // Per-vertex s t: each corner takes its vertex's.
+  write_text(dir.path() / "vertex_uvs.ply",
+             header + "element face 1\nproperty list uchar int vertex_indices\nend_header\n" +
+                 vertices + "4 0 1 2 3\n");
+  MeshAttributes a;
+  const DrawableMesh d = drawable_mesh(read_ply(dir.path() / "vertex_uvs.ply", nullptr, &a), a);
+  EXPECT_EQ(d.triangles, (std::vector<std::uint32_t>{0, 1, 2, 0, 2, 3}));
+  EXPECT_EQ(d.corner_uvs, (std::vector<float>{0, 0, 1, 0, 1, 1, 0, 0, 1, 1, 0, 1}));
+  ASSERT_EQ(d.normals.size(), 12u);
+  EXPECT_FLOAT_EQ(d.normals[2], 1.0f);  // normalized
+  // A face list texcoord (MeshLab's) wins over the vertices' s t.
+  write_text(dir.path() / "face_uvs.ply",
+             header +
+                 "element face 1\nproperty list uchar int vertex_indices\n"
+                 "property list uchar float texcoord\nend_header\n" +
+                 vertices + "3 0 1 2 6 0.5 0.5 0.25 0.25 0.75 0.75\n");
+  MeshAttributes b;
+  read_ply(dir.path() / "face_uvs.ply", nullptr, &b);
+  EXPECT_EQ(b.corner_uvs, (std::vector<float>{0.5f, 0.5f, 0.25f, 0.25f, 0.75f, 0.75f}));
+  EXPECT_TRUE(b.face_parts.empty());
 }
 
 TEST(DrawableMesh, IctNeutral) {
