@@ -14,6 +14,7 @@ add_library(facerelay_proto
   wire/sequence_tracker.cpp
   wire/vertex_frame_framing.cpp
   wire/length_unit.cpp
+  wire/rig_mesh_encoding.cpp
 )
 add_library(facerelay::proto ALIAS facerelay_proto)
 

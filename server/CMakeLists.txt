@@ -23,6 +23,7 @@ add_library(facerelay_server
   remap_stage.cpp
   rig_channel.cpp
   rig_file_access.cpp
+  rig_mesh_reply.cpp
   rig_registry.cpp
   session.cpp
   static_files.cpp

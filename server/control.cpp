@@ -16,6 +16,7 @@
 #include "server/actor_store.h"
 #include "server/registry_store.h"
 #include "server/rig_file_access.h"
+#include "server/rig_mesh_reply.h"
 #include "server/session.h"
 
 namespace facerelay::server {
@@ -109,6 +110,9 @@ void Control::handle(const std::shared_ptr<Session>& session, const v1::Request&
       break;
     case v1::Request::kCalibrateActor:
       return calibrate_actor(request.calibrate_actor(), std::move(reply), std::move(done));
+    case v1::Request::kGetRigMesh:
+      rig_mesh_reply(context_.rigs, request.get_rig_mesh(), reply);
+      break;
     case v1::Request::kGetStats:
       *reply.mutable_get_stats() = context_.stats();
       set_status(reply, v1::STATUS_CODE_OK, "get_stats");

@@ -31,6 +31,9 @@ class CoreRemapStage final : public RemapStage {
   std::span<const float> rest_positions() const override { return rig_->rest; }
   std::span<const std::string> marker_names() const override { return rig_->marker_names; }
   Units units() const override { return rig_->units; }
+  const DrawableMesh* drawable_mesh() const override {
+    return rig_->mesh ? &*rig_->mesh : nullptr;
+  }
 
   void calibrate(std::span<const float> markers, std::span<const std::uint8_t> validity) override {
     if (markers.size() != 3 * neutral_.size()) {

@@ -13,6 +13,7 @@
 #include <string>
 #include <string_view>
 
+#include "core/drawable_mesh.h"
 #include "core/units.h"
 
 namespace facerelay::server {
@@ -55,6 +56,10 @@ class RemapStage {
 
   /// The labels of the markers the rig is driven by, in the order of `markers`.
   virtual std::span<const std::string> marker_names() const = 0;
+
+  /// The rig's drawable mesh (triangles, UVs, parts; its positions are rest_positions()),
+  /// or null when the rig has none (a rig file from before the mesh was stored).
+  virtual const DrawableMesh* drawable_mesh() const { return nullptr; }
 
   /// Takes the actor's neutral face from one frame.
   /// \pre markers.size() == 3 × marker_names().size(), validity.size() == marker_names().size()

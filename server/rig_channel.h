@@ -71,6 +71,8 @@ class RigChannel : public std::enable_shared_from_this<RigChannel> {
   std::size_t vertex_count() const { return stage_->vertex_count(); }
   Units units() const { return stage_->units(); }
   std::span<const float> rest_positions() const { return stage_->rest_positions(); }
+  /// The rig's drawable mesh, null when its rig file has none (RemapStage::drawable_mesh).
+  const DrawableMesh* drawable_mesh() const { return stage_->drawable_mesh(); }
 
   /// The bound source, 0 for none. Thread-safe.
   std::uint32_t source_id() const { return source_id_.load(); }

@@ -60,6 +60,9 @@ facerelay_add_test(rig_cli_test clients/rig_cli_test.cpp nlohmann_json::nlohmann
 target_compile_definitions(rig_cli_test PRIVATE FACERELAY_RIG_EXE="$<TARGET_FILE:facerelay-rig>")
 add_dependencies(rig_cli_test facerelay-rig)
 facerelay_add_test(client_test clients/client_test.cpp facerelay::client facerelay::server)
+facerelay_add_test(server_rig_mesh_test server/rig_mesh_test.cpp facerelay::client facerelay::server)
+target_compile_definitions(server_rig_mesh_test PRIVATE FACERELAY_SUB_EXE="$<TARGET_FILE:facerelay-sub>")
+add_dependencies(server_rig_mesh_test facerelay-sub)
 facerelay_add_test(load_stats_test clients/load_stats_test.cpp facerelay::load)
 add_subdirectory(integration)
 

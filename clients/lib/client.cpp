@@ -39,6 +39,8 @@ const char* command_name(const v1::Request& request) {
       return "unsubscribe";
     case v1::Request::kGetStats:
       return "get_stats";
+    case v1::Request::kGetRigMesh:
+      return "get_rig_mesh";
     case v1::Request::COMMAND_NOT_SET:
       return "(no command)";
   }

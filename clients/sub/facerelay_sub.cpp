@@ -36,6 +36,8 @@
 
 #include "clients/common/command_line.h"
 #include "clients/lib/client.h"
+#include "clients/lib/rig_mesh.h"
+#include "core/drawable_mesh.h"
 #include "core/errors.h"
 #include "core/mesh.h"
 #include "core/obj.h"
@@ -70,10 +72,13 @@ options (defaults in brackets):
   --idle-timeout S        stop when no frame came for S seconds [none]
   --json FILE             write the summary as JSON: per rig frames, gaps, missing,
                           p50_us, p99_us, p999_us, fps, server_dropped
-  --write-obj DIR         write received frames as DIR/<rig>_<NNNNNN>.obj
-  --write-ply DIR         write received frames as DIR/<rig>_<NNNNNN>.ply
+  --write-obj DIR         write received frames as DIR/<rig>_<NNNNNN>.obj, with the
+                          rig's triangles, UVs, normals and parts (usemtl) from the
+                          daemon (GetRigMesh; vertices only for a rig built before
+                          rig file version 5)
+  --write-ply DIR         write received frames as DIR/<rig>_<NNNNNN>.ply (triangles)
   --every N               with --write-obj/--write-ply: every N-th received frame [1]
-  --mesh M.obj            faces of the written meshes (the rig's topology) [none]
+  --mesh M.obj            take the faces from M.obj instead of the daemon [the daemon's]
   --frvc OUT              write every received frame to the FRVC vertex cache OUT, put in
                           place when the subscriber stops; with several rigs, one file per
                           rig: OUT's stem + "_<rig>" + extension
@@ -115,7 +120,35 @@ struct RigState {
   Clock::time_point first_at, last_at;
   std::unique_ptr<facerelay::VertexCacheWriter> frvc;  ///< --frvc: in place at the end
   std::string file_name;  ///< for written meshes: the rig's name, or its id
+  /// For written meshes without --mesh: the rig's drawable mesh (GetRigMesh), and its
+  /// triangles as faces for PLY; empty for a rig without one (vertices only).
+  std::optional<facerelay::DrawableMesh> drawable;
+  facerelay::PolygonMesh triangles;
 };
+
+/// The daemon's drawable mesh of `state`'s rig, or nothing (with a note) when the rig's
+/// file predates it or the daemon does not serve meshes.
+void fetch_drawable_mesh(client::Client& sub, RigState& state) {
+  try {
+    client::RigMesh m = client::get_rig_mesh(sub, state.info.rig_id());
+    for (std::size_t t = 0; t < m.mesh.triangle_count(); ++t) {
+      const int corners[3] = {static_cast<int>(m.mesh.triangles[3 * t]),
+                              static_cast<int>(m.mesh.triangles[3 * t + 1]),
+                              static_cast<int>(m.mesh.triangles[3 * t + 2])};
+      state.triangles.add_face(corners);
+    }
+    std::printf("facerelay-sub: rig %u '%s' mesh: %s\n", state.info.rig_id(),
+                state.info.name().c_str(), facerelay::drawable_mesh_summary(m.mesh, 4).c_str());
+    state.drawable = std::move(m.mesh);
+  } catch (const client::RequestError& e) {
+    // A rig built before rig file version 5, or a daemon without get_rig_mesh.
+    if (e.status() != v1::STATUS_CODE_FAILED_PRECONDITION &&
+        e.status() != v1::STATUS_CODE_UNIMPLEMENTED)
+      throw;
+    std::fprintf(stderr, "facerelay-sub: %s; writing its vertices only\n",
+                 e.server_message().c_str());
+  }
+}
 
 fs::path per_rig_path(const fs::path& out, const std::string& rig, std::size_t rig_count) {
   if (rig_count == 1) return out;
@@ -213,6 +246,9 @@ int run(const std::vector<std::string>& args) {
                                            std::to_string(state.info.vertex_count()));
       }
     }
+  }
+  if (writes_meshes && !options.has("--mesh")) {
+    for (auto& [id, state] : rigs) fetch_drawable_mesh(sub, state);
   }
   if (writes_meshes) fs::create_directories(mesh_dir);
   if (options.has("--frvc")) {
@@ -316,9 +352,15 @@ int run(const std::vector<std::string>& args) {
       }
       char name[64];
       std::snprintf(name, sizeof name, "_%06llu", static_cast<unsigned long long>(s.frames));
-      if (options.has("--write-obj")) {
+      if (s.drawable && options.has("--write-obj")) {
+        facerelay::write_obj(mesh_dir / (s.file_name + name + ".obj"), out_mesh.V, *s.drawable);
+      } else if (options.has("--write-obj")) {
         facerelay::write_obj(mesh_dir / (s.file_name + name + ".obj"), out_mesh);
       } else {
+        if (s.drawable) {
+          out_mesh.corners = s.triangles.corners;
+          out_mesh.offsets = s.triangles.offsets;
+        }
         facerelay::write_ply(mesh_dir / (s.file_name + name + ".ply"), out_mesh);
       }
     }

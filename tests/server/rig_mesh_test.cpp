@@ -1,0 +1,313 @@
+// GetRigMesh end to end: the real Server in-process on 127.0.0.1 with ephemeral ports and
+// core's rig runtime (rig files written here from a small rig made in code), the client
+// library's get_rig_mesh, and facerelay-sub --write-obj writing the daemon's topology.
+// Every wait is bounded.
+
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+#include <spdlog/spdlog.h>
+
+#include <array>
+#include <chrono>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <future>
+#include <iterator>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "clients/lib/client.h"
+#include "clients/lib/marker_source.h"
+#include "clients/lib/rig_mesh.h"
+#include "clients/lib/take_frames.h"
+#include "core/drawable_mesh.h"
+#include "core/obj.h"
+#include "core/rig.h"
+#include "core/rig_file.h"
+#include "core/take.h"
+#include "proto/wire/rig_mesh_encoding.h"
+#include "server/core_remap_stage.h"
+#include "server/daemon.h"
+#include "server/options.h"
+#include "test_data.h"
+
+extern char** environ;
+
+namespace facerelay {
+namespace {
+
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+using client::Client;
+using client::ConnectOptions;
+
+constexpr std::uint32_t kSourceId = 21;
+const std::vector<std::string> kMarkers = {"a", "b", "c"};
+
+/// Five vertices: a unit quad (0 1 2 3) of material M_Skin and a triangle (1 4 2) of
+/// M_Teeth, a UV per corner; markers a, b, c on vertices 0, 1, 4, all rigid, every
+/// vertex following marker a.
+Rig small_rig(bool with_mesh) {
+  PolygonMesh target;
+  target.V.resize(5, 3);
+  target.V << 0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0, 2, 0.5, 0.25;
+  const std::vector<int> quad{0, 1, 2, 3};
+  const std::vector<int> tri{1, 4, 2};
+  target.add_face(quad);
+  target.add_face(tri);
+  MeshAttributes attributes;
+  for (int c = 0; c < 7; ++c) {
+    attributes.corner_uvs.push_back(0.125f * static_cast<float>(c));
+    attributes.corner_uvs.push_back(1.0f - 0.0625f * static_cast<float>(c));
+  }
+  attributes.part_names = {"M_Skin", "M_Teeth"};
+  attributes.face_parts = {0, 1};
+
+  Rig rig;
+  rig.name = "small";
+  rig.marker_names = kMarkers;
+  rig.marker_vertices = {0, 1, 4};
+  rig.rigid_markers = {0, 1, 2};
+  rig.key_triangles.resize(1, 3);
+  rig.key_triangles << 0, 1, 2;
+  rig.vertex_count = 5;
+  rig.units = Units::Millimetres;
+  for (Eigen::Index v = 0; v < 5; ++v) {
+    for (int c = 0; c < 3; ++c) rig.rest.push_back(static_cast<float>(target.V(v, c)));
+  }
+  rig.key_rest.resize(3, 3);
+  for (Eigen::Index k = 0; k < 3; ++k) rig.key_rest.row(k) = target.V.row(rig.marker_vertices[k]);
+  rig.W.rows = 5;
+  rig.W.cols = 3;
+  for (std::uint32_t v = 0; v < 5; ++v) {
+    rig.W.key.push_back(0);
+    rig.W.weight.push_back(1.0f);
+    rig.W.row_offsets.push_back(v + 1);
+  }
+  if (with_mesh) rig.mesh = drawable_mesh(target, attributes);
+  rig.check("small_rig");
+  return rig;
+}
+
+std::string read_text(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+class RigMeshTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    spdlog::set_level(spdlog::level::warn);
+    dir_ = test::scratch_dir("facerelay_rig_mesh_test");
+    write_rig(dir_ / "small.frrg", small_rig(true));
+    // A rig file of version 4, as builds before the drawable mesh wrote it: the same
+    // bytes with the version field (not under the CRC) set to 4, and no DMSH section.
+    write_rig(dir_ / "old.frrg", small_rig(false));
+    std::string old = read_text(dir_ / "old.frrg");
+    old[4] = 4;
+    std::ofstream(dir_ / "old.frrg", std::ios::binary | std::ios::trunc) << old;
+
+    server::ServerOptions options = server::ServerOptions::defaults();
+    options.bind_address = "127.0.0.1";
+    options.udp_port = 0;
+    options.tcp_port = 0;
+    options.metrics_port = 0;
+    options.worker_threads = 2;
+    options.rig_directory = dir_;
+    server_ = std::make_unique<server::Server>(options, server::core_remap_stage_factory(),
+                                               server::core_rig_file_check);
+    stopped_ = std::async(std::launch::async, [s = server_.get()] { s->run(); });
+  }
+
+  void TearDown() override {
+    server_->stop();
+    if (stopped_.wait_for(10s) != std::future_status::ready) {
+      ADD_FAILURE() << "the server did not stop within 10 s";
+      (void)server_.release();
+      std::abort();
+    }
+    stopped_.get();
+    server_.reset();
+  }
+
+  ConnectOptions connect_options(const std::string& name) const {
+    ConnectOptions o;
+    o.host = "127.0.0.1";
+    o.port = server_->tcp_port();
+    o.client_name = name;
+    o.timeout = 5s;
+    return o;
+  }
+
+  fs::path dir_;
+  std::unique_ptr<server::Server> server_;
+  std::future<void> stopped_;
+};
+
+TEST_F(RigMeshTest, TheReplyHoldsTheRigsRestTrianglesUvsAndParts) {
+  Client control(connect_options("control"));
+  const std::uint32_t id = control.register_rig("small", dir_ / "small.frrg").rig_id();
+  const Rig rig = small_rig(true);
+
+  v1::Request request;
+  request.mutable_get_rig_mesh()->set_rig_id(id);
+  const v1::Reply reply = control.call(request);
+  ASSERT_EQ(reply.status(), v1::STATUS_CODE_OK) << reply.message();
+  ASSERT_TRUE(reply.has_get_rig_mesh());
+  const v1::GetRigMeshResult& r = reply.get_rig_mesh();
+  EXPECT_EQ(r.rig_id(), id);
+  EXPECT_EQ(r.vertex_count(), 5u);
+  EXPECT_EQ(r.unit(), v1::LENGTH_UNIT_MILLIMETER);
+  EXPECT_EQ(wire::float32_values(r.rest_positions(), "rest"), rig.rest);
+  EXPECT_EQ(r.triangle_count(), 3u);
+  EXPECT_EQ(wire::uint32_values(r.triangles(), "triangles"),
+            (std::vector<std::uint32_t>{0, 1, 2, 0, 2, 3, 1, 4, 2}));
+  EXPECT_TRUE(r.normals().empty());
+  EXPECT_EQ(wire::float32_values(r.corner_uvs(), "uvs"), rig.mesh->corner_uvs);
+  EXPECT_EQ(r.corner_uvs().size(), 3u * 3 * 2 * 4);  // T × 3 × 2 float32
+  ASSERT_EQ(r.parts_size(), 2);
+  EXPECT_EQ(r.parts(0).name(), "M_Skin");
+  EXPECT_EQ(r.parts(0).first_triangle(), 0u);
+  EXPECT_EQ(r.parts(0).triangle_count(), 2u);
+  EXPECT_EQ(r.parts(1).name(), "M_Teeth");
+  EXPECT_EQ(r.parts(1).first_triangle(), 2u);
+  EXPECT_EQ(r.parts(1).triangle_count(), 1u);
+
+  const client::RigMesh decoded = client::get_rig_mesh(control, id);
+  EXPECT_EQ(decoded.rig_id, id);
+  EXPECT_EQ(decoded.units, Units::Millimetres);
+  EXPECT_EQ(decoded.rest_positions, rig.rest);
+  EXPECT_TRUE(decoded.mesh == *rig.mesh);
+}
+
+TEST_F(RigMeshTest, UnknownRigIsNotFoundAndAnOldRigNeedsARebuild) {
+  Client control(connect_options("control"));
+  try {
+    client::get_rig_mesh(control, 99);
+    ADD_FAILURE() << "a mesh for an unknown rig";
+  } catch (const client::RequestError& e) {
+    EXPECT_EQ(e.status(), v1::STATUS_CODE_NOT_FOUND) << e.what();
+  }
+  const std::uint32_t id = control.register_rig("old", dir_ / "old.frrg").rig_id();
+  try {
+    client::get_rig_mesh(control, id);
+    ADD_FAILURE() << "a mesh for a rig file of version 4";
+  } catch (const client::RequestError& e) {
+    EXPECT_EQ(e.status(), v1::STATUS_CODE_FAILED_PRECONDITION) << e.what();
+    EXPECT_NE(e.server_message().find("rebuild the rig"), std::string::npos) << e.what();
+  }
+}
+
+TEST(RigMeshDecoding, SizesThatDoNotFitAreProtocolErrors) {
+  v1::GetRigMeshResult r;
+  r.set_rig_id(1);
+  r.set_vertex_count(2);
+  r.set_unit(v1::LENGTH_UNIT_CENTIMETER);
+  r.set_rest_positions(wire::float32_bytes(std::vector<float>(6, 1.0f)));
+  r.set_triangle_count(1);
+  r.set_triangles(wire::uint32_bytes(std::vector<std::uint32_t>{0, 1, 1}));
+  v1::MeshPart& part = *r.add_parts();
+  part.set_triangle_count(1);
+  EXPECT_EQ(client::decode_rig_mesh(r).mesh.triangle_count(), 1u);
+  v1::GetRigMeshResult out_of_range = r;
+  out_of_range.set_triangles(wire::uint32_bytes(std::vector<std::uint32_t>{0, 1, 2}));
+  EXPECT_THROW(client::decode_rig_mesh(out_of_range), client::ProtocolError);
+  v1::GetRigMeshResult ragged = r;
+  ragged.mutable_triangles()->push_back('x');
+  EXPECT_THROW(client::decode_rig_mesh(ragged), client::ProtocolError);
+  v1::GetRigMeshResult uncovered = r;
+  uncovered.mutable_parts(0)->set_triangle_count(0);
+  EXPECT_THROW(client::decode_rig_mesh(uncovered), client::ProtocolError);
+}
+
+/// Runs `argv` with stdout and stderr to `log`, without waiting. -1 when it cannot start.
+pid_t spawn_tool(const std::vector<std::string>& argv, const fs::path& log) {
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_adddup2(&actions, 1, 2);
+  std::vector<char*> args;
+  for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  pid_t pid = 0;
+  const int spawned = posix_spawn(&pid, args[0], &actions, nullptr, args.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  return spawned == 0 ? pid : -1;
+}
+
+TEST_F(RigMeshTest, SubWritesObjFramesWithTheDaemonsFacesAndParts) {
+  Client control(connect_options("control"));
+  const std::uint32_t id = control.register_rig("small", dir_ / "small.frrg").rig_id();
+  control.bind_source(kSourceId, std::array{id});
+
+  Take take;
+  take.rate_hz = 60.0;
+  take.units = Units::Millimetres;
+  take.marker_names = kMarkers;
+  const Rig rig = small_rig(true);
+  for (std::size_t k = 0; k < 2; ++k) {
+    take.timestamps_s.push_back(static_cast<double>(k) / take.rate_hz);
+    take.timecodes.emplace_back();
+    take.frame_valid.push_back(1);
+    for (Eigen::Index m = 0; m < 3; ++m) {
+      take.positions.push_back(rig.key_rest.row(m).transpose());
+      take.valid.push_back(1);
+    }
+  }
+  take.check();
+  const v1::StreamDescription description = client::stream_description(take, kSourceId, "test");
+  client::TcpSource source(connect_options("source"), description);
+  v1::MarkerFrame frame;
+  client::marker_frame(take, 0, description, 0, 0, frame);
+  control.calibrate(kSourceId, frame);
+
+  const fs::path out = dir_ / "frames";
+  fs::remove_all(out);
+  const pid_t pid = spawn_tool(
+      {FACERELAY_SUB_EXE, "--connect", "127.0.0.1:" + std::to_string(server_->tcp_port()), "--rig",
+       "small", "--frames", "1", "--duration", "20", "--write-obj", out.string(), "--quiet"},
+      dir_ / "sub.log");
+  ASSERT_GT(pid, 0);
+  // Frames until the subscriber has one and exits (at most 20 s).
+  int status = -1;
+  for (std::uint64_t k = 1; k < 2000; ++k) {
+    if (::waitpid(pid, &status, WNOHANG) == pid) break;
+    client::marker_frame(take, 1, description, k, client::realtime_ns(), frame);
+    source.send(frame);
+    std::this_thread::sleep_for(10ms);
+  }
+  if (status == -1) {
+    ::kill(pid, SIGKILL);
+    ::waitpid(pid, &status, 0);
+    FAIL() << "facerelay-sub did not finish: " << read_text(dir_ / "sub.log");
+  }
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << read_text(dir_ / "sub.log");
+
+  const fs::path obj = out / "small_000000.obj";
+  ASSERT_TRUE(fs::exists(obj)) << read_text(dir_ / "sub.log");
+  MeshAttributes attributes;
+  const PolygonMesh written = read_obj(obj, &attributes);
+  EXPECT_EQ(written.vertex_count(), 5u);
+  EXPECT_EQ(written.face_count(), 3u);
+  const DrawableMesh again = drawable_mesh(written, attributes);
+  EXPECT_EQ(again.triangles, rig.mesh->triangles);
+  EXPECT_EQ(again.parts, rig.mesh->parts);
+  EXPECT_EQ(again.corner_uvs, rig.mesh->corner_uvs);
+  // The frame's positions: the markers at rest, so the rest pose.
+  for (Eigen::Index v = 0; v < 5; ++v) {
+    for (int c = 0; c < 3; ++c) {
+      EXPECT_NEAR(written.V(v, c), rig.rest[static_cast<std::size_t>(3 * v + c)], 1e-4)
+          << v << ", " << c;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace facerelay
