@@ -7,6 +7,9 @@ layout=$kit/markers/ict39.json
 # The target's example poses for the example correction (core/example_correction.h): the
 # kit's expression shapes, whose deltas from the generic neutral apply to any identity.
 ict_examples=(--examples "$kit/expressions" --examples-neutral "$kit/generic_neutral_mesh.obj")
+# The drawable mesh's UVs and material parts (get_rig_mesh, the viewer): the kit's
+# identities have none, its generic neutral (the same faces) has them.
+ict_drawable=(--drawable-from "$kit/generic_neutral_mesh.obj")
 
 # absolute PATH: PATH made absolute against the current folder (the repository's root),
 # an absolute PATH as it is. Rigs are registered by absolute path (the daemon resolves a
@@ -19,15 +22,15 @@ absolute() {
   esac
 }
 
-# build_rig TOOL RIG MESH [build options...]: builds RIG on MESH with the ict39 layout
-# (printing the build summary) when it is missing or older than the tool, the mesh or the
-# layout.
+# build_rig TOOL RIG MESH [build options...]: builds RIG on MESH (one of the kit's
+# identities) with the ict39 layout and the kit's drawable attributes (printing the build
+# summary) when it is missing or older than the tool, the mesh or the layout.
 build_rig() {
   local tool=$1 rig=$2 mesh=$3
   shift 3
   if [ ! -s "$rig" ] || [ "$rig" -ot "$tool" ] || [ "$rig" -ot "$mesh" ] ||
      [ "$rig" -ot "$layout" ]; then
-    "$tool" build --mesh "$mesh" --layout "$layout" --out "$rig" "$@"
+    "$tool" build --mesh "$mesh" --layout "$layout" --out "$rig" "${ict_drawable[@]}" "$@"
   fi
 }
 
