@@ -65,6 +65,7 @@ target_compile_definitions(server_rig_mesh_test PRIVATE FACERELAY_SUB_EXE="$<TAR
 add_dependencies(server_rig_mesh_test facerelay-sub)
 facerelay_add_test(load_stats_test clients/load_stats_test.cpp facerelay::load)
 add_subdirectory(integration)
+add_subdirectory(viewer)
 
 # Google Benchmark programs (tests/bench/), run by hand: not part of the test suite.
 if(FACERELAY_BUILD_BENCHMARKS)

@@ -7,3 +7,5 @@ add_test(NAME viewer_browser_test
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/browser_test.sh ${CMAKE_BINARY_DIR}
     ${CMAKE_CURRENT_BINARY_DIR}/browser_test)
 set_tests_properties(viewer_browser_test PROPERTIES TIMEOUT 300)
+# Chromium's software GL and its WebSocket need the machine's cores: run alone.
+set_tests_properties(viewer_browser_test PROPERTIES RUN_SERIAL TRUE)

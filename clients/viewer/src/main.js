@@ -34,10 +34,10 @@ function setStatus(kind, text) {
 
 const controls = new Controls({
   onWanted: (names) => { wanted = names; applySelection(); },
-  onWireframe: (on) => rigs.forEach((r) => r.view.setWireframe(on)),
-  onHeatMap: (on) => rigs.forEach((r) => r.view.setHeatMap(on)),
-  onMarkers: (on) => rigs.forEach((r) => r.view.setMarkersVisible(on)),
-  onPose: (applied) => rigs.forEach((r) => r.view.setPoseApplied(applied)),
+  onWireframe: (on) => { rigs.forEach((r) => r.view.setWireframe(on)); stage.invalidate(); },
+  onHeatMap: (on) => { rigs.forEach((r) => r.view.setHeatMap(on)); stage.invalidate(); },
+  onMarkers: (on) => { rigs.forEach((r) => r.view.setMarkersVisible(on)); stage.invalidate(); },
+  onPose: (applied) => { rigs.forEach((r) => r.view.setPoseApplied(applied)); stage.invalidate(); },
   onPause: () => (paused ? resume() : pause()),
   onStep: (delta) => step(delta),
 });
@@ -179,6 +179,7 @@ function draw(rig, frame) {
   const rest = rig.stream.rest ?? rig.view.mesh.rest;
   const positions = vertexPositions(frame, rest, rig.scratch ?? (rig.scratch = new Float32Array(rest.length)));
   rig.view.show(positions, frame.headPose ?? null);
+  stage.invalidate();
   rig.shownSourceSequence = frame.sourceSequence;
   rig.drawn.tick(Date.now());
 }
@@ -189,6 +190,7 @@ function drawMarkers() {
     if (!s?.frame || s.frame === rig.markerFrame) continue;
     rig.markerFrame = s.frame;
     rig.view.showMarkers(validMarkers(s.frame, unitFactor(s.description.unit, rig.info.unit)));
+    stage.invalidate();
   }
 }
 

@@ -16,10 +16,17 @@ export class Stage {
     this.controls.enableDamping = false;
     this.views = [];
     this.fitted = 0;
+    // Software GL spends a core on every picture: draw only when something changed.
+    this.isDirty = true;
+    this.controls.addEventListener("change", () => this.invalidate());
   }
+
+  /** Asks for a new picture at the next animation frame. */
+  invalidate() { this.isDirty = true; }
 
   setViews(views) {
     this.views = views;
+    this.invalidate();
     const radius = Math.max(0.05, ...views.map((v) => v.radius * v.metersPerUnit));
     if (views.length > 0 && Math.abs(radius - this.fitted) > 1e-6) {
       this.fitted = radius;
@@ -42,10 +49,16 @@ export class Stage {
     return { x: i * w, width: w, height };
   }
 
+  /** Draws the rigs when something changed since the last picture; returns whether. */
   render() {
     const { width, height } = this.size();
     const canvas = this.renderer.domElement;
-    if (canvas.width !== width || canvas.height !== height) this.renderer.setSize(width, height, false);
+    if (canvas.width !== width || canvas.height !== height) {
+      this.renderer.setSize(width, height, false);
+      this.isDirty = true;
+    }
+    if (!this.isDirty) return false;
+    this.isDirty = false;
     this.renderer.setScissorTest(true);
     this.renderer.setScissor(0, 0, width, height);
     this.renderer.clear();
@@ -57,6 +70,7 @@ export class Stage {
       this.camera.updateProjectionMatrix();
       this.renderer.render(view.scene, this.camera);
     });
+    return true;
   }
 
   /** The moving region of view i on the screen (see RigView.movingRegion). */

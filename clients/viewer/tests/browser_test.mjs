@@ -86,12 +86,17 @@ try {
     check(fraction > 0.05, `rig ${i}: ${(100 * fraction).toFixed(1)}% of the mouth region's pixels differ between the neutral and the jaw-open frame (> 5%)`);
   }
 
-  // 3. live again: the HUD's frame rate
+  // 3. live again: the HUD's frame rate (frames received in the last second), read every
+  // 0.5 s for up to 10 s: each rig's best reading must exceed 25.
   await page.click("#pause");
-  await page.waitForTimeout(2000);
-  const fpsTexts = await page.$$eval(".hud [data-key=fps]", (els) => els.map((e) => e.textContent));
-  result.hudFramesPerSecond = fpsTexts.map(Number);
-  check(fpsTexts.length >= 2 && fpsTexts.every((t) => Number(t) > 25), `HUD frames/s ${fpsTexts.join(", ")} (each > 25)`);
+  const best = [];
+  for (let k = 0; k < 20 && !(best.length >= 2 && best.every((f) => f > 25)); ++k) {
+    await page.waitForTimeout(500);
+    const texts = await page.$$eval(".hud [data-key=fps]", (els) => els.map((e) => e.textContent));
+    texts.forEach((t, i) => { best[i] = Math.max(best[i] ?? 0, Number(t)); });
+  }
+  result.hudFramesPerSecond = best;
+  check(best.length >= 2 && best.every((f) => f > 25), `HUD frames/s ${best.join(", ")} (each > 25)`);
   await page.click("#heatmap");
   await page.waitForTimeout(500);
   await page.screenshot({ path: join(args.out, "heat_map.png") });

@@ -16,7 +16,8 @@ export async function launchChromium({ width = 1280, height = 720 } = {}) {
     viewport: { width, height },
     args: ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
       "--disable-background-networking", "--disable-component-update", "--disable-sync",
-      "--enable-unsafe-swiftshader", "--use-angle=swiftshader"],
+      "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
+      ...(process.env.FACERELAY_CHROMIUM_ARGS ?? "").split(" ").filter(Boolean)],
   });
   const page = context.pages()[0] ?? (await context.newPage());
   return {
