@@ -11,6 +11,7 @@ endif()
 
 option(FACERELAY_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(FACERELAY_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+option(FACERELAY_BUILD_FUZZERS "Link tests/fuzz/ with libFuzzer (clang; scripts/fuzz.sh)" OFF)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(tinyobjloader REQUIRED)

@@ -35,6 +35,7 @@ facerelay_add_test(spherical_parameterization_test core/spherical_parameterizati
 facerelay_add_test(spherical_barycentric_test core/spherical_barycentric_test.cpp)
 facerelay_add_test(transition_band_test core/transition_band_test.cpp)
 facerelay_add_test(wire_test proto/wire_test.cpp facerelay::proto)
+facerelay_add_test(wire_fuzz_regression_test proto/fuzz_regression_test.cpp facerelay::proto)
 facerelay_add_test(head_stabilization_test core/head_stabilization_test.cpp)
 facerelay_add_test(gap_fill_test core/gap_fill_test.cpp)
 facerelay_add_test(local_frame_retarget_test core/local_frame_retarget_test.cpp)
@@ -65,6 +66,7 @@ target_compile_definitions(server_rig_mesh_test PRIVATE FACERELAY_SUB_EXE="$<TAR
 add_dependencies(server_rig_mesh_test facerelay-sub)
 facerelay_add_test(load_stats_test clients/load_stats_test.cpp facerelay::load)
 add_subdirectory(integration)
+add_subdirectory(fuzz)
 add_subdirectory(viewer)
 
 # Google Benchmark programs (tests/bench/), run by hand: not part of the test suite.

@@ -64,7 +64,8 @@ void encode_float32(std::span<const float> positions, std::span<std::byte> paylo
   check_sizes("encode_float32", positions.size(), payload.size(),
               float32_payload_size(positions.size() / 3));
   if constexpr (std::endian::native == std::endian::little) {
-    std::memcpy(payload.data(), positions.data(), payload.size());
+    // An empty span may have a null data(), which memcpy must not be given even for 0 bytes.
+    if (!payload.empty()) std::memcpy(payload.data(), positions.data(), payload.size());
   } else {
     for (std::size_t i = 0; i < positions.size(); ++i) {
       store_u32(payload.data() + 4 * i, std::bit_cast<std::uint32_t>(positions[i]));
@@ -76,7 +77,7 @@ void decode_float32(std::span<const std::byte> payload, std::span<float> positio
   check_sizes("decode_float32", positions.size(), payload.size(),
               float32_payload_size(positions.size() / 3));
   if constexpr (std::endian::native == std::endian::little) {
-    std::memcpy(positions.data(), payload.data(), payload.size());
+    if (!payload.empty()) std::memcpy(positions.data(), payload.data(), payload.size());
   } else {
     for (std::size_t i = 0; i < positions.size(); ++i) {
       positions[i] = std::bit_cast<float>(load_u32(payload.data() + 4 * i));
