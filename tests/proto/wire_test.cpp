@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <random>
 #include <set>
@@ -541,6 +542,38 @@ TEST(VertexEncoding, DeltaInt16ErrorWithinBoundAndHalfTheSize) {
       "max error %.3g mm, %zu bytes (float32 %zu)\n",
       encoding.max_delta, encoding.scale, 10.0 * encoding.error_bound, 10.0 * max_error,
       payload.size(), wire::float32_payload_size(kIctVertexCount));
+}
+
+// The encoder's vector loops against the definition, coordinate by coordinate: q is
+// round-to-nearest-even of (p − r) / s in double, and the decoder's r + s q is rounded to
+// float once. Lengths around the vector widths (4 floats, 8 int16) exercise the scalar
+// tails, and a maximal delta at the last coordinate exercises the tail of the maximum.
+TEST(VertexEncoding, DeltaInt16IsTheDefinitionBitForBitAtEveryLength) {
+  std::mt19937 rng(11);
+  for (const std::size_t vertices : {1u, 2u, 3u, 5u, 8u, 11u, 1001u}) {
+    const std::vector<float> rest = random_floats(3 * vertices, 15.0f, rng);
+    std::vector<float> positions = random_floats(3 * vertices, 2.0f, rng);
+    for (std::size_t i = 0; i < rest.size(); ++i) positions[i] += rest[i];
+    positions.back() = rest.back() - 2.5f;  // the largest |delta|, in the last coordinate
+    std::string payload(wire::delta_int16_payload_size(vertices), '\0');
+    const wire::DeltaInt16Encoding encoding =
+        wire::encode_delta_int16(positions, rest, as_bytes(payload));
+    ASSERT_TRUE(encoding.is_finite);
+    EXPECT_FLOAT_EQ(encoding.max_delta, 2.5f) << vertices << " vertices";
+    std::vector<float> decoded(positions.size());
+    wire::decode_delta_int16(as_bytes(std::as_const(payload)), encoding.scale, rest, decoded);
+    const double s = encoding.scale;
+    for (std::size_t i = 0; i < positions.size(); ++i) {
+      const double d = static_cast<double>(positions[i]) - static_cast<double>(rest[i]);
+      const double q = std::nearbyint(d * (1.0 / s));
+      std::int16_t sent = 0;
+      std::memcpy(&sent, payload.data() + 2 * i, sizeof sent);  // little-endian host
+      ASSERT_EQ(sent, static_cast<std::int16_t>(q)) << vertices << " vertices, coordinate " << i;
+      ASSERT_EQ(decoded[i], static_cast<float>(static_cast<double>(rest[i]) + s * q))
+          << vertices << " vertices, coordinate " << i;
+      ASSERT_LE(std::abs(d - s * q), encoding.error_bound * (1.0 + 1e-9)) << "coordinate " << i;
+    }
+  }
 }
 
 TEST(VertexEncoding, DeltaInt16ReportsBoundTooLargeForHugeMotion) {
