@@ -11,6 +11,7 @@ add_library(facerelay_server
   control.cpp
   core_remap_stage.cpp
   daemon.cpp
+  frame_buffer_pool.cpp
   http_endpoint.cpp
   http_session.cpp
   ingest.cpp
@@ -23,6 +24,7 @@ add_library(facerelay_server
   remap_stage.cpp
   rig_channel.cpp
   rig_file_access.cpp
+  rig_mailbox.cpp
   rig_mesh_reply.cpp
   rig_registry.cpp
   session.cpp

@@ -52,6 +52,8 @@ std::string_view bad_input_name(BadInput reason) {
       return "sequence_jump";
     case BadInput::kImplausibleMarkers:
       return "implausible_markers";
+    case BadInput::kRigOverloaded:
+      return "rig_overloaded";
     case BadInput::kUnauthorized:
       return "unauthorized";
     case BadInput::kRigPathRefused:

@@ -41,6 +41,7 @@ enum class BadInput : std::size_t {
   kReplyBacklog,        ///< replies over max_reply_bytes queued for a connection not reading
   kSequenceJump,        ///< a frame's sequence beyond max_sequence_jump: dropped
   kImplausibleMarkers,  ///< a valid marker out of the plausible range: used as invalid
+  kRigOverloaded,       ///< a frame dropped unapplied: its rig had 8 frames waiting
   kUnauthorized,        ///< a request without the control token (or not from loopback)
   kRigPathRefused,      ///< a rig_path outside the rig directory, too big, or no rig file
   kMetricsEvicted,      ///< an idle metrics connection closed to let a new one in

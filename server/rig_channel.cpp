@@ -50,17 +50,47 @@ bool RigChannel::is_calibrated() const {
 }
 
 void RigChannel::post_frame(std::shared_ptr<const MarkerSample> sample) {
-  asio::post(strand_,
-             [self = shared_from_this(), sample = std::move(sample)] { self->process(*sample); });
+  const RigMailbox::Posted posted = mailbox_.post_frame(std::move(sample));
+  if (posted.dropped) {
+    frames_skipped_.fetch_add(1, std::memory_order_relaxed);
+    context_.bad_input.report(BadInput::kRigOverloaded,
+                              "rig " + std::to_string(id_) + " '" + name_ + "': frame " +
+                                  std::to_string(posted.dropped->sequence) + " of source " +
+                                  std::to_string(posted.dropped->description->source_id) +
+                                  " dropped unapplied, the rig is " +
+                                  std::to_string(mailbox_.max_frames()) +
+                                  " frames behind its source");
+  }
+  if (posted.schedule_drain) asio::post(strand_, [self = shared_from_this()] { self->drain(); });
+}
+
+void RigChannel::post_control(std::function<void()> control) {
+  if (mailbox_.post_control(std::move(control)).schedule_drain) {
+    asio::post(strand_, [self = shared_from_this()] { self->drain(); });
+  }
+}
+
+void RigChannel::drain() {
+  // At most a mailbox's worth per handler, so that a rig whose frames keep coming does
+  // not hold an io thread from the other rigs' and sessions' handlers.
+  for (std::size_t n = 0; n < mailbox_.max_frames(); ++n) {
+    std::optional<RigMailbox::Item> item = mailbox_.take();
+    if (!item) return;
+    if (item->frame) {
+      process(*item->frame);
+    } else {
+      item->control();
+    }
+  }
+  asio::post(strand_, [self = shared_from_this()] { self->drain(); });
 }
 
 void RigChannel::post_calibrate(std::shared_ptr<const MarkerSample> neutral,
                                 std::function<void(std::string error)> done) {
-  asio::post(strand_,
-             [self = shared_from_this(), neutral = std::move(neutral), done = std::move(done)] {
-               std::string error = self->calibrate(*neutral);
-               if (done) done(std::move(error));
-             });
+  post_control([this, neutral = std::move(neutral), done = std::move(done)] {
+    std::string error = calibrate(*neutral);
+    if (done) done(std::move(error));
+  });
 }
 
 std::string RigChannel::calibrate(const MarkerSample& neutral) {
@@ -75,7 +105,7 @@ std::string RigChannel::calibrate(const MarkerSample& neutral) {
 }
 
 void RigChannel::post_uncalibrate() {
-  asio::post(strand_, [self = shared_from_this()] { self->calibrated_source_.store(0); });
+  post_control([this] { calibrated_source_.store(0); });
 }
 
 void RigChannel::subscribe(const std::shared_ptr<Subscriber>& subscriber,
@@ -205,8 +235,8 @@ std::shared_ptr<const std::string> RigChannel::encode(const MarkerSample& sample
   const std::size_t vertex_count = stage_->vertex_count();
   header_.set_scale(0.0f);
   header_.set_publish_time_ns(realtime_ns());
-  auto bytes = std::make_shared<std::string>();
   if (encoding == v1::VERTEX_ENCODING_DELTA_INT16) {
+    std::shared_ptr<std::string> bytes = delta_int16_buffers_.acquire();
     // The scale is known once the payload is encoded: it goes after it.
     header_.set_encoding(v1::VERTEX_ENCODING_DELTA_INT16);
     const wire::VertexEnvelopeSlots slots = wire::frame_vertex_envelope(
@@ -220,6 +250,7 @@ std::shared_ptr<const std::string> RigChannel::encode(const MarkerSample& sample
     // A frame that cannot be quantized (non-finite vertices) goes out as float32.
   }
   header_.set_encoding(v1::VERTEX_ENCODING_FLOAT32);
+  std::shared_ptr<std::string> bytes = float32_buffers_.acquire();
   const wire::VertexEnvelopeSlots slots =
       wire::frame_vertex_envelope(header_, wire::float32_payload_size(vertex_count), false, *bytes);
   wire::encode_float32(vertices_, slots.payload);
@@ -240,6 +271,7 @@ v1::RigStats RigChannel::stats() const {
   v1::RigStats stats;
   stats.set_rig_id(id_);
   stats.set_frames_applied(frames_applied());
+  stats.set_frames_skipped(frames_skipped());
   std::vector<std::uint64_t> times;
   {
     std::lock_guard lock(apply_times_mutex_);

@@ -1,14 +1,18 @@
 #pragma once
 // One registered rig and its strand: the per-frame path after ingest. A frame of the
-// rig's source is posted to the strand, where the rig gathers its markers from the
+// rig's source waits in the rig's bounded mailbox (rig_mailbox.h: at most 8 frames, the
+// oldest dropped beyond that and counted as BadInput::kRigOverloaded) until the strand
+// takes it; there the rig gathers its markers from the
 // sample (by name, converted into the rig's unit), applies its `RemapStage`, encodes the
 // vertices once per encoding its subscribers asked for, straight into the final framed
-// wire bytes (proto/wire/vertex_frame_framing.h), and hands the same immutable buffer to
-// every subscriber of that encoding. The subscriber list is snapshotted under a lock and
+// wire bytes (proto/wire/vertex_frame_framing.h) of a buffer reused from its pool
+// (frame_buffer_pool.h), and hands the same immutable buffer to every subscriber of that
+// encoding. The subscriber list is snapshotted under a lock and
 // delivered to after releasing it.
 //
 // Calibration: the rig is calibrated on the neutral of the actor behind its bound source
-// (actor_neutrals.h); `calibrate` runs on the strand, in order with the frames. A frame is
+// (actor_neutrals.h); `calibrate` runs on the strand, in order with the frames (it goes
+// through the same mailbox and is never dropped). A frame is
 // applied only when the rig holds a neutral of the frame's source; otherwise it is
 // counted as BadInput::kUncalibrated and dropped.
 
@@ -28,9 +32,11 @@
 #include "core/units.h"
 #include "proto/facerelay.pb.h"
 #include "server/bad_input.h"
+#include "server/frame_buffer_pool.h"
 #include "server/marker_sample.h"
 #include "server/metrics.h"
 #include "server/remap_stage.h"
+#include "server/rig_mailbox.h"
 #include "server/subscriber.h"
 
 namespace facerelay::server {
@@ -80,7 +86,8 @@ class RigChannel : public std::enable_shared_from_this<RigChannel> {
   /// True once the rig holds a neutral of its bound source. Thread-safe.
   bool is_calibrated() const;
 
-  /// Posts `sample` to the strand: gather, apply, encode, fan out.
+  /// Queues `sample` for the strand (gather, apply, encode, fan out); when the rig already
+  /// has its mailbox's maximum of frames waiting, the oldest of them is dropped.
   void post_frame(std::shared_ptr<const MarkerSample> sample);
 
   /// Calibrates on `neutral` now: only before the daemon runs (restoring its state
@@ -101,10 +108,14 @@ class RigChannel : public std::enable_shared_from_this<RigChannel> {
   void unsubscribe_all();
 
   std::uint64_t frames_applied() const { return frames_applied_.load(std::memory_order_relaxed); }
+  /// Frames dropped unapplied because the rig was behind (its mailbox full).
+  std::uint64_t frames_skipped() const { return frames_skipped_.load(std::memory_order_relaxed); }
   /// frames applied and the apply time p50 / p99 of the last 256 frames. Thread-safe.
   v1::RigStats stats() const;
 
  private:
+  void post_control(std::function<void()> control);
+  void drain();
   void process(const MarkerSample& sample);
   void gather(const MarkerSample& sample);
   std::shared_ptr<const std::string> encode(const MarkerSample& sample, const FrameOutput& output,
@@ -122,6 +133,8 @@ class RigChannel : public std::enable_shared_from_this<RigChannel> {
   std::atomic<std::uint32_t> source_id_{0};
   std::atomic<std::uint32_t> calibrated_source_{0};  // 0: no neutral
   std::atomic<std::uint64_t> frames_applied_{0};
+  std::atomic<std::uint64_t> frames_skipped_{0};
+  RigMailbox mailbox_{RigMailbox::kDefaultMaxFrames};
 
   // Only on strand_.
   std::uint64_t sequence_ = 0;
@@ -132,6 +145,8 @@ class RigChannel : public std::enable_shared_from_this<RigChannel> {
   std::vector<std::ptrdiff_t> mapping_;  // rig marker -> source marker, -1 when absent
   v1::VertexFrame header_;
   std::vector<Subscription> snapshot_;
+  FrameBufferPool float32_buffers_;
+  FrameBufferPool delta_int16_buffers_;
 
   mutable std::mutex subscribers_mutex_;
   std::vector<Subscription> subscribers_;
