@@ -219,9 +219,13 @@ function animate() {
   busyMs.render += performance.now() - t1;
 }
 
+/** Pauses: the frames to step through are the source frames every shown rig kept (a rig
+ *  that dropped one would show another instant beside the others). */
 function pause() {
-  const first = rigs.get(order[0]);
-  const sequences = first ? first.stream.history.map((f) => f.sourceSequence) : [];
+  const streams = order.map((n) => rigs.get(n).stream);
+  const kept = streams.map((s) => new Set(s.history.map((f) => f.sourceSequence)));
+  const sequences = streams.length === 0 ? []
+    : streams[0].history.map((f) => f.sourceSequence).filter((q) => kept.every((k) => k.has(q)));
   paused = { sequences, index: sequences.length - 1 };
   controls.setPaused(true);
 }

@@ -33,14 +33,9 @@ export class RigStream {
     }
   }
 
-  /** The history frame computed from source frame `sourceSequence`, or the nearest
-   *  earlier one, or null. */
+  /** The history frame computed from source frame `sourceSequence`, or null. */
   historyFrame(sourceSequence) {
-    let best = null;
-    for (const f of this.history) {
-      if (f.sourceSequence <= sourceSequence && (!best || f.sourceSequence > best.sourceSequence)) best = f;
-    }
-    return best;
+    return this.history.find((f) => f.sourceSequence === sourceSequence) ?? null;
   }
 }
 

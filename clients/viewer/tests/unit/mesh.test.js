@@ -29,7 +29,8 @@ describe("rig stream", () => {
     }
     expect(stream.history.length).toBe(240);
     expect(stream.history.at(-1).sequence).toBe(280n); // paused after 280
-    expect(stream.historyFrame(1005n).sequence).toBe(100n);
+    expect(stream.historyFrame(1000n).sequence).toBe(100n);
+    expect(stream.historyFrame(1005n)).toBeNull(); // never another instant
     expect(stream.skipped).toBe(299); // none drawn in between
     expect(stream.stats.frames).toBe(300);
   });
