@@ -45,6 +45,19 @@ facerelay_add_test(server_options_test server/options_test.cpp facerelay::server
 facerelay_add_test(server_daemon_test server/daemon_test.cpp facerelay::server)
 facerelay_add_test(server_rig_channel_test server/rig_channel_test.cpp facerelay::server)
 facerelay_add_test(server_hardening_test server/hardening_test.cpp facerelay::server)
+facerelay_add_test(server_websocket_test server/websocket_test.cpp facerelay::server)
+facerelay_add_test(server_marker_forwarder_test server/marker_forwarder_test.cpp facerelay::server)
+facerelay_add_test(server_static_files_test server/static_files_test.cpp facerelay::server)
+# Node's own WebSocket client against facerelayd (an implementation this project did not
+# write); skipped (77) when this Node has no global WebSocket, absent without node.
+find_program(FACERELAY_NODE node)
+if(FACERELAY_NODE)
+  add_test(NAME server_websocket_node_test
+    COMMAND ${FACERELAY_NODE} --experimental-websocket
+      ${CMAKE_CURRENT_SOURCE_DIR}/server/websocket_node_test.mjs $<TARGET_FILE:facerelayd>)
+  set_tests_properties(server_websocket_node_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 60
+    LABELS server_websocket_node_test)
+endif()
 facerelay_add_test(server_core_remap_stage_test server/core_remap_stage_test.cpp facerelay::server)
 facerelay_add_test(server_registry_store_test server/registry_store_test.cpp facerelay::server)
 facerelay_add_test(baseline_weights_test core/baseline_weights_test.cpp)
