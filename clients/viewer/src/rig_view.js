@@ -36,7 +36,8 @@ export class RigView {
     geometry.setIndex(new THREE.BufferAttribute(mesh.triangles, 1));
     this.materials = mesh.parts.map((part, i) => {
       geometry.addGroup(3 * part.firstTriangle, 3 * part.triangleCount, i);
-      return new THREE.MeshStandardMaterial({ color: partColor(part.name), roughness: 0.75, metalness: 0, side: THREE.DoubleSide });
+      // Lambert: the cheapest lit shading, for software GL
+      return new THREE.MeshLambertMaterial({ color: partColor(part.name), side: THREE.DoubleSide });
     });
     geometry.computeBoundingBox();
     this.geometry = geometry;
