@@ -57,15 +57,11 @@ class RigFile : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     const PolygonMesh target = read_obj(test::ict_kit() / "identities/target_a.obj");
-    // The identity has no UVs or materials; the kit's neutral, of the same faces, has.
-    MeshAttributes attributes;
-    const PolygonMesh neutral = read_obj(test::ict_kit() / "generic_neutral_mesh.obj", &attributes);
-    ASSERT_EQ(neutral.corners, target.corners);
     const MarkerLayout layout = read_marker_layout(test::ict_kit() / "markers/ict39.json");
     const RigBuildOptions options = ict_rig_build_options();
     const BuildResult build = build_weights(target, layout, options);
-    rig_ = std::make_unique<Rig>(make_rig(target, layout, build, "target_a",
-                                          rig_build_options_summary(options), attributes));
+    rig_ = std::make_unique<Rig>(
+        make_rig(target, layout, build, "target_a", rig_build_options_summary(options)));
     folder_ = std::filesystem::temp_directory_path() /
               ("facerelay_rig_file_test_" + std::to_string(::getpid()));
     std::filesystem::create_directories(folder_);
@@ -365,15 +361,24 @@ TEST_F(RigFile, UnknownUnitIsRefusedNamingIt) {
 }
 
 TEST_F(RigFile, DrawableMeshRoundTrips) {
+  // make_rig kept the identity's faces (its OBJ has no UVs or materials: one part).
   ASSERT_TRUE(rig_->mesh.has_value());
-  const DrawableMesh& m = *rig_->mesh;
-  EXPECT_GT(m.triangle_count(), 0u);
+  EXPECT_EQ(rig_->mesh->parts.size(), 1u);
+  EXPECT_TRUE(read_rig(path_) == *rig_);
+  // With the kit's neutral's UVs and parts (the same faces), as build --drawable-from.
+  MeshAttributes attributes;
+  const PolygonMesh neutral = read_obj(test::ict_kit() / "generic_neutral_mesh.obj", &attributes);
+  Rig rig = *rig_;
+  rig.mesh = drawable_mesh(neutral, attributes);
+  const DrawableMesh& m = *rig.mesh;
+  EXPECT_EQ(m.triangles, rig_->mesh->triangles);
   EXPECT_EQ(m.corner_uvs.size(), 6 * m.triangle_count());
   EXPECT_GT(m.parts.size(), 1u);
-  const Rig loaded = read_rig(path_);
+  write_rig(folder_ / "with_uvs.frrg", rig);
+  const Rig loaded = read_rig(folder_ / "with_uvs.frrg");
   ASSERT_TRUE(loaded.mesh.has_value());
   EXPECT_TRUE(*loaded.mesh == m);
-  EXPECT_TRUE(loaded == *rig_);
+  EXPECT_TRUE(loaded == rig);
 }
 
 TEST_F(RigFile, VersionFourIsReadWithoutDrawableMesh) {
