@@ -9,6 +9,7 @@ add_library(facerelay_server
   actor_store.cpp
   bad_input.cpp
   control.cpp
+  control_access.cpp
   core_remap_stage.cpp
   daemon.cpp
   frame_buffer_pool.cpp

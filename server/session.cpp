@@ -7,6 +7,7 @@
 #include <boost/asio/post.hpp>
 
 #include "server/control.h"
+#include "server/control_access.h"
 #include "server/ingest.h"
 #include "server/upload_prefix.h"
 
@@ -26,15 +27,6 @@ std::shared_ptr<const std::string> serialized(const v1::Envelope& envelope) {
   return bytes;
 }
 
-// Compares without an early exit, so the time taken does not tell how much matched.
-bool same_token(std::string_view given, std::string_view token) {
-  unsigned char difference = given.size() == token.size() ? 0 : 1;
-  for (std::size_t i = 0; i < given.size(); ++i) {
-    difference |= static_cast<unsigned char>(given[i] ^ token[i % token.size()]);
-  }
-  return difference == 0;
-}
-
 }  // namespace
 
 Session::Session(asio::any_io_executor strand, SessionContext context)
@@ -49,12 +41,7 @@ void Session::start() {
     const tcp::endpoint peer = self->remote_endpoint(ec);
     self->peer_ = ec ? std::string("unknown peer")
                      : peer.address().to_string() + ":" + std::to_string(peer.port());
-    self->is_loopback_peer_ =
-        !ec &&
-        (peer.address().is_loopback() ||
-         (peer.address().is_v6() && peer.address().to_v6().is_v4_mapped() &&
-          boost::asio::ip::make_address_v4(boost::asio::ip::v4_mapped, peer.address().to_v6())
-              .is_loopback()));
+    self->is_loopback_peer_ = !ec && is_loopback_peer(peer.address());
     {
       std::lock_guard lock(self->name_mutex_);
       self->peer_label_ = self->peer_;
@@ -300,9 +287,9 @@ void Session::handle_hello(const v1::Hello& hello) {
     queue_control(serialized(refusal));
     return;
   }
-  const std::string& token = context_.limits.control_token;
-  if (!token.empty() && !hello.control_token().empty() &&
-      !same_token(hello.control_token(), token)) {
+  const ControlAccess access =
+      control_access(context_.limits.control_token, hello.control_token(), is_loopback_peer_);
+  if (access == ControlAccess::kWrongToken) {
     const std::string message = "hello: the control token of the client '" + hello.client_name() +
                                 "' is wrong; closing the connection";
     context_.bad_input.report(BadInput::kUnauthorized,
@@ -317,7 +304,7 @@ void Session::handle_hello(const v1::Hello& hello) {
   }
   has_hello_ = true;
   is_welcomed_.store(true);
-  may_control_ = token.empty() ? is_loopback_peer_ : same_token(hello.control_token(), token);
+  may_control_ = access == ControlAccess::kControl;
   v1::Envelope welcome;
   welcome.mutable_welcome()->set_protocol_version(wire::kProtocolVersion);
   welcome.mutable_welcome()->set_server_name(std::string(kServerName));

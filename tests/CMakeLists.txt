@@ -45,6 +45,7 @@ facerelay_add_test(server_options_test server/options_test.cpp facerelay::server
 facerelay_add_test(server_daemon_test server/daemon_test.cpp facerelay::server)
 facerelay_add_test(server_rig_channel_test server/rig_channel_test.cpp facerelay::server)
 facerelay_add_test(server_hardening_test server/hardening_test.cpp facerelay::server)
+facerelay_add_test(server_control_access_test server/control_access_test.cpp facerelay::server)
 facerelay_add_test(server_websocket_test server/websocket_test.cpp facerelay::server)
 facerelay_add_test(server_marker_forwarder_test server/marker_forwarder_test.cpp facerelay::server)
 facerelay_add_test(server_static_files_test server/static_files_test.cpp facerelay::server)
@@ -75,6 +76,11 @@ facerelay_add_test(rig_cli_test clients/rig_cli_test.cpp nlohmann_json::nlohmann
 target_compile_definitions(rig_cli_test PRIVATE FACERELAY_RIG_EXE="$<TARGET_FILE:facerelay-rig>")
 add_dependencies(rig_cli_test facerelay-rig)
 facerelay_add_test(client_test clients/client_test.cpp facerelay::client facerelay::server)
+facerelay_add_test(client_control_token_test clients/control_token_test.cpp facerelay::client
+  facerelay::server)
+target_compile_definitions(client_control_token_test PRIVATE
+  FACERELAY_REPLAY_EXE="$<TARGET_FILE:facerelay-replay>" FACERELAY_SUB_EXE="$<TARGET_FILE:facerelay-sub>")
+add_dependencies(client_control_token_test facerelay-replay facerelay-sub)
 facerelay_add_test(server_rig_mesh_test server/rig_mesh_test.cpp facerelay::client facerelay::server)
 target_compile_definitions(server_rig_mesh_test PRIVATE FACERELAY_SUB_EXE="$<TARGET_FILE:facerelay-sub>")
 add_dependencies(server_rig_mesh_test facerelay-sub)

@@ -152,6 +152,16 @@ v1::RegisterRigResult Client::upload_rig(const std::string& name, v1::RigUpload 
   v1::Request r;
   r.mutable_register_rig()->set_name(name);
   *r.mutable_register_rig()->mutable_upload() = std::move(upload);
+  // The daemon closes a connection that announces a longer envelope than its Welcome
+  // allowed: say so instead. (The envelope adds a few bytes of tags and lengths.)
+  const std::size_t limit = welcome().max_message_size();
+  if (limit != 0 && r.ByteSizeLong() > limit) {
+    throw ClientError("Client::upload_rig: the upload of '" + name + "' takes " +
+                      std::to_string(r.ByteSizeLong()) + " bytes, more than the " +
+                      std::to_string(limit) + " the daemon " + stream_.peer() +
+                      " accepts on this connection (its --max-upload-size, on a connection "
+                      "that may send requests)");
+  }
   return request(std::move(r)).register_rig();
 }
 

@@ -88,7 +88,10 @@ class Client {
   v1::RegisterRigResult register_rig(const std::string& name,
                                      const std::filesystem::path& rig_path_on_server);
 
-  /// Registers a rig by uploading `upload` (rig file bytes and attachments).
+  /// Registers a rig by uploading `upload` (rig file bytes and attachments), which must
+  /// fit the Welcome's `max_message_size` (the daemon's --max-upload-size, 64 MiB by
+  /// default, on a connection that may send requests).
+  /// \throw ClientError when the upload is larger than that (nothing is sent).
   /// \throw RequestError (UNIMPLEMENTED from a daemon without uploads), and as call().
   v1::RegisterRigResult upload_rig(const std::string& name, v1::RigUpload upload);
 

@@ -7,6 +7,8 @@
 #include <cerrno>
 #include <charconv>
 #include <cstring>
+#include <fstream>
+#include <sstream>
 #include <stdexcept>
 #include <system_error>
 
@@ -108,13 +110,14 @@ EnvelopeStream::EnvelopeStream(const ConnectOptions& options)
   v1::Envelope hello;
   hello.mutable_hello()->set_protocol_version(wire::kProtocolVersion);
   hello.mutable_hello()->set_client_name(options_.client_name);
+  hello.mutable_hello()->set_control_token(options_.control_token);
   send(hello);
   v1::Envelope answer;
   if (!receive(answer, std::chrono::milliseconds(milliseconds_left(deadline)))) {
     throw TimeoutError("EnvelopeStream: no Welcome from " + peer_ + " within " +
                        std::to_string(options_.timeout.count()) + " ms");
   }
-  if (answer.has_reply()) {  // the daemon refused the Hello (another protocol version)
+  if (answer.has_reply()) {  // the daemon refused the Hello (protocol version, token)
     throw ProtocolError("EnvelopeStream: " + peer_ +
                         " refused the connection: " + answer.reply().message());
   }
@@ -123,6 +126,19 @@ EnvelopeStream::EnvelopeStream(const ConnectOptions& options)
                         std::to_string(answer.content_case()) + ", not a Welcome");
   }
   welcome_ = answer.welcome();
+}
+
+std::string read_control_token(const std::filesystem::path& file) {
+  std::ifstream in(file);
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (!in) throw ClientError("read_control_token: cannot read '" + file.string() + "'");
+  const std::string all = text.str();
+  const std::size_t first = all.find_first_not_of(" \t\r\n");
+  if (first == std::string::npos) {
+    throw ClientError("read_control_token: '" + file.string() + "' holds no token");
+  }
+  return all.substr(first, all.find_last_not_of(" \t\r\n") - first + 1);
 }
 
 EnvelopeStream::~EnvelopeStream() {

@@ -8,6 +8,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <filesystem>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -33,7 +34,17 @@ struct ConnectOptions {
   /// SO_RCVBUF in bytes; 0 keeps the system's default. A small value makes a client that
   /// stops reading back up quickly (tests of stalled subscribers).
   int receive_buffer_bytes = 0;
+  /// Sent in `Hello.control_token`: a daemon started with `--control-token-file` serves
+  /// requests (subscribe included) only on a connection that carries its token, and
+  /// refuses a wrong one; empty sends none (a daemon without a token serves loopback
+  /// peers only). See read_control_token. Default: empty.
+  std::string control_token;
 };
+
+/// The control token in `file`, as facerelayd reads its --control-token-file: the file's
+/// text without leading and trailing white space.
+/// \throw ClientError naming the file when it cannot be read or holds no token.
+std::string read_control_token(const std::filesystem::path& file);
 
 /// "host:port" of `options`, for messages.
 std::string peer_name(const ConnectOptions& options);
@@ -48,12 +59,14 @@ std::pair<std::string, std::uint16_t> parse_host_port(const std::string& text,
 class EnvelopeStream {
  public:
   /// Connects to `options.host:options.port`, sends `Hello` (protocol version
-  /// wire::kProtocolVersion, `options.client_name`) and waits for the `Welcome`.
+  /// wire::kProtocolVersion, `options.client_name`, `options.control_token`) and waits
+  /// for the `Welcome`.
   /// \throw ConnectionError when the host does not resolve, the connection is refused or
   ///        closed before the Welcome.
   /// \throw TimeoutError when connecting or the Welcome takes longer than options.timeout.
   /// \throw ProtocolError when the first message is not a Welcome (a daemon that does not
-  ///        speak the protocol version refuses with a Reply, whose message is passed on).
+  ///        speak the protocol version, or whose control token differs from a non-empty
+  ///        `options.control_token`, refuses with a Reply, whose message is passed on).
   explicit EnvelopeStream(const ConnectOptions& options);
   ~EnvelopeStream();
   EnvelopeStream(const EnvelopeStream&) = delete;
@@ -75,7 +88,10 @@ class EnvelopeStream {
   /// \throw ProtocolError when the framing broke or a message is not an Envelope.
   bool receive(v1::Envelope& out, std::chrono::milliseconds timeout);
 
-  /// The daemon's Welcome.
+  /// The daemon's Welcome. Its `max_message_size` is the largest envelope this connection
+  /// may send: 1 MiB by default (the daemon's --max-message-size), or its
+  /// --max-upload-size (64 MiB by default) for a register_rig upload on a connection that
+  /// may send requests; a longer one makes the daemon close the connection.
   const v1::Welcome& welcome() const { return welcome_; }
   const ConnectOptions& options() const { return options_; }
   /// "host:port", for messages.

@@ -96,6 +96,8 @@ control, on a TCP connection before streaming:
   --upload                  upload the --register files instead of naming their paths
   --bind                    drive the registered rigs from this source
   --calibrate-frame N       calibrate the actor on frame N of the take (sent in the request)
+  --control-token-file F    send the token in F (Hello.control_token) on both connections:
+                            a daemon with --control-token-file serves requests only so
 )";
 
 volatile sig_atomic_t g_stop = 0;
@@ -212,10 +214,27 @@ void await_description(client::Client& control, client::MarkerSource& source,
 int run(const std::vector<std::string>& args) {
   const Options options = parse_options(
       args,
-      {"--take",        "--udp",          "--tcp",       "--speed",       "--loops",
-       "--first-frame", "--frame-count",  "--source-id", "--source-name", "--description-interval",
-       "--kit",         "--layout",       "--actor",     "--rate",        "--noise-mm",
-       "--head-motion", "--dropout-rate", "--seed",      "--control",     "--calibrate-frame"},
+      {"--take",
+       "--udp",
+       "--tcp",
+       "--speed",
+       "--loops",
+       "--first-frame",
+       "--frame-count",
+       "--source-id",
+       "--source-name",
+       "--description-interval",
+       "--kit",
+       "--layout",
+       "--actor",
+       "--rate",
+       "--noise-mm",
+       "--head-motion",
+       "--dropout-rate",
+       "--seed",
+       "--control",
+       "--calibrate-frame",
+       "--control-token-file"},
       {"--register"}, {"--as-fast-as-possible", "--loop", "--upload", "--bind", "--quiet"});
   if (!options.has("--take")) throw UsageError("--take is required");
   if (options.has("--udp") == options.has("--tcp"))
@@ -293,6 +312,9 @@ int run(const std::vector<std::string>& args) {
   }
 
   // Control first: rigs, binding; the calibration waits for the stream's description.
+  std::string control_token;
+  if (options.has("--control-token-file"))
+    control_token = client::read_control_token(options.value("--control-token-file"));
   std::unique_ptr<client::Client> control;
   const bool needs_control = !registers.empty() || calibrate_frame.has_value();
   if (needs_control) {
@@ -306,6 +328,7 @@ int run(const std::vector<std::string>& args) {
       c.port = port;
     }
     c.client_name = "facerelay-replay";
+    c.control_token = control_token;
     control = std::make_unique<client::Client>(c);
   }
   std::vector<std::uint32_t> rig_ids;
@@ -352,6 +375,7 @@ int run(const std::vector<std::string>& args) {
     c.host = host;
     c.port = port;
     c.client_name = "facerelay-replay source " + std::to_string(source_id);
+    c.control_token = control_token;
     source = std::make_unique<client::TcpSource>(c, description);
   }
 

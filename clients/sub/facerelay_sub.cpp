@@ -84,6 +84,8 @@ options (defaults in brackets):
                           rig: OUT's stem + "_<rig>" + extension
   --name NAME             client name the daemon shows [facerelay-sub <pid>]
   --receive-buffer BYTES  SO_RCVBUF of the connection [system default]
+  --control-token-file F  send the token in F (Hello.control_token): a daemon with
+                          --control-token-file serves subscribe requests only so
   --quiet                 no per-second lines
 )";
 
@@ -160,7 +162,7 @@ int run(const std::vector<std::string>& args) {
       parse_options(args,
                     {"--connect", "--wait", "--encoding", "--decimation", "--frames", "--duration",
                      "--idle-timeout", "--json", "--write-obj", "--write-ply", "--every", "--mesh",
-                     "--frvc", "--name", "--receive-buffer"},
+                     "--frvc", "--name", "--receive-buffer", "--control-token-file"},
                     {"--rig"}, {"--quiet"});
   if (!options.values.count("--rig")) throw UsageError("give at least one --rig NAME|ID");
   const std::vector<std::string>& wanted = options.values.at("--rig");
@@ -174,6 +176,8 @@ int run(const std::vector<std::string>& args) {
   }
   connect.client_name = options.has("--name") ? options.value("--name")
                                               : "facerelay-sub " + std::to_string(::getpid());
+  if (options.has("--control-token-file"))
+    connect.control_token = client::read_control_token(options.value("--control-token-file"));
   if (options.has("--receive-buffer"))
     connect.receive_buffer_bytes =
         static_cast<int>(parse_count("--receive-buffer", options.value("--receive-buffer")));
