@@ -1,30 +1,44 @@
 #include "server/frame_buffer_pool.h"
 
-#include <atomic>
+#include <utility>
 
 namespace facerelay::server {
 
-FrameBufferPool::FrameBufferPool(std::size_t capacity) : capacity_(capacity) {
-  buffers_.reserve(capacity_);
+FrameBufferPool::FrameBufferPool(std::size_t capacity) : shelf_(std::make_shared<Shelf>(capacity)) {
+  shelf_->free.reserve(capacity);
 }
 
 std::shared_ptr<std::string> FrameBufferPool::acquire() {
-  // Oldest first: the buffer handed out longest ago is the likeliest to be free.
-  for (std::size_t k = 0; k < buffers_.size(); ++k) {
-    const std::size_t i = (next_ + k) % buffers_.size();
-    if (buffers_[i].use_count() == 1) {
-      // The last holder let go with a release decrement; the acquire fence orders its
-      // reads of the bytes before our writes (use_count() itself is a relaxed load).
-      std::atomic_thread_fence(std::memory_order_acquire);
-      next_ = (i + 1) % buffers_.size();
-      ++reused_;
-      return buffers_[i];
+  std::unique_ptr<std::string> buffer;
+  {
+    std::lock_guard lock(shelf_->mutex);
+    if (!shelf_->free.empty()) {
+      buffer = std::move(shelf_->free.back());
+      shelf_->free.pop_back();
+      ++shelf_->reused;
+    } else {
+      ++shelf_->allocated;
     }
   }
-  auto buffer = std::make_shared<std::string>();
-  ++allocated_;
-  if (buffers_.size() < capacity_) buffers_.push_back(buffer);
-  return buffer;
+  if (!buffer) buffer = std::make_unique<std::string>();
+  const std::weak_ptr<Shelf> home = shelf_;
+  return std::shared_ptr<std::string>(buffer.release(), [home](std::string* released) {
+    std::unique_ptr<std::string> owned(released);
+    if (const std::shared_ptr<Shelf> shelf = home.lock()) {
+      std::lock_guard lock(shelf->mutex);
+      if (shelf->free.size() < shelf->capacity) shelf->free.push_back(std::move(owned));
+    }
+  });
+}
+
+std::size_t FrameBufferPool::reused() const {
+  std::lock_guard lock(shelf_->mutex);
+  return shelf_->reused;
+}
+
+std::size_t FrameBufferPool::allocated() const {
+  std::lock_guard lock(shelf_->mutex);
+  return shelf_->allocated;
 }
 
 }  // namespace facerelay::server

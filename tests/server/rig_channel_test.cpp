@@ -165,6 +165,19 @@ TEST(FrameBufferPool, ReusesABufferOnlyOnceEveryHolderLetGo) {
   EXPECT_EQ(pool.reused(), 2u);
 }
 
+TEST(FrameBufferPool, ABufferReleasedAfterThePoolIsGoneIsFreed) {
+  std::shared_ptr<const std::string> held;
+  {
+    FrameBufferPool pool;
+    std::shared_ptr<std::string> buffer = pool.acquire();
+    buffer->assign(1000, 'x');
+    held = std::move(buffer);
+  }
+  EXPECT_EQ(held->size(), 1000u);
+  held.reset();  // the deleter finds no pool: the buffer is deleted (ASan: no leak, no use after
+                 // free)
+}
+
 class RigChannelTest : public ::testing::Test {
  protected:
   void SetUp() override {
