@@ -29,4 +29,4 @@ start_daemon "$out/facerelayd.log" --rig-directory "$out" --viewer-directory cli
   --register "target_b=$rigs/target_b.rig" --bind --quiet >"$out/replay.log" 2>&1 &
 pids+=("$!")
 node clients/viewer/tests/browser_test.mjs --url "http://127.0.0.1:$metrics/" --out "$out" \
-  --daemon-pid "$daemon_PID"
+  --daemon-pid "$daemon_PID" --min-fps "${FACERELAY_VIEWER_MIN_FPS:-25}"

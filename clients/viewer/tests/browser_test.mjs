@@ -1,5 +1,6 @@
 // The viewer in headless Chromium against a running daemon (started by the caller):
 //   node tests/browser_test.mjs --url http://127.0.0.1:PORT/ --out DIR --daemon-pid PID
+//                               [--min-fps N]   (default 25; 0 records the rate unchecked)
 // Subscribes to the daemon's first two rigs, waits for 60 frames of each, pauses and steps
 // through the kept frames to find the most neutral and the widest jaw opening, screenshots
 // both, and checks: the mouth region's pixels differ between them (each rig), the HUD shows
@@ -98,7 +99,12 @@ try {
     texts.forEach((t, i) => { best[i] = Math.max(best[i] ?? 0, Number(t)); });
   }
   result.hudFramesPerSecond = best;
-  check(best.length >= 2 && best.every((f) => f > 25), `HUD frames/s ${best.join(", ")} (each > 25)`);
+  const minFps = Number(args["min-fps"] ?? 25);
+  if (minFps > 0) {
+    check(best.length >= 2 && best.every((f) => f > minFps), `HUD frames/s ${best.join(", ")} (each > ${minFps})`);
+  } else {
+    console.log(`---- HUD frames/s ${best.join(", ")} (recorded, not checked: --min-fps 0)`);
+  }
   await page.click("#heatmap");
   await page.waitForTimeout(500);
   await page.screenshot({ path: join(args.out, "heat_map.png") });
