@@ -266,7 +266,18 @@ TEST_F(RigMeshTest, SubWritesObjFramesWithTheDaemonsFacesAndParts) {
   client::TcpSource source(connect_options("source"), description);
   v1::MarkerFrame frame;
   client::marker_frame(take, 0, description, 0, 0, frame);
-  control.calibrate(kSourceId, frame);
+  // The description goes over the source's connection and the calibration over the
+  // control connection: until the daemon has read the description, calibrate_actor is
+  // refused (FAILED_PRECONDITION). Retry, bounded.
+  for (int attempt = 0;; ++attempt) {
+    try {
+      control.calibrate(kSourceId, frame);
+      break;
+    } catch (const client::RequestError& e) {
+      if (attempt == 500 || e.status() != v1::STATUS_CODE_FAILED_PRECONDITION) throw;
+      std::this_thread::sleep_for(10ms);
+    }
+  }
 
   const fs::path out = dir_ / "frames";
   fs::remove_all(out);
