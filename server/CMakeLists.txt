@@ -13,6 +13,7 @@ add_library(facerelay_server
   core_remap_stage.cpp
   daemon.cpp
   frame_buffer_pool.cpp
+  frame_credits.cpp
   http_endpoint.cpp
   http_session.cpp
   ingest.cpp

@@ -68,6 +68,8 @@ std::string_view bad_input_name(BadInput reason) {
       return "origin_refused";
     case BadInput::kViewerPathRefused:
       return "viewer_path_refused";
+    case BadInput::kStrayFrameAck:
+      return "stray_frame_ack";
     case BadInput::kCount:
       break;
   }

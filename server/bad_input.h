@@ -49,6 +49,7 @@ enum class BadInput : std::size_t {
   kTextMessage,         ///< a WebSocket text message (envelopes are binary messages)
   kOriginRefused,       ///< a WebSocket upgrade from another origin's page (websocket_origin.h)
   kViewerPathRefused,   ///< a viewer path outside the viewer directory, or too large a file
+  kStrayFrameAck,       ///< a FrameAck of a rig not subscribed to with frames_in_flight
   kCount
 };
 

@@ -396,6 +396,11 @@ void Control::subscribe(const std::shared_ptr<Session>& session,
                           " marker source ids, more than " +
                           std::to_string(MarkerForwarder::kMaxSources));
   }
+  if (request.frames_in_flight() > FrameCredits::kMaxFramesInFlight) {
+    return set_status(reply, v1::STATUS_CODE_INVALID_ARGUMENT,
+                      "subscribe: frames_in_flight " + std::to_string(request.frames_in_flight()) +
+                          ", more than " + std::to_string(FrameCredits::kMaxFramesInFlight));
+  }
   std::vector<std::shared_ptr<RigChannel>> rigs;
   for (const std::uint32_t id : request.rig_ids()) {
     std::shared_ptr<RigChannel> rig = context_.rigs.find(id);
@@ -405,6 +410,9 @@ void Control::subscribe(const std::shared_ptr<Session>& session,
     }
     rigs.push_back(std::move(rig));
   }
+  // The flow control first: the rigs' frames reach the session's strand after it.
+  session->set_frames_in_flight({request.rig_ids().begin(), request.rig_ids().end()},
+                                request.frames_in_flight());
   v1::SubscribeResult& result = *reply.mutable_subscribe();
   for (const auto& rig : rigs) {
     Subscription subscription;
@@ -429,6 +437,10 @@ void Control::subscribe(const std::shared_ptr<Session>& session,
   set_status(reply, v1::STATUS_CODE_OK,
              "subscribe: " + std::to_string(rigs.size()) + " rig(s) in " +
                  v1::VertexEncoding_Name(encoding) +
+                 (request.frames_in_flight() == 0
+                      ? std::string()
+                      : ", at most " + std::to_string(request.frames_in_flight()) +
+                            " frame(s) in flight") +
                  (request.marker_source_ids().empty()
                       ? std::string()
                       : ", the marker frames of " +

@@ -432,6 +432,13 @@ std::string Server::metrics_text() const {
     m.sample("facerelay_subscriber_frames_dropped_total", labels,
              static_cast<double>(stats.frames_dropped()));
   }
+  m.family("facerelay_subscriber_frames_superseded_total", "counter",
+           "Vertex frames replaced by a newer one while the subscriber's frames_in_flight were "
+           "unacknowledged (flow control it asked for).");
+  for (const auto& [labels, stats] : rows) {
+    m.sample("facerelay_subscriber_frames_superseded_total", labels,
+             static_cast<double>(stats.frames_superseded()));
+  }
   m.family("facerelay_subscriber_queue_frames", "gauge",
            "Vertex frames waiting in each subscriber's queue: its lag.");
   for (std::size_t i = 0; i < rows.size(); ++i) {

@@ -93,17 +93,22 @@ void Session::deliver_markers(std::uint32_t source_id,
 
 // Each share has `queue_depth` places: a subscriber of many rigs loses nothing when each
 // rig's frame arrives in the same instant, and a slow one drops the oldest frame of the
-// share that overflowed.
+// share that overflowed. A flow-controlled share has one place: the newest frame.
 void Session::enqueue(std::uint64_t share, std::shared_ptr<const std::string> bytes,
                       bool is_vertex_frame, std::chrono::steady_clock::time_point queued_at) {
   const auto of_share = [share](const QueuedFrame& f) {
     return f.share == share && f.is_droppable;
   };
-  if (static_cast<std::size_t>(std::count_if(frames_.begin(), frames_.end(), of_share)) >=
-      context_.queue_depth) {
+  const bool is_controlled = credits_.is_controlled(share);
+  const std::size_t depth = is_controlled ? 1 : context_.queue_depth;
+  if (static_cast<std::size_t>(std::count_if(frames_.begin(), frames_.end(), of_share)) >= depth) {
     frames_.erase(std::find_if(frames_.begin(), frames_.end(), of_share));
-    frames_dropped_.fetch_add(1, std::memory_order_relaxed);
-    context_.subscriber_queue_drops.fetch_add(1, std::memory_order_relaxed);
+    if (is_controlled) {
+      frames_superseded_.fetch_add(1, std::memory_order_relaxed);
+    } else {
+      frames_dropped_.fetch_add(1, std::memory_order_relaxed);
+      context_.subscriber_queue_drops.fetch_add(1, std::memory_order_relaxed);
+    }
   }
   frames_.push_back({share, std::move(bytes), queued_at, is_vertex_frame, true});
   queued_.store(frames_.size(), std::memory_order_relaxed);
@@ -117,6 +122,17 @@ void Session::send_reply(v1::Reply reply) {
   });
 }
 
+void Session::set_frames_in_flight(std::vector<std::uint32_t> rig_ids,
+                                   std::uint32_t frames_in_flight) {
+  asio::post(timer_.get_executor(),
+             [self = shared_from_this(), rig_ids = std::move(rig_ids), frames_in_flight] {
+               for (const std::uint32_t rig_id : rig_ids) {
+                 self->credits_.set_limit(rig_id, frames_in_flight);
+               }
+               if (!self->is_writing_) self->do_write();
+             });
+}
+
 v1::SubscriberStats Session::stats() const {
   v1::SubscriberStats stats;
   {
@@ -125,6 +141,7 @@ v1::SubscriberStats Session::stats() const {
   }
   stats.set_frames_sent(frames_sent_.load(std::memory_order_relaxed));
   stats.set_frames_dropped(frames_dropped_.load(std::memory_order_relaxed));
+  stats.set_frames_superseded(frames_superseded_.load(std::memory_order_relaxed));
   stats.set_queue_depth(static_cast<std::uint32_t>(context_.queue_depth));
   return stats;
 }
@@ -259,6 +276,8 @@ void Session::handle(const v1::Envelope& envelope) {
       return context_.ingest.description(envelope.stream_description());
     case v1::Envelope::kMarkerFrame:
       return context_.ingest.frame(envelope.marker_frame());
+    case v1::Envelope::kFrameAck:
+      return handle_frame_ack(envelope.frame_ack());
     default:
       return context_.bad_input.report(BadInput::kMalformedEnvelope,
                                        std::string(kind()) + " " + peer_ +
@@ -312,6 +331,17 @@ void Session::handle_hello(const v1::Hello& hello) {
       may_control_ ? std::max(context_.limits.max_upload_size, context_.limits.max_message_size)
                    : context_.limits.max_message_size));
   queue_control(serialized(welcome));
+}
+
+void Session::handle_frame_ack(const v1::FrameAck& ack) {
+  if (!credits_.acknowledge(ack.rig_id(), ack.frame_count())) {
+    return context_.bad_input.report(BadInput::kStrayFrameAck,
+                                     std::string(kind()) + " " + peer_ + ": a FrameAck of rig " +
+                                         std::to_string(ack.rig_id()) +
+                                         ", which this connection does not subscribe to with "
+                                         "frames_in_flight");
+  }
+  if (!is_writing_) do_write();
 }
 
 void Session::queue_request(const v1::Request& request) {
@@ -394,10 +424,15 @@ void Session::do_write() {
     in_flight_.push_back(std::move(control_.front()));
     control_.pop_front();
   }
-  while (!frames_.empty() && in_flight_.size() < kMaxGatheredWrites) {
-    in_flight_.push_back(std::move(frames_.front().bytes));
-    if (frames_.front().is_vertex_frame) in_flight_frames_.push_back(frames_.front().queued_at);
-    frames_.pop_front();
+  for (auto it = frames_.begin(); it != frames_.end() && in_flight_.size() < kMaxGatheredWrites;) {
+    if (credits_.is_blocked(it->share)) {
+      ++it;  // waits for a FrameAck; the shares behind it go on
+      continue;
+    }
+    credits_.on_sent(it->share);
+    in_flight_.push_back(std::move(it->bytes));
+    if (it->is_vertex_frame) in_flight_frames_.push_back(it->queued_at);
+    it = frames_.erase(it);
   }
   queued_.store(frames_.size(), std::memory_order_relaxed);
   if (in_flight_.empty()) {

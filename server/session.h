@@ -20,6 +20,11 @@
 // replaces what its share still holds. Whatever is queued goes to the transport in one
 // write of up to kMaxGatheredWrites messages.
 //
+// Flow control (SubscribeRequest.frames_in_flight, frame_credits.h): a rig share with a
+// limit holds one frame, the newest (a newer one supersedes it, counted apart from the
+// drops), and sends it only while fewer than the limit are unacknowledged; a `FrameAck`
+// gives credit back. A client that never acknowledges stalls only its own shares.
+//
 // Limits (SessionLimits, from ServerOptions): a message longer than max_message_size is
 // allowed, up to max_upload_size, only on a connection that may send requests and only
 // when its first bytes show a register_rig upload (upload_prefix.h); the bytes of
@@ -53,6 +58,7 @@
 #include "proto/facerelay.pb.h"
 #include "proto/wire/framing.h"
 #include "server/bad_input.h"
+#include "server/frame_credits.h"
 #include "server/marker_forwarder.h"
 #include "server/rig_channel.h"
 #include "server/subscriber.h"
@@ -114,6 +120,9 @@ class Session : public Subscriber,
                        std::shared_ptr<const std::string> frame) override;
   /// Queues a reply (never dropped). Thread-safe.
   void send_reply(v1::Reply reply);
+  /// Sets the flow control of these rigs' shares (0: none), before their frames come.
+  /// Thread-safe.
+  void set_frames_in_flight(std::vector<std::uint32_t> rig_ids, std::uint32_t frames_in_flight);
 
   /// True until a Hello was welcomed. Thread-safe.
   bool is_handshaking() const { return !is_welcomed_.load(); }
@@ -191,6 +200,7 @@ class Session : public Subscriber,
   void do_tick();
   void handle(const v1::Envelope& envelope);
   void handle_hello(const v1::Hello& hello);
+  void handle_frame_ack(const v1::FrameAck& ack);
   void queue_request(const v1::Request& request);
   void run_next_request();
   void queue_control(std::shared_ptr<const std::string> bytes);
@@ -215,6 +225,7 @@ class Session : public Subscriber,
   // Only on the strand.
   std::deque<std::shared_ptr<const std::string>> control_;
   std::deque<QueuedFrame> frames_;
+  FrameCredits credits_;
   std::vector<std::shared_ptr<const std::string>> in_flight_;
   std::vector<std::chrono::steady_clock::time_point> in_flight_frames_;
   std::deque<std::pair<v1::Request, std::size_t>> requests_;  // with its size in bytes
@@ -228,6 +239,7 @@ class Session : public Subscriber,
   std::atomic<bool> is_welcomed_{false};
   std::atomic<std::uint64_t> frames_sent_{0};
   std::atomic<std::uint64_t> frames_dropped_{0};
+  std::atomic<std::uint64_t> frames_superseded_{0};
   std::atomic<std::size_t> queued_{0};
   mutable std::mutex name_mutex_;
   std::string client_name_;  // under name_mutex_

@@ -47,6 +47,7 @@ facerelay_add_test(server_rig_channel_test server/rig_channel_test.cpp facerelay
 facerelay_add_test(server_hardening_test server/hardening_test.cpp facerelay::server)
 facerelay_add_test(server_control_access_test server/control_access_test.cpp facerelay::server)
 facerelay_add_test(server_websocket_test server/websocket_test.cpp facerelay::server)
+facerelay_add_test(server_flow_control_test server/flow_control_test.cpp facerelay::server)
 facerelay_add_test(server_marker_forwarder_test server/marker_forwarder_test.cpp facerelay::server)
 facerelay_add_test(server_static_files_test server/static_files_test.cpp facerelay::server)
 # Node's own WebSocket client against facerelayd (an implementation this project did not

@@ -228,11 +228,12 @@ void Client::bind_source(std::uint32_t source_id, std::span<const std::uint32_t>
 }
 
 void Client::subscribe(std::span<const std::uint32_t> rig_ids, v1::VertexEncoding encoding,
-                       std::uint32_t decimation) {
+                       std::uint32_t decimation, std::uint32_t frames_in_flight) {
   v1::Request r;
   for (std::uint32_t id : rig_ids) r.mutable_subscribe()->add_rig_ids(id);
   r.mutable_subscribe()->set_encoding(encoding);
   r.mutable_subscribe()->set_decimation(decimation);
+  r.mutable_subscribe()->set_frames_in_flight(frames_in_flight);
   const v1::Reply reply = request(std::move(r));
   for (const v1::RigRestPose& rest : reply.subscribe().rest_poses()) {
     if (rest.positions().size() != wire::float32_payload_size(rest.vertex_count())) {
@@ -254,6 +255,13 @@ void Client::subscribe(std::span<const std::uint32_t> rig_ids, v1::VertexEncodin
       }
     }
   }
+}
+
+void Client::acknowledge(std::uint32_t rig_id, std::uint32_t frame_count) {
+  v1::Envelope ack;
+  ack.mutable_frame_ack()->set_rig_id(rig_id);
+  ack.mutable_frame_ack()->set_frame_count(frame_count);
+  stream_.send(ack);
 }
 
 void Client::unsubscribe(std::span<const std::uint32_t> rig_ids) {

@@ -126,11 +126,17 @@ class Client {
 
   /// Subscribes this connection to `rig_ids` in `encoding` (VERTEX_ENCODING_UNSPECIFIED is
   /// float32, as the daemon takes it), every `decimation`-th frame
-  /// (0 and 1: every frame). Keeps the rest poses a delta-int16 subscription returns.
+  /// (0 and 1: every frame), with at most `frames_in_flight` frames of each rig on the way
+  /// unacknowledged (0: no flow control; else `acknowledge` each frame consumed). Keeps
+  /// the rest poses a delta-int16 subscription returns.
   /// \throw RequestError (NOT_FOUND for an unknown rig, INVALID_ARGUMENT for no rigs or
   ///        a bad encoding); ProtocolError when a delta-int16 reply lacks a rig's rest pose.
   void subscribe(std::span<const std::uint32_t> rig_ids, v1::VertexEncoding encoding,
-                 std::uint32_t decimation = 1);
+                 std::uint32_t decimation = 1, std::uint32_t frames_in_flight = 0);
+
+  /// Tells the daemon that `frame_count` more frames of `rig_id` were consumed (a
+  /// subscription with frames_in_flight). Sends at once; no reply.
+  void acknowledge(std::uint32_t rig_id, std::uint32_t frame_count = 1);
 
   /// Stops the frames of `rig_ids` (all rigs when empty).
   void unsubscribe(std::span<const std::uint32_t> rig_ids = {});

@@ -67,6 +67,9 @@ options (defaults in brackets):
   --wait S                wait up to S seconds for the rigs to be registered [0]
   --encoding E            float32 or int16 (delta-quantized) [float32]
   --decimation N          receive every N-th frame [1]
+  --frames-in-flight N    flow control: at most N frames per rig sent and not yet
+                          acknowledged, each acknowledged once handled (written); the
+                          daemon keeps the newest meanwhile (1-64; 0: none) [0]
   --frames N              stop once every rig received N frames
   --duration S            stop after S seconds
   --idle-timeout S        stop when no frame came for S seconds [none]
@@ -158,12 +161,12 @@ fs::path per_rig_path(const fs::path& out, const std::string& rig, std::size_t r
 }
 
 int run(const std::vector<std::string>& args) {
-  const Options options =
-      parse_options(args,
-                    {"--connect", "--wait", "--encoding", "--decimation", "--frames", "--duration",
-                     "--idle-timeout", "--json", "--write-obj", "--write-ply", "--every", "--mesh",
-                     "--frvc", "--name", "--receive-buffer", "--control-token-file"},
-                    {"--rig"}, {"--quiet"});
+  const Options options = parse_options(
+      args,
+      {"--connect", "--wait", "--encoding", "--decimation", "--frames-in-flight", "--frames",
+       "--duration", "--idle-timeout", "--json", "--write-obj", "--write-ply", "--every", "--mesh",
+       "--frvc", "--name", "--receive-buffer", "--control-token-file"},
+      {"--rig"}, {"--quiet"});
   if (!options.values.count("--rig")) throw UsageError("give at least one --rig NAME|ID");
   const std::vector<std::string>& wanted = options.values.at("--rig");
   client::ConnectOptions connect;
@@ -194,6 +197,13 @@ int run(const std::vector<std::string>& args) {
       options.has("--decimation")
           ? std::max<std::uint64_t>(1, parse_count("--decimation", options.value("--decimation")))
           : 1;
+  const std::uint64_t frames_in_flight =
+      options.has("--frames-in-flight")
+          ? parse_count("--frames-in-flight", options.value("--frames-in-flight"))
+          : 0;
+  if (frames_in_flight > 64)
+    throw UsageError("option --frames-in-flight takes 0 to 64, got " +
+                     std::to_string(frames_in_flight));
   // 0 frames and infinite seconds: no such limit.
   const std::uint64_t frames_wanted =
       options.has("--frames") ? parse_count("--frames", options.value("--frames")) : 0;
@@ -272,14 +282,17 @@ int run(const std::vector<std::string>& args) {
 
   std::vector<std::uint32_t> ids;
   for (const auto& [id, state] : rigs) ids.push_back(id);
-  sub.subscribe(ids, encoding, static_cast<std::uint32_t>(decimation));
+  sub.subscribe(ids, encoding, static_cast<std::uint32_t>(decimation),
+                static_cast<std::uint32_t>(frames_in_flight));
   std::printf("facerelay-sub: subscribed to");
   for (const auto& [id, state] : rigs)
     std::printf(" rig %u '%s' (%u vertices)", id, state.info.name().c_str(),
                 state.info.vertex_count());
-  std::printf(" on %s, %s, decimation %llu\n", client::peer_name(connect).c_str(),
+  std::printf(" on %s, %s, decimation %llu, frames in flight %s\n",
+              client::peer_name(connect).c_str(),
               encoding == v1::VERTEX_ENCODING_FLOAT32 ? "float32" : "delta-int16",
-              static_cast<unsigned long long>(decimation));
+              static_cast<unsigned long long>(decimation),
+              frames_in_flight == 0 ? "unlimited" : std::to_string(frames_in_flight).c_str());
 
   const Clock::time_point start = Clock::now();
   Clock::time_point next_report = start + std::chrono::seconds(1);
@@ -369,6 +382,7 @@ int run(const std::vector<std::string>& args) {
       }
     }
     ++s.frames;
+    if (frames_in_flight > 0) sub.acknowledge(m.rig_id());
     if (frames_wanted > 0) {
       is_done = std::all_of(rigs.begin(), rigs.end(),
                             [&](const auto& r) { return r.second.frames >= frames_wanted; });

@@ -809,6 +809,11 @@ std::vector<v1::Envelope> every_envelope(std::mt19937& rng) {
   }
   *all.emplace_back().mutable_marker_frame() = marker_frame(3, 12, rng);
   *all.emplace_back().mutable_vertex_frame() = vertex_frame(10, rng);
+  {
+    v1::FrameAck& a = *all.emplace_back().mutable_frame_ack();
+    a.set_rig_id(3);
+    a.set_frame_count(2);
+  }
 
   const auto request = [&](std::uint64_t id) -> v1::Request& {
     v1::Request& r = *all.emplace_back().mutable_request();
@@ -840,6 +845,7 @@ std::vector<v1::Envelope> every_envelope(std::mt19937& rng) {
     s.set_encoding(v1::VERTEX_ENCODING_DELTA_INT16);
     s.set_decimation(2);
     s.add_marker_source_ids(7);
+    s.set_frames_in_flight(2);
   }
   request(9).mutable_unsubscribe();
   request(10).mutable_get_stats();
