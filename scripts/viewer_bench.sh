@@ -7,7 +7,9 @@
 # facerelay-sub's p50/p99 on the same rigs at the same time (TCP, the same encoding), and
 # screenshots of the page (960 x 540 pixels), plain and with the heat map.
 #
-#   scripts/viewer_bench.sh [--seconds S] [--encoding int16|float32]   defaults: 10, int16
+#   scripts/viewer_bench.sh [--seconds S] [--encoding int16|float32] [--in-flight N]
+#   defaults: 10, int16, 2 (the viewer's flow control, SubscribeRequest.frames_in_flight;
+#   0: none, every frame pushed)
 #
 # Environment: FACERELAY_OUT (default out; writes FACERELAY_OUT/viewer_bench), FACERELAY_BUILD
 # (default build, built with scripts/setup.sh; another folder is built with cmake --build).
@@ -16,11 +18,13 @@ cd "$(dirname "$0")/.."
 
 seconds=10
 encoding=int16
+in_flight=2
 while [ $# -gt 0 ]; do
   case "$1" in
     --seconds) seconds="$2"; shift 2 ;;
     --encoding) encoding="$2"; shift 2 ;;
-    -h|--help) sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --in-flight) in_flight="$2"; shift 2 ;;
+    -h|--help) sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "viewer_bench.sh: unknown argument '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -63,9 +67,9 @@ for count in 1 2 4; do
   sub=$!
   pids+=("$sub")
   names=$(IFS=,; echo "${rigs[*]}")
-  echo "== $count rig(s), 120 Hz input, $encoding, $seconds s"
+  echo "== $count rig(s), 120 Hz input, $encoding, frames in flight $in_flight, $seconds s"
   node clients/viewer/tests/bench.mjs --url "http://127.0.0.1:$metrics/" --rigs "$names" \
-    --seconds "$seconds" --encoding "$encoding" --screenshot "$out/viewer_$count.png" \
+    --seconds "$seconds" --encoding "$encoding" --in-flight "$in_flight" --screenshot "$out/viewer_$count.png" \
     --heat-map-screenshot "$out/viewer_${count}_heat_map.png" | tee "$out/viewer_$count.json"
   wait "$sub" || true
   grep 'facerelay-sub: rig' "$out/sub_$count.txt" || cat "$out/sub_$count.txt"

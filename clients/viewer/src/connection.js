@@ -1,7 +1,7 @@
 // The WebSocket connection to facerelayd (`GET /ws`): Hello/Welcome, requests matched to
 // replies by request id, pushed envelopes handed on, reconnection with backoff.
 import { StatusCode } from "./gen/facerelay_pb.js";
-import { decodeEnvelope, helloEnvelope, requestEnvelope } from "./envelope.js";
+import { decodeEnvelope, frameAckEnvelope, helloEnvelope, requestEnvelope } from "./envelope.js";
 import { backoffDelayMs } from "./backoff.js";
 
 /** The daemon refuses more than 64 waiting requests per connection; so does this side. */
@@ -49,6 +49,12 @@ export class Connection {
       this.pending.set(id, { command, resolve, reject });
       this.socket.send(requestEnvelope(id, command, value));
     });
+  }
+
+  /** Acknowledges `frameCount` frames of rig `rigId` (a subscription with framesInFlight);
+   *  nothing when not connected (a new connection starts with no frame outstanding). */
+  acknowledge(rigId, frameCount = 1) {
+    if (this.isReady) this.socket.send(frameAckEnvelope(rigId, frameCount));
   }
 
   open() {

@@ -41,3 +41,8 @@ export function requestEnvelope(requestId, command, value = {}) {
     },
   });
 }
+
+/** A FrameAck: `frameCount` frames of rig `rigId` consumed (flow control). */
+export function frameAckEnvelope(rigId, frameCount = 1) {
+  return encodeEnvelope({ content: { case: "frameAck", value: { rigId, frameCount } } });
+}

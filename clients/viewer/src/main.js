@@ -14,6 +14,10 @@ import { Controls } from "./controls.js";
 
 const params = new URLSearchParams(location.search);
 const encoding = params.get("encoding") === "float32" ? VertexEncoding.FLOAT32 : VertexEncoding.DELTA_INT16;
+/** Frames of each rig on the way unacknowledged (SubscribeRequest.frames_in_flight): what
+ *  arrives is at most this many frames old, however slow the page draws. `?in_flight=0`
+ *  turns flow control off (every frame pushed, the socket buffers' latency on top). */
+const framesInFlight = Math.min(64, Math.max(0, Number.parseInt(params.get("in_flight") ?? "2", 10) || 0));
 const stage = new Stage(document.getElementById("stage"));
 const hudParent = document.getElementById("huds");
 const statusElement = document.getElementById("status");
@@ -123,7 +127,7 @@ async function applySelectionNow() {
     if (removed.length > 0) await connection.request("unsubscribe", { rigIds: removed });
     if (shown.length === 0) return;
     const markerSourceIds = [...new Set(shown.map((r) => r.sourceId).filter((s) => s !== 0))];
-    const result = await connection.request("subscribe", { rigIds: shown.map((r) => r.rigId), encoding, markerSourceIds });
+    const result = await connection.request("subscribe", { rigIds: shown.map((r) => r.rigId), encoding, markerSourceIds, framesInFlight });
     if (g !== generation) return;
     for (const pose of result.restPoses) {
       const rig = [...rigs.values()].find((r) => r.info.rigId === pose.rigId);
@@ -166,6 +170,9 @@ function receiveEnvelope(envelope, byteLength) {
   if (kind === "vertexFrame") {
     const rig = [...rigs.values()].find((r) => r.info.rigId === value.rigId);
     if (rig) rig.stream.add(value, byteLength, now, !paused);
+    // Received and kept (drawn next, or replaced by a newer one): the daemon may send the
+    // next. A frame of a rig no longer shown is acknowledged too.
+    if (framesInFlight > 0) connection.acknowledge(value.rigId);
   } else if (kind === "streamDescription") {
     const s = sources.get(value.sourceId) ?? {};
     sources.set(value.sourceId, { ...s, description: value });

@@ -2,7 +2,8 @@
 // received and drawn per second, bytes per second per rig on the WebSocket, and the
 // latency the HUD shows, over a window after a warm-up. Prints one JSON object.
 //   node tests/bench.mjs --url URL --rigs a,b [--seconds 10] [--encoding int16|float32]
-//                        [--screenshot FILE.png] [--heat-map-screenshot FILE.png]
+//                        [--in-flight N] [--screenshot FILE.png] [--heat-map-screenshot FILE.png]
+// --in-flight N: the viewer's flow control (frames_in_flight; 0 turns it off) [the viewer's 2]
 import { launchChromium, waitForState } from "./chromium.mjs";
 
 const args = Object.fromEntries(process.argv.slice(2).reduce((pairs, a, i, all) => (a.startsWith("--") ? [...pairs, [a.slice(2), all[i + 1]]] : pairs), []));
@@ -14,7 +15,8 @@ if (!args.url || names.length === 0 || !(seconds > 0)) {
 }
 const browser = await launchChromium({ width: 960, height: 540 });
 const { page } = browser;
-const url = `${args.url}?rigs=${names.join(",")}${args.encoding === "float32" ? "&encoding=float32" : ""}`;
+const url = `${args.url}?rigs=${names.join(",")}${args.encoding === "float32" ? "&encoding=float32" : ""}` +
+  (args["in-flight"] !== undefined ? `&in_flight=${Number(args["in-flight"])}` : "");
 await page.goto(url);
 await waitForState(page, (s) => s.rigs.length === names.length && s.rigs.every((r) => r.frames >= 60), `${names.length} rigs with 60 frames`, 120000);
 await page.waitForTimeout(2000);

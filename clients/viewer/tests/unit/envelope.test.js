@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { decodeEnvelope, encodeEnvelope, helloEnvelope, requestEnvelope } from "../../src/envelope.js";
+import { decodeEnvelope, encodeEnvelope, frameAckEnvelope, helloEnvelope, requestEnvelope } from "../../src/envelope.js";
 import { VertexEncoding } from "../../src/gen/facerelay_pb.js";
 
 describe("envelopes", () => {
@@ -35,6 +35,17 @@ describe("envelopes", () => {
     expect(request.command.case).toBe("subscribe");
     expect(request.command.value.rigIds).toEqual([1, 2]);
     expect(request.command.value.markerSourceIds).toEqual([9]);
+  });
+  it("encodes a flow-controlled subscribe and the frame acknowledgement", () => {
+    const request = decodeEnvelope(requestEnvelope(7, "subscribe", { rigIds: [3], framesInFlight: 2 })).content.value;
+    expect(request.command.value.framesInFlight).toBe(2);
+    // Envelope field 8 (frame_ack, length-delimited), FrameAck{rig_id 3, frame_count 1}.
+    const ack = frameAckEnvelope(3);
+    expect(Array.from(ack)).toEqual([0x42, 4, 0x08, 3, 0x10, 1]);
+    const back = decodeEnvelope(ack).content;
+    expect(back.case).toBe("frameAck");
+    expect(back.value.rigId).toBe(3);
+    expect(back.value.frameCount).toBe(1);
   });
   it("says what it got when the bytes are no envelope", () => {
     expect(() => decodeEnvelope(new Uint8Array([0xff, 0xff, 0xff]))).toThrow(/3 bytes are not a facerelay.v1.Envelope/);
