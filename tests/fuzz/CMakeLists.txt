@@ -1,5 +1,6 @@
 # Fuzz targets, one per decoder of outside bytes (fuzz_<target>.cpp, each one
-# LLVMFuzzerTestOneInput), and fuzz_seeds, which writes their seed corpus from data/.
+# LLVMFuzzerTestOneInput; the two vertex_<encoding> targets are fuzz_vertex.cpp compiled
+# once per encoding), and fuzz_seeds, which writes their seed corpus from data/.
 #
 # Two ways to link a target:
 # - FACERELAY_BUILD_FUZZERS=ON (scripts/fuzz.sh, clang, build-fuzz/): fuzz_<target>,
@@ -49,17 +50,29 @@ else()
   set_tests_properties(fuzz_seeds PROPERTIES FIXTURES_SETUP fuzz_corpus LABELS fuzz_seeds)
 endif()
 
+# The encoding a vertex_<encoding> target decodes.
+set(FACERELAY_FUZZ_VERTEX_float32 VERTEX_ENCODING_FLOAT32)
+set(FACERELAY_FUZZ_VERTEX_delta_int16 VERTEX_ENCODING_DELTA_INT16)
+
 foreach(entry IN LISTS FACERELAY_FUZZ_TARGETS)
   string(REPLACE "=" ";" parts "${entry}")
   list(GET parts 0 name)
   list(GET parts 1 library)
+  set(source fuzz_${name}.cpp)
+  set(definitions "")
+  if(name MATCHES "^vertex_(.+)$")
+    set(source fuzz_vertex.cpp)
+    set(definitions FACERELAY_FUZZ_VERTEX_ENCODING=${FACERELAY_FUZZ_VERTEX_${CMAKE_MATCH_1}})
+  endif()
   if(FACERELAY_BUILD_FUZZERS)
-    add_executable(fuzz_${name} fuzz_${name}.cpp)
+    add_executable(fuzz_${name} ${source})
+    target_compile_definitions(fuzz_${name} PRIVATE ${definitions})
     target_link_libraries(fuzz_${name} PRIVATE ${library} facerelay::warnings)
     target_link_options(fuzz_${name} PRIVATE -fsanitize=fuzzer)
     add_dependencies(fuzzers fuzz_${name})
   else()
-    add_executable(fuzz_${name}_replay fuzz_${name}.cpp)
+    add_executable(fuzz_${name}_replay ${source})
+    target_compile_definitions(fuzz_${name}_replay PRIVATE ${definitions})
     target_link_libraries(fuzz_${name}_replay PRIVATE ${library} facerelay_fuzz_replay
       facerelay::warnings)
     # The rig target writes and parses a 2 MB file per input: fewer variants.

@@ -62,8 +62,39 @@ inline v1::Envelope hello_envelope(const std::string& name) {
   return envelope;
 }
 
+/// The requests both test clients make, over their own `send` and `receive` (CRTP).
+template <class Client>
+class Conversation {
+ public:
+  /// Sends `request` with the next request id; its reply (envelopes before it skipped).
+  v1::Reply request(v1::Request request) {
+    request.set_request_id(++next_request_id_);
+    v1::Envelope envelope;
+    *envelope.mutable_request() = request;
+    client().send(envelope);
+    for (int skipped = 0; skipped < 1000; ++skipped) {
+      const std::optional<v1::Envelope> answer = client().receive(kTimeout);
+      if (!answer) break;
+      if (answer->has_reply()) return answer->reply();
+    }
+    ADD_FAILURE() << "no reply to request " << request.request_id();
+    return v1::Reply();
+  }
+
+  /// Sends a Hello; true when a Welcome answers it.
+  bool hello(const std::string& name) {
+    client().send(hello_envelope(name));
+    const std::optional<v1::Envelope> welcome = client().receive(kTimeout);
+    return welcome && welcome->has_welcome();
+  }
+
+ private:
+  Client& client() { return static_cast<Client&>(*this); }
+  std::uint64_t next_request_id_ = 0;
+};
+
 /// A blocking client of the TCP Envelope stream; reads wait at most a timeout.
-class TcpClient {
+class TcpClient : public Conversation<TcpClient> {
  public:
   TcpClient(asio::io_context& io, std::uint16_t port) : socket_(io) {
     socket_.connect(tcp::endpoint(asio::ip::make_address("127.0.0.1"), port));
@@ -101,35 +132,14 @@ class TcpClient {
     return envelope;
   }
 
-  v1::Reply request(v1::Request request) {
-    request.set_request_id(++next_request_id_);
-    v1::Envelope envelope;
-    *envelope.mutable_request() = request;
-    send(envelope);
-    for (int skipped = 0; skipped < 1000; ++skipped) {
-      const std::optional<v1::Envelope> answer = receive();
-      if (!answer) break;
-      if (answer->has_reply()) return answer->reply();
-    }
-    ADD_FAILURE() << "no reply to request " << request.request_id();
-    return v1::Reply();
-  }
-
-  bool hello(const std::string& name) {
-    send(hello_envelope(name));
-    const std::optional<v1::Envelope> welcome = receive();
-    return welcome && welcome->has_welcome();
-  }
-
  private:
   tcp::socket socket_;
   wire::DelimitedDecoder decoder_;
   std::vector<char> buffer_ = std::vector<char>(256 * 1024);
-  std::uint64_t next_request_id_ = 0;
 };
 
 /// A blocking WebSocket client of `/ws` (Beast), its own io_context for timed reads.
-class WsClient {
+class WsClient : public Conversation<WsClient> {
  public:
   /// Connects and upgrades; `origin` empty sends no Origin header. `receive_buffer` > 0
   /// shrinks the socket's receive buffer (a client that does not read fills it soon).
@@ -209,26 +219,6 @@ class WsClient {
     return has_peer_closed_;
   }
 
-  v1::Reply request(v1::Request request) {
-    request.set_request_id(++next_request_id_);
-    v1::Envelope envelope;
-    *envelope.mutable_request() = request;
-    send(envelope);
-    for (int skipped = 0; skipped < 1000; ++skipped) {
-      const std::optional<v1::Envelope> answer = receive();
-      if (!answer) break;
-      if (answer->has_reply()) return answer->reply();
-    }
-    ADD_FAILURE() << "no reply to request " << request.request_id();
-    return v1::Reply();
-  }
-
-  bool hello(const std::string& name) {
-    send(hello_envelope(name));
-    const std::optional<v1::Envelope> welcome = receive();
-    return welcome && welcome->has_welcome();
-  }
-
  private:
   asio::io_context io_;
   websocket::stream<beast::tcp_stream> ws_{io_};
@@ -236,7 +226,6 @@ class WsClient {
   boost::system::error_code ec_;
   bool is_closed_ = false;
   bool has_peer_closed_ = false;
-  std::uint64_t next_request_id_ = 0;
 };
 
 /// One HTTP/1.1 request on a new connection; the whole response (status line on).
