@@ -14,6 +14,7 @@ add_library(facerelay_core
   surface_preparation.cpp
   face_model.cpp
   face_kit.cpp
+  curve_markers.cpp
   spherical_parameterization.cpp
   spherical_barycentric.cpp
   transition_band.cpp

@@ -136,7 +136,7 @@ std::vector<Eigen::Isometry3d> take_head_path(const Take& take, const Eigen::Vec
     const double c = take.channel(f, static_cast<std::size_t>(roll));
     if (take.frame_valid[f] == 0 || !std::isfinite(a) || !std::isfinite(b) || !std::isfinite(c))
       continue;
-    poses[f] = pose_about(head_rotation(a, b, c), pivot, Eigen::Vector3d::Zero());
+    poses[f] = head_pose(a, b, c, pivot);
   }
   return poses;
 }
@@ -321,7 +321,7 @@ SynthResult synth(const FaceModel& model, const MarkerLayout& layout, const Vert
 
   SynthResult result;
   result.expressions = expression_track(source, model);
-  result.pivot = box_centre(actor);
+  result.pivot = head_pivot(actor);
   const ExpressionTrack& track = result.expressions;
   const std::size_t F = track.frame_count();
   const std::size_t M = layout.markers.size();
@@ -391,6 +391,12 @@ SynthResult synth(const FaceModel& model, const MarkerLayout& layout, const Vert
   }
   take.check();
   return result;
+}
+
+Eigen::Vector3d head_pivot(const Vertices& actor) { return box_centre(actor); }
+
+Eigen::Isometry3d head_pose(double yaw, double pitch, double roll, const Eigen::Vector3d& pivot) {
+  return pose_about(head_rotation(yaw, pitch, roll), pivot, Eigen::Vector3d::Zero());
 }
 
 Vertices scaled_identity(const Vertices& identity, const Eigen::Vector3d& scale) {

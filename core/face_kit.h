@@ -137,6 +137,15 @@ std::vector<Eigen::Isometry3d> synthetic_head_path(std::span<const double> times
                                                    const Eigen::Vector3d& pivot,
                                                    const SynthOptions& options);
 
+/// The centre of the bounding box of the actor's vertices: the point synth()'s head
+/// motion turns about (SynthResult::pivot).
+/// \pre actor is not empty.
+Eigen::Vector3d head_pivot(const Vertices& actor);
+
+/// The head pose HeadMotion::Take gives for the angles of a frame (radians): the rotation
+/// R = Ry(yaw) · Rx(pitch) · Rz(roll) about `pivot`, pose · x = R (x − pivot) + pivot.
+Eigen::Isometry3d head_pose(double yaw, double pitch, double roll, const Eigen::Vector3d& pivot);
+
 /// A target identity made from `identity` by the known anisotropic scale
 /// A = diag(scale) about the centre c of its bounding box (all vertices):
 ///
