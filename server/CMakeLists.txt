@@ -16,6 +16,7 @@ add_library(facerelay_server
   http_endpoint.cpp
   http_session.cpp
   ingest.cpp
+  live_link_face_listener.cpp
   marker_forwarder.cpp
   metrics.cpp
   options.cpp

@@ -68,6 +68,18 @@ std::string_view bad_input_name(BadInput reason) {
       return "origin_refused";
     case BadInput::kViewerPathRefused:
       return "viewer_path_refused";
+    case BadInput::kLiveLinkFaceShort:
+      return "live_link_face_short";
+    case BadInput::kLiveLinkFaceTruncated:
+      return "live_link_face_truncated";
+    case BadInput::kLiveLinkFaceWrongVersion:
+      return "live_link_face_wrong_version";
+    case BadInput::kLiveLinkFaceWrongCount:
+      return "live_link_face_wrong_count";
+    case BadInput::kLiveLinkFaceNonFinite:
+      return "live_link_face_non_finite";
+    case BadInput::kLiveLinkFaceDeviceLimit:
+      return "live_link_face_device_limit";
     case BadInput::kCount:
       break;
   }

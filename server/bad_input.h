@@ -49,6 +49,13 @@ enum class BadInput : std::size_t {
   kTextMessage,         ///< a WebSocket text message (envelopes are binary messages)
   kOriginRefused,       ///< a WebSocket upgrade from another origin's page (websocket_origin.h)
   kViewerPathRefused,   ///< a viewer path outside the viewer directory, or too large a file
+  // Live Link Face datagrams (live_link_face_listener.h, wire/live_link_face_packet.h).
+  kLiveLinkFaceShort,         ///< shorter than the shortest datagram (25 bytes)
+  kLiveLinkFaceTruncated,     ///< a field past the end, a bad string length, trailing bytes
+  kLiveLinkFaceWrongVersion,  ///< a packet version other than 6
+  kLiveLinkFaceWrongCount,    ///< a curve count other than 61
+  kLiveLinkFaceNonFinite,     ///< a NaN or infinite curve or subframe, a rate not positive
+  kLiveLinkFaceDeviceLimit,   ///< a datagram of a new device past live_link_face_max_devices
   kCount
 };
 

@@ -15,7 +15,12 @@
 #include <boost/asio/buffer.hpp>
 #include <boost/asio/post.hpp>
 
+#include "core/curve_markers.h"
 #include "core/errors.h"
+#include "core/face_model.h"
+#include "core/marker_layout.h"
+#include "core/obj.h"
+#include "proto/wire/live_link_face_packet.h"
 #include "server/metrics.h"
 #include "server/session.h"
 #include "server/tcp_session.h"
@@ -94,6 +99,26 @@ std::filesystem::path private_staging_directory() {
   return pattern;
 }
 
+// The face kit's marker synthesis for the Live Link Face port: the model, the layout and
+// the actor of the options, the datagram's 61 curves, head motion from the head curves.
+std::shared_ptr<const CurveMarkers> face_kit_markers(const ServerOptions& options) {
+  const std::filesystem::path& kit = options.face_kit_directory;
+  const std::filesystem::path layout_path =
+      options.face_kit_layout.empty() ? kit / "markers/ict39.json" : options.face_kit_layout;
+  const std::filesystem::path actor_path =
+      options.face_kit_actor.empty() ? kit / "identities/actor.obj" : options.face_kit_actor;
+  const FaceModel model(kit);
+  const MarkerLayout layout = read_marker_layout(layout_path);
+  const Vertices actor = read_obj_vertices(actor_path);
+  std::vector<std::string> curves;
+  for (const std::string_view name : wire::live_link_face_curve_names()) curves.emplace_back(name);
+  auto markers =
+      std::make_shared<const CurveMarkers>(model, layout, actor, curves, HeadMotion::Take);
+  spdlog::info("{}: Live Link Face through the face kit: {} markers of layout '{}', actor {}",
+               kServerName, markers->marker_count(), layout.name, actor_path.filename().string());
+  return markers;
+}
+
 }  // namespace
 
 Server::Server(ServerOptions options, RemapStageFactory factory, RigFileCheck rig_file_check)
@@ -139,6 +164,17 @@ Server::Server(ServerOptions options, RemapStageFactory factory, RigFileCheck ri
   udp_socket_.open(udp_endpoint.protocol());
   udp_socket_.bind(udp_endpoint);
   udp_port_ = udp_socket_.local_endpoint().port();
+
+  if (options_.live_link_face_port) {
+    check_options(options_);
+    live_link_face_ = std::make_unique<LiveLinkFaceListener>(
+        io_, udp::endpoint(address, *options_.live_link_face_port), face_kit_markers(options_),
+        ingest_, bad_input_,
+        LiveLinkFaceOptions{options_.live_link_face_source_id, options_.live_link_face_max_devices,
+                            options_.live_link_face_timeout});
+    spdlog::info("{}: Live Link Face on UDP {}:{}, devices from source id {}", kServerName,
+                 options_.bind_address, live_link_face_->port(), options_.live_link_face_source_id);
+  }
 
   HttpRoutes routes;
   routes.metrics = [this] { return metrics_text(); };
@@ -204,6 +240,7 @@ void Server::run(std::function<void()> on_serving) {
     do_await_signal();
     do_accept();
     do_receive();
+    if (live_link_face_) live_link_face_->start();
     http_->start();
     if (on_serving) on_serving();
   });
@@ -226,6 +263,7 @@ void Server::stop() {
     acceptor_.close(ignored);
     accept_timer_.cancel();
     udp_socket_.close(ignored);
+    if (live_link_face_) live_link_face_->stop();
     signals_.cancel(ignored);
     http_->stop();
     std::vector<std::shared_ptr<Session>> sessions = live_sessions();
@@ -450,6 +488,12 @@ std::string Server::metrics_text() const {
               latencies_.encode);
   m.histogram("facerelay_stage_latency_seconds", MetricsText::label("stage", "write"),
               latencies_.write);
+  if (live_link_face_) {
+    // Datagram arrival to its frame handed to ingest: decode and the face kit's markers.
+    m.histogram("facerelay_stage_latency_seconds", MetricsText::label("stage", "live_link_face"),
+                live_link_face_->latency());
+    live_link_face_->add_metrics(m);
+  }
   return m.text();
 }
 

@@ -57,6 +57,7 @@
 #include "server/control.h"
 #include "server/http_endpoint.h"
 #include "server/ingest.h"
+#include "server/live_link_face_listener.h"
 #include "server/marker_forwarder.h"
 #include "server/options.h"
 #include "server/registry_writer.h"
@@ -103,6 +104,12 @@ class Server {
   std::uint16_t tcp_port() const { return tcp_port_; }
   /// The HTTP port: `GET /metrics`, `GET /ws`, the viewer.
   std::uint16_t metrics_port() const { return metrics_port_; }
+  /// The Live Link Face port, 0 when `live_link_face_port` is off.
+  std::uint16_t live_link_face_port() const {
+    return live_link_face_ ? live_link_face_->port() : 0;
+  }
+  /// The Live Link Face listener, null when off.
+  const LiveLinkFaceListener* live_link_face() const { return live_link_face_.get(); }
 
   /// Bytes of incomplete messages and waiting requests over every connection now.
   std::size_t buffered_bytes() const { return buffered_bytes_.load(); }
@@ -177,7 +184,8 @@ class Server {
   std::uint16_t tcp_port_ = 0;
   std::uint16_t metrics_port_ = 0;
   std::unique_ptr<HttpEndpoint> http_;
-  bool is_stopping_ = false;  // on strand_
+  std::unique_ptr<LiveLinkFaceListener> live_link_face_;  // null unless live_link_face_port
+  bool is_stopping_ = false;                              // on strand_
 
   mutable std::mutex sessions_mutex_;
   std::vector<std::weak_ptr<Session>> sessions_;            // the TCP port's

@@ -7,6 +7,7 @@
 //
 //   facerelayd listening udp=<port> tcp=<port> metrics=<port>
 //
+// followed by ` live_link_face=<port>` when the Live Link Face port is on.
 // Scripts and the integration tests read the ports from that line; keep its form. All
 // logging goes to stderr (spdlog's default sink is stdout, so main moves it to stderr),
 // so stdout carries nothing but that line.
@@ -33,7 +34,8 @@ int main(int argc, char* argv[]) {
       std::printf(
           "usage: facerelayd [options]\n%s\n"
           "Once serving, prints one line to stdout with the ports it bound:\n"
-          "  facerelayd listening udp=<port> tcp=<port> metrics=<port>\n",
+          "  facerelayd listening udp=<port> tcp=<port> metrics=<port>"
+          " [live_link_face=<port>]\n",
           command_line.usage.c_str());
       return 0;
     }
@@ -42,10 +44,12 @@ int main(int argc, char* argv[]) {
     facerelay::server::Server server(options, facerelay::server::core_remap_stage_factory(),
                                      facerelay::server::core_rig_file_check);
     server.run([&server] {
-      std::printf("facerelayd listening udp=%u tcp=%u metrics=%u\n",
-                  static_cast<unsigned>(server.udp_port()),
-                  static_cast<unsigned>(server.tcp_port()),
-                  static_cast<unsigned>(server.metrics_port()));
+      std::printf(
+          "facerelayd listening udp=%u tcp=%u metrics=%u", static_cast<unsigned>(server.udp_port()),
+          static_cast<unsigned>(server.tcp_port()), static_cast<unsigned>(server.metrics_port()));
+      if (server.live_link_face_port() != 0)
+        std::printf(" live_link_face=%u", static_cast<unsigned>(server.live_link_face_port()));
+      std::printf("\n");
       std::fflush(stdout);
     });
     return 0;

@@ -136,6 +136,36 @@ const std::vector<Field>& fields() {
        [](const std::string& v, const std::string& where, ServerOptions& o) {
          o.max_sequence_jump = parse_unsigned(v, 64, std::uint64_t{1} << 62, where);
        }},
+      {"live_link_face_port", "UDP port of Live Link Face (the app's 11111), 0 = ephemeral (off)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         if (v == "off") {
+           o.live_link_face_port.reset();
+         } else {
+           o.live_link_face_port = parse_port(v, where);
+         }
+       }},
+      {"face_kit_directory", "the ICT face kit Live Link Face curves drive (needed with its port)",
+       [](const std::string& v, const std::string&, ServerOptions& o) {
+         o.face_kit_directory = v;
+       }},
+      {"face_kit_layout", "marker layout on the kit (default KIT/markers/ict39.json)",
+       [](const std::string& v, const std::string&, ServerOptions& o) { o.face_kit_layout = v; }},
+      {"face_kit_actor", "the actor's identity OBJ (default KIT/identities/actor.obj)",
+       [](const std::string& v, const std::string&, ServerOptions& o) { o.face_kit_actor = v; }},
+      {"live_link_face_source_id", "source id of the first Live Link Face device (1000)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.live_link_face_source_id =
+             static_cast<std::uint32_t>(parse_unsigned(v, 1, 0xffffffffu - 1024, where));
+       }},
+      {"live_link_face_max_devices", "Live Link Face devices kept at once (8)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.live_link_face_max_devices = parse_unsigned(v, 1, 1024, where);
+       }},
+      {"live_link_face_timeout_ms", "ms of silence after which a device is stale (1000)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.live_link_face_timeout =
+             std::chrono::milliseconds(parse_unsigned(v, 10, 86400000, where));
+       }},
       {"log_level", "trace, debug, info, warning, error, critical or off (default info)",
        [](const std::string& v, const std::string& where, ServerOptions& o) {
          static const char* const levels[] = {"trace", "debug",    "info", "warning",
@@ -223,7 +253,16 @@ CommandLine parse_command_line(const std::vector<std::string>& args) {
       field.set(values[flag].as<std::string>(), "flag --" + flag, result.options);
     }
   }
+  if (!result.wants_help) check_options(result.options);
   return result;
+}
+
+void check_options(const ServerOptions& options) {
+  if (options.live_link_face_port && options.face_kit_directory.empty()) {
+    throw OptionsError(
+        "live_link_face_port (--live-link-face-port) needs face_kit_directory "
+        "(--face-kit-directory DIR, the ICT face kit: the curves drive its model)");
+  }
 }
 
 }  // namespace facerelay::server

@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -131,6 +132,37 @@ struct ServerOptions {
   /// flag `--max-sequence-jump`. Default 65536.
   std::uint64_t max_sequence_jump = 65536;
 
+  // Live Link Face (Epic's iPhone app) over UDP: live_link_face_listener.h, README "Live
+  // Link Face". Each device's curves become its actor's virtual markers through the face
+  // kit, a marker source like any other.
+
+  /// UDP port the app streams to. Key `live_link_face_port`, flag
+  /// `--live-link-face-port`: a port (the app's default is 11111; 0 = ephemeral) or `off`.
+  /// Default off. Needs `face_kit_directory`.
+  std::optional<std::uint16_t> live_link_face_port;
+  /// The ICT face kit folder (generic_neutral_mesh.obj, expressions/): the model the
+  /// curves drive. Key `face_kit_directory`, flag `--face-kit-directory`. Default: empty,
+  /// required with `live_link_face_port`.
+  std::filesystem::path face_kit_directory;
+  /// The marker layout on the kit's topology. Key `face_kit_layout`, flag
+  /// `--face-kit-layout`. Default: empty, meaning `markers/ict39.json` in the kit.
+  std::filesystem::path face_kit_layout;
+  /// The actor's identity (#V vertices of the kit). Key `face_kit_actor`, flag
+  /// `--face-kit-actor`. Default: empty, meaning `identities/actor.obj` in the kit.
+  std::filesystem::path face_kit_actor;
+  /// The source id of the first device heard; the next devices get the following ids,
+  /// in the order they are first heard. Key `live_link_face_source_id`, flag
+  /// `--live-link-face-source-id`. Default 1000.
+  std::uint32_t live_link_face_source_id = 1000;
+  /// Devices (device ids) kept at once; a datagram of one more is dropped (reason
+  /// live_link_face_device_limit) until a stale device is forgotten. Key
+  /// `live_link_face_max_devices`, flag `--live-link-face-max-devices`. Default 8.
+  std::size_t live_link_face_max_devices = 8;
+  /// A device silent this long is marked stale (logged, metrics), and marked live again
+  /// on its next datagram; a stale device may be forgotten to make room for a new one.
+  /// Key `live_link_face_timeout_ms`, flag `--live-link-face-timeout-ms`. Default 1000.
+  std::chrono::milliseconds live_link_face_timeout{1000};
+
   /// The defaults above, with `worker_threads` resolved to the hardware's.
   static ServerOptions defaults();
 };
@@ -151,7 +183,13 @@ void apply_config_file(const std::filesystem::path& path, ServerOptions& options
 
 /// Parses the command line: `--config FILE` (read first), then every flag of
 /// `ServerOptions`, which overrides the file; `--help`. `args` excludes the program name.
-/// \throw OptionsError naming the flag for an unknown flag or a bad value.
+/// \throw OptionsError naming the flag for an unknown flag or a bad value, or options
+///        that do not go together (check_options()).
 CommandLine parse_command_line(const std::vector<std::string>& args);
+
+/// Checks options that depend on each other: `live_link_face_port` needs
+/// `face_kit_directory`.
+/// \throw OptionsError naming both.
+void check_options(const ServerOptions& options);
 
 }  // namespace facerelay::server
