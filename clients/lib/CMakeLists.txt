@@ -8,6 +8,7 @@ add_library(facerelay_client
   client.cpp
   marker_source.cpp
   take_frames.cpp
+  live_link_face_sender.cpp
   rig_mesh.cpp
 )
 add_library(facerelay::client ALIAS facerelay_client)

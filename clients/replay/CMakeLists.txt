@@ -1,5 +1,5 @@
 # facerelay-replay: a recorded take streamed into facerelayd as a capture source.
-add_executable(facerelay-replay facerelay_replay.cpp)
+add_executable(facerelay-replay facerelay_replay.cpp live_link_face_replay.cpp)
 target_link_libraries(facerelay-replay PRIVATE facerelay::client facerelay::cli facerelay::core facerelay::warnings)
 target_compile_definitions(facerelay-replay PRIVATE FACERELAY_DATA_DIR="${FACERELAY_DATA_DIR}")
 # Beside the other tools: build/clients/facerelay-replay.

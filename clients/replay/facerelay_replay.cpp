@@ -36,6 +36,7 @@
 #include "clients/lib/client.h"
 #include "clients/lib/marker_source.h"
 #include "clients/lib/take_frames.h"
+#include "clients/replay/live_link_face_replay.h"
 #include "core/c3d.h"
 #include "core/errors.h"
 #include "core/face_kit.h"
@@ -63,6 +64,7 @@ using Clock = std::chrono::steady_clock;
 
 constexpr const char* kUsage = R"(usage:
   facerelay-replay --take FILE.{c3d,trc,csv} (--udp HOST:PORT | --tcp HOST:PORT) [options]
+  facerelay-replay --take FILE.csv --live-link-face HOST:PORT [options]   (see the end)
 
 streaming (defaults in brackets):
   --take FILE               C3D or TRC marker take, or Live Link Face CSV (through the kit)
@@ -212,6 +214,14 @@ void await_description(client::Client& control, client::MarkerSource& source,
 }
 
 int run(const std::vector<std::string>& args) {
+  if (replay::wants_live_link_face(args)) {
+    struct sigaction action {};
+    action.sa_handler = on_signal;
+    sigemptyset(&action.sa_mask);
+    ::sigaction(SIGINT, &action, nullptr);
+    ::sigaction(SIGTERM, &action, nullptr);
+    return replay::run_live_link_face(args, g_stop);
+  }
   const Options options = parse_options(
       args,
       {"--take",
@@ -457,5 +467,6 @@ int run(const std::vector<std::string>& args) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  return facerelay::cli::tool_main("facerelay-replay", kUsage, argc, argv, run);
+  static const std::string usage = std::string(kUsage) + facerelay::replay::kLiveLinkFaceUsage;
+  return facerelay::cli::tool_main("facerelay-replay", usage.c_str(), argc, argv, run);
 }
