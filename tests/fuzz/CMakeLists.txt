@@ -28,6 +28,7 @@ set(FACERELAY_FUZZ_TARGETS
   "c3d=facerelay::core"
   "trc=facerelay::core"
   "live_link_csv=facerelay::core"
+  "live_link_face=facerelay::proto"
   "obj=facerelay::core"
   "ply=facerelay::core"
   "marker_layout=facerelay::core"

@@ -31,6 +31,7 @@
 #include "proto/wire/fragmentation.h"
 #include "proto/wire/framing.h"
 #include "proto/wire/length_unit.h"
+#include "proto/wire/live_link_face_packet.h"
 #include "proto/wire/marker_packing.h"
 #include "proto/wire/vertex_encoding.h"
 
@@ -179,6 +180,34 @@ void write_take_seeds(const fs::path& out) {
   write_live_link_csv(out / "live_link_csv/alex_rom_3.csv",
                       first_frames(read_live_link_csv(csv_path), 4));
   write_seed(out / "live_link_csv", "alex_rom_3_head.csv", text_head(csv_path, 4000));
+
+  // Live Link Face datagrams of the take's first rows, as the app sends them, and a
+  // header-only one (no face tracked).
+  const Take live_link = first_frames(read_live_link_csv(csv_path), 3);
+  for (std::size_t f = 0; f < live_link.frame_count(); ++f) {
+    wire::LiveLinkFacePacket packet;
+    packet.device_id = "7A1B2C3D-0000-4000-8000-0123456789AB";
+    packet.subject_name = "iPhone";
+    const Timecode& tc = *live_link.timecodes[f];
+    packet.frame_number =
+        ((tc.hours * 60 + tc.minutes) * 60 + tc.seconds) * tc.base_rate + tc.frames;
+    packet.subframe = static_cast<float>(tc.subframe);
+    packet.rate_numerator = tc.base_rate;
+    const auto& names = wire::live_link_face_curve_names();
+    for (std::size_t i = 0; i < names.size(); ++i) {
+      const int c = live_link.channel_index(std::string(names[i]));
+      packet.curves[i] = static_cast<float>(live_link.channel(f, static_cast<std::size_t>(c)));
+    }
+    std::string bytes;
+    wire::encode_live_link_face(packet, bytes);
+    write_seed(out / "live_link_face", "row_" + std::to_string(f), bytes);
+    if (f == 0) {
+      packet.has_curves = false;
+      bytes.clear();
+      wire::encode_live_link_face(packet, bytes);
+      write_seed(out / "live_link_face", "header_only", bytes);
+    }
+  }
 
   // Marker frames, UDP datagrams and ingest from the TRC take (41 markers, cm).
   const std::vector<v1::MarkerFrame> frames = marker_frames(trc, 4);

@@ -1135,6 +1135,14 @@ TEST(HardeningOptions, EveryLimitHasAFlagAndAKey) {
   EXPECT_EQ(defaults.max_connections, 256u);
   EXPECT_EQ(defaults.max_message_size, 1u << 20);
   EXPECT_TRUE(defaults.rig_directory.empty());
+  // The Live Link Face port's limits (live_link_face_listener.h).
+  const ServerOptions llf =
+      facerelay::server::parse_command_line(
+          {"--live-link-face-max-devices", "4", "--live-link-face-timeout-ms", "700"})
+          .options;
+  EXPECT_EQ(llf.live_link_face_max_devices, 4u);
+  EXPECT_EQ(llf.live_link_face_timeout, 700ms);
+  EXPECT_EQ(defaults.live_link_face_max_devices, 8u);
 }
 
 }  // namespace
