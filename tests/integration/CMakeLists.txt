@@ -10,3 +10,15 @@ target_compile_definitions(replay_integration_test PRIVATE
   FACERELAY_SUB_EXE="$<TARGET_FILE:facerelay-sub>")
 add_dependencies(replay_integration_test facerelayd facerelay-rig facerelay-kit facerelay-replay
   facerelay-sub)
+
+# Live Link Face: facerelay-replay --live-link-face into facerelayd's Live Link Face port.
+facerelay_add_test(live_link_face_integration_test live_link_face_test.cpp facerelay::client
+  nlohmann_json::nlohmann_json)
+target_compile_definitions(live_link_face_integration_test PRIVATE
+  FACERELAYD_EXE="$<TARGET_FILE:facerelayd>"
+  FACERELAY_RIG_EXE="$<TARGET_FILE:facerelay-rig>"
+  FACERELAY_KIT_EXE="$<TARGET_FILE:facerelay-kit>"
+  FACERELAY_REPLAY_EXE="$<TARGET_FILE:facerelay-replay>"
+  FACERELAY_SUB_EXE="$<TARGET_FILE:facerelay-sub>")
+add_dependencies(live_link_face_integration_test facerelayd facerelay-rig facerelay-kit
+  facerelay-replay facerelay-sub)
