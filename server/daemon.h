@@ -134,7 +134,9 @@ class Server {
   /// and facerelay_subscriber_queue_frames (gauge), each {subscriber,client};
   /// facerelay_stage_latency_seconds{stage} (histogram; stage "queue": ingest to apply
   /// start, "apply", "encode": one encoding of a vertex frame, "write": handed to a
-  /// subscriber to written to its socket).
+  /// subscriber to written to its socket; with the Live Link Face port, "live_link_face":
+  /// datagram arrival to its frame handed to ingest) and the port's families
+  /// (LiveLinkFaceListener::add_metrics).
   std::string metrics_text() const;
 
  private:
