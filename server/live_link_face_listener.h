@@ -18,8 +18,8 @@
 // one, is dropped (reason live_link_face_device_limit). So what a sender can make the
 // daemon hold is bounded by `max_devices`, however many device ids it invents.
 //
-// Frames: a full datagram is a frame of every marker valid; a header-only one (the app
-// tracks no face) a frame of every marker invalid, as synth() records a lost frame. Each
+// Frames: a full datagram is a frame of every marker valid; a header-only one (no face,
+// presumably) a frame of every marker invalid, as synth() records a lost frame. Each
 // frame's sequence is its slot's count of frames, its capture time the CLOCK_REALTIME of
 // the datagram's arrival (the app sends no wall-clock time), its timecode the frame time
 // (frame number at numerator / denominator, the subframe in thousandths). Bad datagrams

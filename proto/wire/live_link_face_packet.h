@@ -15,9 +15,12 @@
 //   '!if2i' frame time, 'B' count, '!61f'); its encoder writes the version as '<I' and
 //   a "$"-prefixed 36-character UUID, which is byte for byte uint8 6, int32 BE 36 ('$' is
 //   0x24) and the UUID.
-// - Animoji's experimentation/livelink.udp capture of the app: besides full 319-byte
-//   datagrams, the app sends header-only ones (no count, no curves) while no face is
-//   tracked.
+// - Animoji's notebook "Livelink UDP Structure Unpackin'.ipynb" decodes a capture of the
+//   app's stream (frame time 1096414 + 0.255 at 60/1, 61 curves) and meets datagrams that
+//   end after the frame time, without count and curves; Unreal's listener drops any
+//   datagram not longer than a full one's minimum. Here such a header-only datagram is
+//   read as a frame without a face (has_curves = false); that the app sends them while it
+//   tracks no face is this project's reading, not a documented fact.
 //
 // Layout (every integer and float big-endian):
 //
