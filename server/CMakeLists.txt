@@ -18,6 +18,8 @@ add_library(facerelay_server
   ingest.cpp
   marker_forwarder.cpp
   metrics.cpp
+  natnet_client.cpp
+  natnet_mapping.cpp
   options.cpp
   rate_limiter.cpp
   registry_store.cpp
@@ -39,7 +41,7 @@ add_library(facerelay::server ALIAS facerelay_server)
 target_include_directories(facerelay_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(facerelay_server
   PUBLIC facerelay::core facerelay::proto Boost::headers Boost::program_options spdlog::spdlog Threads::Threads
-  PRIVATE facerelay::warnings)
+  PRIVATE nlohmann_json::nlohmann_json facerelay::warnings)
 
 add_executable(facerelayd main.cpp)
 target_link_libraries(facerelayd PRIVATE facerelay::server facerelay::warnings)

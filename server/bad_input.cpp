@@ -68,6 +68,20 @@ std::string_view bad_input_name(BadInput reason) {
       return "origin_refused";
     case BadInput::kViewerPathRefused:
       return "viewer_path_refused";
+    case BadInput::kNatnetShort:
+      return "natnet_short";
+    case BadInput::kNatnetTruncated:
+      return "natnet_truncated";
+    case BadInput::kNatnetWrongVersion:
+      return "natnet_wrong_version";
+    case BadInput::kNatnetWrongCount:
+      return "natnet_wrong_count";
+    case BadInput::kNatnetUnknownMessage:
+      return "natnet_unknown_message";
+    case BadInput::kNatnetForeignSender:
+      return "natnet_foreign_sender";
+    case BadInput::kNatnetUndescribed:
+      return "natnet_undescribed";
     case BadInput::kCount:
       break;
   }

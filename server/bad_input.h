@@ -49,6 +49,14 @@ enum class BadInput : std::size_t {
   kTextMessage,         ///< a WebSocket text message (envelopes are binary messages)
   kOriginRefused,       ///< a WebSocket upgrade from another origin's page (websocket_origin.h)
   kViewerPathRefused,   ///< a viewer path outside the viewer directory, or too large a file
+  // The NatNet client (natnet_client.h): datagrams from an OptiTrack server, dropped.
+  kNatnetShort,           ///< fewer than the 4 bytes of a NatNet header
+  kNatnetTruncated,       ///< a NatNet packet whose byte count or a field runs past its end
+  kNatnetWrongVersion,    ///< a server speaking a NatNet version other than 3.x or 4.x
+  kNatnetWrongCount,      ///< a negative or impossible count, or a 4.1 block size that disagrees
+  kNatnetUnknownMessage,  ///< a NatNet message id the client does not expect
+  kNatnetForeignSender,   ///< a datagram on the unicast socket from another host or port
+  kNatnetUndescribed,     ///< a frame before the server's description or model definitions
   kCount
 };
 

@@ -4,6 +4,7 @@
 #include <cstdlib>
 
 #include <algorithm>
+#include <charconv>
 #include <fstream>
 #include <sstream>
 #include <system_error>
@@ -34,6 +35,37 @@ constexpr std::string_view kServerName = "facerelayd";
 
 constexpr auto kMaxAcceptBackoff = std::chrono::milliseconds(1000);
 constexpr auto kFirstAcceptBackoff = std::chrono::milliseconds(10);
+
+// The NatNet client of `options.natnet_server` ("HOST" or "HOST:PORT").
+std::unique_ptr<NatnetClient> make_natnet_client(boost::asio::io_context& io,
+                                                 const ServerOptions& options, Ingest& ingest,
+                                                 BadInputCounters& bad_input) {
+  if (options.natnet_mapping.empty()) {
+    throw OptionsError("natnet_server " + options.natnet_server +
+                       " needs natnet_mapping, the mapping file (README, OptiTrack NatNet)");
+  }
+  NatnetClientOptions o;
+  o.server_address = options.natnet_server;
+  const std::size_t colon = options.natnet_server.rfind(':');
+  if (colon != std::string::npos && options.natnet_server.find(':') == colon) {
+    o.server_address = options.natnet_server.substr(0, colon);
+    const std::string port = options.natnet_server.substr(colon + 1);
+    unsigned value = 0;
+    const auto [end, ec] = std::from_chars(port.data(), port.data() + port.size(), value);
+    if (port.empty() || ec != std::errc() || end != port.data() + port.size() || value == 0 ||
+        value > 65535) {
+      throw OptionsError("natnet_server: '" + port + "' is not a port in [1, 65535]");
+    }
+    o.command_port = static_cast<std::uint16_t>(value);
+  }
+  o.local_address = options.bind_address;
+  o.multicast_group = options.natnet_multicast_group;
+  o.data_port = options.natnet_data_port;
+  o.source_id = options.natnet_source_id;
+  o.stale_timeout = options.natnet_stale_timeout;
+  o.mapping = read_natnet_mapping(options.natnet_mapping);
+  return std::make_unique<NatnetClient>(io, std::move(o), ingest, bad_input);
+}
 
 ServerOptions normalized(ServerOptions options) {
   options.worker_threads = std::max<std::size_t>(options.worker_threads, 1);
@@ -140,6 +172,9 @@ Server::Server(ServerOptions options, RemapStageFactory factory, RigFileCheck ri
   udp_socket_.bind(udp_endpoint);
   udp_port_ = udp_socket_.local_endpoint().port();
 
+  if (!options_.natnet_server.empty())
+    natnet_ = make_natnet_client(io_, options_, ingest_, bad_input_);
+
   HttpRoutes routes;
   routes.metrics = [this] { return metrics_text(); };
   if (!options_.viewer_directory.empty()) {
@@ -205,6 +240,7 @@ void Server::run(std::function<void()> on_serving) {
     do_accept();
     do_receive();
     http_->start();
+    if (natnet_) natnet_->start();
     if (on_serving) on_serving();
   });
   std::vector<std::thread> threads;
@@ -228,6 +264,7 @@ void Server::stop() {
     udp_socket_.close(ignored);
     signals_.cancel(ignored);
     http_->stop();
+    if (natnet_) natnet_->stop();
     std::vector<std::shared_ptr<Session>> sessions = live_sessions();
     {
       std::lock_guard lock(sessions_mutex_);
@@ -402,6 +439,7 @@ std::string Server::metrics_text() const {
   m.sample("facerelay_uptime_seconds", "",
            std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time_).count());
   ingest_.add_metrics(m);
+  if (natnet_) natnet_->add_metrics(m);
 
   m.family("facerelay_drops_total", "counter",
            "Inputs dropped (or, for nan_positions, markers ignored) by reason, and frames a "

@@ -58,6 +58,7 @@
 #include "server/http_endpoint.h"
 #include "server/ingest.h"
 #include "server/marker_forwarder.h"
+#include "server/natnet_client.h"
 #include "server/options.h"
 #include "server/registry_writer.h"
 #include "server/remap_stage.h"
@@ -112,6 +113,9 @@ class Server {
   std::size_t websocket_count() const;
   /// (subscriber, source) pairs of marker forwarding now.
   std::size_t marker_subscription_count() const { return markers_.subscription_count(); }
+
+  /// The NatNet client (`natnet_server` set), or null.
+  const NatnetClient* natnet() const { return natnet_.get(); }
 
   /// How many inputs were dropped for `reason` since the start.
   std::uint64_t bad_input_count(BadInput reason) const { return bad_input_.count(reason); }
@@ -177,7 +181,8 @@ class Server {
   std::uint16_t tcp_port_ = 0;
   std::uint16_t metrics_port_ = 0;
   std::unique_ptr<HttpEndpoint> http_;
-  bool is_stopping_ = false;  // on strand_
+  std::unique_ptr<NatnetClient> natnet_;  // with natnet_server; feeds ingest_
+  bool is_stopping_ = false;              // on strand_
 
   mutable std::mutex sessions_mutex_;
   std::vector<std::weak_ptr<Session>> sessions_;            // the TCP port's

@@ -232,6 +232,7 @@ CheckedFrame Ingest::checked(const v1::MarkerFrame& frame) const {
   sample->sequence = frame.sequence();
   sample->capture_time_ns = frame.capture_time_ns();
   sample->timecode = frame.timecode();
+  sample->source_time_s = frame.source_time_s();
   sample->ingest_time = std::chrono::steady_clock::now();
   return {std::move(sample), BadInput::kCount, {}};
 }

@@ -40,6 +40,7 @@ v1::MarkerFrame marker_frame(const MarkerSample& sample) {
   frame.set_sequence(sample.sequence);
   frame.set_capture_time_ns(sample.capture_time_ns);
   if (sample.timecode.ByteSizeLong() > 0) *frame.mutable_timecode() = sample.timecode;
+  frame.set_source_time_s(sample.source_time_s);
   wire::pack_markers(sample.positions, sample.validity, frame);
   return frame;
 }

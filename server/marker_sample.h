@@ -32,6 +32,7 @@ struct MarkerSample {
   std::uint64_t sequence = 0;
   std::uint64_t capture_time_ns = 0;
   v1::Timecode timecode;
+  double source_time_s = 0.0;          ///< MarkerFrame.source_time_s: the capture system's clock
   std::vector<float> positions;        ///< #M by 3, the description's unit
   std::vector<std::uint8_t> validity;  ///< #M, 1 for a valid marker (finite coordinates)
   std::chrono::steady_clock::time_point ingest_time;

@@ -136,6 +136,27 @@ const std::vector<Field>& fields() {
        [](const std::string& v, const std::string& where, ServerOptions& o) {
          o.max_sequence_jump = parse_unsigned(v, 64, std::uint64_t{1} << 62, where);
        }},
+      // OptiTrack NatNet client.
+      {"natnet_server", "NatNet server (Motive) HOST[:PORT] to read markers from (empty: none)",
+       [](const std::string& v, const std::string&, ServerOptions& o) { o.natnet_server = v; }},
+      {"natnet_mapping", "NatNet mapping file: stage markers to layout names, unit",
+       [](const std::string& v, const std::string&, ServerOptions& o) { o.natnet_mapping = v; }},
+      {"natnet_multicast_group", "NatNet multicast group, e.g. 239.255.42.99 (empty: unicast)",
+       [](const std::string& v, const std::string&, ServerOptions& o) {
+         o.natnet_multicast_group = v;
+       }},
+      {"natnet_data_port", "NatNet multicast data port (1511)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.natnet_data_port = parse_port(v, where);
+       }},
+      {"natnet_source_id", "source id of the NatNet stream (1000)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.natnet_source_id = static_cast<std::uint32_t>(parse_unsigned(v, 1, 0xffffffffu, where));
+       }},
+      {"natnet_stale_timeout_ms", "ms without a NatNet frame before the server is stale (1000)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.natnet_stale_timeout = std::chrono::milliseconds(parse_unsigned(v, 10, 86400000, where));
+       }},
       {"log_level", "trace, debug, info, warning, error, critical or off (default info)",
        [](const std::string& v, const std::string& where, ServerOptions& o) {
          static const char* const levels[] = {"trace", "debug",    "info", "warning",

@@ -131,6 +131,31 @@ struct ServerOptions {
   /// flag `--max-sequence-jump`. Default 65536.
   std::uint64_t max_sequence_jump = 65536;
 
+  // OptiTrack NatNet client (natnet_client.h, README "OptiTrack NatNet"). Off unless
+  // `natnet_server` is set. Its sockets bind `bind_address`.
+
+  /// The NatNet server (Motive) to read labeled markers from: `HOST` or `HOST:PORT`, an IP
+  /// address and its command port (default 1510). Key `natnet_server`, flag
+  /// `--natnet-server`. Default: empty, no NatNet client.
+  std::string natnet_server;
+  /// The mapping file (server/natnet_mapping.h): stage markers to layout names, the
+  /// source's unit. Key `natnet_mapping`, flag `--natnet-mapping`. Required with
+  /// `natnet_server`.
+  std::filesystem::path natnet_mapping;
+  /// The multicast group the server streams to (Motive's default 239.255.42.99); empty
+  /// for unicast (frames sent to the client's command socket). Key
+  /// `natnet_multicast_group`, flag `--natnet-multicast-group`. Default: empty (unicast).
+  std::string natnet_multicast_group;
+  /// The data port multicast frames arrive on. Key `natnet_data_port`, flag
+  /// `--natnet-data-port`. Default 1511.
+  std::uint16_t natnet_data_port = 1511;
+  /// The source id of the NatNet stream (what rigs are bound to). Key `natnet_source_id`,
+  /// flag `--natnet-source-id`. Default 1000.
+  std::uint32_t natnet_source_id = 1000;
+  /// A server that sent no frame for this long is marked stale and connected again. Key
+  /// `natnet_stale_timeout_ms`, flag `--natnet-stale-timeout-ms`. Default 1000.
+  std::chrono::milliseconds natnet_stale_timeout{1000};
+
   /// The defaults above, with `worker_threads` resolved to the hardware's.
   static ServerOptions defaults();
 };

@@ -223,6 +223,7 @@ std::shared_ptr<const std::string> RigChannel::encode(const MarkerSample& sample
   header_.set_source_sequence(sample.sequence);
   header_.set_capture_time_ns(sample.capture_time_ns);
   *header_.mutable_timecode() = sample.timecode;
+  header_.set_source_time_s(sample.source_time_s);
   v1::Quaternion& rotation = *header_.mutable_head_pose()->mutable_rotation();
   rotation.set_w(output.head_pose.rotation[0]);
   rotation.set_x(output.head_pose.rotation[1]);

@@ -35,6 +35,7 @@ facerelay_add_test(spherical_parameterization_test core/spherical_parameterizati
 facerelay_add_test(spherical_barycentric_test core/spherical_barycentric_test.cpp)
 facerelay_add_test(transition_band_test core/transition_band_test.cpp)
 facerelay_add_test(wire_test proto/wire_test.cpp facerelay::proto)
+facerelay_add_test(natnet_packet_test proto/natnet_packet_test.cpp facerelay::proto)
 facerelay_add_test(wire_fuzz_regression_test proto/fuzz_regression_test.cpp facerelay::proto)
 facerelay_add_test(head_stabilization_test core/head_stabilization_test.cpp)
 facerelay_add_test(gap_fill_test core/gap_fill_test.cpp)
@@ -49,6 +50,7 @@ facerelay_add_test(server_control_access_test server/control_access_test.cpp fac
 facerelay_add_test(server_websocket_test server/websocket_test.cpp facerelay::server)
 facerelay_add_test(server_marker_forwarder_test server/marker_forwarder_test.cpp facerelay::server)
 facerelay_add_test(server_static_files_test server/static_files_test.cpp facerelay::server)
+facerelay_add_test(server_natnet_client_test server/natnet_client_test.cpp facerelay::server)
 # Node's own WebSocket client against facerelayd (an implementation this project did not
 # write); skipped (77) when this Node has no global WebSocket, absent without node.
 find_program(FACERELAY_NODE node)
