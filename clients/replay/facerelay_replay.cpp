@@ -9,6 +9,9 @@
 // Pacing: frame i of loop l is due at start + (l · period + t_i − t_first) / speed on the
 // monotonic clock, slept to with absolute deadlines, so lateness never accumulates.
 //
+// With --natnet the tool is an OptiTrack NatNet server instead (natnet_take_server.h):
+// the daemon's NatNet client (--natnet-server) connects to it and is served the take.
+//
 // Exit status: 0 on success, 1 when a file, the daemon or the network fails, 2 on a
 // usage error.
 
@@ -27,6 +30,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <random>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -36,6 +40,7 @@
 #include "clients/lib/client.h"
 #include "clients/lib/marker_source.h"
 #include "clients/lib/take_frames.h"
+#include "clients/replay/natnet_take_server.h"
 #include "core/c3d.h"
 #include "core/errors.h"
 #include "core/face_kit.h"
@@ -63,6 +68,7 @@ using Clock = std::chrono::steady_clock;
 
 constexpr const char* kUsage = R"(usage:
   facerelay-replay --take FILE.{c3d,trc,csv} (--udp HOST:PORT | --tcp HOST:PORT) [options]
+  facerelay-replay --take FILE.{c3d,trc,csv} --natnet HOST:PORT [options]
 
 streaming (defaults in brackets):
   --take FILE               C3D or TRC marker take, or Live Link Face CSV (through the kit)
@@ -78,6 +84,17 @@ streaming (defaults in brackets):
   --source-name S           the stream's name [the take's file name]
   --description-interval S  UDP: send the description again every S seconds [1]
   --quiet                   print the summary line only
+
+OptiTrack NatNet (the daemon connects to this tool with --natnet-server HOST:PORT):
+  --natnet HOST:PORT        serve the take as a NatNet server, unicast, on this command
+                            port (0: ephemeral; the port is printed); marker k of the take
+                            is labeled marker 1 << 16 | (k + 1) of marker set "face"
+  --natnet-version X.Y      NatNet version spoken: 3.0, 3.1, 4.0 or 4.1 [4.1]
+  --natnet-wait S           seconds to wait for the client's NAT_CONNECT [30]
+  --natnet-garbage N        also send N malformed datagrams spread over the stream (short,
+                            truncated, wrong count, unknown id, wrong version, random bytes,
+                            NaN copies of the last frame)
+  --natnet-seed N           seed of the malformed datagrams [1]
 
 Live Link Face CSV takes (as facerelay-kit synth makes markers of them):
   --kit DIR                 the ICT face kit [the shipped data/ict-facekit]
@@ -211,6 +228,127 @@ void await_description(client::Client& control, client::MarkerSource& source,
   }
 }
 
+wire::natnet::Version natnet_version(const std::string& text) {
+  for (const wire::natnet::Version v :
+       {wire::natnet::Version{3, 0, 0, 0}, {3, 1, 0, 0}, {4, 0, 0, 0}, {4, 1, 0, 0}}) {
+    if (text == std::to_string(v.major) + "." + std::to_string(v.minor)) return v;
+  }
+  throw UsageError("option --natnet-version takes 3.0, 3.1, 4.0 or 4.1, got '" + text + "'");
+}
+
+void install_stop_signals() {
+  struct sigaction action {};
+  action.sa_handler = on_signal;
+  sigemptyset(&action.sa_mask);
+  ::sigaction(SIGINT, &action, nullptr);
+  ::sigaction(SIGTERM, &action, nullptr);
+}
+
+/// What --natnet streams, and how.
+struct NatnetRun {
+  const Take& take;
+  replay::NatnetTakeServer& server;
+  client::Client* control;  ///< null without --control
+  const v1::StreamDescription& description;
+  std::uint32_t source_id;
+  std::size_t first, end;
+  std::uint64_t loops;
+  double speed;
+  bool is_paced, is_quiet;
+  std::optional<std::size_t> calibrate_frame;
+  double wait_s = 30.0;
+  std::uint64_t garbage = 0;
+  std::uint32_t seed = 1;
+};
+
+/// Serves the take to the daemon's NatNet client: waits for it, calibrates (the frame is
+/// sent in the take's marker order and unit, revision 1: the daemon's mapping must list
+/// the take's markers in that order and unit), then sends frames of data at the take's
+/// rate, answering the client's requests between frames.
+int stream_natnet(const NatnetRun& r) {
+  install_stop_signals();
+  replay::NatnetTakeServer& server = r.server;
+  const Clock::time_point wait_end = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                                        std::chrono::duration<double>(r.wait_s));
+  while (!g_stop && !server.has_client() && Clock::now() < wait_end) server.poll(100);
+  if (!server.has_client()) {
+    if (g_stop) return 0;
+    throw client::TimeoutError("no NatNet client connected within " + std::to_string(r.wait_s) +
+                               " s");
+  }
+  if (r.calibrate_frame) {
+    // The daemon describes the source once it has the model definitions it asks for.
+    const Clock::time_point deadline = Clock::now() + std::chrono::seconds(5);
+    for (bool is_listed = false; !is_listed;) {
+      server.poll(50);
+      for (const v1::SourceStats& s : r.control->stats().sources())
+        is_listed = is_listed || s.source_id() == r.source_id;
+      if (!is_listed && Clock::now() > deadline) {
+        throw client::TimeoutError("the daemon did not list NatNet source " +
+                                   std::to_string(r.source_id) + " within 5 s of connecting");
+      }
+    }
+    v1::MarkerFrame frame;
+    client::marker_frame(r.take, *r.calibrate_frame, r.description, 0, client::realtime_ns(),
+                         frame);
+    const v1::CalibrateActorResult c = r.control->calibrate(r.source_id, frame);
+    if (!r.is_quiet)
+      std::printf("facerelay-replay: calibrated source %u on frame %zu (%u valid markers)\n",
+                  r.source_id, *r.calibrate_frame, c.valid_marker_count());
+  }
+  const std::size_t count = r.end - r.first;
+  const double t_first = r.take.timestamps_s[r.first];
+  const double period = r.take.timestamps_s[r.end - 1] - t_first + 1.0 / r.take.rate_hz;
+  std::mt19937 random(r.seed);
+  std::uint64_t sent = 0, loops_done = 0;
+  double max_late_s = 0.0, sum_late_s = 0.0;
+  const Clock::time_point start = Clock::now();
+  while (!g_stop && (r.loops == 0 || loops_done < r.loops)) {
+    for (std::size_t f = r.first; f < r.end && !g_stop; ++f) {
+      const double t_s =
+          static_cast<double>(loops_done) * period + r.take.timestamps_s[f] - t_first;
+      if (r.is_paced) {
+        const Clock::time_point due = start + std::chrono::duration_cast<Clock::duration>(
+                                                  std::chrono::duration<double>(t_s / r.speed));
+        sleep_until(due);
+        if (g_stop) break;
+        const double late = std::chrono::duration<double>(Clock::now() - due).count();
+        max_late_s = std::max(max_late_s, late);
+        sum_late_s += late;
+      }
+      server.poll(0);
+      server.send_frame(f, static_cast<std::int32_t>(++sent), t_s);
+      // The malformed datagrams, spread evenly after the frames of the first loop.
+      const std::uint64_t i = f - r.first;
+      if (loops_done == 0) {
+        for (std::uint64_t g = i * r.garbage / count; g < (i + 1) * r.garbage / count; ++g)
+          server.send_garbage(random);
+      }
+    }
+    if (!g_stop) ++loops_done;
+  }
+  const double elapsed_s = std::chrono::duration<double>(Clock::now() - start).count();
+  const replay::NatnetTakeServerCounters& c = server.counters();
+  std::printf(
+      "facerelay-replay: sent %llu frames (%llu loop%s%s) in %.3f s: %.1f frames/s (take %g "
+      "Hz x %g)",
+      static_cast<unsigned long long>(c.frames), static_cast<unsigned long long>(loops_done),
+      loops_done == 1 ? "" : "s", g_stop ? ", interrupted" : "", elapsed_s,
+      elapsed_s > 0.0 && c.frames > 1 ? static_cast<double>(c.frames) / elapsed_s : 0.0,
+      r.take.rate_hz, r.is_paced ? r.speed : 0.0);
+  if (r.is_paced && c.frames > 0) {
+    std::printf(", lateness mean %.3f ms max %.3f ms",
+                1e3 * sum_late_s / static_cast<double>(c.frames), 1e3 * max_late_s);
+  }
+  std::printf(
+      ", natnet port %u: %llu connects, %llu model requests, %llu keep-alives, %llu "
+      "malformed datagrams\n",
+      server.port(), static_cast<unsigned long long>(c.connects),
+      static_cast<unsigned long long>(c.model_requests),
+      static_cast<unsigned long long>(c.keep_alives), static_cast<unsigned long long>(c.garbage));
+  return 0;
+}
+
 int run(const std::vector<std::string>& args) {
   const Options options = parse_options(
       args,
@@ -234,11 +372,19 @@ int run(const std::vector<std::string>& args) {
        "--seed",
        "--control",
        "--calibrate-frame",
-       "--control-token-file"},
+       "--control-token-file",
+       "--natnet",
+       "--natnet-version",
+       "--natnet-wait",
+       "--natnet-garbage",
+       "--natnet-seed"},
       {"--register"}, {"--as-fast-as-possible", "--loop", "--upload", "--bind", "--quiet"});
   if (!options.has("--take")) throw UsageError("--take is required");
-  if (options.has("--udp") == options.has("--tcp"))
-    throw UsageError("give exactly one of --udp HOST:PORT and --tcp HOST:PORT");
+  const bool is_natnet = options.has("--natnet");
+  if (static_cast<int>(options.has("--udp")) + static_cast<int>(options.has("--tcp")) +
+          static_cast<int>(is_natnet) !=
+      1)
+    throw UsageError("give exactly one of --udp HOST:PORT, --tcp HOST:PORT and --natnet HOST:PORT");
   if (options.has("--speed") && options.has("--as-fast-as-possible"))
     throw UsageError("--speed and --as-fast-as-possible exclude each other");
   if (options.has("--loop") && options.has("--loops"))
@@ -301,14 +447,28 @@ int run(const std::vector<std::string>& args) {
       client::stream_description(take, source_id, source_name);
 
   const bool is_udp = options.has("--udp");
-  const auto [host, port] =
-      host_port(is_udp ? "--udp" : "--tcp", options.value(is_udp ? "--udp" : "--tcp"));
+  const std::string transport = is_natnet ? "--natnet" : is_udp ? "--udp" : "--tcp";
+  const auto [host, port] = host_port(transport, options.value(transport));
   if (!is_quiet) {
     std::printf(
         "facerelay-replay: %s (%s): frames %zu..%zu of %zu at %g Hz, %zu markers, %s%s\n",
         take_path.string().c_str(), origin.c_str(), first, end - 1, take.frame_count(),
         take.rate_hz, take.marker_count(), units_name(take.units),
         load_s > 0.5 ? (", loaded in " + std::to_string(load_s).substr(0, 4) + " s").c_str() : "");
+  }
+
+  // The NatNet server first, so that the daemon's client is answered while rigs register.
+  std::unique_ptr<replay::NatnetTakeServer> natnet;
+  if (is_natnet) {
+    replay::NatnetTakeServerOptions n;
+    n.host = host;
+    n.port = port;
+    if (options.has("--natnet-version"))
+      n.version = natnet_version(options.value("--natnet-version"));
+    natnet = std::make_unique<replay::NatnetTakeServer>(take, n);
+    std::printf("facerelay-replay: natnet server on %s:%u (NatNet %u.%u), waiting for a client\n",
+                host.c_str(), natnet->port(), n.version.major, n.version.minor);
+    std::fflush(stdout);
   }
 
   // Control first: rigs, binding; the calibration waits for the stream's description.
@@ -321,8 +481,9 @@ int run(const std::vector<std::string>& args) {
     client::ConnectOptions c;
     if (options.has("--control")) {
       std::tie(c.host, c.port) = host_port("--control", options.value("--control"));
-    } else if (is_udp) {
-      throw UsageError("over --udp, --register and --calibrate-frame need --control HOST:PORT");
+    } else if (is_udp || is_natnet) {
+      throw UsageError("with " + transport +
+                       ", --register and --calibrate-frame need --control HOST:PORT");
     } else {
       c.host = host;
       c.port = port;
@@ -357,6 +518,18 @@ int run(const std::vector<std::string>& args) {
     }
   }
   if (wants_bind) control->bind_source(source_id, rig_ids);
+  if (natnet) {
+    NatnetRun r{take, *natnet, control.get(), description, source_id, first,
+                end,  loops,   speed,         is_paced,    is_quiet,  calibrate_frame};
+    if (options.has("--natnet-wait"))
+      r.wait_s = parse_seconds("--natnet-wait", options.value("--natnet-wait"));
+    if (options.has("--natnet-garbage"))
+      r.garbage = parse_count("--natnet-garbage", options.value("--natnet-garbage"));
+    if (options.has("--natnet-seed"))
+      r.seed =
+          static_cast<std::uint32_t>(parse_count("--natnet-seed", options.value("--natnet-seed")));
+    return stream_natnet(r);
+  }
 
   std::unique_ptr<client::MarkerSource> source;
   if (is_udp) {
