@@ -276,12 +276,19 @@ int stream_natnet(const NatnetRun& r) {
     throw client::TimeoutError("no NatNet client connected within " + std::to_string(r.wait_s) +
                                " s");
   }
+  // The client asks for the model definitions (or, mapping by ids only, sends keep-alives)
+  // once it has the server's description: frames before that would be refused.
+  const Clock::time_point defined_by = Clock::now() + std::chrono::seconds(3);
+  while (!g_stop && server.counters().model_requests + server.counters().keep_alives == 0 &&
+         Clock::now() < defined_by)
+    server.poll(20);
   if (r.calibrate_frame) {
     // The daemon describes the source once it has the model definitions it asks for.
     const Clock::time_point deadline = Clock::now() + std::chrono::seconds(5);
     for (bool is_listed = false; !is_listed;) {
       server.poll(50);
-      for (const v1::SourceStats& s : r.control->stats().sources())
+      const v1::GetStatsResult stats = r.control->stats();
+      for (const v1::SourceStats& s : stats.sources())
         is_listed = is_listed || s.source_id() == r.source_id;
       if (!is_listed && Clock::now() > deadline) {
         throw client::TimeoutError("the daemon did not list NatNet source " +
