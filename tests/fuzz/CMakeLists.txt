@@ -32,6 +32,7 @@ set(FACERELAY_FUZZ_TARGETS
   "ply=facerelay::core"
   "marker_layout=facerelay::core"
   "rig_file=facerelay::core"
+  "natnet_packet=facerelay::proto"
 )
 
 set(FACERELAY_FUZZ_CORPUS "${CMAKE_CURRENT_BINARY_DIR}/corpus")

@@ -32,6 +32,7 @@
 #include "proto/wire/framing.h"
 #include "proto/wire/length_unit.h"
 #include "proto/wire/marker_packing.h"
+#include "proto/wire/natnet_packet.h"
 #include "proto/wire/vertex_encoding.h"
 
 namespace facerelay {
@@ -308,6 +309,50 @@ void write_layout_and_rig_seeds(const fs::path& out) {
 }  // namespace
 }  // namespace facerelay
 
+namespace facerelay {
+namespace {
+
+// NatNet packets of the TRC take's first frames in each version (the first byte picks
+// it, fuzz_natnet_packet.cpp), its model definitions and a server description.
+void write_natnet_seeds(const fs::path& out) {
+  namespace natnet = wire::natnet;
+  const Take trc = first_frames(read_trc(kData / "takes/optical/animface_jaw.trc"), 2);
+  const natnet::Version versions[] = {{3, 0, 0, 0}, {3, 1, 0, 0}, {4, 0, 0, 0}, {4, 1, 0, 0}};
+  const double to_m = unit_scale(trc.units, Units::Metres);
+  for (std::size_t v = 0; v < 4; ++v) {
+    const std::string tag(1, static_cast<char>(v));
+    const std::string name = std::to_string(versions[v].major) + std::to_string(versions[v].minor);
+    for (std::size_t f = 0; f < trc.frame_count(); ++f) {
+      natnet::FrameOfData frame;
+      frame.frame_number = static_cast<std::int32_t>(f + 1);
+      frame.timestamp_s = trc.timestamps_s[f];
+      frame.marker_sets.push_back({"face", {}});
+      for (std::size_t m = 0; m < trc.marker_count(); ++m) {
+        natnet::LabeledMarker marker;
+        marker.id = natnet::labeled_marker_id(1, static_cast<std::uint16_t>(m + 1));
+        marker.x_m = static_cast<float>(trc.position(f, m).x() * to_m);
+        marker.y_m = static_cast<float>(trc.position(f, m).y() * to_m);
+        marker.z_m = static_cast<float>(trc.position(f, m).z() * to_m);
+        frame.labeled_markers.push_back(marker);
+        for (int a = 0; a < 3; ++a) frame.marker_sets[0].second.push_back((&marker.x_m)[a]);
+      }
+      write_seed(out / "natnet_packet", "frame_" + name + "_" + std::to_string(f),
+                 tag + natnet::encode_frame_of_data(frame, versions[v]));
+    }
+    natnet::ModelDefinitions definitions;
+    definitions.marker_sets.push_back({"face", trc.marker_names});
+    write_seed(out / "natnet_packet", "model_" + name,
+               tag + natnet::encode_model_definitions(definitions, versions[v]));
+    natnet::ServerInfo info;
+    info.application_name = "Motive";
+    info.natnet_version = versions[v];
+    write_seed(out / "natnet_packet", "server_" + name, tag + natnet::encode_server_info(info));
+  }
+}
+
+}  // namespace
+}  // namespace facerelay
+
 int main(int argc, char** argv) {
   if (argc != 2) {
     std::cerr << "usage: fuzz_seeds OUT_DIR\n";
@@ -318,6 +363,7 @@ int main(int argc, char** argv) {
     facerelay::write_take_seeds(out);
     facerelay::write_mesh_seeds(out);
     facerelay::write_layout_and_rig_seeds(out);
+    facerelay::write_natnet_seeds(out);
   } catch (const std::exception& e) {
     std::cerr << "fuzz_seeds: " << e.what() << "\n";
     return 1;
