@@ -10,3 +10,12 @@ target_compile_definitions(replay_integration_test PRIVATE
   FACERELAY_SUB_EXE="$<TARGET_FILE:facerelay-sub>")
 add_dependencies(replay_integration_test facerelayd facerelay-rig facerelay-kit facerelay-replay
   facerelay-sub)
+
+# OptiTrack NatNet end to end: facerelay-replay --natnet into facerelayd --natnet-server.
+facerelay_add_test(natnet_integration_test natnet_test.cpp facerelay::client nlohmann_json::nlohmann_json)
+target_compile_definitions(natnet_integration_test PRIVATE
+  FACERELAYD_EXE="$<TARGET_FILE:facerelayd>"
+  FACERELAY_RIG_EXE="$<TARGET_FILE:facerelay-rig>"
+  FACERELAY_REPLAY_EXE="$<TARGET_FILE:facerelay-replay>"
+  FACERELAY_SUB_EXE="$<TARGET_FILE:facerelay-sub>")
+add_dependencies(natnet_integration_test facerelayd facerelay-rig facerelay-replay facerelay-sub)
