@@ -60,6 +60,12 @@ void set_timecode(std::uint32_t timecode, std::uint32_t subframe, v1::Timecode& 
   out.set_subframe(subframe);
 }
 
+// True when every entry names its labeled marker by id: no model definitions needed.
+bool is_all_ids(const NatnetMapping& mapping) {
+  return std::all_of(mapping.markers.begin(), mapping.markers.end(),
+                     [](const NatnetMappingEntry& e) { return e.id.has_value(); });
+}
+
 }  // namespace
 
 NatnetClient::NatnetClient(asio::io_context& io, NatnetClientOptions options, Ingest& ingest,
@@ -79,6 +85,9 @@ NatnetClient::NatnetClient(asio::io_context& io, NatnetClientOptions options, In
   command_socket_.open(server_.protocol());
   command_socket_.bind(udp::endpoint(local, 0));
   command_port_ = command_socket_.local_endpoint().port();
+  // Room for bursts of frames (the kernel caps it at net.core.rmem_max); bounded either way.
+  error_code ignored;
+  command_socket_.set_option(asio::socket_base::receive_buffer_size(1 << 20), ignored);
   if (!options_.multicast_group.empty()) {
     const asio::ip::address group = asio::ip::make_address(options_.multicast_group);
     data_socket_.open(udp::v4());
@@ -90,15 +99,13 @@ NatnetClient::NatnetClient(asio::io_context& io, NatnetClientOptions options, In
       data_socket_.set_option(asio::ip::multicast::join_group(group));
     }
     data_port_ = data_socket_.local_endpoint().port();
+    data_socket_.set_option(asio::socket_base::receive_buffer_size(1 << 20), ignored);
   }
   index_of_id_.reserve(options_.mapping.markers.size());
   positions_.resize(3 * options_.mapping.markers.size());
   validity_.resize(options_.mapping.markers.size());
   // Entries by id need no model definitions: the source is described at once when all are.
-  const bool is_all_ids =
-      std::all_of(options_.mapping.markers.begin(), options_.mapping.markers.end(),
-                  [](const NatnetMappingEntry& e) { return e.id.has_value(); });
-  if (is_all_ids) {
+  if (is_all_ids(options_.mapping)) {
     for (std::size_t i = 0; i < options_.mapping.markers.size(); ++i)
       index_of_id_[*options_.mapping.markers[i].id] = i;
     has_definitions_ = true;
@@ -269,13 +276,10 @@ void NatnetClient::on_server_info(std::string_view payload) {
   }
   // Ask for the definitions now (and again on every resume: names may have changed; the
   // ones known serve until the answer, unless the version changed).
-  const bool is_all_ids =
-      std::all_of(options_.mapping.markers.begin(), options_.mapping.markers.end(),
-                  [](const NatnetMappingEntry& e) { return e.id.has_value(); });
-  if (!is_all_ids && is_new) has_definitions_ = false;
+  const bool is_by_id = is_all_ids(options_.mapping);
+  if (!is_by_id && is_new) has_definitions_ = false;
   last_command_ = Clock::now();
-  send_command(is_all_ids ? natnet::encode_keep_alive()
-                          : natnet::encode_request_model_definitions());
+  send_command(is_by_id ? natnet::encode_keep_alive() : natnet::encode_request_model_definitions());
 }
 
 void NatnetClient::on_model_definitions(std::string_view payload) {

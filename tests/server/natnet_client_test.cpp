@@ -345,6 +345,68 @@ TEST_F(NatnetClientTest, AServerThatStopsIsStaleAndComesBackWhenItResumes) {
       << after.text();
 }
 
+// A mapping of ids only needs no model definitions: the client never asks for them.
+TEST_F(NatnetClientTest, AMappingOfIdsOnlyNeedsNoModelDefinitions) {
+  start_client(1000ms, R"({"format": "facerelay-natnet-mapping", "unit": "mm",
+    "markers": [{"id": 131073, "layout": "prop"}, {"id": 65537, "layout": "chin"}]})");
+  ASSERT_TRUE(server_.await(natnet::MessageId::kConnect));
+  const natnet::Version v{3, 1, 0, 0};
+  server_.send(natnet::encode_server_info(server_info(v)));
+  ASSERT_TRUE(server_.await(natnet::MessageId::kKeepAlive));
+  server_.send(natnet::encode_frame_of_data(frame_of(5, 0.0f), v));
+  ASSERT_TRUE(eventually([&] { return sample_count() == 1; }));
+  const MarkerSample& s = *sample(0);
+  EXPECT_EQ(s.description->marker_names, (std::vector<std::string>{"prop", "chin"}));
+  EXPECT_FLOAT_EQ(s.positions[0], 400.0f);  // 0.40 m in mm
+  EXPECT_FLOAT_EQ(s.positions[3], 100.0f);
+  EXPECT_EQ(count(BadInput::kNatnetUndescribed), 0u);
+}
+
+// Multicast: frames sent to the group on the data port arrive; the handshake still goes
+// over the command port. Skipped where loopback cannot carry multicast.
+TEST_F(NatnetClientTest, MulticastFramesArriveOnTheDataPort) {
+  NatnetClientOptions o;
+  o.server_address = "127.0.0.1";
+  o.command_port = server_.port();
+  o.local_address = "127.0.0.1";
+  o.multicast_group = "239.255.42.99";
+  o.data_port = 0;
+  o.source_id = 77;
+  o.command_interval = 50ms;
+  o.mapping = read_natnet_mapping(write_file("mapping.json", kMapping));
+  try {
+    client_ = std::make_unique<NatnetClient>(io_, o, *ingest_, bad_input_);
+  } catch (const boost::system::system_error& e) {
+    GTEST_SKIP() << "no multicast on loopback here: " << e.what();
+  }
+  ASSERT_NE(client_->data_socket_port(), 0);
+  client_->start();
+  handshake();
+  // The frame goes to the group from another socket, out of the loopback interface.
+  const int fd = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+  in_addr loopback{};
+  loopback.s_addr = htonl(INADDR_LOOPBACK);
+  ::setsockopt(fd, IPPROTO_IP, IP_MULTICAST_IF, &loopback, sizeof loopback);
+  const unsigned char loop = 1;
+  ::setsockopt(fd, IPPROTO_IP, IP_MULTICAST_LOOP, &loop, sizeof loop);
+  sockaddr_in group{};
+  group.sin_family = AF_INET;
+  group.sin_port = htons(client_->data_socket_port());
+  ::inet_pton(AF_INET, "239.255.42.99", &group.sin_addr);
+  const std::string frame = natnet::encode_frame_of_data(frame_of(21, 0.0f), {4, 1, 0, 0});
+  const bool arrived = eventually(
+      [&] {
+        ::sendto(fd, frame.data(), frame.size(), 0, reinterpret_cast<sockaddr*>(&group),
+                 sizeof group);
+        return sample_count() > 0;
+      },
+      2s);
+  ::close(fd);
+  if (!arrived) GTEST_SKIP() << "this host's loopback does not deliver multicast";
+  EXPECT_EQ(sample(0)->sequence, 21u);
+  EXPECT_EQ(count(BadInput::kNatnetForeignSender), 0u);
+}
+
 TEST(NatnetMapping, ReadsTheFileAndResolvesStageNames) {
   const NatnetMapping m = read_natnet_mapping(write_file("ok.json", kMapping));
   EXPECT_EQ(m.source_name, "stage");
