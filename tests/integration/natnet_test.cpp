@@ -205,7 +205,8 @@ class NatnetReplayTest : public ::testing::Test {
 
   /// One run: replay over NatNet (with `garbage` malformed datagrams), two facerelay-sub
   /// and an in-process subscriber; checks every frame against the offline path.
-  void run_natnet(const std::string& tag, std::uint64_t garbage) {
+  void run_natnet(const std::string& tag, std::uint64_t garbage,
+                  const std::string& version = "4.1") {
     const std::uint16_t natnet_port = free_udp_port();
     start_daemon(natnet_port, "daemon_" + tag);
     std::vector<Child*> subs;
@@ -253,7 +254,9 @@ class NatnetReplayTest : public ::testing::Test {
                                      "--speed",
                                      "0.5",
                                      "--natnet-garbage",
-                                     std::to_string(garbage)};
+                                     std::to_string(garbage),
+                                     "--natnet-version",
+                                     version};
     for (const auto& [name, rig_file] : rigs_)
       argv.insert(argv.end(), {"--register", name + "=" + rig_file.string()});
     Child& replay = spawn(argv, tag + "_replay");
@@ -347,6 +350,9 @@ std::string NatnetReplayTest::setup_error_;
 TEST_F(NatnetReplayTest, EveryFrameReachesTwoRigsAndEqualsTheOfflinePath) {
   run_natnet("clean", 0);
 }
+
+// NatNet 3.0 (no block sizes, no assets, no precision timestamp) end to end.
+TEST_F(NatnetReplayTest, ANatNet30StreamEqualsTheOfflinePathToo) { run_natnet("v30", 0, "3.0"); }
 
 TEST_F(NatnetReplayTest, AMalformedBurstBesideTheStreamIsCountedAndLosesNoFrame) {
   run_natnet("burst", kGarbage);
