@@ -313,10 +313,15 @@ void NatnetClient::on_model_definitions(std::string_view payload) {
   index_of_id_ = std::move(index_of_id);
   has_definitions_ = true;
   if (is_changed) {
-    spdlog::info("natnet: {}: {} marker set(s); {} of the mapping's {} markers resolved", label_,
-                 definitions.marker_sets.size(), index_of_id_.size(),
+    std::string sets;
+    for (const auto& set : definitions.marker_sets)
+      sets += (sets.empty() ? "" : ", ") + set.name + " (" +
+              std::to_string(set.marker_names.size()) + ")";
+    spdlog::info("natnet: {}: marker sets {}; {} of the mapping's {} markers resolved", label_,
+                 sets.empty() ? std::string("none") : sets, index_of_id_.size(),
                  options_.mapping.markers.size());
     publish_description();
+    has_logged_unmapped_ = false;
   }
 }
 
@@ -347,8 +352,13 @@ void NatnetClient::on_frame(std::string_view payload, std::uint64_t arrival_ns) 
   std::fill(validity_.begin(), validity_.end(), std::uint8_t{0});
   std::fill(positions_.begin(), positions_.end(), 0.0f);
   std::size_t non_finite = 0;
+  std::string unmapped;  // the first frame's labeled ids the mapping does not use, logged once
   for (const natnet::LabeledMarker& m : frame_.labeled_markers) {
     const auto found = index_of_id_.find(m.id);
+    if (found == index_of_id_.end() && !has_logged_unmapped_ && unmapped.size() < 400) {
+      unmapped += (unmapped.empty() ? "" : " ") + std::to_string(m.id) + " (" +
+                  std::to_string(m.model_id()) + ":" + std::to_string(m.marker_id()) + ")";
+    }
     if (found == index_of_id_.end() || m.is_occluded()) continue;
     if (!(std::isfinite(m.x_m) && std::isfinite(m.y_m) && std::isfinite(m.z_m))) {
       ++non_finite;  // pack_markers would send it as invalid unseen: counted here
@@ -375,6 +385,13 @@ void NatnetClient::on_frame(std::string_view payload, std::uint64_t arrival_ns) 
                           " labeled marker(s) with NaN or infinite coordinates");
   }
 
+  if (!has_logged_unmapped_) {
+    has_logged_unmapped_ = true;
+    if (!unmapped.empty()) {
+      spdlog::info("natnet: {}: labeled markers the mapping does not use (id (model:member)): {}",
+                   label_, unmapped);
+    }
+  }
   last_frame_ = Clock::now();
   if (!is_up_) {
     is_up_ = true;

@@ -131,6 +131,7 @@ class NatnetClient {
   boost::asio::ip::udp::endpoint data_sender_;
   std::optional<wire::natnet::Version> version_;
   bool has_definitions_ = false;
+  bool has_logged_unmapped_ = false;  // the unmapped labeled ids of a frame, once per definitions
   std::uint32_t revision_ = 0;
   std::unordered_map<std::int32_t, std::size_t> index_of_id_;  // labeled id -> marker
   wire::natnet::FrameOfData frame_;                            // decoded into, reused
