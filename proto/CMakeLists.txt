@@ -16,6 +16,7 @@ add_library(facerelay_proto
   wire/length_unit.cpp
   wire/rig_mesh_encoding.cpp
   wire/live_link_face_packet.cpp
+  wire/natnet_packet.cpp
 )
 add_library(facerelay::proto ALIAS facerelay_proto)
 

@@ -82,6 +82,20 @@ std::string_view bad_input_name(BadInput reason) {
       return "live_link_face_non_finite";
     case BadInput::kLiveLinkFaceDeviceLimit:
       return "live_link_face_device_limit";
+    case BadInput::kNatnetShort:
+      return "natnet_short";
+    case BadInput::kNatnetTruncated:
+      return "natnet_truncated";
+    case BadInput::kNatnetWrongVersion:
+      return "natnet_wrong_version";
+    case BadInput::kNatnetWrongCount:
+      return "natnet_wrong_count";
+    case BadInput::kNatnetUnknownMessage:
+      return "natnet_unknown_message";
+    case BadInput::kNatnetForeignSender:
+      return "natnet_foreign_sender";
+    case BadInput::kNatnetUndescribed:
+      return "natnet_undescribed";
     case BadInput::kCount:
       break;
   }

@@ -59,6 +59,7 @@
 #include "server/ingest.h"
 #include "server/live_link_face_listener.h"
 #include "server/marker_forwarder.h"
+#include "server/natnet_client.h"
 #include "server/options.h"
 #include "server/registry_writer.h"
 #include "server/remap_stage.h"
@@ -119,6 +120,9 @@ class Server {
   std::size_t websocket_count() const;
   /// (subscriber, source) pairs of marker forwarding now.
   std::size_t marker_subscription_count() const { return markers_.subscription_count(); }
+
+  /// The NatNet client (`natnet_server` set), or null.
+  const NatnetClient* natnet() const { return natnet_.get(); }
 
   /// How many inputs were dropped for `reason` since the start.
   std::uint64_t bad_input_count(BadInput reason) const { return bad_input_.count(reason); }
@@ -187,6 +191,7 @@ class Server {
   std::uint16_t metrics_port_ = 0;
   std::unique_ptr<HttpEndpoint> http_;
   std::unique_ptr<LiveLinkFaceListener> live_link_face_;  // null unless live_link_face_port
+  std::unique_ptr<NatnetClient> natnet_;                  // with natnet_server; feeds ingest_
   bool is_stopping_ = false;                              // on strand_
 
   mutable std::mutex sessions_mutex_;

@@ -166,6 +166,27 @@ const std::vector<Field>& fields() {
          o.live_link_face_timeout =
              std::chrono::milliseconds(parse_unsigned(v, 10, 86400000, where));
        }},
+      // OptiTrack NatNet client.
+      {"natnet_server", "NatNet server (Motive) HOST[:PORT] to read markers from (empty: none)",
+       [](const std::string& v, const std::string&, ServerOptions& o) { o.natnet_server = v; }},
+      {"natnet_mapping", "NatNet mapping file: stage markers to layout names, unit",
+       [](const std::string& v, const std::string&, ServerOptions& o) { o.natnet_mapping = v; }},
+      {"natnet_multicast_group", "NatNet multicast group, e.g. 239.255.42.99 (empty: unicast)",
+       [](const std::string& v, const std::string&, ServerOptions& o) {
+         o.natnet_multicast_group = v;
+       }},
+      {"natnet_data_port", "NatNet multicast data port (1511)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.natnet_data_port = parse_port(v, where);
+       }},
+      {"natnet_source_id", "source id of the NatNet stream (2000)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.natnet_source_id = static_cast<std::uint32_t>(parse_unsigned(v, 1, 0xffffffffu, where));
+       }},
+      {"natnet_stale_timeout_ms", "ms without a NatNet frame before the server is stale (1000)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.natnet_stale_timeout = std::chrono::milliseconds(parse_unsigned(v, 10, 86400000, where));
+       }},
       {"log_level", "trace, debug, info, warning, error, critical or off (default info)",
        [](const std::string& v, const std::string& where, ServerOptions& o) {
          static const char* const levels[] = {"trace", "debug",    "info", "warning",
@@ -262,6 +283,16 @@ void check_options(const ServerOptions& options) {
     throw OptionsError(
         "live_link_face_port (--live-link-face-port) needs face_kit_directory "
         "(--face-kit-directory DIR, the ICT face kit: the curves drive its model)");
+  }
+  const std::uint64_t first_device = options.live_link_face_source_id;
+  const std::uint64_t past_devices = first_device + options.live_link_face_max_devices;
+  if (options.live_link_face_port && !options.natnet_server.empty() &&
+      options.natnet_source_id >= first_device && options.natnet_source_id < past_devices) {
+    throw OptionsError("natnet_source_id " + std::to_string(options.natnet_source_id) +
+                       " is among the Live Link Face devices' source ids " +
+                       std::to_string(first_device) + ".." + std::to_string(past_devices - 1) +
+                       " (--live-link-face-source-id, --live-link-face-max-devices): choose "
+                       "another --natnet-source-id");
   }
 }
 

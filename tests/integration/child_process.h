@@ -1,7 +1,7 @@
 #pragma once
 // Child processes for the integration tests: spawned with stdout and stderr in files,
-// waited for with a bound, killed when destroyed; and a bounded wait for a condition.
-// (The same helpers as replay_test.cpp's, shared from here by live_link_face_test.cpp.)
+// killed when destroyed, waited for with bounds (the same helpers replay_test.cpp holds),
+// shared by live_link_face_test.cpp and natnet_test.cpp.
 
 #include <fcntl.h>
 #include <gtest/gtest.h>
@@ -27,7 +27,6 @@ extern char** environ;
 namespace facerelay::test {
 
 namespace fs = std::filesystem;
-using namespace std::chrono_literals;
 using Clock = std::chrono::steady_clock;
 
 inline std::string slurp(const fs::path& path) {
@@ -72,7 +71,7 @@ class Child {
         break;
       }
       if (Clock::now() >= deadline) break;
-      std::this_thread::sleep_for(5ms);
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
     return status_;
   }
@@ -100,8 +99,8 @@ class Child {
       output_ = slurp(out_);
       std::smatch match;
       if (std::regex_search(output_, match, pattern)) return match;
-      if (Clock::now() >= deadline || wait_for(0ms)) return std::nullopt;
-      std::this_thread::sleep_for(10ms);
+      if (Clock::now() >= deadline || wait_for(std::chrono::milliseconds(0))) return std::nullopt;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
   }
 
@@ -120,7 +119,8 @@ class Child {
 
 /// Runs a tool to completion (bounded); returns its exit status, -1 on timeout.
 inline int run_tool(const std::vector<std::string>& argv, const fs::path& dir,
-                    const std::string& name, std::chrono::milliseconds timeout = 60s) {
+                    const std::string& name,
+                    std::chrono::milliseconds timeout = std::chrono::seconds(60)) {
   Child child(argv, dir / (name + ".out"), dir / (name + ".err"));
   const std::optional<int> status = child.wait_for(timeout);
   if (!status || *status != 0) std::cerr << child.describe() << "\n";
@@ -128,11 +128,11 @@ inline int run_tool(const std::vector<std::string>& argv, const fs::path& dir,
 }
 
 template <class Condition>
-bool eventually(Condition condition, std::chrono::milliseconds timeout = 5s) {
+bool eventually(Condition condition, std::chrono::milliseconds timeout = std::chrono::seconds(5)) {
   const Clock::time_point deadline = Clock::now() + timeout;
   while (Clock::now() < deadline) {
     if (condition()) return true;
-    std::this_thread::sleep_for(10ms);
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
   return condition();
 }

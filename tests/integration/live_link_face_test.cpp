@@ -40,6 +40,8 @@
 namespace facerelay::test {
 namespace {
 
+using namespace std::chrono_literals;
+
 // Three seconds of alex_rom_3 (30 Hz, no lost rows): a neutral face, then the jaw opens
 // wide (the viewer test's stretch).
 constexpr std::size_t kSliceFirst = 1600;

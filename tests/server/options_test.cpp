@@ -110,6 +110,23 @@ TEST(ServerOptions, UnknownKeysFlagsAndBadValuesAreClearErrors) {
   std::filesystem::remove(no_equals);
 }
 
+TEST(ServerOptions, CaptureSourceIdsMayNotOverlap) {
+  // Live Link Face devices take 1000..1007 by default, NatNet 2000: apart.
+  const std::vector<std::string> both = {
+      "--live-link-face-port", "0", "--face-kit-directory", "kit", "--natnet-server", "127.0.0.1"};
+  EXPECT_NO_THROW(parse_command_line(both));
+  std::vector<std::string> clash = both;
+  clash.insert(clash.end(), {"--natnet-source-id", "1007"});
+  try {
+    parse_command_line(clash);
+    ADD_FAILURE() << "a NatNet source id among the Live Link Face devices' was accepted";
+  } catch (const facerelay::server::OptionsError& e) {
+    EXPECT_NE(std::string(e.what()).find("1000..1007"), std::string::npos) << e.what();
+  }
+  clash.insert(clash.end(), {"--live-link-face-max-devices", "7"});
+  EXPECT_NO_THROW(parse_command_line(clash));
+}
+
 TEST(ServerOptions, HelpIsReported) { EXPECT_TRUE(parse_command_line({"--help"}).wants_help); }
 
 TEST(RateLimiter, BurstThenOnePerInterval) {
