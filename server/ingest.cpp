@@ -160,6 +160,7 @@ void Ingest::description(const v1::StreamDescription& description) {
   published->marker_names.assign(description.marker_names().begin(),
                                  description.marker_names().end());
   published->units = wire::units_of(description.unit());
+  published->frame_rate_hz = description.frame_rate_hz();
   std::lock_guard lock(mutex_);
   const auto [found, is_new] = sources_.try_emplace(description.source_id());
   Source& source = found->second;

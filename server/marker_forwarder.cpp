@@ -30,6 +30,7 @@ v1::StreamDescription stream_description(const Description& description) {
   for (const std::string& name : description.marker_names) result.add_marker_names(name);
   result.set_unit(description.units ? wire::length_unit(*description.units)
                                     : v1::LENGTH_UNIT_UNSPECIFIED);
+  result.set_frame_rate_hz(description.frame_rate_hz);
   return result;
 }
 

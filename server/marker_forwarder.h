@@ -37,8 +37,7 @@ class MarkerSubscriber {
                                std::shared_ptr<const std::string> frame) = 0;
 };
 
-/// The `StreamDescription` an accepted description came from (frame_rate_hz, which
-/// ingest does not keep, is 0).
+/// The `StreamDescription` an accepted description came from.
 v1::StreamDescription stream_description(const Description& description);
 
 /// The `MarkerFrame` of an accepted sample: its description's revision, sequence, times,

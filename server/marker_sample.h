@@ -23,6 +23,7 @@ struct Description {
   /// The unit of the frames' positions; empty for LENGTH_UNIT_UNSPECIFIED (or an unknown
   /// value), whose frames are refused (BadInput::kUnspecifiedUnit).
   std::optional<Units> units;
+  double frame_rate_hz = 0.0;  ///< nominal, as the source stated it (0: not stated)
 };
 
 /// One checked frame of a source, in the source's marker order and unit.

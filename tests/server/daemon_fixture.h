@@ -270,6 +270,7 @@ inline v1::StreamDescription description(std::uint32_t revision = 1) {
   d.set_source_name("test-source");
   for (const std::string& name : kSourceMarkers) d.add_marker_names(name);
   d.set_unit(v1::LENGTH_UNIT_CENTIMETER);
+  d.set_frame_rate_hz(120.0);
   return d;
 }
 

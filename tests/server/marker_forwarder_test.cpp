@@ -67,6 +67,7 @@ std::shared_ptr<const Description> description_of(std::uint32_t source, std::uin
   d->source_name = "source " + std::to_string(source);
   d->marker_names = {"m0", "m1"};
   d->units = facerelay::Units::Millimetres;
+  d->frame_rate_hz = 120.0;
   return d;
 }
 
@@ -98,6 +99,7 @@ TEST(MarkerForwarder, DescriptionFirstThenFramesEncodedOnceForEverySubscriber) {
   EXPECT_EQ(described.stream_description().revision(), 1u);
   EXPECT_EQ(described.stream_description().marker_names_size(), 2);
   EXPECT_EQ(described.stream_description().unit(), v1::LENGTH_UNIT_MILLIMETER);
+  EXPECT_EQ(described.stream_description().frame_rate_hz(), 120.0);
   const v1::Envelope framed = parsed(*a->deliveries[1].frame);
   ASSERT_TRUE(framed.has_marker_frame());
   EXPECT_EQ(framed.marker_frame().sequence(), 11u);
@@ -175,6 +177,7 @@ TEST_F(MarkerForwardingTest, DescriptionThenAcceptedFramesInOrderOverWebSocketAn
     EXPECT_EQ(first->stream_description().marker_names_size(),
               static_cast<int>(kSourceMarkers.size()));
     EXPECT_EQ(first->stream_description().unit(), v1::LENGTH_UNIT_CENTIMETER);
+    EXPECT_EQ(first->stream_description().frame_rate_hz(), 120.0) << "transport " << transport;
     for (std::size_t i = 0; i < sent.size(); ++i) {
       if (sent[i].description_revision() == 2) {
         const std::optional<v1::Envelope> changed = next();
