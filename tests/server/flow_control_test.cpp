@@ -106,6 +106,9 @@ class FlowControlTest : public facerelay::test::DaemonFixture {
   }
 };
 
+// Frames are paced by what arrives where the count must be exact: a frame that comes
+// while the daemon still finishes an earlier write waits, and a newer one may supersede it
+// (at most N are outstanding; fewer may be, which is not what is tested here).
 TEST_F(FlowControlTest, AtMostNFramesOutstandingAndTheNewestWaits) {
   TcpClient control(io_, server_->tcp_port());
   ASSERT_TRUE(control.hello("control"));
@@ -113,7 +116,6 @@ TEST_F(FlowControlTest, AtMostNFramesOutstandingAndTheNewestWaits) {
   // Frame 2 applied: the calibration frame is behind us (a late one would be applied after
   // the subscription and use a credit the test does not see).
   frame_two_applied(rig_id);
-  const std::uint64_t applied_before = frames_applied(rig_id);
 
   TcpClient viewer(io_, server_->tcp_port());
   ASSERT_TRUE(viewer.hello("slow-viewer"));
@@ -122,26 +124,28 @@ TEST_F(FlowControlTest, AtMostNFramesOutstandingAndTheNewestWaits) {
   EXPECT_NE(subscribed.message().find("at most 2 frame(s) in flight"), std::string::npos)
       << subscribed.message();
 
-  // 20 frames, none acknowledged.
-  constexpr std::uint64_t kFirst = 3, kLast = 22;
-  for (std::uint64_t s = kFirst; s <= kLast; ++s) send_udp(frame(s, s));
-  ASSERT_TRUE(eventually([&] { return frames_applied(rig_id) >= applied_before + 20; }));
+  // Two frames, one after the other: both come, and use the two credits.
+  const auto send_and_receive = [&](std::uint64_t s) {
+    send_udp(frame(s, s));
+    const std::optional<v1::VertexFrame> f = next_frame(viewer);
+    ASSERT_TRUE(f) << "source frame " << s << " did not come";
+    EXPECT_EQ(f->source_sequence(), s);
+  };
+  send_and_receive(3);
+  send_and_receive(4);
 
-  std::vector<v1::VertexFrame> received;
-  for (int i = 0; i < 2; ++i) {
-    std::optional<v1::VertexFrame> f = next_frame(viewer);
-    ASSERT_TRUE(f) << "frame " << i << " of the 2 allowed in flight did not come; "
-                   << server_->stats().DebugString();
-    received.push_back(*f);
-  }
-  EXPECT_LT(received[0].source_sequence(), received[1].source_sequence());
+  // 18 more, none acknowledged: none comes, the newest waits, the others were superseded.
+  constexpr std::uint64_t kLast = 22;
+  const std::uint64_t applied = frames_applied(rig_id);
+  for (std::uint64_t s = 5; s <= kLast; ++s) send_udp(frame(s, s));
+  ASSERT_TRUE(eventually([&] { return frames_applied(rig_id) >= applied + 18; }));
   EXPECT_FALSE(next_frame(viewer, std::chrono::milliseconds(300)))
       << "a third frame came before any FrameAck";
   // (A frame counts as sent when its write completes, which may come after the read.)
   EXPECT_TRUE(eventually([&] { return subscriber("slow-viewer").frames_sent() == 2; }));
-  const v1::SubscriberStats waiting = subscriber("slow-viewer");
-  EXPECT_GE(waiting.frames_superseded(), 1u);
-  EXPECT_EQ(waiting.frames_dropped(), 0u) << "superseded frames are not drops";
+  EXPECT_TRUE(eventually([&] { return subscriber("slow-viewer").frames_superseded() == 17; }))
+      << server_->stats().DebugString();
+  EXPECT_EQ(subscriber("slow-viewer").frames_dropped(), 0u) << "superseded frames are not drops";
 
   // One acknowledged: the frame that waited comes, and it is the newest.
   v1::Envelope ack;
@@ -153,8 +157,8 @@ TEST_F(FlowControlTest, AtMostNFramesOutstandingAndTheNewestWaits) {
   EXPECT_EQ(newest->source_sequence(), kLast);
   EXPECT_FALSE(next_frame(viewer, std::chrono::milliseconds(300)));
 
-  // An acknowledgement of 1000 frames buys no more than the limit: after it, 3 new
-  // frames bring 2 at once and the third waits.
+  // An acknowledgement of 1000 frames buys no more than the limit: after it, two frames
+  // come and the third waits.
   ack.mutable_frame_ack()->set_frame_count(1000);
   viewer.send(ack);
   // The connection reads in order: once a later request is answered, the ack was handled
@@ -162,10 +166,10 @@ TEST_F(FlowControlTest, AtMostNFramesOutstandingAndTheNewestWaits) {
   v1::Request list;
   list.mutable_list_rigs();
   ASSERT_EQ(viewer.request(list).status(), v1::STATUS_CODE_OK);
-  for (std::uint64_t s = kLast + 1; s <= kLast + 3; ++s) send_udp(frame(s, s));
-  ASSERT_TRUE(eventually([&] { return frames_applied(rig_id) >= applied_before + 23; }));
-  ASSERT_TRUE(next_frame(viewer));
-  ASSERT_TRUE(next_frame(viewer));
+  send_and_receive(kLast + 1);
+  send_and_receive(kLast + 2);
+  send_udp(frame(kLast + 3, kLast + 3));
+  ASSERT_TRUE(eventually([&] { return frames_applied(rig_id) >= applied + 21; }));
   EXPECT_FALSE(next_frame(viewer, std::chrono::milliseconds(300)));
   EXPECT_TRUE(eventually([&] { return subscriber("slow-viewer").frames_sent() == 5; }));
 }
@@ -182,8 +186,14 @@ TEST_F(FlowControlTest, ASubscriberWithoutFlowControlBesideItGetsEveryFrame) {
   ASSERT_TRUE(renderer.hello("renderer"));
   ASSERT_EQ(renderer.request(subscribe_request(rig_id)).status(), v1::STATUS_CODE_OK);
 
-  // Paced so that the rig applies every frame (its mailbox drops nothing).
-  for (std::uint64_t s = 3; s <= 12; ++s) {
+  // Frame 3 reaches the viewer (its one credit); 4 to 12 follow, paced so that the rig
+  // applies every one (its mailbox drops nothing): the renderer gets them all, the viewer
+  // none (4 waits, 5 to 12 each supersede the one waiting).
+  send_udp(frame(3, 3));
+  const std::optional<v1::VertexFrame> first = next_frame(viewer);
+  ASSERT_TRUE(first);
+  EXPECT_EQ(first->source_sequence(), 3u);
+  for (std::uint64_t s = 4; s <= 12; ++s) {
     const std::uint64_t applied = frames_applied(rig_id);
     send_udp(frame(s, s));
     ASSERT_TRUE(eventually([&] { return frames_applied(rig_id) > applied; }));
@@ -193,11 +203,9 @@ TEST_F(FlowControlTest, ASubscriberWithoutFlowControlBesideItGetsEveryFrame) {
     ASSERT_TRUE(f) << "the renderer lost source frame " << s;
     EXPECT_EQ(f->source_sequence(), s);
   }
-  ASSERT_TRUE(next_frame(viewer));
   EXPECT_FALSE(next_frame(viewer, std::chrono::milliseconds(300)));
   EXPECT_EQ(subscriber("renderer").frames_superseded(), 0u);
-  // Frame 3 went at once; 4 waited, and 5 to 12 each superseded the one waiting.
-  EXPECT_EQ(subscriber("slow-viewer").frames_superseded(), 8u);
+  EXPECT_TRUE(eventually([&] { return subscriber("slow-viewer").frames_superseded() == 8; }));
 }
 
 TEST_F(FlowControlTest, StrayAcknowledgementsAndTooManyInFlightAreRefused) {
