@@ -4,7 +4,7 @@
 # asan: AddressSanitizer + UndefinedBehaviorSanitizer, build-asan/, the whole CTest suite
 #       (unit, daemon, client, integration and fuzz-replay tests).
 # tsan: ThreadSanitizer, build-tsan/, the daemon's tests (the server_* executables, picked
-#       by their CTest labels).
+#       by their CTest labels; all but server_rig_mesh_test).
 # Installs clang and the project's packages when missing (setup.sh --packages-only).
 # Both use clang at -O1 with line tables; a sanitizer report fails its test (exit code),
 # and an undefined behaviour stops the test like a crash (-fno-sanitize-recover).
@@ -39,9 +39,13 @@ if [ "$mode" = asan ] || [ "$mode" = all ]; then
 fi
 if [ "$mode" = tsan ] || [ "$mode" = all ]; then
   configure build-tsan "$common -fsanitize=thread"
+  # Every daemon test but server_rig_mesh_test (it needs the client library and
+  # facerelay-sub built too); the threaded ones are daemon, hardening, control_access,
+  # rig_channel, websocket and marker_forwarder.
   server_tests=(server_options_test server_daemon_test server_hardening_test
                 server_control_access_test server_core_remap_stage_test
-                server_registry_store_test)
+                server_registry_store_test server_rig_channel_test server_websocket_test
+                server_marker_forwarder_test server_static_files_test)
   cmake --build build-tsan -j "$jobs" --target "${server_tests[@]}"
   echo "sanitize: tsan, the daemon's tests"
   label_regex="^($(IFS='|'; echo "${server_tests[*]}"))\$"
