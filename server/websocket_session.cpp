@@ -72,11 +72,17 @@ void WebSocketSession::begin() {
 }
 
 void WebSocketSession::do_read() {
+  is_read_pending_ = true;
   ws_.async_read_some(message_, kReadChunk,
                       [self = self()](error_code ec, std::size_t n) { self->on_read(ec, n); });
 }
 
 void WebSocketSession::on_read(error_code ec, std::size_t n) {
+  is_read_pending_ = false;
+  if (is_stopped()) {  // closed while this read ran: its buffer can go now
+    message_ = beast::flat_buffer();
+    return;
+  }
   if (ec == websocket::error::message_too_big) {
     return refuse(BadInput::kMessageTooLarge, "websocket " + peer() + ": a message over " +
                                                   std::to_string(ws_.read_message_max()) +
@@ -141,10 +147,16 @@ void WebSocketSession::write_next() {
 }
 
 void WebSocketSession::close_transport() {
-  message_ = beast::flat_buffer();  // frees a partial message's bytes at once
   error_code ignored;
   beast::get_lowest_layer(ws_).socket().shutdown(tcp::socket::shutdown_both, ignored);
   beast::get_lowest_layer(ws_).close();
+  // A partial message's bytes are freed at once unless a read is still running (closing
+  // on the tick's timeout, or on stop): Beast's read operation keeps the buffers it took
+  // from message_ and copies a frame's bytes into them when it resumes, which it may do
+  // even after the close (bytes it had already received), so freeing message_ under it
+  // wrote into freed memory (ThreadSanitizer saw the SEGV). That read ends soon, aborted,
+  // and on_read frees message_ then; meanwhile the buffer budget no longer counts it.
+  if (!is_read_pending_) message_ = beast::flat_buffer();
 }
 
 }  // namespace facerelay::server

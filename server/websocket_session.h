@@ -39,7 +39,8 @@ class WebSocketSession final : public Session {
   void begin() override;
   void write(const std::vector<std::shared_ptr<const std::string>>& messages) override;
   void close_transport() override;
-  std::size_t partial_message_bytes() const override { return message_.size(); }
+  /// 0 once closed: a message_ that a pending read still writes into is freed later.
+  std::size_t partial_message_bytes() const override { return is_stopped() ? 0 : message_.size(); }
   boost::asio::ip::tcp::endpoint remote_endpoint(boost::system::error_code& ec) const override;
   const char* kind() const override { return "websocket"; }
 
@@ -56,6 +57,7 @@ class WebSocketSession final : public Session {
 
   // Only on the strand.
   boost::beast::flat_buffer message_;  // the message being read
+  bool is_read_pending_ = false;       // an async_read_some into message_ is running
   bool is_message_checked_ = false;    // its size was allowed (an upload) or refused
   const std::vector<std::shared_ptr<const std::string>>* writing_ = nullptr;
   std::size_t next_write_ = 0;

@@ -74,6 +74,8 @@ class TcpClient {
     wire::append_delimited(envelope, bytes);
     asio::write(socket_, asio::buffer(bytes));
   }
+  /// Sends bytes as they are (delimited envelopes written by hand, or garbage).
+  void send_bytes(const std::string& bytes) { asio::write(socket_, asio::buffer(bytes)); }
 
   /// The next envelope's serialized bytes, or nothing within `timeout`.
   std::optional<std::string> receive_bytes(std::chrono::milliseconds timeout = kTimeout) {
@@ -154,6 +156,13 @@ class WsClient {
   void send_binary(const std::string& bytes) {
     ws_.binary(true);
     ws_.write(asio::buffer(bytes), ec_);
+  }
+  /// Sends `bytes` as one more frame of a binary message left unfinished; false once
+  /// the connection is gone.
+  bool send_part(const std::string& bytes) {
+    ws_.binary(true);
+    ws_.write_some(false, asio::buffer(bytes), ec_);
+    return !ec_;
   }
   void send_text(const std::string& text) {
     ws_.text(true);

@@ -2,9 +2,12 @@
 // same protocol as TCP, its bad input counted and dropped without touching the good
 // subscribers, the Origin rule, the cap of its own.
 
+#include <chrono>
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -171,6 +174,51 @@ TEST_F(WebSocketTest, BadInputIsCountedAndDroppedWhileGoodSubscribersKeepEveryFr
       EXPECT_EQ(s.frames_dropped(), 0u) << s.client_name();
     }
   }
+}
+
+// A message still arriving when message_timeout closes its connection. The daemon's read
+// of it is running then, and Beast resumes it after the close with bytes it had already
+// received, copying them into the buffers it took from the session's message buffer: the
+// close used to free that buffer at once, and ThreadSanitizer saw the write into freed
+// memory (SEGV) in BadInputIsCountedAndDroppedWhileGoodSubscribersKeepEveryFrame. Here 16
+// clients each stream a message in 1 KiB frames 2 ms apart (bounded: 1000 frames, under
+// max_message_size) until their 500 ms timeout closes them, which makes a close between a
+// read's completion and its handler likely, not certain: the test catches the fault often,
+// not always.
+class SlowMessageTest : public WebSocketTest {
+ protected:
+  void configure(facerelay::server::ServerOptions& options) override {
+    WebSocketTest::configure(options);
+    options.max_websocket_connections = 32;
+  }
+};
+
+TEST_F(SlowMessageTest, AMessageStillArrivingWhenItTimesOutIsClosedSafely) {
+  constexpr std::size_t kClients = 16;
+  std::vector<std::unique_ptr<WsClient>> clients;
+  for (std::size_t i = 0; i < kClients; ++i) {
+    clients.push_back(std::make_unique<WsClient>(http_port()));
+    ASSERT_TRUE(clients.back()->hello("slow-" + std::to_string(i)));
+  }
+  const std::string frame_bytes(1024, 'x');
+  std::vector<bool> is_sending(kClients, true);
+  std::size_t sending = kClients;
+  for (int round = 0; round < 1000 && sending > 0; ++round) {
+    for (std::size_t i = 0; i < kClients; ++i) {
+      if (is_sending[i] && !clients[i]->send_part(frame_bytes)) {
+        is_sending[i] = false;
+        --sending;
+      }
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  EXPECT_EQ(sending, 0u) << "the daemon did not close every slow message";
+  EXPECT_TRUE(
+      eventually([&] { return server_->bad_input_count(BadInput::kMessageTimeout) == kClients; }));
+  EXPECT_TRUE(eventually([&] { return server_->websocket_count() == 0; }));
+  EXPECT_EQ(server_->buffered_bytes(), 0u);
+  WsClient after(http_port());
+  EXPECT_TRUE(after.hello("after"));
 }
 
 TEST_F(WebSocketTest, AnotherOriginIsRefusedAndItsOwnAccepted) {
