@@ -19,6 +19,7 @@ add_library(facerelay_server
   marker_forwarder.cpp
   metrics.cpp
   options.cpp
+  protobuf_log.cpp
   rate_limiter.cpp
   registry_store.cpp
   registry_writer.cpp

@@ -9,7 +9,8 @@
 //
 // Scripts and the integration tests read the ports from that line; keep its form. All
 // logging goes to stderr (spdlog's default sink is stdout, so main moves it to stderr),
-// so stdout carries nothing but that line.
+// so stdout carries nothing but that line. protobuf's own log lines (a string field of a
+// peer's message that is not UTF-8) go through spdlog too, at a rate limit (protobuf_log.h).
 
 #include <cstdio>
 #include <exception>
@@ -23,10 +24,12 @@
 #include "server/core_remap_stage.h"
 #include "server/daemon.h"
 #include "server/options.h"
+#include "server/protobuf_log.h"
 
 int main(int argc, char* argv[]) {
   try {
     spdlog::set_default_logger(spdlog::stderr_color_mt("facerelayd"));
+    facerelay::server::route_protobuf_log();
     const facerelay::server::CommandLine command_line =
         facerelay::server::parse_command_line(std::vector<std::string>(argv + 1, argv + argc));
     if (command_line.wants_help) {

@@ -49,6 +49,7 @@ facerelay_add_test(server_control_access_test server/control_access_test.cpp fac
 facerelay_add_test(server_websocket_test server/websocket_test.cpp facerelay::server)
 facerelay_add_test(server_marker_forwarder_test server/marker_forwarder_test.cpp facerelay::server)
 facerelay_add_test(server_static_files_test server/static_files_test.cpp facerelay::server)
+facerelay_add_test(server_protobuf_log_test server/protobuf_log_test.cpp facerelay::server)
 # Node's own WebSocket client against facerelayd (an implementation this project did not
 # write); skipped (77) when this Node has no global WebSocket, absent without node.
 find_program(FACERELAY_NODE node)
