@@ -31,6 +31,18 @@
 #include <thread>
 #include <vector>
 
+// Built with AddressSanitizer (g++ says so by a macro, clang by a feature).
+#if defined(__SANITIZE_ADDRESS__)
+#define FACERELAY_TEST_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define FACERELAY_TEST_ASAN 1
+#endif
+#endif
+#ifdef FACERELAY_TEST_ASAN
+#include <sanitizer/allocator_interface.h>
+#endif
+
 #include <gtest/gtest.h>
 #include <spdlog/spdlog.h>
 #include <boost/asio/io_context.hpp>
@@ -838,6 +850,18 @@ long rss_kib() {
   return -1;
 }
 
+// What the process holds of the heap, in KiB, for the bound after the attacks: RSS, but
+// under AddressSanitizer its allocator's count of live bytes, since ASan keeps freed
+// blocks in its quarantine (256 MiB by default) and RSS then grows by that much without
+// the daemon holding anything (275 MiB over the start were seen under scripts/sanitize.sh).
+long held_kib() {
+#ifdef FACERELAY_TEST_ASAN
+  return static_cast<long>(__sanitizer_get_current_allocated_bytes() / 1024);
+#else
+  return rss_kib();
+#endif
+}
+
 long open_fds() {
   long n = 0;
   for (const auto& entry : fs::directory_iterator("/proc/self/fd")) {
@@ -903,6 +927,7 @@ TEST_F(HardeningTest, TheGoodStreamSurvivesEveryAttack) {
   };
   std::vector<Row> rows;
   const long rss_start = rss_kib();
+  const long held_start = held_kib();
   const auto run = [&](const std::string& name, const std::function<std::string()>& attack) {
     Row row;
     row.attack = name;
@@ -1041,7 +1066,7 @@ TEST_F(HardeningTest, TheGoodStreamSurvivesEveryAttack) {
     EXPECT_LE(r.max_gap, 50u) << r.attack;
     EXPECT_LT(r.control_ms, 1000.0) << r.attack;
   }
-  EXPECT_LT(rss_kib() - rss_start, 200 * 1024);
+  EXPECT_LT(held_kib() - held_start, 200 * 1024) << "RSS " << rss_start << " -> " << rss_kib();
 }
 
 // ---------------------------------------------------------------------------------------
