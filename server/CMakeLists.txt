@@ -23,6 +23,7 @@ add_library(facerelay_server
   natnet_client.cpp
   natnet_mapping.cpp
   options.cpp
+  protobuf_log.cpp
   rate_limiter.cpp
   registry_store.cpp
   registry_writer.cpp

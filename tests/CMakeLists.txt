@@ -55,6 +55,7 @@ facerelay_add_test(server_marker_forwarder_test server/marker_forwarder_test.cpp
 facerelay_add_test(server_live_link_face_test server/live_link_face_test.cpp facerelay::server)
 facerelay_add_test(server_static_files_test server/static_files_test.cpp facerelay::server)
 facerelay_add_test(server_natnet_client_test server/natnet_client_test.cpp facerelay::server)
+facerelay_add_test(server_protobuf_log_test server/protobuf_log_test.cpp facerelay::server)
 # Node's own WebSocket client against facerelayd (an implementation this project did not
 # write); skipped (77) when this Node has no global WebSocket, absent without node.
 find_program(FACERELAY_NODE node)
