@@ -91,6 +91,7 @@ void Rig::check(const std::string& what) const {
     }
     mesh->check(what);
   }
+  if (shapes) shapes->check(what, vertex_count);
 }
 
 bool operator==(const RigMetadata& a, const RigMetadata& b) {
@@ -107,7 +108,8 @@ bool operator==(const Rig& a, const Rig& b) {
          a.marker_vertices == b.marker_vertices && a.rigid_markers == b.rigid_markers &&
          same_matrix(a.key_triangles, b.key_triangles) && a.vertex_count == b.vertex_count &&
          a.units == b.units && a.rest == b.rest && same_matrix(a.key_rest, b.key_rest) &&
-         a.W == b.W && a.correction == b.correction && a.metadata == b.metadata && a.mesh == b.mesh;
+         a.W == b.W && a.correction == b.correction && a.metadata == b.metadata &&
+         a.mesh == b.mesh && a.shapes == b.shapes;
 }
 
 std::string rig_build_options_summary(const RigBuildOptions& options) {

@@ -12,6 +12,7 @@
 
 #include "core/drawable_mesh.h"
 #include "core/example_correction.h"
+#include "core/example_shapes.h"
 #include "core/marker_layout.h"
 #include "core/mesh.h"
 #include "core/rig_builder.h"
@@ -56,12 +57,16 @@ struct Rig {
   /// The target's faces for drawing (its #V vertices, positions in `rest`); empty for a
   /// rig from a file of version 4 or older, or a target without faces.
   std::optional<DrawableMesh> mesh;
+  /// The target's example shapes in full (`facerelay-rig build --examples`), for driving
+  /// the rig by blendshape curves (curve_drive.h); empty for a rig from a file of version
+  /// 5 or older, one built without examples or with --no-curve-drive.
+  std::optional<ExampleShapes> shapes;
 
   std::size_t marker_count() const { return marker_names.size(); }
   /// Checks the invariants every consumer relies on: sizes agree (rest 3·#V, key_rest
   /// #K by 3, W #V by #K with well-formed rows and columns below #K), indices in range,
   /// positions and weights finite, the drawable mesh (if any) of #V vertices and valid
-  /// (DrawableMesh::check).
+  /// (DrawableMesh::check), the example shapes (if any) of #V vertices (ExampleShapes::check).
   /// \throw InvalidInputError naming `what` (a function or file) and the broken field.
   void check(const std::string& what) const;
 };

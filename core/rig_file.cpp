@@ -2,6 +2,7 @@
 
 #include <array>
 #include <bit>
+#include <cstdint>
 #include <cstring>
 #include <fstream>
 #include <map>
@@ -225,6 +226,16 @@ std::vector<std::byte> encode(const Rig& rig) {
     }
     section(payload, tag("DMSH"), std::move(s));
   }
+  if (rig.shapes) {
+    const ExampleShapes& shapes = *rig.shapes;
+    Encoder s;
+    s.count(shapes.example_count());
+    for (const std::string& name : shapes.names) s.str(name);
+    s.u32(rig.vertex_count);
+    const float* x = shapes.deltas.data();  // column-major: example by example
+    for (Eigen::Index i = 0; i < shapes.deltas.size(); ++i) s.f32(x[i]);
+    section(payload, tag("EXSH"), std::move(s));
+  }
   if (rig.metadata) {
     const RigMetadata& m = *rig.metadata;
     const RigBuildTimings& t = m.timings;
@@ -334,6 +345,19 @@ void decode_section(const Tag& t, std::uint32_t version, Decoder& d, Rig& rig,
       part.triangle_count = d.u32();
     }
     rig.mesh = std::move(m);
+  } else if (t == tag("EXSH") && version >= 6) {
+    ExampleShapes shapes;
+    shapes.names.resize(d.count(4));
+    for (std::string& name : shapes.names) name = d.str();
+    const std::size_t V = d.u32();
+    const std::size_t E = shapes.names.size();
+    if (E != 0 && V > (SIZE_MAX / 12) / E)
+      d.fail("claims " + std::to_string(E) + " shapes of " + std::to_string(V) + " vertices");
+    d.need(12 * V * E);
+    shapes.deltas.resize(static_cast<Eigen::Index>(3 * V), static_cast<Eigen::Index>(E));
+    float* x = shapes.deltas.data();
+    for (Eigen::Index i = 0; i < shapes.deltas.size(); ++i) x[i] = d.f32();
+    rig.shapes = std::move(shapes);
   } else if (t == tag("META")) {
     RigMetadata m;
     m.folded = d.i32();
@@ -371,7 +395,7 @@ Rig decode(std::span<const std::byte> file, const std::string& where) {
   }
   if (version < 1 || version > rig_file_version) {
     throw InvalidInputError(what + ": format version " + std::to_string(version) +
-                            " is not supported (this build reads versions 1, 3, 4 and " +
+                            " is not supported (this build reads versions 1, 3, 4, 5 and " +
                             std::to_string(rig_file_version) + ")");
   }
   const std::uint64_t payload_bytes = header.u64();

@@ -4,7 +4,7 @@
 //
 // Binary, little-endian:
 //
-//   header   "FRRG" · uint32 format version (5) · uint64 payload bytes P
+//   header   "FRRG" · uint32 format version (6) · uint64 payload bytes P
 //   payload  P bytes of sections, each: 4-character tag · uint64 length L · L bytes
 //   trailer  uint32 CRC-32 (crc32.h) of the P payload bytes · "GRRF"
 //
@@ -21,12 +21,15 @@
 // string, "mm", "cm" or "m". Version 5 adds DMSH (optional, the drawable mesh,
 // Rig::mesh): #V (uint32), #T then 3·#T uint32 vertex indices, a count (0 or 3·#V) of
 // float32 normals, a count (0 or 6·#T) of float32 corner UVs, the parts (count, then per
-// part its name string and first triangle and triangle count, uint32).
+// part its name string and first triangle and triangle count, uint32). Version 6 adds
+// EXSH (optional, the example shapes, Rig::shapes): #E (uint32), #E name strings, #V
+// (uint32), then #E times 3·#V float32 (example by example, x y z per vertex).
 //
 // Older versions: a version-3 or version-1 file is read in centimetres, the only unit
 // rigs were built in before version 4 (the ICT kit's), and a UNIT section in one is
 // skipped like any unknown tag; a version-1 file is read as a rig without correction. A
-// file of version 4 or older is read with no drawable mesh (a DMSH in one is skipped).
+// file of version 4 or older is read with no drawable mesh (a DMSH in one is skipped), one
+// of version 5 or older with no example shapes (an EXSH in one is skipped).
 // An older reader refuses a newer version, so no reader drops a correction or takes a
 // rig's unit for centimetres unseen. Readers skip sections with unknown tags.
 
@@ -36,10 +39,10 @@
 
 namespace facerelay {
 
-/// The format version write_rig writes; read_rig reads it and versions 4 (no drawable
-/// mesh), 3 and 1 (in centimetres; version 2, a development format of a few hours, is
-/// refused with a message to rebuild the rig).
-inline constexpr std::uint32_t rig_file_version = 5;
+/// The format version write_rig writes; read_rig reads it and versions 5 (no example
+/// shapes), 4 (no drawable mesh either), 3 and 1 (in centimetres; version 2, a development format
+/// of a few hours, is refused with a message to rebuild the rig).
+inline constexpr std::uint32_t rig_file_version = 6;
 
 /// Writes `rig` to `path` atomically (write_file_atomically, core/atomic_file.h): a
 /// reader sees the old file or the new one, never a part.
@@ -55,7 +58,8 @@ void write_rig(const std::filesystem::path& path, const Rig& rig);
 ///        (named), a wrong trailer, a CRC-32 that does not match ("checksum mismatch"), a
 ///        section that ends early or repeats, a required section missing, a UNIT that is
 ///        not "mm", "cm" or "m" (named), a DMSH whose counts exceed its bytes ("ends
-///        early"), or a rig that fails Rig::check (a drawable mesh index out of range).
+///        early"), an EXSH whose counts exceed its bytes or whose #V is not the rig's, or a rig
+///        that fails Rig::check (a drawable mesh index out of range).
 Rig read_rig(const std::filesystem::path& path);
 
 }  // namespace facerelay

@@ -169,9 +169,9 @@ TEST_F(RigFile, WrongMagicIsRejected) {
 }
 
 TEST_F(RigFile, FutureVersionIsNamed) {
-  const auto path = edited("future.frrg", [](std::vector<char>& b) { b[4] = 6; });
+  const auto path = edited("future.frrg", [](std::vector<char>& b) { b[4] = 7; });
   const std::string message = read_error(path);
-  EXPECT_NE(message.find("format version 6 is not supported"), std::string::npos) << message;
+  EXPECT_NE(message.find("format version 7 is not supported"), std::string::npos) << message;
   const auto development = edited("development.frrg", [](std::vector<char>& b) { b[4] = 2; });
   EXPECT_NE(read_error(development).find("format version 2"), std::string::npos);
   EXPECT_NE(read_error(development).find("rebuild the rig"), std::string::npos);
@@ -218,7 +218,7 @@ TEST_F(RigFile, CorrectionRoundTripsExactly) {
   const std::vector<char> bytes = read_bytes(path);
   ASSERT_GE(bytes.size(), 8u);
   EXPECT_EQ(std::string(bytes.data(), 4), "FRRG");
-  EXPECT_EQ(bytes[4], 5);  // uint32 version 5, little-endian
+  EXPECT_EQ(bytes[4], 6);  // uint32 version 6, little-endian
   EXPECT_EQ(bytes[5] | bytes[6] | bytes[7], 0);
   const Rig loaded = read_rig(path);
   EXPECT_TRUE(loaded.correction == rig.correction);
@@ -248,7 +248,7 @@ TEST_F(RigFile, VersionOneIsReadAsARigWithoutCorrection) {
   ASSERT_TRUE(rig_->correction.empty());
   ASSERT_TRUE(rig_->correction.marker_model.empty());
   const auto path = edited("version1.frrg", [](std::vector<char>& b) {
-    ASSERT_EQ(b[4], 5);
+    ASSERT_EQ(b[4], 6);
     b[4] = 1;  // the version is not under the CRC (payload only): nothing else changes
   });
   const Rig loaded = read_rig(path);
@@ -394,6 +394,66 @@ TEST_F(RigFile, VersionFourIsReadWithoutDrawableMesh) {
   // Version 5 without one is a rig without a drawable mesh too (the section is optional).
   write_bytes(folder_ / "v5_no_mesh.frrg", file_of(5, sections));
   EXPECT_FALSE(read_rig(folder_ / "v5_no_mesh.frrg").mesh.has_value());
+}
+
+/// Three smooth named shapes of the rig's rest (the first two ARKit-named).
+ExampleShapes shapes_of(const Rig& rig) {
+  ExampleShapes shapes;
+  shapes.names = {"jawOpen", "browInnerUp_L", "somethingElse"};
+  const auto n = static_cast<Eigen::Index>(3 * rig.vertex_count);
+  shapes.deltas.resize(n, 3);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const float x = rig.rest[static_cast<std::size_t>(i)];
+    shapes.deltas(i, 0) = 0.1f * std::sin(0.3f * x);
+    shapes.deltas(i, 1) = 0.05f * std::cos(0.2f * x);
+    shapes.deltas(i, 2) = -0.01f * x;
+  }
+  return shapes;
+}
+
+TEST_F(RigFile, ExampleShapesRoundTripExactly) {
+  Rig rig = *rig_;
+  rig.shapes = shapes_of(rig);
+  write_rig(folder_ / "shapes.frrg", rig);
+  const Rig loaded = read_rig(folder_ / "shapes.frrg");
+  ASSERT_TRUE(loaded.shapes.has_value());
+  EXPECT_EQ(loaded.shapes->names, rig.shapes->names);
+  EXPECT_TRUE(loaded.shapes->deltas == rig.shapes->deltas);
+  EXPECT_TRUE(loaded == rig);
+  EXPECT_FALSE(loaded == *rig_);  // the shapes are not dropped
+  // Shapes of the wrong size are refused on writing.
+  Rig broken = rig;
+  broken.shapes->deltas.conservativeResize(broken.shapes->deltas.rows() - 3, Eigen::NoChange);
+  EXPECT_THROW(write_rig(folder_ / "broken_shapes.frrg", broken), InvalidInputError);
+}
+
+TEST_F(RigFile, VersionFiveIsReadWithoutExampleShapes) {
+  Rig rig = *rig_;
+  rig.shapes = shapes_of(rig);
+  write_rig(folder_ / "shapes6.frrg", rig);
+  const auto sections = sections_of(read_bytes(folder_ / "shapes6.frrg"));
+  ASSERT_TRUE(std::any_of(sections.begin(), sections.end(),
+                          [](const auto& s) { return s.first == "EXSH"; }));
+  // The same sections as version 5: the EXSH is skipped, the rest read as before.
+  write_bytes(folder_ / "shapes5.frrg", file_of(5, sections));
+  const Rig loaded = read_rig(folder_ / "shapes5.frrg");
+  EXPECT_FALSE(loaded.shapes.has_value());
+  EXPECT_TRUE(loaded == *rig_);
+}
+
+TEST_F(RigFile, TruncatedExampleShapesAreRefused) {
+  Rig rig = *rig_;
+  rig.shapes = shapes_of(rig);
+  write_rig(folder_ / "shapes_t.frrg", rig);
+  std::vector<std::pair<std::string, std::vector<char>>> sections;
+  for (auto section : sections_of(read_bytes(folder_ / "shapes_t.frrg"))) {
+    if (section.first == "EXSH") section.second.resize(section.second.size() - 4);
+    sections.push_back(std::move(section));
+  }
+  write_bytes(folder_ / "shapes_t2.frrg", file_of(rig_file_version, sections));
+  const std::string message = read_error(folder_ / "shapes_t2.frrg");
+  EXPECT_NE(message.find("EXSH"), std::string::npos) << message;
+  EXPECT_NE(message.find("ends early"), std::string::npos) << message;
 }
 
 TEST_F(RigFile, BrokenDrawableMeshIsRefused) {
