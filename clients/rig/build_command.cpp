@@ -96,6 +96,23 @@ std::vector<Vertices> read_example_motions(const CorrectionChoices& c, const Ver
   return motions;
 }
 
+/// The example motions in full, for driving the rig by curves (Rig::shapes).
+ExampleShapes example_shapes(const std::vector<Vertices>& motions,
+                             const std::vector<std::string>& names) {
+  ExampleShapes shapes;
+  shapes.names = names;
+  const Eigen::Index rows = motions.empty() ? 0 : 3 * motions.front().rows();
+  shapes.deltas.resize(rows, static_cast<Eigen::Index>(motions.size()));
+  for (std::size_t e = 0; e < motions.size(); ++e) {
+    const Vertices& d = motions[e];
+    for (Eigen::Index v = 0; v < d.rows(); ++v) {
+      for (int a = 0; a < 3; ++a)
+        shapes.deltas(3 * v + a, static_cast<Eigen::Index>(e)) = static_cast<float>(d(v, a));
+    }
+  }
+  return shapes;
+}
+
 /// --drawable-from: the UVs, normals and materials of another OBJ of the same faces (the
 /// ICT kit's identities have none; its generic_neutral_mesh.obj has them all).
 MeshAttributes drawable_attributes(const Options& options, const PolygonMesh& mesh) {
@@ -120,7 +137,11 @@ int run_build(const std::vector<std::string>& args) {
                                      "--drawable-from"};
   valued.insert(valued.end(), kBuildValued.begin(), kBuildValued.end());
   valued.insert(valued.end(), kCorrectionValued.begin(), kCorrectionValued.end());
-  const Options options = cli::parse_options(args, valued, {}, kBuildFlags);
+  std::vector<std::string> flags = kBuildFlags;
+  flags.emplace_back("--no-curve-drive");
+  const Options options = cli::parse_options(args, valued, {}, flags);
+  if (options.has("--no-curve-drive") && !options.has("--examples"))
+    throw UsageError("option --no-curve-drive needs --examples");
   const fs::path mesh_path = options.required("build", "--mesh");
   const fs::path layout_path = options.required("build", "--layout");
   const fs::path out_path = options.required("build", "--out");
@@ -175,6 +196,7 @@ int run_build(const std::vector<std::string>& args) {
         read_example_motions(correction, mesh.V, choices.scale, example_names);
     rig.correction = fit_example_correction(rig.W, rig.marker_vertices, motions, correction.fit);
     fit_s = seconds_since(fit_start);
+    if (!options.has("--no-curve-drive")) rig.shapes = example_shapes(motions, example_names);
   }
   if (out_path.has_parent_path()) fs::create_directories(out_path.parent_path());
   write_rig(out_path, rig);
@@ -202,6 +224,7 @@ int run_build(const std::vector<std::string>& args) {
   } else {
     std::printf("  correction   none (no --examples: the paper's method alone)\n");
   }
+  std::printf("  curve drive  %s\n", curve_drive_summary(rig).c_str());
   std::printf("  io time      read %.3f s, compile and write %.3f s (%ju bytes)\n", read_s, write_s,
               static_cast<std::uintmax_t>(fs::file_size(out_path)));
   return 0;

@@ -1,6 +1,7 @@
 // facerelay-rig eval: a rig scored against the three baselines on a face-kit take with
 // exact ground truth, on exact or perturbed markers, through the runtime or not.
 
+#include <algorithm>
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
@@ -17,6 +18,7 @@
 #include "clients/common/command_line.h"
 #include "clients/rig/commands.h"
 #include "clients/rig/rig_options.h"
+#include "core/curve_drive.h"
 #include "core/errors.h"
 #include "core/evaluation.h"
 #include "core/face_kit.h"
@@ -59,20 +61,27 @@ const char* markers_name(ScoredMarkers m) {
 /// The eval JSON file: an array of one object a line, each Accuracy::to_json()'s fields
 /// (method, frames and the figures), then "retarget", "markers" and, for a perturbed line
 /// beside its clean reference, "ratio_to_clean".
-void write_json(const fs::path& path, const std::vector<ScoredMethod>& lines) {
+void write_json(const fs::path& path, const std::vector<ScoredMethod>& lines,
+                const std::optional<Accuracy>& curves) {
   std::string text = "[\n";
   for (std::size_t s = 0; s < lines.size(); ++s) {
     const ScoredMethod& line = lines[s];
     nlohmann::ordered_json object = nlohmann::ordered_json::parse(line.accuracy.to_json());
     object["retarget"] = retarget_name(line.retarget);
     object["markers"] = markers_name(line.markers);
+    if (curves) object["path"] = "markers";
     if (const auto& r = line.ratio_to_clean) {
       object["ratio_to_clean"] = {{"rel_rms_narrow", r->rel_rms_narrow},
                                   {"rel_rms_skin", r->rel_rms_skin},
                                   {"p95_mm", r->p95_mm},
                                   {"lip_gap_p95_mm", r->lip_gap_p95_mm}};
     }
-    text += "  " + object.dump() + (s + 1 < lines.size() ? ",\n" : "\n");
+    text += "  " + object.dump() + (s + 1 < lines.size() || curves ? ",\n" : "\n");
+  }
+  if (curves) {
+    nlohmann::ordered_json object = nlohmann::ordered_json::parse(curves->to_json());
+    object["path"] = "curves";
+    text += "  " + object.dump() + "\n";
   }
   text += "]\n";
   if (path.has_parent_path()) fs::create_directories(path.parent_path());
@@ -80,6 +89,48 @@ void write_json(const fs::path& path, const std::vector<ScoredMethod>& lines) {
   file << text;
   file.close();
   if (!file) throw IoError("eval: cannot write '" + path.string() + "'");
+}
+
+/// The curves path (--curves): the take's curves drive the rig's example shapes
+/// (CurveDrive, float, as the daemon does), scored against the same truth as the marker
+/// path, target + A·Σ w Δ, on the frames where the take tracked a face, up to `frames`.
+Accuracy evaluate_curve_path(const FaceModel& model, const Rig& rig, const Vertices& target,
+                             const Take& take, const RigEvaluationOptions& options) {
+  if (!rig.shapes) {
+    throw InvalidInputError(
+        "eval --curves: the rig has no example shapes (build it with --examples, without "
+        "--no-curve-drive)");
+  }
+  const CurveDrive drive(rig.rest, *rig.shapes, take.channel_names);
+  // The kit is in cm, the target and the rig in the rig's unit.
+  const double kit_scale = unit_scale(options.kit_units, rig.units);
+  const GroundTruth truth(model, target / kit_scale, expression_track(take, model),
+                          options.evaluation.target_motion_scale);
+  AccuracyOptions accuracy = options.evaluation.accuracy;
+  accuracy.millimetres_per_unit = millimetres_per_unit(rig.units);
+  AccuracyAccumulator accumulator(target, accuracy);
+  const std::size_t first = options.evaluation.first_frame;
+  const std::size_t end =
+      options.evaluation.frame_count == 0
+          ? truth.frame_count()
+          : std::min(truth.frame_count(), first + options.evaluation.frame_count);
+  std::vector<float> curves(take.channel_count());
+  Eigen::VectorXf weights;
+  std::vector<float> out(3 * static_cast<std::size_t>(target.rows()));
+  Vertices true_surface, predicted(target.rows(), 3);
+  for (std::size_t f = first; f < end; ++f) {
+    if (!truth.is_valid(f)) continue;
+    for (std::size_t c = 0; c < curves.size(); ++c)
+      curves[c] = static_cast<float>(take.channel(f, c));
+    if (!drive.frame(curves, weights, out)) continue;
+    truth.frame(f, true_surface);
+    true_surface *= kit_scale;
+    for (Eigen::Index v = 0; v < predicted.rows(); ++v) {
+      for (int a = 0; a < 3; ++a) predicted(v, a) = out[static_cast<std::size_t>(3 * v + a)];
+    }
+    accumulator.add_frame(predicted, true_surface);
+  }
+  return accumulator.result("curves");
 }
 
 }  // namespace
@@ -90,7 +141,7 @@ int run_eval(const std::vector<std::string>& args) {
                          {"--rig", "--kit", "--layout", "--actor", "--target", "--take", "--json",
                           "--frames", "--noise-mm", "--dropout-rate", "--seed", "--retarget",
                           "--head-translation-mm", "--head-rotation-deg", "--target-scale"},
-                         {}, {"--head-motion", "--compare-clean", "--rigid-head-fit"});
+                         {}, {"--head-motion", "--compare-clean", "--rigid-head-fit", "--curves"});
   const fs::path rig_path = options.required("eval", "--rig");
   const fs::path kit_path = options.required("eval", "--kit");
   const fs::path layout_path = options.required("eval", "--layout");
@@ -169,8 +220,15 @@ int run_eval(const std::vector<std::string>& args) {
   }
   const double evaluate_s = seconds_since(start);
   const std::vector<ScoredMethod>& lines = result.methods;
+  std::optional<Accuracy> curves;
+  double curves_s = 0.0;
+  if (options.has("--curves")) {
+    start = Clock::now();
+    curves = evaluate_curve_path(model, *rig, target.V, take, evaluation);
+    curves_s = seconds_since(start);
+  }
 
-  write_json(json_path, lines);
+  write_json(json_path, lines, curves);
 
   std::printf("eval %s on %s: actor %s, target %s\n", rig_path.filename().string().c_str(),
               take_path.filename().string().c_str(), actor_path.filename().string().c_str(),
@@ -233,6 +291,19 @@ int run_eval(const std::vector<std::string>& args) {
                 a.frames, a.rel_rms_narrow, a.rel_rms_skin, a.p95_mm, a.max_mm, a.lip_gap_p50_mm,
                 a.lip_gap_p95_mm);
   }
+  if (curves) {
+    const Accuracy& a = *curves;
+    std::printf("  %-26s %7zu %15.4f %13.4f %8.3f %8.3f %15.3f %15.3f\n", a.method.c_str(),
+                a.frames, a.rel_rms_narrow, a.rel_rms_skin, a.p95_mm, a.max_mm, a.lip_gap_p50_mm,
+                a.lip_gap_p95_mm);
+    const Accuracy& m = lines.front().accuracy;
+    std::printf(
+        "  paths        markers (%s) / curves (%zu of %zu examples driven): narrow %.4g / %.4g, "
+        "skin %.4g / %.4g, p95 %.4g / %.4g mm, max %.4g / %.4g mm, lip gap p95 %.4g / %.4g mm\n",
+        m.method.c_str(), arkit_example_count(*rig->shapes), rig->shapes->example_count(),
+        m.rel_rms_narrow, a.rel_rms_narrow, m.rel_rms_skin, a.rel_rms_skin, m.p95_mm, a.p95_mm,
+        m.max_mm, a.max_mm, m.lip_gap_p95_mm, a.lip_gap_p95_mm);
+  }
   // The method against the best baseline of the same retargeting and markers.
   for (const ScoredMethod& line : lines) {
     if (!line.best_baseline) continue;
@@ -267,8 +338,10 @@ int run_eval(const std::vector<std::string>& args) {
         "%.3f (target <= 1.3)\n",
         line.accuracy.method.c_str(), r.rel_rms_narrow, r.rel_rms_skin, r.p95_mm, r.lip_gap_p95_mm);
   }
-  std::printf("  time         load %.2f s, baselines %.2f s, evaluate %.2f s\n", load_s,
-              baselines_s, evaluate_s);
+  std::printf("  time         load %.2f s, baselines %.2f s, evaluate %.2f s", load_s, baselines_s,
+              evaluate_s);
+  if (curves) std::printf(", curves path %.2f s", curves_s);
+  std::printf("\n");
   std::printf("  json         %s\n", json_path.string().c_str());
   return 0;
 }

@@ -24,7 +24,7 @@ constexpr const char* kUsage = R"(usage:
                         [--head-motion] [--head-translation-mm T] [--head-rotation-deg D]
                         [--dropout-rate R] [--seed N] [--compare-clean]
                         [--retarget identity|eq6|both] [--target-scale SX,SY,SZ]
-                        [--rigid-head-fit]
+                        [--rigid-head-fit] [--curves]
   facerelay-rig apply   --rig R.rig --take T.{c3d,trc} --out X.frvc [--neutral-frame N]
                         [--apply-head-pose] [--obj-every N DIR] [--mesh M.obj]
                         [--retarget identity|eq6]
@@ -66,6 +66,9 @@ example correction (build only; beyond the paper, see example_correction.h):
                             identity-independent shapes, its generic_neutral_mesh.obj
   --correction-rank N       basis shapes kept [16]
   --correction-ridge X      ridge of the marker-to-example regression, relative [0.01]
+  --no-curve-drive          do not store the example shapes themselves (rig file version
+                            6): the rig cannot then be driven by Live Link Face curves
+                            directly; they are stored by default with --examples
 
 inspect writes, with per-vertex colours: sphere.ply (the parameterized positions, off-skin
   vertices at the centre), classes.ply (inside green, band edge orange, band corner
@@ -88,6 +91,10 @@ eval scores the rig ("method") and the baselines nearest, rbf and biharmonic on 
                             markers only, not jointly with the rig's expression model
   --compare-clean           also score every method on the clean markers (same frames,
                             same runtime; named NAME_clean) and print perturbed / clean
+  --curves                  also score the curves path: the take's ARKit curves drive the
+                            rig's example shapes directly, v = rest + Σ w Δ (no markers;
+                            needs a rig built with --examples), beside the marker path
+                            on the same frames; its JSON object has "path": "curves"
   --retarget both           every method with eq. (6) on and off in one run, named
                             NAME_eq6 and NAME_identity [identity]
   --target-scale SX,SY,SZ   the target is --target scaled by A = diag(SX, SY, SZ) about its

@@ -193,6 +193,7 @@ int run_inspect(const std::vector<std::string>& args) {
   }
   std::printf("  unit         %s (the rig's; the mesh is read in it)\n", units_name(rig.units));
   std::printf("  correction   %s\n", example_correction_summary(rig.correction).c_str());
+  std::printf("  curve drive  %s\n", curve_drive_summary(rig).c_str());
   std::printf("  drawable     %s\n", rig.mesh ? drawable_mesh_summary(*rig.mesh).c_str()
                                               : "none (a rig file before version 5: rebuild the "
                                                 "rig for GetRigMesh)");

@@ -3,6 +3,7 @@
 #include <cstdint>
 #include <cstdio>
 
+#include "core/curve_drive.h"
 #include "core/errors.h"
 
 namespace facerelay::rig_tool {
@@ -166,6 +167,18 @@ Eigen::Vector3d parse_scale(const std::string& option, const std::string& text) 
     begin = comma + 1;
   }
   return scale;
+}
+
+std::string curve_drive_summary(const Rig& rig) {
+  if (!rig.shapes) {
+    return "no (no example shapes: built without --examples or with --no-curve-drive, or a rig "
+           "file of version 5 or older)";
+  }
+  const std::size_t named = arkit_example_count(*rig.shapes);
+  const std::size_t count = rig.shapes->example_count();
+  return std::string(named > 0 ? "yes" : "no") + ": " + std::to_string(count) +
+         " example shapes, " + std::to_string(named) + " of them named like ARKit's blendshapes" +
+         (named == 0 ? "" : " (driven by the Live Link Face curves of the same names)");
 }
 
 }  // namespace facerelay::rig_tool

@@ -14,6 +14,7 @@
 
 #include "clients/common/command_line.h"
 #include "core/marker_layout.h"
+#include "core/rig.h"
 #include "core/rig_builder.h"
 #include "core/units.h"
 
@@ -69,6 +70,10 @@ void check_layout_units(const std::string& command, const MarkerLayout& layout,
 
 /// Prints fold count, vertex classes, rows and build time per step.
 void print_build_summary(const BuildResult& r);
+
+/// Whether the rig can be driven by Live Link Face curves (its example shapes, of which
+/// how many ARKit names), as one line for build and inspect.
+std::string curve_drive_summary(const Rig& rig);
 
 /// The diagonal of an anisotropic scale written "sx,sy,sz", each factor positive.
 /// \throw cli::UsageError naming `option` and `text` otherwise.
