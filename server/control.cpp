@@ -138,6 +138,7 @@ state::v1::RigRecord Control::record_of(const RigChannel& rig) const {
   record.set_rig_file(rig.rig_file());
   record.set_origin(rig.origin());
   record.set_source_id(rig.source_id());
+  record.set_is_curve_driven(rig.is_curve_driven());
   return record;
 }
 
@@ -329,6 +330,8 @@ void Control::list_rigs(v1::Reply& reply) const {
     info.set_unit(wire::length_unit(rig->units()));
     info.set_source_id(rig->source_id());
     info.set_is_calibrated(rig->is_calibrated());
+    info.set_drive(rig->is_curve_driven() ? v1::RIG_DRIVE_CURVES : v1::RIG_DRIVE_MARKERS);
+    info.set_has_curve_drive(rig->has_curve_drive());
   }
   set_status(reply, v1::STATUS_CODE_OK, "list_rigs: " + std::to_string(rigs.size()) + " rig(s)");
 }
@@ -348,14 +351,41 @@ void Control::bind_source(const v1::BindSourceRequest& request, v1::Reply reply,
     }
     rigs.push_back(std::move(rig));
   }
+  const bool is_curve_driven = request.drive() == v1::RIG_DRIVE_CURVES;
+  if (is_curve_driven) {
+    if (!context_.is_live_link_face_source ||
+        !context_.is_live_link_face_source(request.source_id())) {
+      set_status(reply, v1::STATUS_CODE_FAILED_PRECONDITION,
+                 what +
+                     " is not a Live Link Face source: only those carry the curves "
+                     "RIG_DRIVE_CURVES needs");
+      return done(std::move(reply));
+    }
+    for (const auto& rig : rigs) {
+      if (rig->has_curve_drive()) continue;
+      set_status(reply, v1::STATUS_CODE_FAILED_PRECONDITION,
+                 "bind_source: " + rig_label(*rig) +
+                     " has no curve drive (its rig file has no example shapes named like "
+                     "ARKit's blendshapes: build it with facerelay-rig build --examples)");
+      return done(std::move(reply));
+    }
+  } else if (request.drive() != v1::RIG_DRIVE_UNSPECIFIED &&
+             request.drive() != v1::RIG_DRIVE_MARKERS) {
+    set_status(reply, v1::STATUS_CODE_INVALID_ARGUMENT,
+               "bind_source: unknown drive " + std::to_string(request.drive()));
+    return done(std::move(reply));
+  }
   const std::shared_ptr<const MarkerSample> neutral = context_.neutrals.find(request.source_id());
   const std::string success =
       "drives " + std::to_string(rigs.size()) + " rig(s), " +
-      (neutral ? "calibrated on its actor's neutral"
-               : "not calibrated yet (its actor has no neutral: send calibrate_actor)");
+      (is_curve_driven ? std::string("by its curves (no calibration needed)")
+       : neutral       ? std::string("calibrated on its actor's neutral")
+                       : std::string("not calibrated yet (its actor has no neutral: send "
+                                           "calibrate_actor)"));
   auto join = std::make_shared<ReplyJoin>(std::move(reply), what, success, std::move(done));
   for (const auto& rig : rigs) {
     rig->bind(request.source_id());
+    rig->set_curve_driven(is_curve_driven);
     if (neutral) {
       join->add();
       rig->post_calibrate(neutral, [join, label = rig_label(*rig)](const std::string& error) {
@@ -589,6 +619,7 @@ void Control::restore() {
         std::make_shared<RigChannel>(context_.io, record.rig_id(), record.name(), record.rig_file(),
                                      record.origin(), std::move(stage), context_.rig_context);
     rig->bind(record.source_id());
+    rig->set_curve_driven(record.is_curve_driven());
     // A record of a daemon from before calibrations belonged to the actor: its neutral
     // becomes the source's when the source has none (in the rig's unit, as it was used).
     if (record.has_calibration() && record.source_id() != 0 &&

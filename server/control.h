@@ -67,6 +67,9 @@ struct ControlContext {
   std::function<v1::GetStatsResult()> stats;
   /// Where subscribe's marker_source_ids go; null: refused as unimplemented.
   MarkerForwarder* markers = nullptr;
+  /// Whether a source id is a Live Link Face device's (whose frames carry curves); null:
+  /// none is (the daemon has no Live Link Face port), RIG_DRIVE_CURVES is refused.
+  std::function<bool(std::uint32_t source_id)> is_live_link_face_source;
 };
 
 class Control {

@@ -1,12 +1,15 @@
 #include "server/core_remap_stage.h"
 
 #include <Eigen/Geometry>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "core/curve_drive.h"
 #include "core/errors.h"
 #include "core/rig_file.h"
+#include "proto/wire/live_link_face_packet.h"
 
 namespace facerelay::server {
 
@@ -22,18 +25,32 @@ HeadPose head_pose(const RigidTransform& pose) {
   return out;
 }
 
+/// The rig's curve drive on the Live Link Face curves, or none when it has no example
+/// shapes or none of them is named like an ARKit blendshape.
+std::optional<CurveDrive> curve_drive_of(const Rig& rig) {
+  if (!rig.shapes) return std::nullopt;
+  std::vector<std::string> names;
+  for (const std::string_view name : wire::live_link_face_curve_names()) names.emplace_back(name);
+  try {
+    return CurveDrive(rig.rest, *rig.shapes, names);
+  } catch (const InvalidInputError&) {
+    return std::nullopt;  // no example is driven by a curve
+  }
+}
+
 class CoreRemapStage final : public RemapStage {
  public:
   CoreRemapStage(std::shared_ptr<const Rig> rig, const RemapperOptions& options)
-      : rig_(rig), remapper_(rig, options), neutral_(rig->marker_count()) {}
+      : rig_(rig),
+        remapper_(rig, options),
+        neutral_(rig->marker_count()),
+        curves_(curve_drive_of(*rig)) {}
 
   std::size_t vertex_count() const override { return rig_->vertex_count; }
   std::span<const float> rest_positions() const override { return rig_->rest; }
   std::span<const std::string> marker_names() const override { return rig_->marker_names; }
   Units units() const override { return rig_->units; }
-  const DrawableMesh* drawable_mesh() const override {
-    return rig_->mesh ? &*rig_->mesh : nullptr;
-  }
+  const DrawableMesh* drawable_mesh() const override { return rig_->mesh ? &*rig_->mesh : nullptr; }
 
   void calibrate(std::span<const float> markers, std::span<const std::uint8_t> validity) override {
     if (markers.size() != 3 * neutral_.size()) {
@@ -56,10 +73,29 @@ class CoreRemapStage final : public RemapStage {
     return {head_pose(r.head_pose), static_cast<std::size_t>(r.filled)};
   }
 
+  bool has_curve_drive() const override { return curves_.has_value(); }
+
+  FrameOutput apply_curves(std::span<const float> curves, std::span<float> out_vertices) override {
+    if (!curves_) return RemapStage::apply_curves(curves, out_vertices);
+    try {
+      if (!curves_->frame(curves, weights_, out_vertices))
+        throw std::invalid_argument("apply_curves: a curve is not finite");
+    } catch (const InvalidInputError& e) {
+      throw std::invalid_argument(e.what());
+    }
+    const Eigen::Isometry3d pose = curves_->head_pose(curves);
+    RigidTransform transform;
+    transform.R = pose.linear();
+    transform.t = pose.translation();
+    return {head_pose(transform), 0};
+  }
+
  private:
   std::shared_ptr<const Rig> rig_;
   Remapper remapper_;
   std::vector<Eigen::Vector3d> neutral_;  ///< calibration scratch, #K
+  std::optional<CurveDrive> curves_;      ///< none: the rig cannot be driven by curves
+  Eigen::VectorXf weights_;               ///< apply_curves' scratch, #examples
 };
 
 }  // namespace

@@ -119,6 +119,14 @@ std::shared_ptr<const CurveMarkers> face_kit_markers(const ServerOptions& option
   return markers;
 }
 
+// The source ids of the Live Link Face devices (their frames carry curves), or none
+// without a Live Link Face port.
+std::function<bool(std::uint32_t)> live_link_face_sources(const ServerOptions& options) {
+  if (!options.live_link_face_port) return nullptr;
+  return [first = options.live_link_face_source_id, count = options.live_link_face_max_devices](
+             std::uint32_t source_id) { return source_id >= first && source_id - first < count; };
+}
+
 }  // namespace
 
 Server::Server(ServerOptions options, RemapStageFactory factory, RigFileCheck rig_file_check)
@@ -144,7 +152,7 @@ Server::Server(ServerOptions options, RemapStageFactory factory, RigFileCheck ri
                                            : std::filesystem::absolute(options_.state_directory),
           canonical_rig_directory(options_.rig_directory), options_.max_rig_file_size,
           options_.max_upload_size, std::move(rig_file_check), staging_.path,
-          [this] { return stats(); }, &markers_}),
+          [this] { return stats(); }, &markers_, live_link_face_sources(options_)}),
       strand_(asio::make_strand(io_)),
       signals_(io_, SIGINT, SIGTERM),
       acceptor_(strand_),

@@ -246,11 +246,12 @@ CheckedFrame Ingest::check(const v1::MarkerFrame& frame) const {
   return result;
 }
 
-void Ingest::frame(const v1::MarkerFrame& frame) {
+void Ingest::frame(const v1::MarkerFrame& frame, std::span<const float> curves) {
   std::lock_guard lock(mutex_);
   CheckedFrame result = checked(frame);
   if (!result.sample) return bad_input_.report(result.reason, result.error);
   MarkerSample& sample = *result.sample;
+  sample.curves.assign(curves.begin(), curves.end());
   Source& source = sources_[frame.source_id()];
   const std::size_t non_finite = drop_non_finite(sample);
   const std::size_t implausible = drop_implausible(sample);

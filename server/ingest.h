@@ -30,6 +30,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <span>
 #include <string>
 #include <string_view>
 
@@ -70,7 +71,9 @@ class Ingest {
   /// A description (from UDP or a TCP session).
   void description(const v1::StreamDescription& description);
   /// A frame (from UDP or a TCP session): checked, sequenced, handed to the sink.
-  void frame(const v1::MarkerFrame& frame);
+  /// \param curves the frame's blendshape curves (MarkerSample::curves): given by the Live
+  ///        Link Face listener only, whose curves come from its own decoder
+  void frame(const v1::MarkerFrame& frame, std::span<const float> curves = {});
 
   /// Checks a frame given by a client (a calibration neutral) against the description of
   /// `frame.source_id()`, without counting or sequencing it.

@@ -265,7 +265,9 @@ void LiveLinkFaceListener::on_datagram(std::size_t size, Clock::time_point arriv
   *frame_.mutable_timecode() = timecode_of(packet_);
   wire::pack_markers(packed_, validity_, frame_);
   latency_.observe(Clock::now() - arrival);
-  ingest_.frame(frame_);
+  // The curves go along for the rigs driven by them (RIG_DRIVE_CURVES), with a face only.
+  ingest_.frame(frame_,
+                is_tracked ? std::span<const float>(packet_.curves) : std::span<const float>());
 }
 
 std::vector<LiveLinkFaceDevice> LiveLinkFaceListener::devices() const {

@@ -34,6 +34,10 @@ struct MarkerSample {
   v1::Timecode timecode;
   std::vector<float> positions;        ///< #M by 3, the description's unit
   std::vector<std::uint8_t> validity;  ///< #M, 1 for a valid marker (finite coordinates)
+  /// The frame's blendshape curves, in wire::live_link_face_curve_names() order (61), for
+  /// the rigs driven by curves (RIG_DRIVE_CURVES); filled by the Live Link Face listener
+  /// only, and only for a frame with a face: empty for every other frame.
+  std::vector<float> curves;
   std::chrono::steady_clock::time_point ingest_time;
 
   /// Valid markers.

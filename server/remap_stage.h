@@ -61,6 +61,18 @@ class RemapStage {
   /// or null when the rig has none (a rig file from before the mesh was stored).
   virtual const DrawableMesh* drawable_mesh() const { return nullptr; }
 
+  /// Whether `apply_curves` works: the rig holds example shapes that Live Link Face
+  /// curves drive (core's CurveDrive). Must not change after construction.
+  virtual bool has_curve_drive() const { return false; }
+
+  /// Drives the rig by one frame of Live Link Face curves (in
+  /// wire::live_link_face_curve_names() order), writing the #V vertex positions to
+  /// `out_vertices`; needs no calibration.
+  /// \pre has_curve_drive(), out_vertices.size() == 3 × vertex_count()
+  /// \throw std::logic_error without a curve drive; std::invalid_argument when a curve is
+  ///        not finite or there are not 61.
+  virtual FrameOutput apply_curves(std::span<const float> curves, std::span<float> out_vertices);
+
   /// Takes the actor's neutral face from one frame.
   /// \pre markers.size() == 3 × marker_names().size(), validity.size() == marker_names().size()
   /// \throw std::invalid_argument when the frame cannot serve as a neutral (for example

@@ -168,25 +168,38 @@ void RigChannel::gather(const MarkerSample& sample) {
   }
 }
 
+bool RigChannel::apply(const MarkerSample& sample, bool is_curve_driven, FrameOutput& output) {
+  try {
+    if (is_curve_driven) {
+      output = stage_->apply_curves(sample.curves, vertices_);
+    } else {
+      output = stage_->apply(markers_, validity_, vertices_);
+    }
+  } catch (const std::exception& e) {
+    context_.bad_input.report(BadInput::kApplyFailed,
+                              "rig " + std::to_string(id_) + " '" + name_ + "': frame " +
+                                  std::to_string(sample.sequence) + ": " + e.what());
+    return false;
+  }
+  return true;
+}
+
 void RigChannel::process(const MarkerSample& sample) {
-  if (calibrated_source_.load() != sample.description->source_id) {
+  const bool is_curve_driven = is_curve_driven_.load();
+  // A frame without a face has no curves: a curve-driven rig holds its last frame.
+  if (is_curve_driven && sample.curves.empty()) return;
+  if (!is_curve_driven && calibrated_source_.load() != sample.description->source_id) {
     return context_.bad_input.report(BadInput::kUncalibrated,
                                      "rig " + std::to_string(id_) + " '" + name_ + "': frame " +
                                          std::to_string(sample.sequence) + " of source " +
                                          std::to_string(sample.description->source_id) +
                                          ", whose actor is not calibrated (send calibrate_actor)");
   }
-  gather(sample);
+  if (!is_curve_driven) gather(sample);
   const auto started = std::chrono::steady_clock::now();
   context_.latencies.queue.observe(started - sample.ingest_time);
   FrameOutput output;
-  try {
-    output = stage_->apply(markers_, validity_, vertices_);
-  } catch (const std::exception& e) {
-    return context_.bad_input.report(BadInput::kApplyFailed,
-                                     "rig " + std::to_string(id_) + " '" + name_ + "': frame " +
-                                         std::to_string(sample.sequence) + ": " + e.what());
-  }
+  if (!apply(sample, is_curve_driven, output)) return;
   const auto elapsed = std::chrono::duration_cast<std::chrono::nanoseconds>(
       std::chrono::steady_clock::now() - started);
   context_.latencies.apply.observe(elapsed);

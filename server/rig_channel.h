@@ -15,6 +15,11 @@
 // through the same mailbox and is never dropped). A frame is
 // applied only when the rig holds a neutral of the frame's source; otherwise it is
 // counted as BadInput::kUncalibrated and dropped.
+//
+// Curves (RIG_DRIVE_CURVES, set_curve_driven): a rig whose stage has a curve drive may be
+// driven by the blendshape curves its source's samples carry (MarkerSample::curves, a Live
+// Link Face source's) instead of their markers: no gathering, no calibration; a sample
+// without curves (a frame without a face) gives no vertex frame.
 
 #include <atomic>
 #include <chrono>
@@ -83,6 +88,14 @@ class RigChannel : public std::enable_shared_from_this<RigChannel> {
   /// The bound source, 0 for none. Thread-safe.
   std::uint32_t source_id() const { return source_id_.load(); }
   void bind(std::uint32_t source_id) { source_id_.store(source_id); }
+  /// Whether the stage can be driven by curves (RemapStage::has_curve_drive).
+  bool has_curve_drive() const { return stage_->has_curve_drive(); }
+  /// Drive by the samples' curves (true) or their markers (false, the default); true only
+  /// when has_curve_drive(). Thread-safe; takes effect from the next frame applied.
+  void set_curve_driven(bool is_curve_driven) {
+    is_curve_driven_.store(is_curve_driven && has_curve_drive());
+  }
+  bool is_curve_driven() const { return is_curve_driven_.load(); }
   /// True once the rig holds a neutral of its bound source. Thread-safe.
   bool is_calibrated() const;
 
@@ -117,6 +130,9 @@ class RigChannel : public std::enable_shared_from_this<RigChannel> {
   void post_control(std::function<void()> control);
   void drain();
   void process(const MarkerSample& sample);
+  // Applies the stage to `sample`: its markers, or its curves when curve driven. False
+  // (counted) when the stage failed; no frame is then sent.
+  bool apply(const MarkerSample& sample, bool is_curve_driven, FrameOutput& output);
   void gather(const MarkerSample& sample);
   std::shared_ptr<const std::string> encode(const MarkerSample& sample, const FrameOutput& output,
                                             v1::VertexEncoding encoding);
@@ -131,6 +147,7 @@ class RigChannel : public std::enable_shared_from_this<RigChannel> {
   boost::asio::strand<boost::asio::io_context::executor_type> strand_;
 
   std::atomic<std::uint32_t> source_id_{0};
+  std::atomic<bool> is_curve_driven_{false};
   std::atomic<std::uint32_t> calibrated_source_{0};  // 0: no neutral
   std::atomic<std::uint64_t> frames_applied_{0};
   std::atomic<std::uint64_t> frames_skipped_{0};

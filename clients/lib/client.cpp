@@ -220,9 +220,11 @@ v1::CalibrateActorResult Client::calibrate(std::uint32_t source_id,
   return request(std::move(r)).calibrate_actor();
 }
 
-void Client::bind_source(std::uint32_t source_id, std::span<const std::uint32_t> rig_ids) {
+void Client::bind_source(std::uint32_t source_id, std::span<const std::uint32_t> rig_ids,
+                         v1::RigDrive drive) {
   v1::Request r;
   r.mutable_bind_source()->set_source_id(source_id);
+  r.mutable_bind_source()->set_drive(drive);
   for (std::uint32_t id : rig_ids) r.mutable_bind_source()->add_rig_ids(id);
   request(std::move(r));
 }

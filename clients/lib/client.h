@@ -120,9 +120,12 @@ class Client {
   ///        or a rig cannot calibrate on it).
   v1::CalibrateActorResult calibrate(std::uint32_t source_id, const v1::MarkerFrame& neutral);
 
-  /// Drives `rig_ids` from `source_id`.
-  /// \throw RequestError (NOT_FOUND for an unknown rig).
-  void bind_source(std::uint32_t source_id, std::span<const std::uint32_t> rig_ids);
+  /// Drives `rig_ids` from `source_id`, by its markers or (RIG_DRIVE_CURVES, a Live Link
+  /// Face source) its curves.
+  /// \throw RequestError (NOT_FOUND for an unknown rig, FAILED_PRECONDITION for curves
+  ///        without a curve drive or a Live Link Face source).
+  void bind_source(std::uint32_t source_id, std::span<const std::uint32_t> rig_ids,
+                   v1::RigDrive drive = v1::RIG_DRIVE_MARKERS);
 
   /// Subscribes this connection to `rig_ids` in `encoding` (VERTEX_ENCODING_UNSPECIFIED is
   /// float32, as the daemon takes it), every `decimation`-th frame

@@ -112,6 +112,8 @@ control, on a TCP connection before streaming:
   --register NAME=RIG / --upload / --control-token-file F   as above
   --source-id N               the daemon's source of the device [1000, its first]
   --bind                      drive the registered rigs from source N
+  --bind-curves               the same, by the curves (RIG_DRIVE_CURVES: the rigs' example
+                              shapes weighted by the curves, no markers, no calibration)
   --calibrate-frame N         send row N first, then calibrate the actor on it
   --calibrate-current         calibrate the actor on source N's newest frame (a phone's)
 )";
@@ -122,13 +124,14 @@ bool wants_live_link_face(const std::vector<std::string>& args) {
 
 int run_live_link_face(const std::vector<std::string>& args,
                        const volatile std::sig_atomic_t& stop) {
-  const cli::Options options = cli::parse_options(
-      args,
-      {"--take", "--live-link-face", "--device-id", "--subject-name", "--speed", "--loops",
-       "--first-frame", "--frame-count", "--control", "--source-id", "--calibrate-frame",
-       "--control-token-file"},
-      {"--register"},
-      {"--as-fast-as-possible", "--loop", "--quiet", "--upload", "--bind", "--calibrate-current"});
+  const cli::Options options =
+      cli::parse_options(args,
+                         {"--take", "--live-link-face", "--device-id", "--subject-name", "--speed",
+                          "--loops", "--first-frame", "--frame-count", "--control", "--source-id",
+                          "--calibrate-frame", "--control-token-file"},
+                         {"--register"},
+                         {"--as-fast-as-possible", "--loop", "--quiet", "--upload", "--bind",
+                          "--bind-curves", "--calibrate-current"});
   std::pair<std::string, std::uint16_t> target;
   try {
     target = client::parse_host_port(options.value("--live-link-face"));
@@ -155,8 +158,11 @@ int run_live_link_face(const std::vector<std::string>& args,
     throw UsageError("option --source-id needs a number in 1..4294967295");
   const auto source_id = static_cast<std::uint32_t>(source_id_value);
   const std::vector<std::string> registers = options.all("--register");
-  if (options.has("--bind") && registers.empty())
-    throw UsageError("--bind needs at least one --register");
+  const bool is_bound = options.has("--bind") || options.has("--bind-curves");
+  if (options.has("--bind") && options.has("--bind-curves"))
+    throw UsageError("--bind and --bind-curves exclude each other");
+  if (is_bound && registers.empty())
+    throw UsageError("--bind and --bind-curves need at least one --register");
   if (options.has("--calibrate-frame") && options.has("--calibrate-current"))
     throw UsageError("--calibrate-frame and --calibrate-current exclude each other");
   if (options.has("--calibrate-frame") && !options.has("--take"))
@@ -181,10 +187,13 @@ int run_live_link_face(const std::vector<std::string>& args,
   std::vector<std::uint32_t> rig_ids;
   for (const std::string& entry : registers)
     rig_ids.push_back(register_rig(*control, entry, options));
-  if (options.has("--bind")) {
-    control->bind_source(source_id, rig_ids);
+  if (is_bound) {
+    const bool by_curves = options.has("--bind-curves");
+    control->bind_source(source_id, rig_ids,
+                         by_curves ? v1::RIG_DRIVE_CURVES : v1::RIG_DRIVE_MARKERS);
     if (!is_quiet)
-      std::printf("facerelay-replay: source %u drives %zu rig(s)\n", source_id, rig_ids.size());
+      std::printf("facerelay-replay: source %u drives %zu rig(s) by its %s\n", source_id,
+                  rig_ids.size(), by_curves ? "curves" : "markers");
   }
   if (options.has("--calibrate-current")) {
     const v1::CalibrateActorResult r = control->calibrate(source_id);

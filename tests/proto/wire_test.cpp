@@ -838,6 +838,7 @@ std::vector<v1::Envelope> every_envelope(std::mt19937& rng) {
     b.set_source_id(7);
     b.add_rig_ids(1);
     b.add_rig_ids(2);
+    b.set_drive(v1::RIG_DRIVE_CURVES);
   }
   {
     v1::SubscribeRequest& s = *request(8).mutable_subscribe();
@@ -865,6 +866,8 @@ std::vector<v1::Envelope> every_envelope(std::mt19937& rng) {
     info.set_vertex_count(26719);
     info.set_unit(v1::LENGTH_UNIT_CENTIMETER);
     info.set_is_calibrated(true);
+    info.set_drive(v1::RIG_DRIVE_CURVES);
+    info.set_has_curve_drive(true);
   }
   reply(5).mutable_calibrate_actor()->set_valid_marker_count(39);
   {

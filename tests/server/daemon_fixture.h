@@ -297,6 +297,8 @@ class DaemonFixture : public ::testing::Test {
  protected:
   /// Adjusts the options before the server starts.
   virtual void configure(server::ServerOptions&) {}
+  /// The rig loader: the TestRemapStage double unless a suite needs core's.
+  virtual server::RemapStageFactory factory() const { return load_test_rig; }
 
   void SetUp() override {
     spdlog::set_level(spdlog::level::err);
@@ -313,7 +315,7 @@ class DaemonFixture : public ::testing::Test {
     options.worker_threads = 2;
     options.rig_directory = rig_path_.parent_path();
     configure(options);
-    server_ = std::make_unique<server::Server>(options, load_test_rig);
+    server_ = std::make_unique<server::Server>(options, factory());
     stopped_ = std::async(std::launch::async, [s = server_.get()] { s->run(); });
     udp_.open(fixture::udp::v4());
     udp_target_ =

@@ -6,21 +6,29 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <memory>
 #include <random>
 #include <string>
 #include <vector>
 
+#include "core/curve_drive.h"
 #include "core/curve_markers.h"
 #include "core/face_kit.h"
 #include "core/face_model.h"
 #include "core/live_link_csv.h"
 #include "core/marker_layout.h"
 #include "core/obj.h"
+#include "core/rig.h"
+#include "core/rig_builder.h"
+#include "core/rig_file.h"
 #include "proto/wire/live_link_face_packet.h"
 #include "proto/wire/marker_packing.h"
+#include "proto/wire/vertex_encoding.h"
+#include "server/core_remap_stage.h"
 #include "server/options.h"
 #include "tests/server/daemon_fixture.h"
 
@@ -328,6 +336,169 @@ TEST_F(LimitedLiveLinkFaceTest, ADevicePastTheLimitIsDroppedAndCounted) {
   ASSERT_TRUE(eventually([&] { return frames_of(kFirstSource) == 2; }));
   EXPECT_EQ(server_->bad_input_count(BadInput::kLiveLinkFaceDeviceLimit), 5u);
   EXPECT_EQ(devices().size(), 2u);
+}
+
+/// The daemon with core's rigs: target_a built once for the suite, with and without the
+/// kit's 53 expression shapes (identity-independent, so they are target_a's own).
+class CurveDrivenLiveLinkFaceTest : public LiveLinkFaceTest {
+ protected:
+  static void SetUpTestSuite() {
+    const PolygonMesh target = read_obj(ict_kit() / "identities/target_a.obj");
+    const MarkerLayout layout = read_marker_layout(ict_kit() / "markers/ict39.json");
+    const BuildResult build = build_weights(target, layout, ict_rig_build_options());
+    markers_only_ = new Rig(make_rig(target, layout, build, "target_a"));
+    model_ = new FaceModel(ict_kit());
+    target_ = new Vertices(target.V);
+  }
+  static void TearDownTestSuite() {
+    delete markers_only_;
+    delete model_;
+    delete target_;
+  }
+  server::RemapStageFactory factory() const override { return server::core_remap_stage_factory(); }
+  std::string scratch_name() const override { return "facerelay_curve_driven_llf_test"; }
+
+  /// Writes both rigs into the rig directory and registers them: {curves, markers only}.
+  std::pair<std::uint32_t, std::uint32_t> register_rigs(TcpClient& control) {
+    Rig with_shapes = *markers_only_;
+    with_shapes.shapes = ExampleShapes{model_->expression_names(), model_->deltas()};
+    const std::filesystem::path dir = rig_path_.parent_path();
+    write_rig(dir / "curves.rig", with_shapes);
+    write_rig(dir / "markers.rig", *markers_only_);
+    std::uint32_t ids[2] = {0, 0};
+    const char* names[2] = {"curves", "markers"};
+    for (int i = 0; i < 2; ++i) {
+      v1::Request request;
+      request.mutable_register_rig()->set_name(names[i]);
+      request.mutable_register_rig()->set_rig_path(
+          (dir / (std::string(names[i]) + ".rig")).string());
+      const v1::Reply reply = control.request(request);
+      EXPECT_EQ(reply.status(), v1::STATUS_CODE_OK) << reply.message();
+      ids[i] = reply.register_rig().rig_id();
+    }
+    return {ids[0], ids[1]};
+  }
+  static v1::Reply bind(TcpClient& control, std::uint32_t source, std::uint32_t rig,
+                        v1::RigDrive drive) {
+    v1::Request request;
+    request.mutable_bind_source()->set_source_id(source);
+    request.mutable_bind_source()->add_rig_ids(rig);
+    request.mutable_bind_source()->set_drive(drive);
+    return control.request(request);
+  }
+  static v1::RigInfo info_of(TcpClient& control, std::uint32_t rig) {
+    v1::Request request;
+    request.mutable_list_rigs();
+    const v1::Reply reply = control.request(request);
+    for (const v1::RigInfo& info : reply.list_rigs().rigs())
+      if (info.rig_id() == rig) return info;
+    ADD_FAILURE() << "no rig " << rig << " in list_rigs";
+    return {};
+  }
+
+  static Rig* markers_only_;
+  static FaceModel* model_;
+  static Vertices* target_;
+};
+Rig* CurveDrivenLiveLinkFaceTest::markers_only_ = nullptr;
+FaceModel* CurveDrivenLiveLinkFaceTest::model_ = nullptr;
+Vertices* CurveDrivenLiveLinkFaceTest::target_ = nullptr;
+
+TEST_F(CurveDrivenLiveLinkFaceTest, ACurveDrivenRigsFramesAreTheOfflineCurveDrive) {
+  TcpClient control(io_, server_->tcp_port());
+  ASSERT_TRUE(control.hello("control"));
+  const auto [curves_rig, markers_rig] = register_rigs(control);
+  EXPECT_TRUE(info_of(control, curves_rig).has_curve_drive());
+  EXPECT_FALSE(info_of(control, markers_rig).has_curve_drive());
+  EXPECT_EQ(info_of(control, curves_rig).drive(), v1::RIG_DRIVE_MARKERS);
+
+  // Refused, and nothing bound: a rig without shapes, a source that is not Live Link Face.
+  const v1::Reply no_shapes = bind(control, kFirstSource, markers_rig, v1::RIG_DRIVE_CURVES);
+  EXPECT_EQ(no_shapes.status(), v1::STATUS_CODE_FAILED_PRECONDITION);
+  EXPECT_NE(no_shapes.message().find("no curve drive"), std::string::npos) << no_shapes.message();
+  const v1::Reply not_llf = bind(control, kFirstSource + 8, curves_rig, v1::RIG_DRIVE_CURVES);
+  EXPECT_EQ(not_llf.status(), v1::STATUS_CODE_FAILED_PRECONDITION);
+  EXPECT_NE(not_llf.message().find("not a Live Link Face source"), std::string::npos)
+      << not_llf.message();
+  EXPECT_EQ(info_of(control, curves_rig).source_id(), 0u);
+  EXPECT_EQ(info_of(control, markers_rig).source_id(), 0u);
+
+  const v1::Reply bound = bind(control, kFirstSource, curves_rig, v1::RIG_DRIVE_CURVES);
+  ASSERT_EQ(bound.status(), v1::STATUS_CODE_OK) << bound.message();
+  const v1::RigInfo info = info_of(control, curves_rig);
+  EXPECT_EQ(info.drive(), v1::RIG_DRIVE_CURVES);
+  EXPECT_EQ(info.source_id(), kFirstSource);
+
+  TcpClient viewer(io_, server_->tcp_port());
+  ASSERT_TRUE(viewer.hello("viewer"));
+  v1::Request subscribe;
+  subscribe.mutable_subscribe()->add_rig_ids(curves_rig);
+  ASSERT_EQ(viewer.request(subscribe).status(), v1::STATUS_CODE_OK);
+
+  // Offline: core's CurveDrive on the same float curves, and the truth in double.
+  std::vector<std::string> names;
+  for (const auto name : wire::live_link_face_curve_names()) names.emplace_back(name);
+  const CurveDrive drive(markers_only_->rest,
+                         ExampleShapes{model_->expression_names(), model_->deltas()}, names);
+  ASSERT_EQ(drive.driven_example_count(), 53u);
+  Eigen::VectorXf weights;
+  const std::size_t V = markers_only_->vertex_count;
+  std::vector<float> expected(3 * V), got(3 * V);
+  double largest_truth_cm = 0.0, largest_motion_cm = 0.0;
+  // Each datagram's vertex frame is read before the next is sent (a subscriber's queue is
+  // bounded: 40 unread frames of 320 kB would overflow it).
+  const auto check_next = [&](const wire::LiveLinkFacePacket& sent, std::size_t i) {
+    const std::optional<v1::Envelope> envelope = viewer.receive();
+    ASSERT_TRUE(envelope && envelope->has_vertex_frame()) << "frame " << i;
+    const v1::VertexFrame& frame = envelope->vertex_frame();
+    ASSERT_EQ(frame.vertex_count(), V);
+    ASSERT_EQ(frame.encoding(), v1::VERTEX_ENCODING_FLOAT32);
+    wire::decode_float32(
+        {reinterpret_cast<const std::byte*>(frame.payload().data()), frame.payload().size()}, got);
+    ASSERT_TRUE(drive.frame(sent.curves, weights, expected));
+    EXPECT_EQ(got, expected) << "frame " << i;  // the same float arithmetic, bit for bit
+    // And target + Σ w Δ in double: float rounding only.
+    Eigen::VectorXd w =
+        Eigen::VectorXd::Zero(static_cast<Eigen::Index>(model_->expression_count()));
+    for (const ExpressionDrive& d : arkit_to_ict()) {
+      const auto c = std::find(names.begin(), names.end(), d.arkit) - names.begin();
+      w[model_->expression_index(d.expression)] = sent.curves[static_cast<std::size_t>(c)];
+    }
+    const Eigen::VectorXd motion = model_->deltas().cast<double>() * w;
+    for (std::size_t v = 0; v < V; ++v) {
+      for (int a = 0; a < 3; ++a) {
+        const auto r = static_cast<Eigen::Index>(3 * v + a);
+        const double truth = (*target_)(static_cast<Eigen::Index>(v), a) + motion[r];
+        largest_truth_cm = std::max(largest_truth_cm, std::abs(got[3 * v + a] - truth));
+        largest_motion_cm = std::max(largest_motion_cm, std::abs(motion[r]));
+      }
+    }
+  };
+
+  // 40 rows of a take, then one header-only datagram (no face), then a face again: no
+  // calibration was sent, and the lost frame gives no vertex frame.
+  const Take take = read_live_link_csv(data_path("takes/arkit/S88-001.csv"));
+  std::vector<wire::LiveLinkFacePacket> sent;
+  for (std::size_t f = 0; f < take.frame_count() && sent.size() < 40; f += 3) {
+    if (take.frame_valid[f] == 0) continue;
+    sent.push_back(packet_of_row(take, f, "device-1", "S88"));
+    send_llf(sent.back());
+    check_next(sent.back(), sent.size() - 1);
+  }
+  wire::LiveLinkFacePacket lost = sent.back();
+  lost.has_curves = false;
+  send_llf(lost);
+  ASSERT_TRUE(eventually([&] { return frames_of(kFirstSource) == sent.size() + 1; }));
+  sent.push_back(sent.front());
+  send_llf(sent.back());
+  check_next(sent.back(), sent.size() - 1);  // the face again, not a frame of the lost one
+  EXPECT_LT(largest_truth_cm, 1e-4);
+  EXPECT_GT(largest_motion_cm, 0.2);  // the face did move
+  EXPECT_FALSE(viewer.receive(std::chrono::milliseconds(200)).has_value());
+  std::printf(
+      "[ curves   ] %zu frames, largest |daemon - (target + sum w delta)| %.3g cm, "
+      "largest motion %.3g cm\n",
+      sent.size(), largest_truth_cm, largest_motion_cm);
 }
 
 TEST(LiveLinkFaceOptions, FlagsKeysAndTheKitTheyNeed) {
