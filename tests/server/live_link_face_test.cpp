@@ -356,6 +356,10 @@ class CurveDrivenLiveLinkFaceTest : public LiveLinkFaceTest {
     delete target_;
   }
   server::RemapStageFactory factory() const override { return server::core_remap_stage_factory(); }
+  void configure(server::ServerOptions& options) override {
+    LiveLinkFaceTest::configure(options);
+    options.state_directory = rig_path_.parent_path() / "curve_state";  // kept over a restart
+  }
   std::string scratch_name() const override { return "facerelay_curve_driven_llf_test"; }
 
   /// Writes both rigs into the rig directory and registers them: {curves, markers only}.
@@ -499,6 +503,17 @@ TEST_F(CurveDrivenLiveLinkFaceTest, ACurveDrivenRigsFramesAreTheOfflineCurveDriv
       "[ curves   ] %zu frames, largest |daemon - (target + sum w delta)| %.3g cm, "
       "largest motion %.3g cm\n",
       sent.size(), largest_truth_cm, largest_motion_cm);
+
+  // The drive is kept in the state directory: the restarted daemon drives the rig by curves.
+  TearDown();
+  udp_.close();  // SetUp opens it again
+  SetUp();
+  TcpClient again(io_, server_->tcp_port());
+  ASSERT_TRUE(again.hello("control"));
+  const v1::RigInfo restored = info_of(again, curves_rig);
+  EXPECT_EQ(restored.drive(), v1::RIG_DRIVE_CURVES);
+  EXPECT_EQ(restored.source_id(), kFirstSource);
+  EXPECT_EQ(info_of(again, markers_rig).drive(), v1::RIG_DRIVE_MARKERS);
 }
 
 TEST(LiveLinkFaceOptions, FlagsKeysAndTheKitTheyNeed) {
