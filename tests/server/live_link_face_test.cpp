@@ -503,6 +503,15 @@ TEST_F(CurveDrivenLiveLinkFaceTest, ACurveDrivenRigsFramesAreTheOfflineCurveDriv
       "[ curves   ] %zu frames, largest |daemon - (target + sum w delta)| %.3g cm, "
       "largest motion %.3g cm\n",
       sent.size(), largest_truth_cm, largest_motion_cm);
+  const v1::GetStatsResult stats = server_->stats();
+  for (const v1::RigStats& r : stats.rigs()) {
+    if (r.rig_id() != curves_rig) continue;
+    EXPECT_EQ(r.frames_applied(), sent.size());
+    std::printf(
+        "[ curves   ] apply (CurveDrive, 26,719 vertices x 53 shapes) p50 %.3f ms, p99 %.3f ms\n",
+        1e-6 * static_cast<double>(r.apply_time_p50_ns()),
+        1e-6 * static_cast<double>(r.apply_time_p99_ns()));
+  }
 
   // The drive is kept in the state directory: the restarted daemon drives the rig by curves.
   TearDown();
