@@ -45,7 +45,9 @@ if [ "$mode" = tsan ] || [ "$mode" = all ]; then
   server_tests=(server_options_test server_daemon_test server_hardening_test
                 server_control_access_test server_core_remap_stage_test
                 server_registry_store_test server_rig_channel_test server_websocket_test
-                server_marker_forwarder_test server_static_files_test)
+                server_marker_forwarder_test server_static_files_test
+                server_flow_control_test server_protobuf_log_test server_natnet_client_test
+                server_live_link_face_test)
   cmake --build build-tsan -j "$jobs" --target "${server_tests[@]}"
   echo "sanitize: tsan, the daemon's tests"
   label_regex="^($(IFS='|'; echo "${server_tests[*]}"))\$"
