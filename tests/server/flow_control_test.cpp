@@ -73,6 +73,14 @@ class FlowControlTest : public facerelay::test::DaemonFixture {
     return 0;
   }
 
+  std::uint64_t frames_skipped(std::uint32_t rig_id) {
+    const v1::GetStatsResult stats = server_->stats();
+    for (const v1::RigStats& r : stats.rigs()) {
+      if (r.rig_id() == rig_id) return r.frames_skipped();
+    }
+    return 0;
+  }
+
   v1::SubscriberStats subscriber(const std::string& name) {
     const v1::GetStatsResult stats = server_->stats();
     for (const v1::SubscriberStats& s : stats.subscribers()) {
@@ -137,14 +145,18 @@ TEST_F(FlowControlTest, AtMostNFramesOutstandingAndTheNewestWaits) {
   // 18 more, none acknowledged: none comes, the newest waits, the others were superseded.
   constexpr std::uint64_t kLast = 22;
   const std::uint64_t applied = frames_applied(rig_id);
+  const std::uint64_t skipped = frames_skipped(rig_id);
   for (std::uint64_t s = 5; s <= kLast; ++s) send_udp(frame(s, s));
   ASSERT_TRUE(eventually([&] { return frames_applied(rig_id) >= applied + 18; }));
   EXPECT_FALSE(next_frame(viewer, std::chrono::milliseconds(300)))
       << "a third frame came before any FrameAck";
   // (A frame counts as sent when its write completes, which may come after the read.)
   EXPECT_TRUE(eventually([&] { return subscriber("slow-viewer").frames_sent() == 2; }));
-  EXPECT_TRUE(eventually([&] { return subscriber("slow-viewer").frames_superseded() == 17; }))
-      << server_->stats().DebugString();
+  // Of the 17 before the newest, those the rig itself skipped (its mailbox is bounded
+  // too, and drops the oldest under load) never reached the connection.
+  EXPECT_TRUE(eventually([&] {
+    return subscriber("slow-viewer").frames_superseded() + (frames_skipped(rig_id) - skipped) == 17;
+  })) << server_->stats().DebugString();
   EXPECT_EQ(subscriber("slow-viewer").frames_dropped(), 0u) << "superseded frames are not drops";
 
   // One acknowledged: the frame that waited comes, and it is the newest.
