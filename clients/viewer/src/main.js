@@ -143,6 +143,9 @@ function removeRig(name) {
   rig.view.dispose();
   rig.hud.remove();
   rigs.delete(name);
+  // The columns lose it at once (a selection running meanwhile sets them anew).
+  order = order.filter((n) => n !== name);
+  stage.setViews(order.map((n) => rigs.get(n).view));
 }
 
 function teardown() {
