@@ -44,8 +44,7 @@
 #include "core/vertex_cache.h"
 #include "proto/wire/marker_packing.h"
 #include "test_data.h"
-
-extern char** environ;
+#include "tests/integration/child_process.h"
 
 namespace facerelay {
 namespace {
@@ -53,6 +52,10 @@ namespace {
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 using Clock = std::chrono::steady_clock;
+using test::Child;
+using test::eventually;
+using test::run_tool;
+using test::slurp;
 
 // The slice of alex_rom_3 (30 Hz, no lost frames) the take is made of, resampled by the
 // kit at 120 Hz: about 1.5 s.
@@ -60,103 +63,6 @@ constexpr std::size_t kSliceFirst = 600;
 constexpr std::size_t kSliceFrames = 46;
 constexpr double kTakeRate = 120.0;
 constexpr std::size_t kNeutralFrame = 0;
-
-std::string slurp(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
-
-/// A child process, its stdout and stderr in files; killed when destroyed.
-class Child {
- public:
-  Child(const std::vector<std::string>& argv, const fs::path& out, const fs::path& err)
-      : out_(out), err_(err), command_(argv.empty() ? "" : fs::path(argv[0]).filename().string()) {
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_addopen(&actions, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    posix_spawn_file_actions_addopen(&actions, 2, err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    std::vector<char*> args;
-    for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-    args.push_back(nullptr);
-    const int rc = ::posix_spawn(&pid_, args[0], &actions, nullptr, args.data(), environ);
-    posix_spawn_file_actions_destroy(&actions);
-    if (rc != 0) {
-      pid_ = -1;
-      ADD_FAILURE() << "cannot spawn " << argv[0] << ": " << std::strerror(rc);
-    }
-  }
-  ~Child() { kill(); }
-  Child(const Child&) = delete;
-  Child& operator=(const Child&) = delete;
-
-  pid_t pid() const { return pid_; }
-  bool is_running() const { return pid_ > 0 && !status_; }
-
-  /// The exit status once the child ended within `timeout` (128 + signal when killed).
-  std::optional<int> wait_for(std::chrono::milliseconds timeout) {
-    const Clock::time_point deadline = Clock::now() + timeout;
-    while (is_running()) {
-      int raw = 0;
-      const pid_t r = ::waitpid(pid_, &raw, WNOHANG);
-      if (r == pid_) {
-        status_ = WIFEXITED(raw) ? WEXITSTATUS(raw) : 128 + WTERMSIG(raw);
-        break;
-      }
-      if (Clock::now() >= deadline) break;
-      std::this_thread::sleep_for(5ms);
-    }
-    return status_;
-  }
-
-  /// Sends `signal`.
-  void signal(int signal) {
-    if (is_running()) ::kill(pid_, signal);
-  }
-
-  /// SIGKILL and reap.
-  void kill() {
-    if (!is_running()) return;
-    ::kill(pid_, SIGKILL);
-    int raw = 0;
-    ::waitpid(pid_, &raw, 0);
-    status_ = 128 + SIGKILL;
-  }
-
-  /// Waits until stdout holds a match of `pattern` and returns it, or nothing within
-  /// `timeout` (or when the child ended without printing it).
-  std::optional<std::smatch> await_output(const std::regex& pattern,
-                                          std::chrono::milliseconds timeout) {
-    const Clock::time_point deadline = Clock::now() + timeout;
-    for (;;) {
-      output_ = slurp(out_);
-      std::smatch match;
-      if (std::regex_search(output_, match, pattern)) return match;
-      if (Clock::now() >= deadline || wait_for(0ms)) return std::nullopt;
-      std::this_thread::sleep_for(10ms);
-    }
-  }
-
-  std::string out() const { return slurp(out_); }
-  std::string err() const { return slurp(err_); }
-  /// For failure messages.
-  std::string describe() const { return command_ + " stdout:\n" + out() + "\nstderr:\n" + err(); }
-
- private:
-  fs::path out_, err_;
-  std::string command_;
-  pid_t pid_ = -1;
-  std::optional<int> status_;
-  std::string output_;
-};
-
-/// Runs a tool to completion (bounded); returns its exit status, -1 on timeout.
-int run_tool(const std::vector<std::string>& argv, const fs::path& dir, const std::string& name,
-             std::chrono::milliseconds timeout = 60s) {
-  Child child(argv, dir / (name + ".out"), dir / (name + ".err"));
-  const std::optional<int> status = child.wait_for(timeout);
-  if (!status || *status != 0) std::cerr << child.describe() << "\n";
-  return status.value_or(-1);
-}
 
 std::uint64_t vm_rss_kib(pid_t pid) {
   std::ifstream in("/proc/" + std::to_string(pid) + "/status");
@@ -179,16 +85,6 @@ const v1::SubscriberStats* subscriber_stats(const v1::GetStatsResult& stats,
     if (s.client_name() == name) return &s;
   }
   return nullptr;
-}
-
-template <class Condition>
-bool eventually(Condition condition, std::chrono::milliseconds timeout = 5s) {
-  const Clock::time_point deadline = Clock::now() + timeout;
-  while (Clock::now() < deadline) {
-    if (condition()) return true;
-    std::this_thread::sleep_for(10ms);
-  }
-  return condition();
 }
 
 struct RigData {
