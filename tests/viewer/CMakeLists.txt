@@ -9,8 +9,3 @@ add_test(NAME viewer_browser_test
 set_tests_properties(viewer_browser_test PROPERTIES TIMEOUT 300)
 # Chromium's software GL and its WebSocket need the machine's cores: run alone.
 set_tests_properties(viewer_browser_test PROPERTIES RUN_SERIAL TRUE)
-# The HUD's frame rate is recorded but not checked here: two full-head rigs on software GL
-# on a 2-core machine reach 18-25 frames/s in about half the runs and 50-61 in the others,
-# so a check above 25 would fail CI at random. `bash tests/viewer/browser_test.sh build OUT`
-# by hand checks it (FACERELAY_VIEWER_MIN_FPS, default 25).
-set_tests_properties(viewer_browser_test PROPERTIES ENVIRONMENT FACERELAY_VIEWER_MIN_FPS=0)

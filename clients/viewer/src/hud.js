@@ -14,8 +14,9 @@ export class Hud {
     parent.appendChild(this.element);
   }
 
-  /** Writes the panel from the rig's stream and view at `nowMs`. */
-  update(stream, drawnPerSecond, nowMs) {
+  /** Writes the panel from the rig's stream, its drawing rate and the latency of the
+   *  frames drawn (a LatencyWindow) at `nowMs`. */
+  update(stream, drawnPerSecond, drawnLatency, nowMs) {
     const s = stream.stats;
     const fps = s.framesPerSecond(nowMs);
     const kib = s.bytes / 1024;
@@ -34,6 +35,7 @@ export class Hud {
     line("frames/s", String(fps), "fps");
     line("drawn/s", String(drawnPerSecond), "drawn");
     line("latency p50 / p99", `${fixed(s.latencyP50Ms())} / ${fixed(s.latencyP99Ms())} ms`, "latency");
+    line("to draw p50 / p99", `${fixed(drawnLatency.p50Ms())} / ${fixed(drawnLatency.p99Ms())} ms`, "drawn-latency");
     line("gaps", `${s.gaps} (${s.missing} frames missing)`, "gaps");
     line("not drawn", `${stream.skipped} (a newer frame came first)`, "skipped");
     line("frames", String(s.frames), "frames");
@@ -41,7 +43,7 @@ export class Hud {
     line("timecode", timecodeText(stream.lastTimecode), "timecode");
     const note = document.createElement("div");
     note.className = "note";
-    note.textContent = "latency: capture stamp vs this browser's clock (assumes synchronised clocks)";
+    note.textContent = "latency: capture stamp to arrival; to draw: to the draw call that shows it (this browser's clock: assumes synchronised clocks)";
     this.element.appendChild(note);
   }
 

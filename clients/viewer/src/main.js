@@ -1,13 +1,13 @@
 // The viewer: connects to the daemon that served it, lists its rigs, draws the chosen
 // ones side by side from their vertex frames, with a HUD each.
-import { Connection } from "./connection.js";
+import { WorkerConnection } from "./worker_connection.js";
 import { VertexEncoding } from "./gen/facerelay_pb.js";
 import { float32Array, validMarkers, vertexPositions } from "./decoders.js";
 import { rigMesh } from "./mesh.js";
 import { RigView } from "./rig_view.js";
 import { RigStream } from "./rig_stream.js";
 import { Hud } from "./hud.js";
-import { RateCounter } from "./stats.js";
+import { LatencyWindow, RateCounter } from "./stats.js";
 import { Stage } from "./stage.js";
 import { unitFactor } from "./units.js";
 import { Controls } from "./controls.js";
@@ -46,7 +46,10 @@ const controls = new Controls({
   onStep: (delta) => step(delta),
 });
 
-const connection = new Connection(`ws://${location.host}/ws`, {
+// The WebSocket lives in a worker: this thread waits on the GPU for every picture and would
+// read the stream late (stream_relay.js).
+const worker = new Worker(new URL("./stream_worker.js", import.meta.url), { type: "module" });
+const connection = new WorkerConnection(`ws://${location.host}/ws`, {
   onReady: (welcome) => {
     ++generation;
     setStatus("", "");
@@ -58,9 +61,9 @@ const connection = new Connection(`ws://${location.host}/ws`, {
     teardown();
     setStatus("down", `Disconnected: facerelayd is not reachable at ${location.host} (${reason}). Reconnecting in ${(retryMs / 1000).toFixed(1)} s…`);
   },
-  onEnvelope: (envelope, byteLength) => receive(envelope, byteLength),
+  onEnvelope: (envelope, byteLength, arrivalMs, isPayloadDropped) => receive(envelope, byteLength, arrivalMs, isPayloadDropped),
   onError: (message) => setStatus("down", message),
-});
+}, worker);
 
 /** What of the rig list matters to the views: a change re-fetches and re-subscribes. */
 const rigSignature = (r) => `${r.rigId}:${r.name}:${r.vertexCount}:${r.unit}:${r.sourceId}`;
@@ -118,7 +121,7 @@ async function applySelectionNow() {
       view.setHeatMap(controls.heatMap);
       view.setMarkersVisible(controls.markers);
       view.setPoseApplied(controls.poseApplied);
-      rigs.set(name, { info, stream: new RigStream(info), view, hud: new Hud(hudParent, info), drawn: new RateCounter() });
+      rigs.set(name, { info, stream: new RigStream(info), view, hud: new Hud(hudParent, info), drawn: new RateCounter(), drawnLatency: new LatencyWindow() });
     }
     order = names.filter((n) => rigs.has(n));
     stage.setViews(order.map((n) => rigs.get(n).view));
@@ -161,21 +164,18 @@ function teardown() {
 /** Main-thread milliseconds spent per job, for the bench (window.facerelayViewer.state()). */
 const busyMs = { receive: 0, draw: 0, render: 0 };
 
-function receive(envelope, byteLength) {
+function receive(envelope, byteLength, arrivalMs, isPayloadDropped) {
   const t0 = performance.now();
-  receiveEnvelope(envelope, byteLength);
+  receiveEnvelope(envelope, byteLength, arrivalMs, isPayloadDropped);
   busyMs.receive += performance.now() - t0;
 }
 
-function receiveEnvelope(envelope, byteLength) {
+/** An envelope pushed by the daemon, received by the worker at `arrivalMs`. */
+function receiveEnvelope(envelope, byteLength, arrivalMs, isPayloadDropped) {
   const { case: kind, value } = envelope.content;
-  const now = Date.now();
   if (kind === "vertexFrame") {
     const rig = [...rigs.values()].find((r) => r.info.rigId === value.rigId);
-    if (rig) rig.stream.add(value, byteLength, now, !paused);
-    // Received and kept (drawn next, or replaced by a newer one): the daemon may send the
-    // next. A frame of a rig no longer shown is acknowledged too.
-    if (framesInFlight > 0) connection.acknowledge(value.rigId);
+    if (rig) rig.stream.add(value, byteLength, arrivalMs, !paused, isPayloadDropped);
   } else if (kind === "streamDescription") {
     const s = sources.get(value.sourceId) ?? {};
     sources.set(value.sourceId, { ...s, description: value });
@@ -192,6 +192,7 @@ function draw(rig, frame) {
   stage.invalidate();
   rig.shownSourceSequence = frame.sourceSequence;
   rig.drawn.tick(Date.now());
+  if (!paused) rig.drawnLatency.add(frame.captureTimeNs ?? 0n, Date.now());
 }
 
 function drawMarkers() {
@@ -223,7 +224,7 @@ function animate() {
   busyMs.draw += t1 - t0;
   if (now - lastHudMs > 250) {
     lastHudMs = now;
-    for (const rig of rigs.values()) rig.hud.update(rig.stream, rig.drawn.perSecond(now), now);
+    for (const rig of rigs.values()) rig.hud.update(rig.stream, rig.drawn.perSecond(now), rig.drawnLatency, now);
   }
   stage.render();
   busyMs.render += performance.now() - t1;
@@ -274,6 +275,7 @@ window.facerelayViewer = {
         name, rigId: r.info.rigId, vertexCount: r.info.vertexCount, frames: s.frames, bytes: s.bytes,
         framesPerSecond: s.framesPerSecond(now), drawnPerSecond: r.drawn.perSecond(now), drawn: r.drawn.total,
         latencyP50Ms: s.latencyP50Ms(), latencyP99Ms: s.latencyP99Ms(), gaps: s.gaps, missing: s.missing,
+        drawnLatencyP50Ms: r.drawnLatency.p50Ms(), drawnLatencyP99Ms: r.drawnLatency.p99Ms(),
         displacement: r.view.displacement, markers: r.view.markerGeometry.drawRange.count,
         sourceSequence: r.shownSourceSequence === undefined ? null : Number(r.shownSourceSequence),
       };

@@ -19,10 +19,15 @@ export class RigStream {
   }
 
   /** A VertexFrame of this rig arrived in a message of `byteLength` bytes at `nowMs`;
-   *  `isRecording` false (paused) keeps the history as it is. */
-  add(frame, byteLength, nowMs, isRecording) {
+   *  `isRecording` false (paused) keeps the history as it is. `isPayloadDropped`: it came
+   *  without its payload (the page was not taking frames): counted, never drawn. */
+  add(frame, byteLength, nowMs, isRecording, isPayloadDropped = false) {
     this.stats.add(frame.sequence, frame.captureTimeNs, byteLength, nowMs);
     if (frame.timecode) this.lastTimecode = frame.timecode;
+    if (isPayloadDropped) {
+      ++this.skipped;
+      return;
+    }
     if (this.newest) ++this.skipped;
     this.newest = frame;
     if (!isRecording) return;

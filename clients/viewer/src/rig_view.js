@@ -37,7 +37,7 @@ export class RigView {
     this.materials = mesh.parts.map((part, i) => {
       geometry.addGroup(3 * part.firstTriangle, 3 * part.triangleCount, i);
       // Lambert: the cheapest lit shading, for software GL
-      return new THREE.MeshLambertMaterial({ color: partColor(part.name), side: THREE.DoubleSide });
+      return new THREE.MeshLambertMaterial({ color: partColor(part.name), side: THREE.FrontSide });
     });
     geometry.computeBoundingBox();
     this.geometry = geometry;

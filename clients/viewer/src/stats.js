@@ -60,6 +60,21 @@ export class StreamStats {
   latencyP99Ms() { return percentile(this.latenciesMs, 99); }
 }
 
+/** The newest `windowSize` latencies of the frames drawn (capture stamp to the picture
+ *  that shows them), for their percentiles. */
+export class LatencyWindow {
+  constructor(windowSize = 512) { this.windowSize = windowSize; this.samplesMs = []; }
+  /** A frame stamped `captureTimeNs` (bigint, CLOCK_REALTIME) shown at `nowMs`. */
+  add(captureTimeNs, nowMs) {
+    const captureMs = Number(BigInt(captureTimeNs) / 1000n) / 1000;
+    if (captureMs <= 0) return;
+    this.samplesMs.push(nowMs - captureMs);
+    if (this.samplesMs.length > this.windowSize) this.samplesMs.shift();
+  }
+  p50Ms() { return percentile(this.samplesMs, 50); }
+  p99Ms() { return percentile(this.samplesMs, 99); }
+}
+
 /** Counts events (frames drawn) per second over the last second. */
 export class RateCounter {
   constructor() { this.times = []; this.total = 0; }

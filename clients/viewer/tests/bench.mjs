@@ -13,9 +13,9 @@ if (!args.url || names.length === 0 || !(seconds > 0)) {
   console.error("usage: bench.mjs --url URL --rigs a,b [--seconds S] [--encoding int16|float32]");
   process.exit(2);
 }
-const browser = await launchChromium({ width: 960, height: 540 });
+const browser = await launchChromium({ width: Number(args.width ?? 960), height: Number(args.height ?? 540) });
 const { page } = browser;
-const url = `${args.url}?rigs=${names.join(",")}${args.encoding === "float32" ? "&encoding=float32" : ""}` +
+const url = `${args.url}?rigs=${names.join(",")}${args.extra ?? ""}${args.encoding === "float32" ? "&encoding=float32" : ""}` +
   (args["in-flight"] !== undefined ? `&in_flight=${Number(args["in-flight"])}` : "");
 await page.goto(url);
 await waitForState(page, (s) => s.rigs.length === names.length && s.rigs.every((r) => r.frames >= 60), `${names.length} rigs with 60 frames`, 120000);
@@ -34,6 +34,8 @@ const rigs = b.rigs.map((r, i) => ({
   bytesPerSecond: Math.round((r.bytes - a.rigs[i].bytes) / s),
   hudLatencyP50Ms: +r.latencyP50Ms.toFixed(1),
   hudLatencyP99Ms: +r.latencyP99Ms.toFixed(1),
+  hudToDrawP50Ms: +r.drawnLatencyP50Ms.toFixed(1),
+  hudToDrawP99Ms: +r.drawnLatencyP99Ms.toFixed(1),
   gaps: r.gaps - a.rigs[i].gaps,
 }));
 const busy = Object.fromEntries(Object.keys(b.busyMs).map((k) => [k, +(((b.busyMs[k] - a.busyMs[k]) / s) / 10).toFixed(1)]));

@@ -48,8 +48,9 @@ try {
   let state = await waitForState(page, (s) => s.rigs.length >= 2 && s.rigs.every((r) => r.frames >= 60), "two rigs with 60 frames each", 60000);
   result.rigs = state.rigs.map((r) => ({ name: r.name, vertexCount: r.vertexCount }));
   check(state.rigs.length >= 2, `subscribed to ${state.rigs.length} rigs: ${state.rigs.map((r) => r.name).join(", ")}`);
-  // keep enough history for a whole loop of the take (the caller replays 100 frames at 60 Hz)
-  await page.waitForTimeout(2500);
+  // keep enough history for a whole loop of the take (the caller replays 100 frames of a
+  // 30 Hz take: 3.3 s; the viewer keeps 240 frames)
+  await page.waitForTimeout(3000);
 
   // 2. pause, step through the history: the most neutral and the widest-open frame
   await page.click("#pause");
@@ -89,8 +90,9 @@ try {
     check(fraction > 0.05, `rig ${i}: ${(100 * fraction).toFixed(1)}% of the mouth region's pixels differ between the neutral and the jaw-open frame (> 5%)`);
   }
 
-  // 3. live again: the HUD's frame rate (frames received in the last second), read every
-  // 0.5 s for up to 10 s: each rig's best reading must exceed 25.
+  // 3. live again: the HUD's frame rate (frames the viewer's worker received in the last
+  // second, of the take's 30), read every 0.5 s for up to 10 s: each rig's best reading must
+  // exceed 25.
   await page.click("#pause");
   const best = [];
   for (let k = 0; k < 20 && !(best.length >= 2 && best.every((f) => f > 25)); ++k) {

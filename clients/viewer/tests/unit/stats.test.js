@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { percentile, StreamStats } from "../../src/stats.js";
+import { LatencyWindow, percentile, StreamStats } from "../../src/stats.js";
 import { backoffDelayMs } from "../../src/backoff.js";
 
 describe("percentiles", () => {
@@ -39,5 +39,20 @@ describe("stream stats", () => {
 describe("reconnection backoff", () => {
   it("doubles up to its cap", () => {
     expect([0, 1, 2, 3, 10].map((a) => backoffDelayMs(a, 250, 5000))).toEqual([250, 500, 1000, 2000, 5000]);
+  });
+});
+
+describe("the latency of the frames drawn", () => {
+  it("keeps the newest samples from capture stamps and ignores frames without one", () => {
+    const w = new LatencyWindow(3);
+    const captureNs = (ms) => BigInt(ms) * 1_000_000n;
+    w.add(captureNs(1000), 1010);
+    w.add(0n, 5000); // no stamp
+    w.add(captureNs(1000), 1020);
+    w.add(captureNs(1000), 1030);
+    w.add(captureNs(1000), 1040); // the 10 ms sample leaves the window
+    expect(w.samplesMs).toEqual([20, 30, 40]);
+    expect(w.p50Ms()).toBe(30);
+    expect(w.p99Ms()).toBe(40);
   });
 });
