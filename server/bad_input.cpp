@@ -70,6 +70,8 @@ std::string_view bad_input_name(BadInput reason) {
       return "viewer_path_refused";
     case BadInput::kStrayFrameAck:
       return "stray_frame_ack";
+    case BadInput::kReplyTooLarge:
+      return "reply_too_large";
     case BadInput::kLiveLinkFaceShort:
       return "live_link_face_short";
     case BadInput::kLiveLinkFaceTruncated:

@@ -50,6 +50,7 @@ enum class BadInput : std::size_t {
   kOriginRefused,       ///< a WebSocket upgrade from another origin's page (websocket_origin.h)
   kViewerPathRefused,   ///< a viewer path outside the viewer directory, or too large a file
   kStrayFrameAck,       ///< a FrameAck of a rig not subscribed to with frames_in_flight
+  kReplyTooLarge,       ///< one reply over max_reply_bytes: answered RESOURCE_EXHAUSTED instead
   // Live Link Face datagrams (live_link_face_listener.h, wire/live_link_face_packet.h).
   kLiveLinkFaceShort,         ///< shorter than the shortest datagram (25 bytes)
   kLiveLinkFaceTruncated,     ///< a field past the end, a bad string length, trailing bytes

@@ -114,9 +114,25 @@ void Session::enqueue(std::uint64_t share, std::shared_ptr<const std::string> by
   queued_.store(frames_.size(), std::memory_order_relaxed);
 }
 
+v1::Reply Session::bounded(v1::Reply reply) const {
+  // The envelope's field tag and length and the delimiting varint: 16 bytes at most.
+  constexpr std::size_t kFramingBytes = 16;
+  const std::size_t size = reply.ByteSizeLong();
+  const std::size_t limit = context_.limits.max_reply_bytes;
+  if (size + kFramingBytes <= limit) return reply;
+  const std::string what = "the reply of " + std::to_string(size) + " bytes is larger than max_reply_bytes " +
+                           std::to_string(limit) + " (facerelayd --max-reply-bytes)";
+  context_.bad_input.report(BadInput::kReplyTooLarge, std::string(kind()) + " " + peer_ + ": " + what);
+  v1::Reply refusal;
+  refusal.set_request_id(reply.request_id());
+  refusal.set_status(v1::STATUS_CODE_RESOURCE_EXHAUSTED);
+  refusal.set_message(what);
+  return refusal;
+}
+
 void Session::send_reply(v1::Reply reply) {
   v1::Envelope envelope;
-  *envelope.mutable_reply() = std::move(reply);
+  *envelope.mutable_reply() = bounded(std::move(reply));
   asio::post(timer_.get_executor(), [self = shared_from_this(), bytes = serialized(envelope)] {
     self->queue_control(bytes);
   });
@@ -393,7 +409,7 @@ void Session::run_next_request() {
       shared_from_this(), request, [self = shared_from_this()](v1::Reply reply) {
         // Any thread: the reply is queued first, then the next request starts, both on the strand.
         v1::Envelope envelope;
-        *envelope.mutable_reply() = std::move(reply);
+        *envelope.mutable_reply() = self->bounded(std::move(reply));
         asio::post(self->timer_.get_executor(), [self, bytes = serialized(envelope)] {
           self->queue_control(bytes);
           self->run_next_request();

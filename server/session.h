@@ -118,7 +118,8 @@ class Session : public Subscriber,
   /// Queues a source's marker frame, after its description when one is given. Thread-safe.
   void deliver_markers(std::uint32_t source_id, std::shared_ptr<const std::string> description,
                        std::shared_ptr<const std::string> frame) override;
-  /// Queues a reply (never dropped). Thread-safe.
+  /// Queues a reply (never dropped; one larger than max_reply_bytes is answered
+  /// RESOURCE_EXHAUSTED instead, counted as reply_too_large). Thread-safe.
   void send_reply(v1::Reply reply);
   /// Sets the flow control of these rigs' shares (0: none), before their frames come.
   /// Thread-safe.
@@ -175,6 +176,10 @@ class Session : public Subscriber,
   /// Recounts this session's part of the shared buffer budget (may close the connection).
   void account_buffered();
   /// Counts `reason`, logs `detail` and closes.
+  /// `reply`, or RESOURCE_EXHAUSTED with the same request id when it alone is larger
+  /// than max_reply_bytes (a mesh or rest poses of a huge rig): counted, and the
+  /// connection stays open.
+  v1::Reply bounded(v1::Reply reply) const;
   void refuse(BadInput reason, const std::string& detail);
   /// Closes, logging `ec` unless it is a cancellation or the peer's close.
   void fail(boost::system::error_code ec, const char* what);

@@ -33,6 +33,7 @@
 #include "core/rig_file.h"
 #include "core/take.h"
 #include "proto/wire/rig_mesh_encoding.h"
+#include "server/bad_input.h"
 #include "server/core_remap_stage.h"
 #include "server/daemon.h"
 #include "server/options.h"
@@ -121,6 +122,7 @@ class RigMeshTest : public ::testing::Test {
     options.metrics_port = 0;
     options.worker_threads = 2;
     options.rig_directory = dir_;
+    adjust(options);
     server_ = std::make_unique<server::Server>(options, server::core_remap_stage_factory(),
                                                server::core_rig_file_check);
     stopped_ = std::async(std::launch::async, [s = server_.get()] { s->run(); });
@@ -136,6 +138,9 @@ class RigMeshTest : public ::testing::Test {
     stopped_.get();
     server_.reset();
   }
+
+  /// A fixture's own options, before the daemon starts.
+  virtual void adjust(server::ServerOptions&) {}
 
   ConnectOptions connect_options(const std::string& name) const {
     ConnectOptions o;
@@ -203,6 +208,29 @@ TEST_F(RigMeshTest, UnknownRigIsNotFoundAndAnOldRigNeedsARebuild) {
     EXPECT_EQ(e.status(), v1::STATUS_CODE_FAILED_PRECONDITION) << e.what();
     EXPECT_NE(e.server_message().find("rebuild the rig"), std::string::npos) << e.what();
   }
+}
+
+/// max_reply_bytes under the small rig's mesh reply (about 220 bytes) and over every
+/// other reply of the test.
+class RigMeshSmallReplyTest : public RigMeshTest {
+ protected:
+  void adjust(server::ServerOptions& options) override { options.max_reply_bytes = 200; }
+};
+
+TEST_F(RigMeshSmallReplyTest, AMeshLargerThanMaxReplyBytesIsRefusedAndTheConnectionStaysOpen) {
+  Client control(connect_options("control"));
+  const std::uint32_t id = control.register_rig("small", dir_ / "small.frrg").rig_id();
+  v1::Request request;
+  request.mutable_get_rig_mesh()->set_rig_id(id);
+  const v1::Reply reply = control.call(request);
+  EXPECT_EQ(reply.status(), v1::STATUS_CODE_RESOURCE_EXHAUSTED) << reply.message();
+  EXPECT_FALSE(reply.has_get_rig_mesh());
+  EXPECT_NE(reply.message().find("larger than max_reply_bytes 200"), std::string::npos)
+      << reply.message();
+  EXPECT_EQ(server_->bad_input_count(server::BadInput::kReplyTooLarge), 1u);
+  // the same connection answers the next request
+  EXPECT_EQ(control.list_rigs().size(), 1u);
+  EXPECT_EQ(server_->bad_input_count(server::BadInput::kReplyBacklog), 0u);
 }
 
 TEST(RigMeshDecoding, SizesThatDoNotFitAreProtocolErrors) {
