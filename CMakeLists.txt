@@ -8,6 +8,14 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
 endif()
+# RelWithDebInfo with line tables only (-g1: backtraces, perf and sanitizer reports name
+# files and lines) instead of full debug info: the Eigen-heavy files compile in two thirds
+# of the time (example_correction.cpp 25.6 s -> 16.7 s). A build for gdb: -DCMAKE_BUILD_TYPE=Debug,
+# or set CMAKE_CXX_FLAGS_RELWITHDEBINFO yourself (any value but CMake's default is kept).
+if(CMAKE_CXX_FLAGS_RELWITHDEBINFO STREQUAL "-O2 -g -DNDEBUG")
+  set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O2 -g1 -DNDEBUG" CACHE STRING
+      "Flags of RelWithDebInfo builds (line tables only)" FORCE)
+endif()
 
 option(FACERELAY_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(FACERELAY_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
