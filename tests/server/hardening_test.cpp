@@ -43,6 +43,11 @@
 #include <sanitizer/allocator_interface.h>
 #endif
 
+// UBSan's vptr check (-fsanitize=vptr, part of -fsanitize=undefined) links this handler;
+// weak, so that it is null in a build without it.
+extern "C" void __ubsan_handle_dynamic_type_cache_miss(void*, void*, void*)
+    __attribute__((weak));
+
 #include <gtest/gtest.h>
 #include <spdlog/spdlog.h>
 #include <boost/asio/io_context.hpp>
@@ -397,6 +402,14 @@ TEST_F(HardeningTest, ConnectionsPastTheCapAreRefusedWithAReply) {
 // Past the descriptor limit accept fails; the daemon backs off (10 ms doubling to 1 s)
 // instead of retrying at once, and serves again once descriptors are free.
 TEST_F(HardeningTest, AcceptErrorsBackOffAndTheDaemonRecovers) {
+  // UBSan's vptr check reads each vtable's prefix only after testing that its memory is
+  // readable by writing it into a new pipe (compiler-rt's IsAccessibleMemoryRange); with
+  // every descriptor taken, pipe() fails and the check reports "invalid vptr" on objects
+  // that are fine. The test runs in the normal build and under ThreadSanitizer.
+  if (__ubsan_handle_dynamic_type_cache_miss != nullptr) {
+    GTEST_SKIP() << "UBSan's vptr check needs a free descriptor per check (false reports "
+                    "once this test has used them all)";
+  }
   start();
   rlimit saved{};
   ASSERT_EQ(::getrlimit(RLIMIT_NOFILE, &saved), 0);
