@@ -42,6 +42,7 @@
 #include "clients/lib/take_frames.h"
 #include "clients/replay/live_link_face_replay.h"
 #include "clients/replay/natnet_take_server.h"
+#include "clients/replay/playback_choices.h"
 #include "core/c3d.h"
 #include "core/errors.h"
 #include "core/face_kit.h"
@@ -60,6 +61,8 @@ using facerelay::cli::parse_number;
 using facerelay::cli::parse_options;
 using facerelay::cli::parse_seconds;
 using facerelay::cli::UsageError;
+using facerelay::replay::playback_choices;
+using facerelay::replay::PlaybackChoices;
 
 namespace fs = std::filesystem;
 namespace v1 = facerelay::v1;
@@ -402,25 +405,12 @@ int run(const std::vector<std::string>& args) {
           static_cast<int>(is_natnet) !=
       1)
     throw UsageError("give exactly one of --udp HOST:PORT, --tcp HOST:PORT and --natnet HOST:PORT");
-  if (options.has("--speed") && options.has("--as-fast-as-possible"))
-    throw UsageError("--speed and --as-fast-as-possible exclude each other");
-  if (options.has("--loop") && options.has("--loops"))
-    throw UsageError("--loop and --loops exclude each other");
-  const bool is_quiet = options.has("--quiet");
-  const double speed =
-      options.has("--speed") ? parse_number("--speed", options.value("--speed")) : 1.0;
-  if (!(speed > 0.0)) throw UsageError("option --speed needs a positive factor");
-  const bool is_paced = !options.has("--as-fast-as-possible");
-  const std::uint64_t loops = options.has("--loop") ? 0
-                              : options.has("--loops")
-                                  ? parse_count("--loops", options.value("--loops"))
-                                  : 1;
-  if (options.has("--loops") && loops == 0) throw UsageError("option --loops needs at least 1");
-  const std::uint64_t source_id_value =
-      options.has("--source-id") ? parse_count("--source-id", options.value("--source-id")) : 1;
-  if (source_id_value == 0 || source_id_value > 0xffffffffu)
-    throw UsageError("option --source-id needs a number in 1..4294967295 (0 names no source)");
-  const auto source_id = static_cast<std::uint32_t>(source_id_value);
+  const PlaybackChoices playback = playback_choices(options, 1);
+  const double speed = playback.speed;
+  const bool is_paced = playback.is_paced;
+  const std::uint64_t loops = playback.loops;
+  const bool is_quiet = playback.is_quiet;
+  const std::uint32_t source_id = playback.source_id;
   const bool wants_bind = options.has("--bind");
   const std::vector<std::string> registers = options.values.count("--register")
                                                  ? options.values.at("--register")

@@ -20,6 +20,7 @@
 #include "clients/lib/envelope_stream.h"
 #include "clients/lib/errors.h"
 #include "clients/lib/live_link_face_sender.h"
+#include "clients/replay/playback_choices.h"
 #include "core/errors.h"
 #include "core/live_link_csv.h"
 
@@ -138,25 +139,12 @@ int run_live_link_face(const std::vector<std::string>& args,
   } catch (const std::invalid_argument& e) {
     throw UsageError(std::string("option --live-link-face: ") + e.what());
   }
-  if (options.has("--speed") && options.has("--as-fast-as-possible"))
-    throw UsageError("--speed and --as-fast-as-possible exclude each other");
-  if (options.has("--loop") && options.has("--loops"))
-    throw UsageError("--loop and --loops exclude each other");
-  const bool is_quiet = options.has("--quiet");
-  const double speed =
-      options.has("--speed") ? parse_number("--speed", options.value("--speed")) : 1.0;
-  if (!(speed > 0.0)) throw UsageError("option --speed needs a positive factor");
-  const bool is_paced = !options.has("--as-fast-as-possible");
-  const std::uint64_t loops = options.has("--loop") ? 0
-                              : options.has("--loops")
-                                  ? parse_count("--loops", options.value("--loops"))
-                                  : 1;
-  if (options.has("--loops") && loops == 0) throw UsageError("option --loops needs at least 1");
-  const std::uint64_t source_id_value =
-      options.has("--source-id") ? parse_count("--source-id", options.value("--source-id")) : 1000;
-  if (source_id_value == 0 || source_id_value > 0xffffffffu)
-    throw UsageError("option --source-id needs a number in 1..4294967295");
-  const auto source_id = static_cast<std::uint32_t>(source_id_value);
+  const PlaybackChoices playback = playback_choices(options, 1000);
+  const double speed = playback.speed;
+  const bool is_paced = playback.is_paced;
+  const std::uint64_t loops = playback.loops;
+  const bool is_quiet = playback.is_quiet;
+  const std::uint32_t source_id = playback.source_id;
   const std::vector<std::string> registers = options.all("--register");
   const bool is_bound = options.has("--bind") || options.has("--bind-curves");
   if (options.has("--bind") && options.has("--bind-curves"))
