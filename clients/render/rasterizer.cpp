@@ -123,7 +123,9 @@ std::vector<int> drawn_faces(const PolygonMesh& mesh, const RenderOptions& optio
   std::vector<int> faces;
   for (std::size_t f = 0; f < mesh.face_count(); ++f) {
     if (options.vertex_range) {
-      const auto [first, last] = *options.vertex_range;
+      // Not a structured binding: clang before 16 cannot capture one in a lambda.
+      const int first = (*options.vertex_range)[0];
+      const int last = (*options.vertex_range)[1];
       const auto corners = mesh.face(f);
       const bool inside = std::all_of(corners.begin(), corners.end(),
                                       [&](int v) { return v >= first && v <= last; });
