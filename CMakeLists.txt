@@ -18,6 +18,7 @@ find_package(tinyobjloader REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(Protobuf REQUIRED)
+find_package(assimp REQUIRED)  # mesh_io: mesh files in (libassimp-dev)
 
 # Warnings for the project's own targets, applied per target (never CMAKE_CXX_FLAGS).
 add_library(facerelay_warnings INTERFACE)
@@ -29,6 +30,7 @@ target_compile_options(facerelay_warnings INTERFACE -Wall -Wextra -Wpedantic)
 set(FACERELAY_DATA_DIR "${PROJECT_SOURCE_DIR}/data")
 
 add_subdirectory(core)
+add_subdirectory(mesh_io)
 add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(clients)

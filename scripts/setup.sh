@@ -19,6 +19,7 @@ packages=(
   build-essential cmake ninja-build pkg-config git
   libeigen3-dev libboost-all-dev libprotobuf-dev protobuf-compiler libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev libtinyobjloader-dev nlohmann-json3-dev libpng-dev
+  libassimp-dev
   chromium
 )
 # The browser viewer (clients/viewer/) is built with node and npm: Debian's when the machine
@@ -53,6 +54,15 @@ if [ ! -f "$viewer/dist/index.html" ] || [ -n "$(find "$viewer/src" "$viewer/ind
      -not -path "$viewer/src/gen/*" -print -quit)" ]; then
   echo "setup: building the viewer into $viewer/dist"
   (cd "$viewer" && npm run build --silent >/dev/null)
+fi
+
+# The glTF validator that ctest's gltf_validator_test runs (tests/gltf/): npm ci from its
+# committed lockfile, like the viewer's.
+gltf_tests=tests/gltf
+if [ ! -f "$gltf_tests/node_modules/.package-lock.json" ] ||
+   [ "$gltf_tests/node_modules/.package-lock.json" -ot "$gltf_tests/package-lock.json" ]; then
+  echo "setup: npm ci in $gltf_tests"
+  (cd "$gltf_tests" && npm ci --no-audit --no-fund --loglevel=error)
 fi
 
 jobs=$(nproc 2>/dev/null || echo 2)
