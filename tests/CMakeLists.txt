@@ -93,6 +93,22 @@ facerelay_add_test(server_rig_mesh_test server/rig_mesh_test.cpp facerelay::clie
 target_compile_definitions(server_rig_mesh_test PRIVATE FACERELAY_SUB_EXE="$<TARGET_FILE:facerelay-sub>")
 add_dependencies(server_rig_mesh_test facerelay-sub)
 facerelay_add_test(load_stats_test clients/load_stats_test.cpp facerelay::load)
+# Mesh files through Assimp and the rig's mesh out as glTF (mesh_io/); the tests write
+# their own FBX and PLY files with Assimp's exporter and core's PLY writer.
+facerelay_add_test(mesh_import_test mesh_io/mesh_import_test.cpp facerelay::mesh_io assimp::assimp)
+facerelay_add_test(rig_gltf_test mesh_io/rig_gltf_test.cpp facerelay::mesh_io
+  nlohmann_json::nlohmann_json)
+# Khronos' glTF validator (npm gltf-validator, tests/gltf/, installed by scripts/setup.sh)
+# on the GLB that facerelay-rig export writes of the ICT rig with parts, UVs and shapes;
+# skipped (77) when the validator is not installed.
+if(FACERELAY_NODE)
+  add_test(NAME gltf_validator_test
+    COMMAND ${FACERELAY_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/gltf/validate_export.mjs
+      $<TARGET_FILE:facerelay-rig> ${FACERELAY_DATA_DIR}
+      ${CMAKE_CURRENT_BINARY_DIR}/gltf_validator_test)
+  set_tests_properties(gltf_validator_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300
+    LABELS gltf_validator_test)
+endif()
 add_subdirectory(integration)
 add_subdirectory(fuzz)
 add_subdirectory(viewer)
