@@ -249,7 +249,7 @@ MeshRead read_with_assimp(const std::filesystem::path& path, const MeshReadOptio
     r.is_unit_stated = true;
   } else {
     r.units = Units::Centimetres;
-    r.units_source = "the default, the ICT kit's (the format states no unit)";
+    r.units_source = "the default, the ICT kit's; the format states none";
   }
   const double scale = options.units ? 1.0 : units.to_cm;
 
@@ -376,8 +376,7 @@ MeshRead read_mesh(const std::filesystem::path& path, const MeshReadOptions& opt
     r.mesh = read_obj(path, &r.attributes);
     r.reader = "core OBJ reader";
     r.units = options.units.value_or(Units::Centimetres);
-    r.units_source =
-        options.units ? "--mesh-units" : "the default, the ICT kit's (OBJ states no unit)";
+    r.units_source = options.units ? "--mesh-units" : "the default, the ICT kit's";
     r.file_meshes = 1;
     r.file_vertices = r.mesh.vertex_count();
     return r;

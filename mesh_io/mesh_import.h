@@ -66,7 +66,7 @@ struct MeshRead {
   std::string reader;             ///< "core OBJ reader" or "Assimp (<importer>)"
   std::size_t file_meshes = 0;    ///< meshes placed in the scene
   std::size_t file_vertices = 0;  ///< their vertices before dropping and welding
-  std::size_t welded = 0;         ///< vertices welded onto an earlier one
+  std::size_t welded = 0;         ///< vertices joined onto an earlier one (weld, stream map)
   std::size_t skipped_faces = 0;  ///< points and lines
 };
 

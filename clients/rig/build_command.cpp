@@ -1,4 +1,5 @@
-// facerelay-rig build: a rig file from a target mesh and a marker layout, with the
+// facerelay-rig build: a rig file from a target mesh (any format mesh_io::read_mesh
+// reads) and a marker layout, with the
 // example correction when the target's example poses are given.
 
 #include <algorithm>
@@ -21,6 +22,7 @@
 #include "core/rig_builder.h"
 #include "core/rig_file.h"
 #include "core/units.h"
+#include "mesh_io/mesh_import.h"
 
 namespace facerelay::rig_tool {
 namespace {
@@ -133,8 +135,8 @@ MeshAttributes drawable_attributes(const Options& options, const PolygonMesh& me
 }  // namespace
 
 int run_build(const std::vector<std::string>& args) {
-  std::vector<std::string> valued = {"--mesh", "--layout", "--out", "--mesh-units",
-                                     "--drawable-from"};
+  std::vector<std::string> valued = {"--mesh",       "--layout",    "--out",
+                                     "--mesh-units", "--mesh-weld", "--drawable-from"};
   valued.insert(valued.end(), kBuildValued.begin(), kBuildValued.end());
   valued.insert(valued.end(), kCorrectionValued.begin(), kCorrectionValued.end());
   std::vector<std::string> flags = kBuildFlags;
@@ -147,20 +149,32 @@ int run_build(const std::vector<std::string>& args) {
   const fs::path out_path = options.required("build", "--out");
   const BuildChoices choices = build_choices(options);
   const CorrectionChoices correction = correction_choices(options);
-  // OBJ (the only mesh format build reads) states no unit: --mesh-units, or the ICT kit's.
-  Units units = Units::Centimetres;
+  // The mesh's unit: --mesh-units when given (it wins), else the file's where the format
+  // states one (glTF, FBX), else the ICT kit's cm (mesh_import.h).
+  mesh_io::MeshReadOptions read_options;
   if (options.has("--mesh-units")) {
     const std::optional<Units> parsed = parse_units(options.value("--mesh-units"));
     if (!parsed) {
       throw UsageError("option --mesh-units takes mm, cm or m, got '" +
                        options.value("--mesh-units") + "'");
     }
-    units = *parsed;
+    read_options.units = *parsed;
+  }
+  if (options.has("--mesh-weld")) {
+    const std::optional<mesh_io::MeshWeld> weld =
+        mesh_io::parse_mesh_weld(options.value("--mesh-weld"));
+    if (!weld) {
+      throw UsageError("option --mesh-weld takes position or none, got '" +
+                       options.value("--mesh-weld") + "'");
+    }
+    read_options.weld = *weld;
   }
 
   Clock::time_point start = Clock::now();
-  MeshAttributes attributes;  // UVs, normals and materials, for the rig's drawable mesh
-  PolygonMesh mesh = read_obj(mesh_path, &attributes);
+  mesh_io::MeshRead read = mesh_io::read_mesh(mesh_path, read_options);
+  Units units = read.units;
+  MeshAttributes& attributes = read.attributes;  // UVs, normals and parts, for drawing
+  PolygonMesh& mesh = read.mesh;
   if (options.has("--drawable-from")) attributes = drawable_attributes(options, mesh);
   if (choices.scale) {
     mesh.V = scaled_identity(mesh.V, *choices.scale);
@@ -178,8 +192,16 @@ int run_build(const std::vector<std::string>& args) {
     }
   }
   const MarkerLayout layout = read_marker_layout(layout_path);
-  check_layout_units("build", layout, layout_path, units,
-                     options.has("--mesh-units") ? "--mesh-units" : "--mesh-units' default");
+  // A file that states its unit (glTF's metres) holds the same mesh in any unit: it is
+  // converted to the layout's. --mesh-units and the default only name the unit, and must
+  // agree with the layout's.
+  std::string converted;
+  if (read.is_unit_stated && layout.units != units) {
+    mesh.V *= unit_scale(units, layout.units);
+    converted = std::string(", converted from ") + units_name(units) + " to the layout's";
+    units = layout.units;
+  }
+  check_layout_units("build", layout, layout_path, units, read.units_source);
   const double read_s = seconds_since(start);
   std::string description;
   const RigBuildOptions build = build_options(choices, mesh.vertex_count(), units, description);
@@ -203,9 +225,14 @@ int run_build(const std::vector<std::string>& args) {
   const double write_s = seconds_since(start);
 
   std::printf("build %s -> %s\n", mesh_path.string().c_str(), out_path.string().c_str());
-  std::printf("  mesh         %zu vertices, %zu faces, in %s (%s); the rig's unit\n",
-              mesh.vertex_count(), mesh.face_count(), units_name(units),
-              options.has("--mesh-units") ? "--mesh-units" : "the default, the ICT kit's");
+  std::printf("  mesh         %zu vertices, %zu faces, in %s (%s%s); the rig's unit\n",
+              mesh.vertex_count(), mesh.face_count(), units_name(units), read.units_source.c_str(),
+              converted.c_str());
+  std::printf(
+      "  read by      %s: %zu meshes, %zu parts, %zu vertices in the file, %zu joined onto "
+      "an earlier vertex, %zu points and lines skipped\n",
+      read.reader.c_str(), read.file_meshes, std::max<std::size_t>(attributes.part_names.size(), 1),
+      read.file_vertices, read.welded, read.skipped_faces);
   if (choices.scale) {
     std::printf("  scaled       by diag(%g, %g, %g) about its bounding-box centre (--scale)\n",
                 (*choices.scale)[0], (*choices.scale)[1], (*choices.scale)[2]);

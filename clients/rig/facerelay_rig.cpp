@@ -1,6 +1,6 @@
 // facerelay-rig: builds a rig file from a target mesh and a marker layout, writes PLY
 // pictures of how it was built, scores it against the baselines on a face-kit take with
-// exact ground truth, and applies it to a recorded marker take.
+// exact ground truth, applies it to a recorded marker take, and exports its mesh as glTF.
 //
 // One file per command (commands.h); this one holds the usage and the dispatch.
 //
@@ -15,8 +15,9 @@
 namespace {
 
 constexpr const char* kUsage = R"(usage:
-  facerelay-rig build   --mesh M.obj --layout L.json --out R.rig [--mesh-units mm|cm|m]
-                        [--drawable-from D.obj] [build options]
+  facerelay-rig build   --mesh M --layout L.json --out R.rig [--mesh-units mm|cm|m]
+                        [--mesh-weld position|none] [--drawable-from D.obj]
+                        [build options]
   facerelay-rig inspect --rig R.rig --mesh M.obj --layout L.json --out DIR [--key NAME]
                         [build options]
   facerelay-rig eval    --rig R.rig --kit DIR --layout L.json --actor A.obj --target T.obj
@@ -28,11 +29,23 @@ constexpr const char* kUsage = R"(usage:
   facerelay-rig apply   --rig R.rig --take T.{c3d,trc} --out X.frvc [--neutral-frame N]
                         [--apply-head-pose] [--obj-every N DIR] [--mesh M.obj]
                         [--retarget identity|eq6]
+  facerelay-rig export  --rig R.rig --gltf OUT.glb
+
+Mesh formats (build --mesh): OBJ through facerelay's own reader (the file's vertex order);
+  PLY, glTF/GLB, FBX, Collada, STL and every other format Assimp reads through Assimp.
+  Each mesh of the file is a part (named after its material, else the mesh), all in one
+  vertex array: meshes in scene order, each mesh's vertices in its order (the order of
+  every frame the rig streams). --mesh-weld position [default] joins vertices at exactly
+  the same position (glTF splits vertices at UV seams; the method needs the surface
+  whole; UVs stay per corner); none keeps the file's vertices. Quads and n-gons are kept.
 
 Units: a rig carries the unit of its mesh (rig file version 4; older rigs are in cm), and
-  so of every frame it outputs. build takes it from --mesh-units [cm, the ICT kit's]: OBJ
-  states no unit. The layout's "units" must agree (its vertices index that mesh); with the
-  ICT options, their lengths (the jaw's hinge offset) are converted. build and inspect print
+  so of every frame it outputs. build takes it from --mesh-units when given (it wins over
+  the file), else from the file where the format states it (glTF: metres; FBX: its
+  UnitScaleFactor), else cm (the ICT kit's: OBJ and PLY state none). A file's own unit is
+  converted to the layout's "units"; --mesh-units and the default must agree with it (its
+  vertices index that mesh); with the ICT options, their lengths (the jaw's hinge offset)
+  are converted. build and inspect print
   it; apply converts the take's positions (C3D and TRC state theirs) to it; eval reads the
   target in it, converts the face kit's cm and reports millimetres from it.
 
@@ -101,6 +114,13 @@ eval scores the rig ("method") and the baselines nearest, rbf and biharmonic on 
                             bounding-box centre, its truth target + A·Σ w Δ; --rig must
                             be built with --scale SX,SY,SZ
 
+export writes the rig's rest mesh as binary glTF 2.0: positions in metres, normals and
+  UVs when the rig has them, one primitive per part sharing one vertex array whose first
+  #V vertices are the stream's in its order (vertices split at UV seams follow; the
+  attribute _STREAM_VERTEX gives every vertex's stream index, and build reads such a GLB
+  back vertex for vertex), and the rig's example shapes as morph targets named in
+  the mesh's extras.targetNames.
+
 apply calibrates on frame --neutral-frame [0] and writes every frame to an FRVC vertex
   cache (lost frames hold the previous output); --obj-every N DIR also writes every N-th
   frame as DIR/frame_NNNNNN.obj (faces from --mesh, else vertices only). The take's
@@ -119,6 +139,7 @@ int main(int argc, char** argv) {
         if (command == "inspect") return facerelay::rig_tool::run_inspect(args);
         if (command == "eval") return facerelay::rig_tool::run_eval(args);
         if (command == "apply") return facerelay::rig_tool::run_apply(args);
+        if (command == "export") return facerelay::rig_tool::run_export(args);
         throw facerelay::cli::UsageError("unknown command '" + command + "'");
       });
 }

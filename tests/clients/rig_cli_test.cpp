@@ -513,9 +513,59 @@ TEST_F(RigCli, RigInMillimetresCarriesItsUnitThroughEveryCommand) {
   EXPECT_NE(old.err.find("the rig carries its unit"), std::string::npos) << old.err;
 }
 
+TEST_F(RigCli, ExportWritesAGlbThatBuildsTheSameMeshBack) {
+  // export the suite's rig (target_a, cm) as GLB (metres); build from the GLB: the same
+  // vertices in the same order (the layout's marker vertices land on the same points),
+  // in the layout's cm again. The weights are not the OBJ rig's: glTF holds triangles and
+  // the kit's OBJ quads (mesh_import_test builds the triangulated head both ways).
+  const fs::path glb = dir_ / "target_a.glb";
+  const CliRun exported =
+      run("export --rig " + quoted(rig_path_.string()) + " --gltf " + quoted(glb.string()));
+  ASSERT_EQ(exported.status, 0) << exported.err;
+  EXPECT_NE(exported.out.find("26719 (the stream's, in its order)"), std::string::npos)
+      << exported.out;
+  EXPECT_NE(exported.out.find("cm -> m (x 0.01)"), std::string::npos) << exported.out;
+  const fs::path back = dir_ / "from_glb.rig";
+  const CliRun built = run("build --mesh " + quoted(glb.string()) + " --layout " +
+                           quoted(layout_path().string()) + " --out " + quoted(back.string()));
+  ASSERT_EQ(built.status, 0) << built.err;
+  EXPECT_NE(built.out.find("in cm (the file (glTF: metres, by its specification), converted from "
+                           "m to the layout's)"),
+            std::string::npos)
+      << built.out;
+  EXPECT_NE(built.out.find("ICT vertex count 26,719"), std::string::npos) << built.out;
+  const Rig a = read_rig(rig_path_);
+  const Rig b = read_rig(back);
+  ASSERT_EQ(b.vertex_count, a.vertex_count);
+  EXPECT_EQ(b.marker_vertices, a.marker_vertices);
+  EXPECT_EQ(b.units, Units::Centimetres);
+  for (std::size_t i = 0; i < a.rest.size(); ++i)
+    ASSERT_NEAR(b.rest[i], a.rest[i], 1e-6 * (1.0 + std::abs(a.rest[i]))) << i;
+  ASSERT_TRUE(b.mesh.has_value());
+  EXPECT_EQ(b.mesh->triangles, a.mesh->triangles);
+
+  // --mesh-units wins over the file: it names the unit, nothing is converted to the
+  // layout's cm, and ict39 (cm) refuses a mesh in m ...
+  const CliRun named =
+      run("build --mesh " + quoted(glb.string()) + " --mesh-units m --layout " +
+          quoted(layout_path().string()) + " --out " + quoted((dir_ / "named.rig").string()));
+  EXPECT_EQ(named.status, 1);
+  EXPECT_NE(named.err.find("indexes a mesh in cm, the mesh is in m (--mesh-units)"),
+            std::string::npos)
+      << named.err;
+  // ... and a rig without a drawable mesh cannot be exported.
+  const CliRun nothing = run("export --rig " + quoted((dir_ / "none.rig").string()) + " --gltf " +
+                             quoted((dir_ / "none.glb").string()));
+  EXPECT_EQ(nothing.status, 1);
+}
+
 TEST_F(RigCli, BadArgumentsExitTwoWithUsage) {
   for (const std::string args :
-       {"", "frobnicate", "build", "build --mesh", "build --mesh a.obj --layout b.json",
+       {"",
+        "frobnicate",
+        "build",
+        "build --mesh",
+        "build --mesh a.obj --layout b.json",
         "build --mesh a.obj --layout b.json --out c.rig --smoothing many",
         "inspect --rig a.rig --mesh a.obj --layout b.json --out d --colour red",
         "eval --rig a.rig --kit k --layout b.json --actor a.obj --target t.obj --take t.csv",
@@ -531,6 +581,9 @@ TEST_F(RigCli, BadArgumentsExitTwoWithUsage) {
         "--json o.json --head-rotation-deg -1",
         "build --mesh a.obj --layout b.json --out c.rig --scale 1,1",
         "build --mesh a.obj --layout b.json --out c.rig --mesh-units inch",
+        "build --mesh a.glb --layout b.json --out c.rig --mesh-weld seams",
+        "export --rig a.rig",
+        "export --gltf a.glb",
         "apply --rig a.rig --take t.trc --out x.frvc --rig-units cm"}) {
     const CliRun r = run(args);
     EXPECT_EQ(r.status, 2) << args;
