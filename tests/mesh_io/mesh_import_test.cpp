@@ -123,7 +123,8 @@ class GlbRoundTrip : public ::testing::Test {
     // glTF holds triangles only: the kit's quads come back as their triangulation, whose
     // rig is another (the method's smoothing and parameterization see the diagonals).
     // The round trip starts from the triangulated head, as an OBJ file.
-    const Rig quads = test::ict_rig(false);
+    quads_ = std::make_unique<Rig>(test::ict_rig(false));
+    const Rig& quads = *quads_;
     triangles_obj_ = scratch() / "target_a_triangles.obj";
     PolygonMesh triangulated;
     triangulated.V = read_obj(test::ict_kit() / "identities/target_a.obj").V;
@@ -138,8 +139,12 @@ class GlbRoundTrip : public ::testing::Test {
     path_ = scratch() / "target_a.glb";
     write_file_bytes(path_, rig_glb(*rig_));
   }
-  static void TearDownTestSuite() { rig_.reset(); }
-  static inline std::unique_ptr<Rig> rig_;
+  static void TearDownTestSuite() {
+    rig_.reset();
+    quads_.reset();
+  }
+  static inline std::unique_ptr<Rig> quads_;  ///< of the kit's OBJ, quads and all
+  static inline std::unique_ptr<Rig> rig_;    ///< of its triangulation
   static inline fs::path triangles_obj_;
   static inline fs::path path_;
 };
@@ -195,8 +200,16 @@ TEST_F(GlbRoundTrip, BuildsTheSameRigAsTheObj) {
   const Eigen::SparseMatrix<double, Eigen::RowMajor> b = to_sparse(back.W);
   const Eigen::MatrixXd delta = (Eigen::MatrixXd(a) - Eigen::MatrixXd(b)).cwiseAbs();
   const double difference = delta.maxCoeff();
-  std::cout << "largest weight difference " << difference << "\n";
+  std::cout << "triangulated head, OBJ against GLB: largest weight difference " << difference
+            << "\n";
   EXPECT_LT(difference, 1e-4) << "largest weight difference";
+  // For the record (no bound): the kit's quad OBJ's rig against the same GLB's.
+  const Eigen::MatrixXd quad_delta =
+      (Eigen::MatrixXd(to_sparse(quads_->W)) - Eigen::MatrixXd(b)).cwiseAbs();
+  Eigen::Index rows = 0;
+  for (Eigen::Index v = 0; v < quad_delta.rows(); ++v) rows += quad_delta.row(v).maxCoeff() > 1e-4;
+  std::cout << "quad head OBJ against the GLB: " << rows << " of " << quad_delta.rows()
+            << " rows differ by more than 1e-4, largest " << quad_delta.maxCoeff() << "\n";
   EXPECT_GT(a.nonZeros(), 0);
 }
 
