@@ -24,8 +24,8 @@
 //   OBJ importers) split a vertex wherever its UV or normal differs (seams, hard edges,
 //   material borders); the method needs the surface whole. Corner UVs stay per corner,
 //   so seams still draw; a welded vertex's normal is the normalized mean of its copies'.
-//   Distinct vertices that share a position are joined too (the ICT kit has 123 such
-//   groups, between its parts): MeshWeld::None keeps the file's vertices;
+//   Distinct vertices that share a position are joined too (the ICT kit has such, mostly
+//   where its parts meet): MeshWeld::None keeps the file's vertices;
 // - faces as the file has them: triangles, quads and n-gons (no triangulation); points
 //   and lines are not faces and are skipped;
 // - units: --mesh-units when given (it wins), else the file's where the format states

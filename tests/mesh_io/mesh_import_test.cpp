@@ -10,8 +10,10 @@
 #include <assimp/Exporter.hpp>
 #include <assimp/Importer.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <iostream>
 #include <memory>
 #include <set>
 #include <string>
@@ -215,7 +217,7 @@ TEST_F(GlbRoundTrip, BuildsTheSameRigAsTheObj) {
 
 TEST(MeshImport, GlbOfTheDrawnIctRigGivesItsVerticesPartsAndUvsBack) {
   // The kit's 12 parts as 12 primitives on one vertex array with 1,997 seam copies: read
-  // back through _STREAM_VERTEX, vertex for vertex (its 123 groups of distinct vertices at
+  // back through _STREAM_VERTEX, vertex for vertex (its distinct vertices at
   // equal positions stay distinct), parts in order with their names.
   const Rig rig = test::ict_rig(true);
   RigGltfSummary summary;
@@ -281,6 +283,51 @@ TEST(MeshImport, SeamCopiesWeldBackToTheStreamsVerticesWithTheirUvsPerCorner) {
   }
   for (std::size_t t = 0; t < drawable.triangle_count(); ++t)
     EXPECT_EQ(r.attributes.face_parts[t], t < 8 ? 0u : 1u);
+}
+
+/// `glb` with its `_STREAM_VERTEX` attribute renamed (same length): a GLB of another
+/// writer, split at its seams, its primitives sharing one vertex array.
+std::vector<std::uint8_t> without_stream_attribute(std::vector<std::uint8_t> glb) {
+  const std::string name = "_STREAM_VERTEX";
+  const auto at = std::search(glb.begin(), glb.end(), name.begin(), name.end());
+  EXPECT_NE(at, glb.end());
+  if (at != glb.end()) at[name.size() - 1] = 'Y';  // "_STREAM_VERTEY"
+  return glb;
+}
+
+TEST(MeshImport, AnotherWritersGlbIsWeldedAtEqualPositions) {
+  MeshAttributes attributes;
+  const PolygonMesh cube = uv_cube(attributes);
+  const DrawableMesh drawable = drawable_mesh(cube, attributes);
+  std::vector<float> rest;
+  for (Eigen::Index i = 0; i < cube.V.rows(); ++i)
+    for (int a = 0; a < 3; ++a) rest.push_back(static_cast<float>(cube.V(i, a)));
+  const fs::path path = scratch() / "foreign_cube.glb";
+  write_file_bytes(path, without_stream_attribute(mesh_glb("cube", rest, Units::Metres, drawable)));
+  const MeshRead welded = read_mesh(path);
+  EXPECT_EQ(welded.reader.find("_STREAM_VERTEX"), std::string::npos) << welded.reader;
+  ASSERT_EQ(welded.mesh.vertex_count(), 8u);
+  EXPECT_EQ(welded.mesh.V, cube.V) << "the copies follow the 8: first occurrences keep the order";
+  for (std::size_t c = 0; c < welded.mesh.corners.size(); ++c)
+    ASSERT_EQ(static_cast<std::uint32_t>(welded.mesh.corners[c]), drawable.triangles[c]);
+  MeshReadOptions none;
+  none.weld = MeshWeld::None;
+  const MeshRead split = read_mesh(path, none);
+  EXPECT_EQ(split.mesh.vertex_count(), welded.file_vertices) << "one array for both parts";
+  EXPECT_GT(split.mesh.vertex_count(), 8u);
+}
+
+TEST(MeshImport, WeldingJoinsTheIctKitsDistinctVerticesAtEqualPositions) {
+  // Why a GLB of export is read through _STREAM_VERTEX and not welded: the kit has
+  // distinct vertices at equal positions (between its parts), which a weld joins.
+  const Rig rig = test::ict_rig(true);
+  const fs::path path = scratch() / "foreign_target_a.glb";
+  write_file_bytes(path, without_stream_attribute(rig_glb(rig)));
+  const MeshRead r = read_mesh(path);
+  std::cout << "target_a welded at equal positions: " << r.mesh.vertex_count() << " of "
+            << rig.vertex_count << " vertices\n";
+  EXPECT_LT(r.mesh.vertex_count(), rig.vertex_count);
+  EXPECT_EQ(r.mesh.face_count(), rig.mesh->triangle_count());
 }
 
 TEST(MeshImport, FbxUnitScaleFactorIsTheUnit) {
