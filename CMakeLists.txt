@@ -38,7 +38,6 @@ target_compile_options(facerelay_warnings INTERFACE -Wall -Wextra -Wpedantic)
 set(FACERELAY_DATA_DIR "${PROJECT_SOURCE_DIR}/data")
 
 add_subdirectory(core)
-add_subdirectory(mesh_io)
 add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(clients)

@@ -36,3 +36,6 @@ target_include_directories(facerelay_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(facerelay_core
   PUBLIC Eigen3::Eigen
   PRIVATE tinyobjloader::tinyobjloader_double nlohmann_json::nlohmann_json facerelay::warnings)
+
+# facerelay::mesh_io: mesh files beyond core's own readers (Assimp, kept private).
+add_subdirectory(mesh_io)

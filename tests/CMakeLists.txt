@@ -93,7 +93,7 @@ facerelay_add_test(server_rig_mesh_test server/rig_mesh_test.cpp facerelay::clie
 target_compile_definitions(server_rig_mesh_test PRIVATE FACERELAY_SUB_EXE="$<TARGET_FILE:facerelay-sub>")
 add_dependencies(server_rig_mesh_test facerelay-sub)
 facerelay_add_test(load_stats_test clients/load_stats_test.cpp facerelay::load)
-# Mesh files through Assimp and the rig's mesh out as glTF (mesh_io/); the tests write
+# Mesh files through Assimp and the rig's mesh out as glTF (core/mesh_io/); the tests write
 # their own FBX and PLY files with Assimp's exporter and core's PLY writer.
 facerelay_add_test(mesh_import_test mesh_io/mesh_import_test.cpp facerelay::mesh_io assimp::assimp)
 facerelay_add_test(rig_gltf_test mesh_io/rig_gltf_test.cpp facerelay::mesh_io

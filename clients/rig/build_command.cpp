@@ -22,7 +22,7 @@
 #include "core/rig_builder.h"
 #include "core/rig_file.h"
 #include "core/units.h"
-#include "mesh_io/mesh_import.h"
+#include "core/mesh_io/mesh_import.h"
 
 namespace facerelay::rig_tool {
 namespace {

@@ -11,8 +11,8 @@
 #include "core/rig.h"
 #include "core/rig_file.h"
 #include "core/units.h"
-#include "mesh_io/glb.h"
-#include "mesh_io/rig_gltf.h"
+#include "core/mesh_io/glb.h"
+#include "core/mesh_io/rig_gltf.h"
 
 namespace facerelay::rig_tool {
 

@@ -14,7 +14,7 @@
 #include "core/obj.h"
 #include "core/rig.h"
 #include "core/rig_builder.h"
-#include "mesh_io/glb.h"
+#include "core/mesh_io/glb.h"
 #include "test_data.h"
 
 namespace facerelay::test {

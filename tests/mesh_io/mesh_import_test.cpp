@@ -2,7 +2,7 @@
 // by rig_glb read back (the round trip OBJ -> glTF -> build), PLY and FBX files written in
 // the test, units, parts, welding at UV seams, and the errors that name why.
 
-#include "mesh_io/mesh_import.h"
+#include "core/mesh_io/mesh_import.h"
 
 #include <gtest/gtest.h>
 
@@ -25,8 +25,8 @@
 #include "core/rig_builder.h"
 #include "core/weight_matrix.h"
 #include "gltf_test_support.h"
-#include "mesh_io/glb.h"
-#include "mesh_io/rig_gltf.h"
+#include "core/mesh_io/glb.h"
+#include "core/mesh_io/rig_gltf.h"
 
 namespace facerelay::mesh_io {
 namespace {

@@ -1,7 +1,7 @@
 // rig_glb / mesh_glb and the GLB container: the ICT rig with the kit's UVs, parts and
 // shapes, its GLB read back accessor by accessor; a small mesh for the edge cases.
 
-#include "mesh_io/rig_gltf.h"
+#include "core/mesh_io/rig_gltf.h"
 
 #include <gtest/gtest.h>
 
@@ -14,7 +14,7 @@
 
 #include "core/errors.h"
 #include "gltf_test_support.h"
-#include "mesh_io/glb.h"
+#include "core/mesh_io/glb.h"
 
 namespace facerelay::mesh_io {
 namespace {

@@ -1,4 +1,4 @@
-#include "mesh_io/glb.h"
+#include "core/mesh_io/glb.h"
 
 #include <cstring>
 #include <fstream>

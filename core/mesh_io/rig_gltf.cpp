@@ -1,4 +1,4 @@
-#include "mesh_io/rig_gltf.h"
+#include "core/mesh_io/rig_gltf.h"
 
 #include <algorithm>
 #include <array>
@@ -13,7 +13,7 @@
 
 #include "core/errors.h"
 #include "core/units.h"
-#include "mesh_io/glb.h"
+#include "core/mesh_io/glb.h"
 
 namespace facerelay::mesh_io {
 namespace {

@@ -1,4 +1,4 @@
-#include "mesh_io/mesh_import.h"
+#include "core/mesh_io/mesh_import.h"
 
 #include <algorithm>
 #include <array>
@@ -21,7 +21,7 @@
 
 #include "core/errors.h"
 #include "core/obj.h"
-#include "mesh_io/glb.h"
+#include "core/mesh_io/glb.h"
 
 namespace facerelay::mesh_io {
 namespace {
