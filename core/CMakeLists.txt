@@ -5,6 +5,7 @@ add_library(facerelay_core
   units.cpp
   take.cpp
   c3d.cpp
+  c3d_writer.cpp
   trc.cpp
   live_link_csv.cpp
   obj.cpp
