@@ -24,6 +24,7 @@ add_library(facerelay_core
   local_frame_retarget.cpp
   lip_line.cpp
   weight_matrix.cpp
+  weight_kernels.cpp
   baseline_weights.cpp
   accuracy.cpp
   evaluation.cpp
