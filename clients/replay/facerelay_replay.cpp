@@ -61,6 +61,7 @@ using facerelay::cli::parse_number;
 using facerelay::cli::parse_options;
 using facerelay::cli::parse_seconds;
 using facerelay::cli::UsageError;
+using facerelay::replay::frame_range;
 using facerelay::replay::playback_choices;
 using facerelay::replay::PlaybackChoices;
 
@@ -426,20 +427,9 @@ int run(const std::vector<std::string>& args) {
   if (take.marker_count() == 0 || take.frame_count() == 0) {
     throw InvalidInputError("'" + take_path.string() + "' holds no marker frames");
   }
-  const std::size_t first = options.has("--first-frame")
-                                ? parse_count("--first-frame", options.value("--first-frame"))
-                                : 0;
-  if (first >= take.frame_count()) {
-    throw UsageError("--first-frame " + std::to_string(first) + " of a take of " +
-                     std::to_string(take.frame_count()) + " frames");
-  }
-  std::size_t count = take.frame_count() - first;
-  if (options.has("--frame-count")) {
-    count =
-        std::min<std::size_t>(count, parse_count("--frame-count", options.value("--frame-count")));
-    if (count == 0) throw UsageError("option --frame-count needs at least 1");
-  }
-  const std::size_t end = first + count;
+  const facerelay::replay::FrameRange range = frame_range(options, take.frame_count());
+  const std::size_t first = range.first;
+  const std::size_t end = range.end;
   std::optional<std::size_t> calibrate_frame;
   if (options.has("--calibrate-frame")) {
     calibrate_frame = parse_count("--calibrate-frame", options.value("--calibrate-frame"));

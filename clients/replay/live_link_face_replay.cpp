@@ -200,27 +200,16 @@ int run_live_link_face(const std::vector<std::string>& args,
                      take_path.string() + "'");
   }
   const Take take = read_live_link_csv(take_path);
-  const std::size_t first = options.has("--first-frame")
-                                ? parse_count("--first-frame", options.value("--first-frame"))
-                                : 0;
-  if (first >= take.frame_count()) {
-    throw UsageError("--first-frame " + std::to_string(first) + " of a take of " +
-                     std::to_string(take.frame_count()) + " frames");
-  }
-  std::size_t count = take.frame_count() - first;
-  if (options.has("--frame-count")) {
-    count =
-        std::min<std::size_t>(count, parse_count("--frame-count", options.value("--frame-count")));
-    if (count == 0) throw UsageError("option --frame-count needs at least 1");
-  }
-  const std::size_t end = first + count;
+  const FrameRange range = frame_range(options, take.frame_count());
+  const std::size_t first = range.first;
+  const std::size_t end = range.end;
   const std::string device_id = options.has("--device-id") ? options.value("--device-id")
                                                            : "7A1B2C3D-0000-4000-8000-0123456789AB";
   const std::string subject =
       options.has("--subject-name") ? options.value("--subject-name") : take_path.stem().string();
   // Every datagram is made before the first is sent: sending costs no parsing.
   std::vector<wire::LiveLinkFacePacket> packets;
-  packets.reserve(count);
+  packets.reserve(end - first);
   for (std::size_t f = first; f < end; ++f)
     packets.push_back(client::live_link_face_packet(take, f, device_id, subject));
 

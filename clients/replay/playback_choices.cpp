@@ -1,5 +1,8 @@
 #include "clients/replay/playback_choices.h"
 
+#include <algorithm>
+#include <string>
+
 namespace facerelay::replay {
 
 using cli::parse_count;
@@ -29,6 +32,23 @@ PlaybackChoices playback_choices(const cli::Options& options, std::uint32_t defa
     throw UsageError("option --source-id needs a number in 1..4294967295 (0 names no source)");
   c.source_id = static_cast<std::uint32_t>(source_id);
   return c;
+}
+
+FrameRange frame_range(const cli::Options& options, std::size_t frame_count) {
+  const std::size_t first = options.has("--first-frame")
+                                ? parse_count("--first-frame", options.value("--first-frame"))
+                                : 0;
+  if (first >= frame_count) {
+    throw UsageError("--first-frame " + std::to_string(first) + " of a take of " +
+                     std::to_string(frame_count) + " frames");
+  }
+  std::size_t count = frame_count - first;
+  if (options.has("--frame-count")) {
+    count =
+        std::min<std::size_t>(count, parse_count("--frame-count", options.value("--frame-count")));
+    if (count == 0) throw UsageError("option --frame-count needs at least 1");
+  }
+  return {first, first + count};
 }
 
 }  // namespace facerelay::replay
