@@ -16,6 +16,7 @@
 #include <fstream>
 #include <iostream>
 #include <iterator>
+#include <memory>
 #include <optional>
 #include <regex>
 #include <string>
@@ -125,6 +126,26 @@ inline int run_tool(const std::vector<std::string>& argv, const fs::path& dir,
   const std::optional<int> status = child.wait_for(timeout);
   if (!status || *status != 0) std::cerr << child.describe() << "\n";
   return status.value_or(-1);
+}
+
+/// Starts `argv` with its output in `dir`/`name`.out and .err, kept in `children` (each
+/// killed when the list is cleared).
+inline Child& spawn_child(std::vector<std::unique_ptr<Child>>& children, const fs::path& dir,
+                          const std::vector<std::string>& argv, const std::string& name) {
+  children.push_back(std::make_unique<Child>(argv, dir / (name + ".out"), dir / (name + ".err")));
+  return *children.back();
+}
+
+/// SIGINT to a running daemon, as an operator's Ctrl-C: it must stop cleanly (exit 0)
+/// within 10 s.
+inline void stop_daemon_cleanly(std::unique_ptr<Child>& daemon) {
+  if (daemon && daemon->is_running()) {
+    daemon->signal(SIGINT);
+    const std::optional<int> status = daemon->wait_for(std::chrono::seconds(10));
+    EXPECT_EQ(status, std::optional<int>(0)) << "facerelayd did not stop cleanly on SIGINT\n"
+                                             << daemon->describe();
+  }
+  daemon.reset();
 }
 
 template <class Condition>

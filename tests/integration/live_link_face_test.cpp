@@ -161,17 +161,12 @@ class LiveLinkFaceIntegrationTest : public ::testing::Test {
 
   void TearDown() override {
     control_.reset();
-    if (daemon_ && daemon_->is_running()) {
-      daemon_->signal(SIGINT);
-      EXPECT_EQ(daemon_->wait_for(10s), std::optional<int>(0)) << daemon_->describe();
-    }
+    stop_daemon_cleanly(daemon_);
     children_.clear();
   }
 
   Child& spawn(const std::vector<std::string>& argv, const std::string& name) {
-    children_.push_back(
-        std::make_unique<Child>(argv, dir_ / (name + ".out"), dir_ / (name + ".err")));
-    return *children_.back();
+    return spawn_child(children_, dir_, argv, name);
   }
 
   /// Registers and binds the rigs to the device's source, sends the device's first row

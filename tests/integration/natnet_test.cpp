@@ -148,17 +148,12 @@ class NatnetReplayTest : public ::testing::Test {
 
   void TearDown() override {
     control_.reset();
-    if (daemon_ && daemon_->is_running()) {
-      daemon_->signal(SIGINT);
-      EXPECT_EQ(daemon_->wait_for(10s), std::optional<int>(0)) << daemon_->describe();
-    }
+    stop_daemon_cleanly(daemon_);
     children_.clear();
   }
 
   Child& spawn(const std::vector<std::string>& argv, const std::string& name) {
-    children_.push_back(
-        std::make_unique<Child>(argv, dir_ / (name + ".out"), dir_ / (name + ".err")));
-    return *children_.back();
+    return spawn_child(children_, dir_, argv, name);
   }
 
   void start_daemon(std::uint16_t natnet_port, const std::string& name) {

@@ -199,13 +199,7 @@ class ReplayTest : public ::testing::Test {
   // SIGINT, as an operator's Ctrl-C: the daemon must stop cleanly.
   void stop_daemon() {
     control_.reset();
-    if (daemon_ && daemon_->is_running()) {
-      daemon_->signal(SIGINT);
-      const std::optional<int> status = daemon_->wait_for(10s);
-      EXPECT_EQ(status, std::optional<int>(0)) << "facerelayd did not stop cleanly on SIGINT\n"
-                                               << daemon_->describe();
-    }
-    daemon_.reset();
+    stop_daemon_cleanly(daemon_);
   }
 
   // facerelayd on ephemeral ports, learnt from its "listening" line; with a state
@@ -263,9 +257,7 @@ class ReplayTest : public ::testing::Test {
   std::string udp_address() const { return "127.0.0.1:" + std::to_string(udp_port_); }
 
   Child& spawn(const std::vector<std::string>& argv, const std::string& name) {
-    children_.push_back(
-        std::make_unique<Child>(argv, dir_ / (name + ".out"), dir_ / (name + ".err")));
-    return *children_.back();
+    return spawn_child(children_, dir_, argv, name);
   }
 
   void register_rigs() {
