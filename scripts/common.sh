@@ -1,5 +1,6 @@
-# Shared by demo.sh, latency.sh, load.sh and eval.sh (sourced, from the repository's
-# root): the bundled ICT data, the rigs they build, and the daemon they start on loopback.
+# Shared by demo.sh, latency.sh, load.sh, eval.sh, live_link_face.sh and viewer_bench.sh
+# (sourced, from the repository's root): the bundled ICT data, the rigs they build, the
+# tools they build, and the daemon they start on loopback.
 # A script that builds elsewhere than build/ sets `build` (FACERELAY_BUILD) first.
 
 kit=data/ict-facekit
@@ -10,6 +11,16 @@ ict_examples=(--examples "$kit/expressions" --examples-neutral "$kit/generic_neu
 # The drawable mesh's UVs and material parts (get_rig_mesh, the viewer): the kit's
 # identities have none, its generic neutral (the same faces) has them.
 ict_drawable=(--drawable-from "$kit/generic_neutral_mesh.obj")
+
+# build_tools TARGET...: builds the targets in ${build:-build} (FACERELAY_BUILD): through
+# setup.sh for build/ (which installs what is missing), with cmake --build elsewhere.
+build_tools() {
+  if [ "${build:-build}" = build ]; then
+    bash scripts/setup.sh "$@"
+  else
+    cmake --build "$build" --target "$@" -j 2
+  fi
+}
 
 # absolute PATH: PATH made absolute against the current folder (the repository's root),
 # an absolute PATH as it is. Rigs are registered by absolute path (the daemon resolves a

@@ -29,13 +29,8 @@ while [ $# -gt 0 ]; do
 done
 
 build=${FACERELAY_BUILD:-build}
-targets=(facerelayd facerelay-rig facerelay-replay facerelay-sub)
-if [ "$build" = build ]; then
-  bash scripts/setup.sh "${targets[@]}"
-else
-  cmake --build "$build" --target "${targets[@]}" -j 2
-fi
 source scripts/common.sh
+build_tools facerelayd facerelay-rig facerelay-replay facerelay-sub
 bin=$build/clients
 out=$(absolute "${FACERELAY_OUT:-out}/latency")
 mkdir -p "$out"

@@ -45,13 +45,8 @@ case "$scenario" in
 esac
 
 build=${FACERELAY_BUILD:-build}
-targets=(facerelayd facerelay-rig facerelay-load)
-if [ "$build" = build ]; then
-  bash scripts/setup.sh "${targets[@]}"
-else
-  cmake --build "$build" --target "${targets[@]}" -j 2
-fi
 source scripts/common.sh
+build_tools facerelayd facerelay-rig facerelay-load
 bin=$build/clients
 out=$(absolute "${FACERELAY_OUT:-out}/load")
 mkdir -p "$out"

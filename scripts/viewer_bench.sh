@@ -31,13 +31,8 @@ done
 case "$encoding" in int16|float32) ;; *) echo "viewer_bench.sh: --encoding int16 or float32" >&2; exit 2 ;; esac
 
 build=${FACERELAY_BUILD:-build}
-targets=(facerelayd facerelay-rig facerelay-replay facerelay-sub)
-if [ "$build" = build ]; then
-  bash scripts/setup.sh "${targets[@]}"
-else
-  cmake --build "$build" --target "${targets[@]}" -j 2 >/dev/null
-fi
 source scripts/common.sh
+build_tools facerelayd facerelay-rig facerelay-replay facerelay-sub
 bin=$build/clients
 out=$(absolute "${FACERELAY_OUT:-out}/viewer_bench")
 mkdir -p "$out"
