@@ -12,6 +12,7 @@ add_library(facerelay_core
   ply.cpp
   marker_layout.cpp
   mesh_topology.cpp
+  retopology.cpp
   surface_preparation.cpp
   face_model.cpp
   face_kit.cpp
