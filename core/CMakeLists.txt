@@ -13,6 +13,9 @@ add_library(facerelay_core
   marker_layout.cpp
   mesh_topology.cpp
   retopology.cpp
+  visibility.cpp
+  head_analysis.cpp
+  head_rig_options.cpp
   surface_preparation.cpp
   face_model.cpp
   face_kit.cpp

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <limits>
 #include <queue>
+#include <span>
 #include <string>
 #include <utility>
 
@@ -281,16 +282,17 @@ RowMatrix jaw_rows(const Vertices& V, const MarkerLayout& layout, const JawOptio
 /// nearest reference vertex along the part's edges is a jaw reference, else 0.
 std::vector<std::uint8_t> jaw_labels(const PolygonMesh& mesh, const JawOptions& jaw,
                                      const std::vector<int>& part) {
-  if (jaw.jaw_reference[0] < 0 || jaw.jaw_reference[1] < jaw.jaw_reference[0] ||
-      jaw.head_reference[0] < 0 || jaw.head_reference[1] < jaw.head_reference[0] ||
-      static_cast<std::size_t>(std::max(jaw.jaw_reference[1], jaw.head_reference[1])) >=
-          mesh.vertex_count()) {
+  const auto is_inside = [&](const std::vector<int>& reference) {
+    return !reference.empty() && std::all_of(reference.begin(), reference.end(), [&](int v) {
+      return v >= 0 && static_cast<std::size_t>(v) < mesh.vertex_count();
+    });
+  };
+  if (!is_inside(jaw.jaw_reference) || !is_inside(jaw.head_reference)) {
     throw InvalidInputError(
-        "build_weights: jaw_or_still needs jaw.jaw_reference and "
-        "jaw.head_reference ranges inside the mesh, got " +
-        std::to_string(jaw.jaw_reference[0]) + "-" + std::to_string(jaw.jaw_reference[1]) +
-        " and " + std::to_string(jaw.head_reference[0]) + "-" +
-        std::to_string(jaw.head_reference[1]));
+        "build_weights: jaw_or_still needs jaw.jaw_reference and jaw.head_reference, "
+        "vertices inside the mesh, got " +
+        std::to_string(jaw.jaw_reference.size()) + " and " +
+        std::to_string(jaw.head_reference.size()) + " vertices");
   }
   std::vector<int> local(mesh.vertex_count(), -1);
   for (std::size_t i = 0; i < part.size(); ++i)
@@ -311,9 +313,9 @@ std::vector<std::uint8_t> jaw_labels(const PolygonMesh& mesh, const JawOptions& 
   std::vector<double> distance(part.size(), std::numeric_limits<double>::infinity());
   std::vector<std::uint8_t> label(part.size(), 0);
   for (std::size_t i = 0; i < part.size(); ++i) {
-    for (const auto& [range, is_jaw] : {std::pair{jaw.jaw_reference, std::uint8_t{1}},
-                                        std::pair{jaw.head_reference, std::uint8_t{0}}}) {
-      for (int r = range[0]; r <= range[1]; ++r) {
+    for (const auto& [reference, is_jaw] : {std::pair{&jaw.jaw_reference, std::uint8_t{1}},
+                                            std::pair{&jaw.head_reference, std::uint8_t{0}}}) {
+      for (const int r : *reference) {
         if (local[static_cast<std::size_t>(r)] >= 0) continue;  // the part's own vertex
         const double d = (mesh.V.row(part[i]) - mesh.V.row(r)).norm();
         if (d < distance[i]) distance[i] = d, label[i] = is_jaw;
@@ -371,8 +373,8 @@ RigBuildOptions ict_rig_build_options(const std::string& chin_marker, Units unit
   const double cm = unit_scale(Units::Centimetres, units);
   options.jaw.hinge_offset = cm * Eigen::Vector3d(0.0, 1.81, -3.35);
   options.jaw.seed_distance = cm * JawOptions{}.seed_distance;
-  options.jaw.jaw_reference = {19247, 21450};
-  options.jaw.head_reference = {17039, 19246};
+  for (int v = 19247; v <= 21450; ++v) options.jaw.jaw_reference.push_back(v);
+  for (int v = 17039; v <= 19246; ++v) options.jaw.head_reference.push_back(v);
   return options;
 }
 
@@ -558,7 +560,7 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
   }
   const auto rule_of = [&](Eigen::Index v) -> const PartRule* {
     for (const PartRule& rule : options.parts) {
-      if (v >= rule.first && v <= rule.last) return &rule;
+      if (rule.holds(static_cast<int>(v))) return &rule;
     }
     return nullptr;
   };
@@ -592,6 +594,36 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
   }
   const RowMatrix jaw =
       jaw_vertices.empty() ? RowMatrix() : jaw_rows(target.V, layout, options.jaw, jaw_vertices);
+  // PartFollow::connected_skin: every off-skin vertex's nearest skin vertex along the
+  // mesh's edges (multi-source Dijkstra from the skin), −1 where no path reaches.
+  std::vector<int> connected_source(static_cast<std::size_t>(input_count), -1);
+  if (std::any_of(options.parts.begin(), options.parts.end(),
+                  [](const PartRule& rule) { return rule.follow == PartFollow::connected_skin; })) {
+    const VertexAdjacency edges = vertex_adjacency(target);
+    std::vector<double> distance(static_cast<std::size_t>(input_count),
+                                 std::numeric_limits<double>::infinity());
+    using Entry = std::pair<double, int>;
+    std::priority_queue<Entry, std::vector<Entry>, std::greater<>> queue;
+    for (const int c : skin_inputs) {
+      distance[static_cast<std::size_t>(c)] = 0.0;
+      connected_source[static_cast<std::size_t>(c)] = c;
+      queue.emplace(0.0, c);
+    }
+    while (!queue.empty()) {
+      const auto [d, a] = queue.top();
+      queue.pop();
+      if (d > distance[static_cast<std::size_t>(a)]) continue;
+      for (const int b : edges.of(static_cast<std::size_t>(a))) {
+        const auto ub = static_cast<std::size_t>(b);
+        const double next = d + (target.V.row(a) - target.V.row(b)).norm();
+        if (next < distance[ub]) {
+          distance[ub] = next;
+          connected_source[ub] = connected_source[static_cast<std::size_t>(a)];
+          queue.emplace(next, b);
+        }
+      }
+    }
+  }
   std::vector<Eigen::Triplet<double>> entries;
   const auto add_row = [&](Eigen::Index v, Eigen::Index s) {
     for (Eigen::Index k = 0; k < key_count; ++k) {
@@ -620,9 +652,9 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
       result.row_source[u] = RowSource::part_marker;
       entries.emplace_back(static_cast<int>(v), layout.marker_index(rule->marker), 1.0);
     } else {
-      int best = -1;
-      double best_d = std::numeric_limits<double>::infinity();
-      for (const int c : skin_inputs) {
+      int best = follow == PartFollow::connected_skin ? connected_source[u] : -1;
+      double best_d = best >= 0 ? 0.0 : std::numeric_limits<double>::infinity();
+      for (const int c : best >= 0 ? std::span<const int>() : std::span<const int>(skin_inputs)) {
         const double d = (target.V.row(v) - target.V.row(c)).squaredNorm();
         if (d < best_d) best_d = d, best = c;
       }

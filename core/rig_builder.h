@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <string>
@@ -29,14 +30,25 @@ enum class PartFollow : std::uint8_t {
   still,         ///< a zero row: moves with the head only (upper teeth, eyeballs)
   jaw,           ///< the jaw's row (RigBuildOptions::jaw): a rotation about the hinge
   jaw_or_still,  ///< the jaw's row or a zero row, by JawOptions' reference parts
+  /// the row of the skin vertex nearest along the mesh's edges (a socket left out of the
+  /// surface follows the lip or eyelid it hangs from, never the other lip it touches);
+  /// a vertex no edge path joins to the skin takes the Euclidean nearest, as nearest_skin
+  connected_skin,
 };
 
-/// A rule for the off-skin vertices first … last (input numbering, inclusive).
+/// A rule for off-skin vertices: `vertices` when not empty, else first … last (input
+/// numbering, inclusive).
 struct PartRule {
   int first = 0;
   int last = -1;
   PartFollow follow = PartFollow::nearest_skin;
-  std::string marker;  ///< the marker's name, for PartFollow::marker
+  std::string marker;         ///< the marker's name, for PartFollow::marker
+  std::vector<int> vertices;  ///< the rule's vertices (head_rig_options.h); empty: the range
+
+  bool holds(int v) const {
+    return vertices.empty() ? v >= first && v <= last
+                            : std::binary_search(vertices.begin(), vertices.end(), v);
+  }
 };
 
 /// How the vertices of PartFollow::jaw and jaw_or_still move: as points of a rigid jaw
@@ -72,14 +84,14 @@ struct JawOptions {
   /// From the hinge markers' midpoint to a point of the axis, in the mesh's units and
   /// axes. Default zero.
   Eigen::Vector3d hinge_offset = Eigen::Vector3d::Zero();
-  /// PartFollow::jaw_or_still: inclusive input-vertex ranges that move with the jaw
-  /// (e.g. the lower teeth) and with the head (the upper teeth). A vertex of such a part
+  /// PartFollow::jaw_or_still: the input vertices that move with the jaw (e.g. the lower
+  /// teeth) and with the head (the upper teeth), each ascending. A vertex of such a part
   /// takes the label of the reference vertex nearest along the part's edges, starting
   /// from the part's vertices within `seed_distance` (mesh units) of a reference vertex
   /// (Euclidean), or from every vertex when none is that near. The jaw's label gives the
-  /// jaw's row, the head's a zero row. Default none (−1, −1).
-  std::array<int, 2> jaw_reference{-1, -1};
-  std::array<int, 2> head_reference{-1, -1};
+  /// jaw's row, the head's a zero row. Default none.
+  std::vector<int> jaw_reference;
+  std::vector<int> head_reference;
   double seed_distance = 0.2;
 };
 

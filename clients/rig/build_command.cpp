@@ -17,12 +17,12 @@
 #include "core/example_correction.h"
 #include "core/face_kit.h"
 #include "core/marker_layout.h"
+#include "core/mesh_io/mesh_import.h"
 #include "core/obj.h"
 #include "core/rig.h"
 #include "core/rig_builder.h"
 #include "core/rig_file.h"
 #include "core/units.h"
-#include "core/mesh_io/mesh_import.h"
 
 namespace facerelay::rig_tool {
 namespace {
@@ -203,8 +203,8 @@ int run_build(const std::vector<std::string>& args) {
   }
   check_layout_units("build", layout, layout_path, units, read.units_source);
   const double read_s = seconds_since(start);
-  std::string description;
-  const RigBuildOptions build = build_options(choices, mesh.vertex_count(), units, description);
+  std::vector<std::string> description;
+  const RigBuildOptions build = build_options(choices, mesh, layout, units, description);
   const BuildResult result = build_weights(mesh, layout, build);
   start = Clock::now();
   Rig rig = make_rig(mesh, layout, result, mesh_path.stem().string(),
@@ -242,7 +242,8 @@ int run_build(const std::vector<std::string>& args) {
   std::printf("  layout       %s: %zu markers, %zu key triangles%s\n", layout.name.c_str(),
               layout.markers.size(), static_cast<std::size_t>(result.key_triangles.rows()),
               layout.key_triangles.empty() ? " (automatic: spherical Delaunay, pruned)" : "");
-  std::printf("  options      %s\n", description.c_str());
+  for (std::size_t i = 0; i < description.size(); ++i)
+    std::printf("  %s %s\n", i == 0 ? "options     " : "            ", description[i].c_str());
   print_build_summary(result);
   if (correction.examples) {
     std::printf("  correction   %s (%s .. %s); fit %.3f s\n",

@@ -79,8 +79,8 @@ int run_inspect(const std::vector<std::string>& args) {
                               options.value("--key") + "'");
     }
   }
-  std::string description;
-  const RigBuildOptions build = build_options(choices, mesh.vertex_count(), rig.units, description);
+  std::vector<std::string> description;
+  const RigBuildOptions build = build_options(choices, mesh, layout, rig.units, description);
   const BuildResult result = build_weights(mesh, layout, build);
 
   // The rebuilt weights against the rig file's (float, entries under 1e-7 dropped).
@@ -197,7 +197,8 @@ int run_inspect(const std::vector<std::string>& args) {
   std::printf("  drawable     %s\n", rig.mesh ? drawable_mesh_summary(*rig.mesh).c_str()
                                               : "none (a rig file before version 5: rebuild the "
                                                 "rig for GetRigMesh)");
-  std::printf("  rebuilt      %s\n", description.c_str());
+  for (std::size_t i = 0; i < description.size(); ++i)
+    std::printf("  %s %s\n", i == 0 ? "rebuilt     " : "            ", description[i].c_str());
   print_build_summary(result);
   std::printf("  vs rig file  max |W_rebuilt - W_file| = %.3g%s\n", max_difference,
               max_difference < 1e-6 ? " (the same weights)" : " (built with other options?)");

@@ -5,6 +5,8 @@
 
 #include "core/curve_drive.h"
 #include "core/errors.h"
+#include "core/head_analysis.h"
+#include "core/head_rig_options.h"
 
 namespace facerelay::rig_tool {
 namespace {
@@ -69,20 +71,26 @@ BuildChoices build_choices(const Options& options) {
   return c;
 }
 
-/// The build options for a mesh of `vertex_count` vertices, and a line saying which.
-RigBuildOptions build_options(const BuildChoices& c, std::size_t vertex_count, Units units,
-                              std::string& description) {
-  const bool is_ict = c.is_ict_forced || vertex_count == kIctVertexCount;
-  RigBuildOptions o = is_ict ? ict_rig_build_options("CHIN_C", units) : RigBuildOptions{};
+/// The build options for `mesh` and `layout`, and lines saying which.
+RigBuildOptions build_options(const BuildChoices& c, const PolygonMesh& mesh,
+                              const MarkerLayout& layout, Units units,
+                              std::vector<std::string>& description) {
+  RigBuildOptions o;
   if (c.is_ict_forced) {
-    description = "ICT head (ict_rig_build_options, --ict)";
-  } else if (is_ict) {
-    description = "ICT head (ict_rig_build_options: the mesh has the ICT vertex count 26,719)";
+    o = ict_rig_build_options("CHIN_C", units);
+    description.push_back(std::string("ICT head's vertex ranges (ict_rig_build_options, --ict)") +
+                          (units != Units::Centimetres
+                               ? std::string(", its lengths in ") + units_name(units)
+                               : std::string()));
   } else {
-    description = "generic (every hole capped, off-skin parts follow the nearest skin vertex)";
-  }
-  if (is_ict && units != Units::Centimetres) {
-    description += std::string(", its lengths in ") + units_name(units);
+    const Clock::time_point start = Clock::now();
+    const HeadAnalysis analysis = analyse_head(mesh, layout);
+    o = head_rig_build_options(mesh, layout, analysis);
+    char line[96];
+    std::snprintf(line, sizeof line,
+                  "the head's parts and sockets, found in %.2f s:", seconds_since(start));
+    description.emplace_back(line);
+    for (const std::string& l : describe(analysis)) description.push_back("  " + l);
   }
   if (c.band_width_key_edges) {
     o.band.width = 0.0;
@@ -93,10 +101,10 @@ RigBuildOptions build_options(const BuildChoices& c, std::size_t vertex_count, U
   if (c.jaw_markers) o.jaw.markers = *c.jaw_markers;
   if (c.jaw_hinge) o.jaw.hinge_markers = *c.jaw_hinge;
   char line[160];
-  std::snprintf(line, sizeof line, "; band %g key edges, smoothing %d, lip masks %s",
+  std::snprintf(line, sizeof line, "band %g key edges, smoothing %d, lip masks %s",
                 o.band.width_in_key_edges, o.smoothing_iterations,
                 o.apply_lip_masks ? "on" : "off");
-  description += line;
+  description.emplace_back(line);
   return o;
 }
 

@@ -32,9 +32,6 @@ using Clock = std::chrono::steady_clock;
 /// Seconds from `start` to now.
 double seconds_since(Clock::time_point start);
 
-/// The vertex count of the ICT-FaceKit head, which gets ict_rig_build_options.
-inline constexpr std::size_t kIctVertexCount = 26719;
-
 /// The build options' names, for cli::parse_options.
 inline const std::vector<std::string> kBuildValued = {"--band-width-key-edges", "--smoothing",
                                                       "--scale", "--jaw-markers", "--jaw-hinge"};
@@ -54,10 +51,13 @@ struct BuildChoices {
 /// The build options of `options`. \throw cli::UsageError naming the option.
 BuildChoices build_choices(const Options& options);
 
-/// The build options for a mesh of `vertex_count` vertices in `units`, and a line saying
-/// which.
-RigBuildOptions build_options(const BuildChoices& c, std::size_t vertex_count, Units units,
-                              std::string& description);
+/// The build options for `mesh` and `layout` in `units`: the ICT kit's vertex ranges with
+/// --ict, else the head's own analysis (analyse_head, head_rig_build_options); and lines
+/// saying which, for the report.
+/// \throw InvalidInputError from analyse_head.
+RigBuildOptions build_options(const BuildChoices& c, const PolygonMesh& mesh,
+                              const MarkerLayout& layout, Units units,
+                              std::vector<std::string>& description);
 
 /// Checks that `layout` (read from `path`) was made for a mesh in `units`: a layout holds
 /// vertex indices of one mesh and states that mesh's unit, so a mesh in another unit is
