@@ -50,8 +50,10 @@ Units: a rig carries the unit of its mesh (rig file version 4; older rigs are in
   target in it, converts the face kit's cm and reports millimetres from it.
 
 build options (defaults in brackets):
-  --ict                     the ICT-FaceKit head's options (ict_rig_build_options) [on when
-                            the mesh has the ICT vertex count, 26,719]
+  --ict                     the ICT-FaceKit head's hand-written vertex ranges
+                            (ict_rig_build_options) instead of the head's own analysis
+                            (analyse_head: the skin, mouth and eye sockets, eyeballs, teeth,
+                            gums found from the mesh and the layout's lip roles) [off]
   --band-width-key-edges X  eq. (5)'s d_ext in mean key edge angles [2]
   --smoothing N             eq. (1) smoothing sweeps of the weights [2]
   --no-lip-masks            let upper- and lower-lip key points move both lips
@@ -59,7 +61,7 @@ build options (defaults in brackets):
                             its bounding box (a target of known proportions for eval's
                             --target-scale) [none]
   --jaw-markers A,B         the markers that carry the lower teeth, gums and tongue
-                            [CHIN_C,LL_C with --ict]
+                            [CHIN_C,LL_C where the layout has them]
   --jaw-hinge A,B|none      two markers whose line is parallel to the jaw's hinge, or none:
                             the jaw parts translate with the jaw markers' mean (a layout
                             without jaw-back markers, e.g. animface41) [JAW_R_BACK,JAW_L_BACK]
