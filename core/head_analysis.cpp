@@ -352,9 +352,28 @@ HeadAnalysis analyse_head(const PolygonMesh& mesh, const MarkerLayout& layout,
   std::vector<std::uint8_t> on_skin(n, 0);
   for (const int v : skin) on_skin[static_cast<std::size_t>(v)] = 1;
 
-  // Step 2: the outer skin, every part drawn.
+  // Eyeballs (step 4's test) first: with the skin they are what hides a socket. Thin
+  // parts over the skin (lashes, lacrimal fluid) are not drawn: they would hide the
+  // eyelid's rim, where markers sit.
+  for (std::size_t p = 1; p < analysis.parts.size(); ++p) {
+    HeadPart& part = analysis.parts[p];
+    if (is_ball(V, part.vertices, options.sphere_tolerance)) part.kind = PartKind::eyeball;
+  }
+  std::vector<std::uint8_t> is_occluder(n, 0);
+  for (const HeadPart& part : analysis.parts) {
+    if (part.kind != PartKind::skin && part.kind != PartKind::eyeball) continue;
+    for (const int v : part.vertices) is_occluder[static_cast<std::size_t>(v)] = 1;
+  }
+
+  // Step 2: the outer skin, the skin and the eyeballs drawn.
   const Triangulation triangulation = triangulate(mesh);
-  const std::vector<int> seen = seen_from_outside(V, triangulation.F, skin, options.visibility);
+  std::vector<int> occluder_rows;
+  for (Eigen::Index t = 0; t < triangulation.F.rows(); ++t) {
+    if (is_occluder[static_cast<std::size_t>(triangulation.F(t, 0))])
+      occluder_rows.push_back(static_cast<int>(t));
+  }
+  const Triangles occluders = triangulation.F(occluder_rows, Eigen::all);
+  const std::vector<int> seen = seen_from_outside(V, occluders, skin, options.visibility);
   analysis.seen.assign(n, -1);
   std::vector<std::uint8_t> well_seen(n, 0);
   for (std::size_t i = 0; i < skin.size(); ++i) {
@@ -381,11 +400,9 @@ HeadAnalysis analyse_head(const PolygonMesh& mesh, const MarkerLayout& layout,
   std::vector<Box> pocket_box;
   for (const Pocket& p : analysis.pockets) pocket_box.push_back(box_of(V, p.vertices));
 
-  // Step 4: eyeballs and the eye sockets that hold them.
-  for (std::size_t p = 1; p < analysis.parts.size(); ++p) {
-    HeadPart& part = analysis.parts[p];
-    if (!is_ball(V, part.vertices, options.sphere_tolerance)) continue;
-    part.kind = PartKind::eyeball;
+  // Step 4: the eye sockets, which hold the eyeballs.
+  for (const HeadPart& part : analysis.parts) {
+    if (part.kind != PartKind::eyeball) continue;
     for (std::size_t k = 0; k < analysis.pockets.size(); ++k) {
       if (pocket_box[k].contains(part.centre)) analysis.pockets[k].kind = PocketKind::eye;
     }
@@ -442,13 +459,10 @@ HeadAnalysis analyse_head(const PolygonMesh& mesh, const MarkerLayout& layout,
   // Step 6: the sockets out, the rims made clean.
   std::vector<std::uint8_t> excluded(n, 0);
   for (const Pocket& p : analysis.pockets) {
-    if (p.kind != PocketKind::eye) continue;
-    for (const int v : p.vertices) excluded[static_cast<std::size_t>(v)] = 1;
-  }
-  if (const Pocket* mouth = analysis.pocket(PocketKind::mouth)) {
-    const std::vector<double> u = harmonic_depth(adjacency, on_skin, well_seen, depth, *mouth);
+    if (p.kind == PocketKind::other) continue;
+    const std::vector<double> u = harmonic_depth(adjacency, on_skin, well_seen, depth, p);
     for (std::size_t v = 0; v < n; ++v) {
-      if (u[v] > options.mouth_cut_level) excluded[v] = 1;
+      if (u[v] > options.socket_cut_level) excluded[v] = 1;
     }
   }
   for (const LayoutMarker& m : layout.markers) {

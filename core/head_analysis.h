@@ -8,9 +8,10 @@
 //
 // The analysis, in the mesh's own units and axes:
 // 1. Parts: the mesh's connected parts; the skin is the part that carries the markers.
-// 2. Outer skin: seen_from_outside() with every part drawn, so that what hides behind an
-//    eyeball or behind the lips is not seen; a skin vertex seen from at least
-//    `well_seen_directions` of the directions is on the outer skin.
+// 2. Outer skin: seen_from_outside() with the skin and the eyeballs (step 4) drawn, so
+//    that what hides behind an eyeball or behind the lips is not seen (thin parts over
+//    the skin, lashes, would hide the eyelids' rims, where markers sit); a skin vertex seen from at
+//    least `well_seen_directions` of the directions is on the outer skin.
 // 3. Pockets: each skin vertex's depth is its distance along the skin's edges from the
 //    outer skin; the vertices deeper than `pocket_depth` × the skin's bounding-box
 //    diagonal, in connected groups of at least `min_pocket_vertices`, are pockets (the
@@ -25,7 +26,11 @@
 //    upper-lip markers) fall in two groups (two-means): the upper teeth, which move with
 //    the head, and the lower, which turn with the jaw; a part whose vertices reach both
 //    groups' centres (the gums and tongue) is split between them along its edges.
-// 6. Eye and mouth sockets are left out of the surface; then, until none is left, skin
+// 6. Eye and mouth sockets are left out of the surface beyond the middle of their
+//    harmonic depth: u = 0 on the outer skin, 1 on the socket's deepest half, and on the
+//    not well seen skin between them each vertex the mean of its neighbours. Its level
+//    sets are clean loops around the socket (a discrete maximum principle), where the
+//    depth's own wander along the lips. Then, until none is left, skin
 //    vertices where two sheets of the remaining surface meet, vertices left without a
 //    face, and pieces cut off from the markers' piece are left out too, so that the
 //    surface is manifold and its rims are clean holes for prepare_surface() to cap.
@@ -50,11 +55,11 @@ struct HeadAnalysisOptions {
   /// How deep below the outer skin a pocket starts, as a fraction of the skin's
   /// bounding-box diagonal. Default 0.006 (0.29 cm on the ICT head, 47.6 cm across).
   double pocket_depth = 0.006;
-  /// Where the part of the mouth socket left out of the surface starts: the level of its
-  /// harmonic depth (0 on the outer skin, 1 on the socket's core, see step 6) above which
-  /// vertices are left out; the inner lips below it stay on the skin and are interpolated
-  /// like the rest of the lips. Default 0.5.
-  double mouth_cut_level = 0.5;
+  /// Where the part of a mouth or eye socket left out of the surface starts: the level of
+  /// its harmonic depth (0 on the outer skin, 1 on the socket's core, see step 6) above
+  /// which vertices are left out; the inner lips and the eyelids' rims below it stay on
+  /// the skin and are interpolated like the rest. Default 0.5.
+  double socket_cut_level = 0.5;
   /// Smaller groups of deep vertices are not pockets. Default 20.
   int min_pocket_vertices = 20;
   /// An eyeball's vertices are within this RMS fraction of its radius from the sphere.

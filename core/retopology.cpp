@@ -37,12 +37,15 @@ Retopology retopologize(const PolygonMesh& mesh, const RetopologyOptions& option
   V.topRows(input_count) = mesh.V;
   std::vector<std::array<int, 3>> triangles;
   triangles.reserve(triangle_count + 2 * split_count);
+  std::vector<int> source;  // the input face of each triangle
+  source.reserve(triangle_count + 2 * split_count);
   Eigen::Index next = input_count;
   for (std::size_t t = 0; t < triangle_count; ++t) {
     const auto row = static_cast<Eigen::Index>(t);
     const int a = F(row, 0), b = F(row, 1), c = F(row, 2);
     if (!is_split[t]) {
       triangles.push_back({a, b, c});
+      source.push_back(triangulation.source_face[t]);
       continue;
     }
     V.row(next) = (mesh.V.row(a) + mesh.V.row(b) + mesh.V.row(c)) / 3.0;
@@ -50,6 +53,7 @@ Retopology retopologize(const PolygonMesh& mesh, const RetopologyOptions& option
     triangles.push_back({a, b, m});
     triangles.push_back({b, c, m});
     triangles.push_back({c, a, m});
+    source.insert(source.end(), 3, triangulation.source_face[t]);
   }
 
   // The renumbering: new index of each old-numbering vertex.
@@ -68,6 +72,7 @@ Retopology retopologize(const PolygonMesh& mesh, const RetopologyOptions& option
                             renumber[static_cast<std::size_t>(t[2])]};
     result.mesh.add_face(corners);
   }
+  result.source_face = std::move(source);
   result.new_vertex.assign(renumber.begin(), renumber.begin() + input_count);
   return result;
 }

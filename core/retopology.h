@@ -24,6 +24,7 @@ struct RetopologyOptions {
 struct Retopology {
   PolygonMesh mesh;             ///< triangles only; positions in the input's units
   std::vector<int> new_vertex;  ///< #V_input: where each input vertex went
+  std::vector<int> source_face;  ///< #F: the input face each triangle comes from (for its part)
   int added_vertices = 0;       ///< centroids added (one per split triangle)
 };
 

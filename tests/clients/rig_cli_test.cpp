@@ -128,7 +128,10 @@ CliRun RigCli::build_;
 
 TEST_F(RigCli, BuildWritesARigOfTheMesh) {
   ASSERT_EQ(build_.status, 0) << build_.err;
-  EXPECT_NE(build_.out.find("ICT vertex count 26,719"), std::string::npos) << build_.out;
+  // The head analysis, not the kit's vertex ranges: its findings are printed.
+  EXPECT_NE(build_.out.find("the head's parts and sockets, found in"), std::string::npos)
+      << build_.out;
+  EXPECT_NE(build_.out.find("4 parts, 3140 vertices: eyeballs"), std::string::npos) << build_.out;
   EXPECT_NE(build_.out.find(" 0 folded triangles"), std::string::npos) << build_.out;
   EXPECT_NE(build_.out.find("band corner"), std::string::npos);
   EXPECT_NE(build_.out.find("in cm (the default, the ICT kit's); the rig's unit"),
@@ -429,7 +432,8 @@ TEST_F(RigCli, RigInMillimetresCarriesItsUnitThroughEveryCommand) {
   const CliRun b = run(build_mm + quoted(layout_mm.string()));
   ASSERT_EQ(b.status, 0) << b.err;
   EXPECT_NE(b.out.find("in mm (--mesh-units)"), std::string::npos) << b.out;
-  EXPECT_NE(b.out.find("its lengths in mm"), std::string::npos) << b.out;
+  // The analysis works in the mesh's own lengths: nothing of the kit's cm to convert.
+  EXPECT_NE(b.out.find("the head's parts and sockets, found in"), std::string::npos) << b.out;
   const Rig mm = read_rig(rig_mm);
   const Rig cm = read_rig(rig_path_);
   EXPECT_EQ(mm.units, Units::Millimetres);
@@ -533,7 +537,8 @@ TEST_F(RigCli, ExportWritesAGlbThatBuildsTheSameMeshBack) {
                            "m to the layout's)"),
             std::string::npos)
       << built.out;
-  EXPECT_NE(built.out.find("ICT vertex count 26,719"), std::string::npos) << built.out;
+  EXPECT_NE(built.out.find("the head's parts and sockets, found in"), std::string::npos)
+      << built.out;
   const Rig a = read_rig(rig_path_);
   const Rig b = read_rig(back);
   ASSERT_EQ(b.vertex_count, a.vertex_count);

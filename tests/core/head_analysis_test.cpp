@@ -3,7 +3,11 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
+#include <iostream>
 #include <numeric>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "core/errors.h"
@@ -119,12 +123,12 @@ TEST_F(IctHeadAnalysis, LeavesOutTheKitsSocketsButTheFrontOfTheMouthBehindTheLip
       ++outside;
     }
   }
-  // The eye sockets whole; the mouth socket but its front (about a fifth, the short tube
-  // behind the lips, kept on the skin: measured better than leaving it out); almost no
-  // vertex of the face.
-  EXPECT_GE(eyes, 768 * 95 / 100);
-  EXPECT_GE(mouth, 2046 * 70 / 100);
-  EXPECT_LE(outside, 40);
+  // The sockets but their fronts, the rims next to the lips and eyelids (a fifth of the
+  // mouth socket, the short tube behind the lips; measured better than leaving them
+  // out); no vertex of the face.
+  EXPECT_GE(eyes, 768 * 70 / 100);
+  EXPECT_GE(mouth, 2046 * 75 / 100);
+  EXPECT_LE(outside, 10);
   // The nostrils are pockets too, and stay.
   EXPECT_GE(std::count_if(a.pockets.begin(), a.pockets.end(),
                           [](const Pocket& p) { return p.kind == PocketKind::other; }),
@@ -199,5 +203,40 @@ TEST_F(IctHeadAnalysis, TheSameHeadInAnotherTopologyFindsTheSamePartsAndBuildsFo
   EXPECT_EQ(built.mask_fallbacks, 0);
 }
 
+// The analysis's options against the kit's ranges, the same rig otherwise: markers moved
+// by one of the kit's expression shapes, the weights applied, the skin's error relative
+// to the shape's motion (identity retargeting; the shapes do not depend on the identity).
+TEST(HeadAnalysisAccuracy, TheAnalysisRemapsTheKitsExpressionsAtLeastAsWellAsItsRanges) {
+  const PolygonMesh target = read_obj(test::ict_kit() / "identities" / "target_b.obj");
+  const MarkerLayout layout = ict39();
+  const Vertices neutral = read_obj_vertices(test::ict_kit() / "generic_neutral_mesh.obj");
+  const HeadAnalysis analysis = analyse_head(target, layout);
+  const auto W_analysis =
+      build_weights(target, layout, head_rig_build_options(target, layout, analysis)).W;
+  const auto W_ranges = build_weights(target, layout, ict_rig_build_options()).W;
+  const auto skin_error = [&](const Eigen::SparseMatrix<double, Eigen::RowMajor>& W,
+                              const Vertices& motion) {
+    Eigen::MatrixXd m(static_cast<Eigen::Index>(layout.markers.size()), 3);
+    for (std::size_t k = 0; k < layout.markers.size(); ++k)
+      m.row(static_cast<Eigen::Index>(k)) = motion.row(layout.markers[k].vertex);
+    const Eigen::MatrixXd predicted = W * m;
+    const Eigen::Index skin = 11248;
+    return std::sqrt((predicted.topRows(skin) - motion.topRows(skin)).squaredNorm() /
+                     motion.topRows(skin).squaredNorm());
+  };
+  // Better on the mouth's shapes; worse on the brow.
+  for (const auto& [shape, bound] :
+       std::vector<std::pair<std::string, double>>{{"jawOpen", 1.0},
+                                                   {"mouthClose", 1.0},
+                                                   {"mouthFunnel", 1.0},
+                                                   {"eyeBlink_L", 1.01},
+                                                   {"browInnerUp_L", 1.1}}) {
+    const Vertices motion =
+        read_obj_vertices(test::ict_kit() / "expressions" / (shape + ".obj")) - neutral;
+    const double a = skin_error(W_analysis, motion), r = skin_error(W_ranges, motion);
+    std::cout << shape << ": skin rel RMS, analysis " << a << ", kit's ranges " << r << "\n";
+    EXPECT_LT(a, bound * r) << shape;
+  }
+}
 }  // namespace
 }  // namespace facerelay

@@ -26,6 +26,9 @@ TEST(Retopology, KeepsEveryInputVertexAtItsPlaceUnderTheNewNumbering) {
   EXPECT_EQ(other.added_vertices, split);
   EXPECT_EQ(other.mesh.vertex_count(), head.vertex_count() + static_cast<std::size_t>(split));
   EXPECT_EQ(other.mesh.face_count(), static_cast<std::size_t>(input_triangles + 2 * split));
+  ASSERT_EQ(other.source_face.size(), other.mesh.face_count());
+  EXPECT_EQ(*std::max_element(other.source_face.begin(), other.source_face.end()),
+            static_cast<int>(head.face_count()) - 1);
   ASSERT_EQ(other.new_vertex.size(), head.vertex_count());
   std::set<int> targets(other.new_vertex.begin(), other.new_vertex.end());
   EXPECT_EQ(targets.size(), head.vertex_count());  // a permutation: no two share a vertex
