@@ -6,7 +6,7 @@ import { heatColors } from "./heatmap.js";
 import { metersPerUnit } from "./units.js";
 
 /** Part colours by the mesh part's name (the ICT kit's materials). */
-function partColor(name) {
+export function partColor(name) {
   const n = name.toLowerCase();
   if (n.includes("eye")) return 0xf4f4f0;
   if (n.includes("teeth") || n.includes("tooth")) return 0xfffbe8;

@@ -1,0 +1,172 @@
+// The marker editor: opens a mesh (mesh_files.js) and a layout (layout_model.js), draws
+// the markers on the mesh (editor_view.js), lets them be dragged and their roles set
+// (panel.js), and saves the layout file. Files come from the file inputs, a drop on the
+// page, or `?mesh=URL&layout=URL`.
+import { LayoutModel, canonicalUnit } from "./layout_model.js";
+import { meshFileKind, parseObj } from "./mesh_files.js";
+import { readGlb } from "./gltf_mesh.js";
+import { EditorView } from "./editor_view.js";
+import { Panel } from "./panel.js";
+
+const statusElement = document.getElementById("status");
+const saveButton = document.getElementById("save");
+let mesh = null, meshName = "";
+let model = null, layoutName = "layout.json";
+let saves = 0;
+
+function setStatus(kind, text) {
+  statusElement.className = `status ${kind}`;
+  statusElement.textContent = text;
+}
+
+const view = new EditorView(document.getElementById("stage"), {
+  onSelect: (index) => select(index),
+  onMove: (index, vertex) => moveMarker(index, vertex),
+});
+const panel = new Panel({
+  onSelect: (index) => select(index),
+  onVertex: (index, vertex) => {
+    if (Number.isInteger(vertex) && vertex >= 0) moveMarker(index, vertex);
+    else refresh();
+  },
+  onRole: (index, role, isOn) => { model.setRole(role, model.markers[index].name, isOn); refresh(); },
+  onMouthCorner: (index, side) => { model.setMouthCorner(model.markers[index].name, side); refresh(); },
+  onUnits: (unit) => { model.units = unit; refresh(); },
+});
+
+function select(index) {
+  view.select(index);
+  panel.select(index);
+}
+
+function moveMarker(index, vertex) {
+  model.moveMarker(index, vertex);
+  view.moveMarker(index, vertex);
+  refresh();
+}
+
+/** What the units say: a GLB states metres (build converts it to the layout's unit); an
+ *  OBJ states none (build takes cm, or --mesh-units, which must be the layout's). */
+function unitsNote() {
+  if (!mesh || !model) return "";
+  const layoutUnit = canonicalUnit(model.units);
+  if (layoutUnit === null) return "";
+  if (mesh.units !== null && mesh.units !== layoutUnit) {
+    return `The mesh is in ${mesh.units}, the layout says ${layoutUnit}: facerelay-rig build converts the GLB to ${layoutUnit}; the vertex indices do not depend on units.`;
+  }
+  if (mesh.units === null && layoutUnit !== "cm") {
+    return `An OBJ states no unit and build reads it as cm: the layout says ${layoutUnit}, so build needs --mesh-units ${layoutUnit} (if the OBJ is in ${layoutUnit}).`;
+  }
+  return "";
+}
+
+function refresh() {
+  if (!model) return;
+  panel.update(model);
+  const problems = model.problems(mesh?.vertexCount);
+  panel.setProblems(problems, unitsNote());
+  saveButton.disabled = !mesh || problems.length > 0;
+  saveButton.title = !mesh ? "open the mesh first" : problems.length > 0 ? "fix the problems listed first" : "";
+}
+
+function showMarkers(isFramed) {
+  if (model) view.setMarkers(model.markers.map((m) => ({ name: m.name, vertex: m.vertex })), isFramed);
+}
+
+async function openMesh(name, buffer) {
+  const kind = meshFileKind(name);
+  mesh = kind === "obj" ? parseObj(new TextDecoder().decode(buffer), name) : await readGlb(buffer, name);
+  meshName = name;
+  view.setMesh(mesh);
+  showMarkers(true);
+  document.getElementById("mesh-name").textContent = name;
+  document.getElementById("mesh-vertices").textContent = String(mesh.vertexCount);
+  panel.setUnits(mesh.units ?? "cm", mesh.units ? `stated by glTF; ${mesh.source}` : `the OBJ states none: build's default; ${mesh.source}`);
+  refresh();
+}
+
+function openLayout(name, text) {
+  model = LayoutModel.fromText(text);
+  layoutName = name.replace(/^.*[\\/]/, "");
+  document.getElementById("layout-name").textContent = `${model.name || layoutName} (${model.markerCount} markers)`;
+  panel.setLayout(model);
+  panel.setUnits(undefined, undefined, canonicalUnit(model.units) ?? "");
+  showMarkers(true);
+  select(-1);
+  refresh();
+}
+
+/** Runs `job`, showing its error in the banner. */
+async function guarded(job) {
+  try {
+    await job();
+    if (statusElement.classList.contains("down")) setStatus("", "");
+  } catch (error) {
+    console.warn(error);
+    setStatus("down", error.message);
+  }
+}
+
+async function openFiles(files) {
+  for (const file of files) {
+    if (file.name.toLowerCase().endsWith(".json")) await guarded(async () => openLayout(file.name, await file.text()));
+    else await guarded(async () => openMesh(file.name, await file.arrayBuffer()));
+  }
+}
+
+document.getElementById("mesh-file").addEventListener("change", (e) => openFiles(e.target.files));
+document.getElementById("layout-file").addEventListener("change", (e) => openFiles(e.target.files));
+window.addEventListener("dragover", (e) => e.preventDefault());
+window.addEventListener("drop", (e) => { e.preventDefault(); openFiles(e.dataTransfer.files); });
+
+saveButton.addEventListener("click", () => {
+  const blob = new Blob([model.toText()], { type: "application/json" });
+  const link = document.createElement("a");
+  link.href = URL.createObjectURL(blob);
+  link.download = layoutName;
+  document.body.append(link);
+  link.click();
+  link.remove();
+  setTimeout(() => URL.revokeObjectURL(link.href), 10000);
+  ++saves;
+  setStatus("info", `Saved ${layoutName} (${model.markerCount} markers) to your downloads.`);
+});
+
+async function fetchFile(url) {
+  const response = await fetch(url);
+  if (!response.ok) throw new Error(`${url}: HTTP ${response.status}`);
+  return response;
+}
+
+const params = new URLSearchParams(location.search);
+let loading = Promise.resolve();
+if (params.has("mesh")) {
+  const url = params.get("mesh");
+  loading = loading.then(() => guarded(async () => {
+    const name = decodeURIComponent(url.replace(/[?#].*$/, "").replace(/^.*\//, ""));
+    meshFileKind(name); // refuse before downloading
+    await openMesh(name, await (await fetchFile(url)).arrayBuffer());
+  }));
+}
+if (params.has("layout")) {
+  const url = params.get("layout");
+  loading = loading.then(() => guarded(async () => openLayout(url, await (await fetchFile(url)).text())));
+}
+
+// For tests and scripts.
+window.facerelayEditor = {
+  ready: () => loading.then(() => true),
+  state: () => ({
+    mesh: mesh ? { name: meshName, vertexCount: mesh.vertexCount, units: mesh.units, source: mesh.source } : null,
+    layout: model ? { name: model.name, file: layoutName, units: model.units } : null,
+    markers: view.markers.map((m) => ({ name: m.name, vertex: m.vertex, drawn: m.sphere.visible, position: m.sphere.position.toArray() })),
+    selected: view.selected,
+    problems: model ? model.problems(mesh?.vertexCount) : [],
+    unitsNote: unitsNote(),
+    canSave: !saveButton.disabled,
+    saves,
+    status: statusElement.textContent,
+  }),
+  screenOfVertex: (v) => view.screenOfVertex(v),
+  layoutText: () => model?.toText() ?? null,
+};
