@@ -17,12 +17,12 @@
 #include "core/example_correction.h"
 #include "core/face_kit.h"
 #include "core/marker_layout.h"
+#include "core/mesh_io/mesh_import.h"
 #include "core/obj.h"
 #include "core/rig.h"
 #include "core/rig_builder.h"
 #include "core/rig_file.h"
 #include "core/units.h"
-#include "core/mesh_io/mesh_import.h"
 
 namespace facerelay::rig_tool {
 namespace {
@@ -151,24 +151,7 @@ int run_build(const std::vector<std::string>& args) {
   const CorrectionChoices correction = correction_choices(options);
   // The mesh's unit: --mesh-units when given (it wins), else the file's where the format
   // states one (glTF, FBX), else the ICT kit's cm (mesh_import.h).
-  mesh_io::MeshReadOptions read_options;
-  if (options.has("--mesh-units")) {
-    const std::optional<Units> parsed = parse_units(options.value("--mesh-units"));
-    if (!parsed) {
-      throw UsageError("option --mesh-units takes mm, cm or m, got '" +
-                       options.value("--mesh-units") + "'");
-    }
-    read_options.units = *parsed;
-  }
-  if (options.has("--mesh-weld")) {
-    const std::optional<mesh_io::MeshWeld> weld =
-        mesh_io::parse_mesh_weld(options.value("--mesh-weld"));
-    if (!weld) {
-      throw UsageError("option --mesh-weld takes position or none, got '" +
-                       options.value("--mesh-weld") + "'");
-    }
-    read_options.weld = *weld;
-  }
+  const mesh_io::MeshReadOptions read_options = mesh_read_options(options);
 
   Clock::time_point start = Clock::now();
   mesh_io::MeshRead read = mesh_io::read_mesh(mesh_path, read_options);

@@ -8,10 +8,11 @@
 
 namespace facerelay::rig_tool {
 
-int run_build(const std::vector<std::string>& args);    ///< build_command.cpp
-int run_inspect(const std::vector<std::string>& args);  ///< inspect_command.cpp
-int run_eval(const std::vector<std::string>& args);     ///< eval_command.cpp
-int run_apply(const std::vector<std::string>& args);    ///< apply_command.cpp
-int run_export(const std::vector<std::string>& args);   ///< export_command.cpp
+int run_build(const std::vector<std::string>& args);         ///< build_command.cpp
+int run_inspect(const std::vector<std::string>& args);       ///< inspect_command.cpp
+int run_eval(const std::vector<std::string>& args);          ///< eval_command.cpp
+int run_apply(const std::vector<std::string>& args);         ///< apply_command.cpp
+int run_export(const std::vector<std::string>& args);        ///< export_command.cpp
+int run_layout_check(const std::vector<std::string>& args);  ///< layout_check_command.cpp
 
 }  // namespace facerelay::rig_tool

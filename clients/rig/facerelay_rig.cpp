@@ -30,6 +30,10 @@ constexpr const char* kUsage = R"(usage:
                         [--apply-head-pose] [--obj-every N DIR] [--mesh M.obj]
                         [--retarget identity|eq6]
   facerelay-rig export  --rig R.rig --gltf OUT.glb
+  facerelay-rig export  --mesh M [--mesh-units mm|cm|m] [--mesh-weld position|none]
+                        --gltf OUT.glb
+  facerelay-rig layout-check --layout L.json --mesh M [--mesh-units mm|cm|m]
+                        [--mesh-weld position|none]
 
 Mesh formats (build --mesh): OBJ through facerelay's own reader (the file's vertex order);
   PLY, glTF/GLB, FBX, Collada, STL and every other format Assimp reads through Assimp.
@@ -120,6 +124,16 @@ export writes the rig's rest mesh as binary glTF 2.0: positions in metres, norma
   attribute _STREAM_VERTEX gives every vertex's stream index, and build reads such a GLB
   back vertex for vertex), and the rig's example shapes as morph targets named in
   the mesh's extras.targetNames.
+  export --mesh M writes mesh file M instead, read as build --mesh reads it (same
+  vertices, same order, same welding): its _STREAM_VERTEX numbering is the one a layout's
+  "vertex" fields index on a rig built from M (the viewer's marker editor opens it).
+  Positions in metres; parts, UVs and normals as M has them; no morph targets.
+
+layout-check reads a layout as build does (read_marker_layout, then checked against M's
+  vertex count and unit: a glTF's stated metres are converted to the layout's unit) and
+  prints "accepted", then one line per marker: "marker NAME VERTEX X Y Z ROLES" (X Y Z in
+  the layout's unit, ROLES rigid upper_lip lower_lip mouth_corner_right
+  mouth_corner_left, or -); exit 1 naming the field when build would refuse it.
 
 apply calibrates on frame --neutral-frame [0] and writes every frame to an FRVC vertex
   cache (lost frames hold the previous output); --obj-every N DIR also writes every N-th
@@ -140,6 +154,7 @@ int main(int argc, char** argv) {
         if (command == "eval") return facerelay::rig_tool::run_eval(args);
         if (command == "apply") return facerelay::rig_tool::run_apply(args);
         if (command == "export") return facerelay::rig_tool::run_export(args);
+        if (command == "layout-check") return facerelay::rig_tool::run_layout_check(args);
         throw facerelay::cli::UsageError("unknown command '" + command + "'");
       });
 }

@@ -37,6 +37,28 @@ void check_layout_units(const std::string& command, const MarkerLayout& layout,
                           "wrong; correct it or the layout's \"units\"");
 }
 
+mesh_io::MeshReadOptions mesh_read_options(const Options& options) {
+  mesh_io::MeshReadOptions read_options;
+  if (options.has("--mesh-units")) {
+    const std::optional<Units> parsed = parse_units(options.value("--mesh-units"));
+    if (!parsed) {
+      throw UsageError("option --mesh-units takes mm, cm or m, got '" +
+                       options.value("--mesh-units") + "'");
+    }
+    read_options.units = *parsed;
+  }
+  if (options.has("--mesh-weld")) {
+    const std::optional<mesh_io::MeshWeld> weld =
+        mesh_io::parse_mesh_weld(options.value("--mesh-weld"));
+    if (!weld) {
+      throw UsageError("option --mesh-weld takes position or none, got '" +
+                       options.value("--mesh-weld") + "'");
+    }
+    read_options.weld = *weld;
+  }
+  return read_options;
+}
+
 double seconds_since(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }

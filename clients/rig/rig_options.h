@@ -14,6 +14,7 @@
 
 #include "clients/common/command_line.h"
 #include "core/marker_layout.h"
+#include "core/mesh_io/mesh_import.h"
 #include "core/rig.h"
 #include "core/rig_builder.h"
 #include "core/units.h"
@@ -67,6 +68,11 @@ RigBuildOptions build_options(const BuildChoices& c, std::size_t vertex_count, U
 void check_layout_units(const std::string& command, const MarkerLayout& layout,
                         const std::filesystem::path& path, Units units,
                         const std::string& units_source);
+
+/// The mesh's read options of a command line taking `--mesh`: `--mesh-units mm|cm|m`
+/// (names the unit, wins over the file's) and `--mesh-weld position|none` (build, export
+/// --mesh, layout-check). \throw cli::UsageError naming the option and the bad value.
+mesh_io::MeshReadOptions mesh_read_options(const Options& options);
 
 /// Prints fold count, vertex classes, rows and build time per step.
 void print_build_summary(const BuildResult& r);
