@@ -49,8 +49,11 @@ if [ ! -f "$viewer/node_modules/.package-lock.json" ] ||
   echo "setup: npm ci in $viewer"
   (cd "$viewer" && npm ci --no-audit --no-fund --loglevel=error)
 fi
-if [ ! -f "$viewer/dist/index.html" ] || [ -n "$(find "$viewer/src" "$viewer/index.html" \
-     "$viewer/package-lock.json" proto/facerelay.proto -newer "$viewer/dist/index.html" \
+# Two pages: the live view (index.html) and the marker editor (editor.html).
+if [ ! -f "$viewer/dist/index.html" ] || [ ! -f "$viewer/dist/editor.html" ] ||
+   [ -n "$(find "$viewer/src" "$viewer/index.html" "$viewer/editor.html" \
+     "$viewer/vite.config.js" "$viewer/package-lock.json" proto/facerelay.proto \
+     -newer "$viewer/dist/index.html" \
      -not -path "$viewer/src/gen/*" -print -quit)" ]; then
   echo "setup: building the viewer into $viewer/dist"
   (cd "$viewer" && npm run build --silent >/dev/null)

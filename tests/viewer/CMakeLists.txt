@@ -9,3 +9,10 @@ add_test(NAME viewer_browser_test
 set_tests_properties(viewer_browser_test PROPERTIES TIMEOUT 300)
 # Chromium's software GL and its WebSocket need the machine's cores: run alone.
 set_tests_properties(viewer_browser_test PROPERTIES RUN_SERIAL TRUE)
+# The marker editor (editor.html): the ICT neutral exported by `facerelay-rig export --mesh`,
+# ict39 opened, a marker dragged, a role set, the download checked by `facerelay-rig
+# layout-check`.
+add_test(NAME viewer_editor_browser_test
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/editor_browser_test.sh ${CMAKE_BINARY_DIR}
+    ${CMAKE_CURRENT_BINARY_DIR}/editor_browser_test)
+set_tests_properties(viewer_editor_browser_test PROPERTIES TIMEOUT 120 RUN_SERIAL TRUE)

@@ -9,6 +9,7 @@ import { nearestCorner } from "./snap.js";
 
 const MARKER_COLOR = 0x00c8ff;
 const SELECTED_COLOR = 0xffd000;
+const FLAGGED_COLOR = 0xff3030; // a marker the layout's checks refuse (two on one vertex)
 /** A marker is picked within this many CSS pixels of its centre. */
 const PICK_RADIUS_PX = 12;
 
@@ -35,6 +36,7 @@ export class EditorView {
     this.object = null;
     this.markers = []; // { name, vertex, sphere, label }
     this.selected = -1;
+    this.flagged = new Set();
     this.dragging = -1;
     this.raycaster = new THREE.Raycaster();
     // Before OrbitControls' own: a press on a marker turns the orbit off for that drag.
@@ -102,7 +104,7 @@ export class EditorView {
     if (isFramed && this.mesh && this.markers.length > 0) {
       const box = new THREE.Box3();
       for (const m of this.markers) box.expandByPoint(m.sphere.position);
-      this.frame(box.expandByScalar(0.25 * box.getSize(new THREE.Vector3()).length()));
+      this.frame(box.expandByScalar(0.05 * box.getSize(new THREE.Vector3()).length()));
     }
     this.select(this.selected < this.markers.length ? this.selected : -1);
   }
@@ -115,9 +117,21 @@ export class EditorView {
 
   select(index) {
     this.selected = index;
+    this.colorMarkers();
+  }
+
+  /** Markers (indices) drawn red: those sharing a vertex with another. */
+  setFlagged(indices) {
+    this.flagged = new Set(indices);
+    this.colorMarkers();
+  }
+
+  colorMarkers() {
     this.markers.forEach((m, i) => {
-      m.sphere.material.color.set(i === index ? SELECTED_COLOR : MARKER_COLOR);
-      m.label.element.classList.toggle("selected", i === index);
+      const color = i === this.selected ? SELECTED_COLOR : this.flagged.has(i) ? FLAGGED_COLOR : MARKER_COLOR;
+      m.sphere.material.color.set(color);
+      m.label.element.classList.toggle("selected", i === this.selected);
+      m.label.element.classList.toggle("flagged", this.flagged.has(i));
     });
     this.invalidate();
   }

@@ -65,6 +65,9 @@ function refresh() {
   panel.update(model);
   const problems = model.problems(mesh?.vertexCount);
   panel.setProblems(problems, unitsNote());
+  const holders = new Map();
+  model.markers.forEach((m, i) => holders.set(m.vertex, [...(holders.get(m.vertex) ?? []), i]));
+  view.setFlagged([...holders.values()].filter((h) => h.length > 1).flat());
   saveButton.disabled = !mesh || problems.length > 0;
   saveButton.title = !mesh ? "open the mesh first" : problems.length > 0 ? "fix the problems listed first" : "";
 }
@@ -81,7 +84,7 @@ async function openMesh(name, buffer) {
   showMarkers(true);
   document.getElementById("mesh-name").textContent = name;
   document.getElementById("mesh-vertices").textContent = String(mesh.vertexCount);
-  panel.setUnits(mesh.units ?? "cm", mesh.units ? `stated by glTF; ${mesh.source}` : `the OBJ states none: build's default; ${mesh.source}`);
+  panel.setMeshUnits(mesh.units ?? "cm", mesh.units ? `stated by glTF; numbered by ${mesh.source}` : `an OBJ states none: build's default; numbered in ${mesh.source}`);
   refresh();
 }
 
@@ -90,7 +93,7 @@ function openLayout(name, text) {
   layoutName = name.replace(/^.*[\\/]/, "");
   document.getElementById("layout-name").textContent = `${model.name || layoutName} (${model.markerCount} markers)`;
   panel.setLayout(model);
-  panel.setUnits(undefined, undefined, canonicalUnit(model.units) ?? "");
+  panel.setLayoutUnits(canonicalUnit(model.units) ?? "");
   showMarkers(true);
   select(-1);
   refresh();
@@ -161,6 +164,7 @@ window.facerelayEditor = {
     layout: model ? { name: model.name, file: layoutName, units: model.units } : null,
     markers: view.markers.map((m) => ({ name: m.name, vertex: m.vertex, drawn: m.sphere.visible, position: m.sphere.position.toArray() })),
     selected: view.selected,
+    flagged: [...view.flagged].map((i) => view.markers[i].name),
     problems: model ? model.problems(mesh?.vertexCount) : [],
     unitsNote: unitsNote(),
     canSave: !saveButton.disabled,

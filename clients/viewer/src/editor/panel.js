@@ -78,10 +78,14 @@ export class Panel {
     this.rows[index]?.row.scrollIntoView({ block: "nearest" });
   }
 
-  /** The mesh's unit ("m", "cm", …, with where it came from) against the layout's. */
-  setUnits(meshUnits, meshUnitsSource, layoutUnits) {
-    this.meshUnits.textContent = meshUnits ? `${meshUnits} (${meshUnitsSource})` : "–";
-    if (layoutUnits !== undefined) this.layoutUnits.value = layoutUnits;
+  /** The mesh's unit ("m", "cm", …) and where it came from. */
+  setMeshUnits(units, source) {
+    this.meshUnits.textContent = `${units} (${source})`;
+  }
+
+  /** The layout's "units" field. */
+  setLayoutUnits(units) {
+    this.layoutUnits.value = units;
   }
 
   /** Problems (strings) and a units note (string, "" for none). */

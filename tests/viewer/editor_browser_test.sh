@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# The marker editor in headless Chromium against a real daemon (ctest
+# viewer_editor_browser_test):
+#   tests/viewer/editor_browser_test.sh BUILD_DIR OUT_DIR
+# Exports the ICT neutral with `facerelay-rig export --mesh` (the rig's numbering, metres),
+# serves clients/viewer/dist and that GLB from OUT_DIR/site (facerelayd --viewer-directory
+# on ephemeral loopback ports, no rigs) and runs clients/viewer/tests/editor_browser_test.mjs
+# with ict39. Screenshots, the downloaded layout and result.json go to OUT_DIR.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+[ $# -eq 2 ] || { echo "usage: $0 BUILD_DIR OUT_DIR" >&2; exit 2; }
+build=$1
+out=$2
+source scripts/common.sh
+[ -f clients/viewer/dist/editor.html ] ||
+  { echo "editor_browser_test: clients/viewer/dist is not built (scripts/setup.sh runs npm ci and npm run build)" >&2; exit 1; }
+[ -x "${FACERELAY_CHROMIUM:-/usr/bin/chromium}" ] ||
+  { echo "editor_browser_test: no Chromium at ${FACERELAY_CHROMIUM:-/usr/bin/chromium} (scripts/setup.sh installs Debian's chromium)" >&2; exit 1; }
+rm -rf "$out"
+mkdir -p "$out/site/files"
+# The daemon serves regular files inside its viewer directory only (no symlinks out):
+# the built page is copied beside the test's files.
+cp -R clients/viewer/dist/. "$out/site/"
+neutral=$kit/generic_neutral_mesh.obj
+"$build/clients/facerelay-rig" export --mesh "$neutral" --gltf "$out/site/files/generic_neutral_mesh.glb" |
+  tee "$out/export.log"
+start_daemon "$out/facerelayd.log" --viewer-directory "$out/site"
+node clients/viewer/tests/editor_browser_test.mjs --url "http://127.0.0.1:$metrics/" --out "$out" \
+  --site "$out/site" --rig-tool "$build/clients/facerelay-rig" --obj "$neutral" \
+  --glb files/generic_neutral_mesh.glb --layout "$layout"
