@@ -97,37 +97,45 @@ try {
   check(s.problems.length === 0 && s.canSave, `no problems, save enabled (${s.problems.join("; ")})`);
   await page.screenshot({ path: join(args.out, "editor_loaded.png") });
 
-  // 1. drag CHK_R_MID 1.5 cm down the cheek (the OBJ's vertex nearest there, seen, free)
+  // 1. drag CHK_R_MID twice: 1.5 cm down the cheek, then 1 cm towards the nose and 0.5 cm
+  // up (each time onto the OBJ's vertex nearest there that is seen and holds no marker),
+  // releasing 1.5 px off the target vertex's projection (the face's triangles are several
+  // pixels wide: the nearest corner is still the target, another corner would not be)
   const name = "CHK_R_MID";
   const index = s.markers.findIndex((m) => m.name === name);
   const from = before.markers.get(name);
-  const goal = [from.position[0], from.position[1] - 1.5, from.position[2]];
   const taken = new Set(s.markers.map((m) => m.vertex));
-  const order = Array.from({ length: vertices.length / 3 }, (_, v) => v)
-    .map((v) => [v, Math.hypot(vertices[3 * v] - goal[0], vertices[3 * v + 1] - goal[1], vertices[3 * v + 2] - goal[2])])
-    .sort((a, b) => a[1] - b[1]);
-  let target = -1, targetScreen = null;
-  for (const [v] of order.slice(0, 20)) {
-    if (taken.has(v)) continue;
-    const p = await page.evaluate((k) => window.facerelayEditor.screenOfVertex(k), v);
-    if (p.isSeen) { target = v; targetScreen = p; break; }
+  let target = -1, t = null;
+  for (const offset of [[0, -1.5, 0], [1.0, 0.5, 0]]) {
+    const goal = from.position.map((x, k) => x + offset[k]);
+    const order = Array.from({ length: vertices.length / 3 }, (_, v) => v)
+      .map((v) => [v, Math.hypot(vertices[3 * v] - goal[0], vertices[3 * v + 1] - goal[1], vertices[3 * v + 2] - goal[2])])
+      .sort((a, b) => a[1] - b[1]);
+    let next = -1, targetScreen = null;
+    for (const [v] of order.slice(0, 20)) {
+      if (taken.has(v) || v === target) continue;
+      const p = await page.evaluate((k) => window.facerelayEditor.screenOfVertex(k), v);
+      if (p.isSeen) { next = v; targetScreen = p; break; }
+    }
+    const start = await page.evaluate((k) => window.facerelayEditor.screenOfVertex(k), s.markers[index].vertex);
+    check(next >= 0 && start.isSeen, `${name} on vertex ${s.markers[index].vertex} at (${start.x.toFixed(1)}, ${start.y.toFixed(1)}) px; target vertex ${next} at (${targetScreen?.x.toFixed(1)}, ${targetScreen?.y.toFixed(1)}) px`);
+    const end = { x: targetScreen.x + 1.5, y: targetScreen.y - 1.5 };
+    await mouse("mouseMoved", start.x, start.y, { button: "none" });
+    await mouse("mousePressed", start.x, start.y, { buttons: 1, clickCount: 1 });
+    const steps = 10;
+    for (let k = 1; k <= steps; ++k) {
+      await mouse("mouseMoved", start.x + ((end.x - start.x) * k) / steps, start.y + ((end.y - start.y) * k) / steps, { buttons: 1 });
+      await sleep(30);
+    }
+    await mouse("mouseReleased", end.x, end.y, { buttons: 0, clickCount: 1 });
+    await sleep(200);
+    target = next;
+    s = await state();
+    const moved = s.markers[index];
+    t = [0, 1, 2].map((k) => vertices[3 * target + k]);
+    check(moved.vertex === target && s.selected === index, `dragged: ${name} on vertex ${moved.vertex} (expected ${target}), selected ${s.selected === index}`);
+    check(Math.max(...moved.position.map((x, k) => Math.abs(100 * x - t[k]))) < 1e-4, `${name} drawn at the OBJ's vertex ${target} (${t.map((x) => x.toFixed(3)).join(", ")} cm)`);
   }
-  const start = seen[index];
-  check(target >= 0 && start.isSeen, `${name} on vertex ${from.vertex} at (${start.x.toFixed(1)}, ${start.y.toFixed(1)}) px; target vertex ${target} at (${targetScreen?.x.toFixed(1)}, ${targetScreen?.y.toFixed(1)}) px`);
-  await mouse("mouseMoved", start.x, start.y, { button: "none" });
-  await mouse("mousePressed", start.x, start.y, { buttons: 1, clickCount: 1 });
-  const steps = 10;
-  for (let k = 1; k <= steps; ++k) {
-    await mouse("mouseMoved", start.x + ((targetScreen.x - start.x) * k) / steps, start.y + ((targetScreen.y - start.y) * k) / steps, { buttons: 1 });
-    await sleep(30);
-  }
-  await mouse("mouseReleased", targetScreen.x, targetScreen.y, { buttons: 0, clickCount: 1 });
-  await sleep(200);
-  s = await state();
-  const moved = s.markers[index];
-  const t = [0, 1, 2].map((k) => vertices[3 * target + k]);
-  check(moved.vertex === target && s.selected === index, `dragged: ${name} on vertex ${moved.vertex} (expected ${target}), selected ${s.selected === index}`);
-  check(Math.max(...moved.position.map((x, k) => Math.abs(100 * x - t[k]))) < 1e-4, `${name} drawn at the OBJ's vertex ${target} (${t.map((x) => x.toFixed(3)).join(", ")} cm)`);
   const others = s.markers.filter((m, i) => i !== index && m.vertex !== before.markers.get(m.name).vertex);
   check(others.length === 0, `the other markers did not move (${others.map((m) => m.name).join(", ")})`);
 
