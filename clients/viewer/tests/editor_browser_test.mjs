@@ -9,7 +9,7 @@
 // events onto another vertex snaps to it; two markers on one vertex are refused in the
 // page; a role toggled; the saved download accepted by layout-check with the new vertex
 // and role and the unknown fields kept; the OBJ and the saved layout opened through the
-// file inputs; a file of another format refused with the export command named.
+// file inputs; a drag off the markers orbits; a file of another format refused with the export command named.
 // Screenshots and result.json go to DIR. Exits 1 with the reasons.
 import { execFileSync } from "node:child_process";
 import { existsSync, mkdirSync, readFileSync, readdirSync, writeFileSync } from "node:fs";
@@ -78,7 +78,7 @@ try {
   result.loadMs = Date.now() - started;
   check(s.status === "", `no error banner: "${s.status}"`);
   check(s.mesh?.vertexCount === vertices.length / 3, `mesh ${s.mesh?.name}: ${s.mesh?.vertexCount} vertices (the OBJ has ${vertices.length / 3}), in ${s.mesh?.units}, loaded in ${result.loadMs} ms`);
-  check(s.markers.length === before.markers.size && s.markers.every((m) => m.drawn), `${s.markers.filter((m) => m.drawn).length} of ${s.markers.length} markers drawn (the layout has ${before.markers.size})`);
+  check(s.markers.length === before.markers.size && s.markers.every((m) => m.isDrawn && m.isLabelShown), `${s.markers.filter((m) => m.isDrawn && m.isLabelShown).length} of ${s.markers.length} markers drawn with their names (the layout has ${before.markers.size})`);
   // each sphere where layout-check puts its vertex on the OBJ (cm; the GLB is in m)
   let worst = 0;
   for (const m of s.markers) {
@@ -185,7 +185,22 @@ try {
     result.saved = { target, layoutCheck: after.text.split("\n").slice(0, 4) };
   }
 
-  // 5. the OBJ itself and the saved layout, through the page's file inputs (DevTools
+  // 5. a drag off the markers orbits the camera: half a turn (OrbitControls turns 2 pi per
+  // canvas height) shows the back of the head, the markers' names hidden, none moved
+  const vertexOf = (st) => st.markers.map((m) => m.vertex).join();
+  const beforeOrbit = await state();
+  await mouse("mouseMoved", view.x + 40, view.y + 300, { button: "none" });
+  await mouse("mousePressed", view.x + 40, view.y + 300, { buttons: 1, clickCount: 1 });
+  const half = (view.bottom - view.y) / 2;
+  for (let k = 1; k <= 10; ++k) { await mouse("mouseMoved", view.x + 40 + (half * k) / 10, view.y + 300, { buttons: 1 }); await sleep(20); }
+  await mouse("mouseReleased", view.x + 40 + half, view.y + 300, { buttons: 0, clickCount: 1 });
+  await sleep(300);
+  s = await state();
+  const shownNames = s.markers.filter((m) => m.isLabelShown).length;
+  check(vertexOf(s) === vertexOf(beforeOrbit) && shownNames <= 2, `orbited half a turn: no marker moved, ${shownNames} of ${s.markers.length} names shown (the face turned away)`);
+  await page.screenshot({ path: join(args.out, "editor_back.png") });
+
+  // 6. the OBJ itself and the saved layout, through the page's file inputs (DevTools
   // DOM.setFileInputFiles): the same vertices, in cm, the moved marker where it was saved
   await page.goto(`${args.url}editor.html`);
   const choose = async (id, path) => {
@@ -202,7 +217,7 @@ try {
   check(objMoved?.vertex === target && Math.max(...objMoved.position.map((x, k) => Math.abs(x - t[k]))) < 1e-4 && s.problems.length === 0,
     `the saved layout from the file input: ${name} on vertex ${objMoved?.vertex}, at the OBJ's vertex ${target}; problems: ${s.problems.length}`);
 
-  // 6. another format: refused, the page saying how to export it
+  // 7. another format: refused, the page saying how to export it
   await page.goto(`${args.url}editor.html?mesh=files/head.fbx`);
   await page.evaluate(() => window.facerelayEditor.ready());
   const refusal = await page.textContent("#status");

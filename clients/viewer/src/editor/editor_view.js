@@ -176,8 +176,23 @@ export class EditorView {
     }
     if (!this.isDirty) return;
     this.isDirty = false;
+    this.hideTurnedAwayLabels();
     this.renderer.render(this.scene, this.camera);
     this.labels.render(this.scene, this.camera);
+  }
+
+  /** A marker's name is shown while its vertex's normal faces the camera (its sphere is
+   *  hidden by the depth test; the labels are HTML over the canvas, drawn regardless). */
+  hideTurnedAwayLabels() {
+    if (!this.object) return;
+    const normals = this.object.geometry.getAttribute("normal");
+    const normal = new THREE.Vector3(), toCamera = new THREE.Vector3();
+    for (const m of this.markers) {
+      if (!m.sphere.visible) continue;
+      normal.fromBufferAttribute(normals, m.vertex);
+      toCamera.subVectors(this.camera.position, m.sphere.position);
+      m.label.visible = normal.dot(toCamera) > 0;
+    }
   }
 
   /** Normalized device coordinates of a pointer event. */

@@ -162,7 +162,7 @@ window.facerelayEditor = {
   state: () => ({
     mesh: mesh ? { name: meshName, vertexCount: mesh.vertexCount, units: mesh.units, source: mesh.source } : null,
     layout: model ? { name: model.name, file: layoutName, units: model.units } : null,
-    markers: view.markers.map((m) => ({ name: m.name, vertex: m.vertex, drawn: m.sphere.visible, position: m.sphere.position.toArray() })),
+    markers: view.markers.map((m) => ({ name: m.name, vertex: m.vertex, isDrawn: m.sphere.visible, isLabelShown: m.label.visible, position: m.sphere.position.toArray() })),
     selected: view.selected,
     flagged: [...view.flagged].map((i) => view.markers[i].name),
     problems: model ? model.problems(mesh?.vertexCount) : [],
