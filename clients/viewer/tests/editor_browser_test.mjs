@@ -95,6 +95,8 @@ try {
   check(onScreen === s.markers.length, `${onScreen} markers inside the view, ${result.markersSeen} of them on the surface seen from the camera`);
   check(/converts the GLB to cm/.test(s.unitsNote), `units: mesh ${s.mesh?.units}, layout ${s.layout?.units}: "${s.unitsNote}"`);
   check(s.problems.length === 0 && s.canSave, `no problems, save enabled (${s.problems.join("; ")})`);
+  const fit = await page.textContent(`tr[data-marker="${original.markers[0].name}"] td.fit`);
+  check(fit === "0.25", `the fit distance column: ${original.markers[0].name} ${fit} mm`);
   await page.screenshot({ path: join(args.out, "editor_loaded.png") });
 
   // 1. drag CHK_R_MID twice: 1.5 cm down the cheek, then 1 cm towards the nose and 0.5 cm

@@ -208,30 +208,34 @@ export class EditorView {
     return this.raycaster.intersectObject(this.object, false)[0] ?? null;
   }
 
+  /** Vertex `v`'s position on the page, CSS pixels. */
+  projected(v) {
+    const p = this.mesh.positions;
+    const ndc = new THREE.Vector3(p[3 * v], p[3 * v + 1], p[3 * v + 2]).project(this.camera);
+    const r = this.renderer.domElement.getBoundingClientRect();
+    return { x: r.left + ((ndc.x + 1) / 2) * r.width, y: r.top + ((1 - ndc.y) / 2) * r.height, ndc };
+  }
+
   /** Where vertex `v` is drawn: CSS pixels of the page, and whether it is the surface seen
    *  there (not behind another part of the mesh, not facing away). */
   screenOfVertex(v) {
+    const { x, y, ndc } = this.projected(v);
     const p = this.mesh.positions;
-    const world = new THREE.Vector3(p[3 * v], p[3 * v + 1], p[3 * v + 2]);
-    const ndc = world.clone().project(this.camera);
-    const r = this.renderer.domElement.getBoundingClientRect();
-    const x = r.left + ((ndc.x + 1) / 2) * r.width, y = r.top + ((1 - ndc.y) / 2) * r.height;
+    const distance = new THREE.Vector3(p[3 * v], p[3 * v + 1], p[3 * v + 2]).distanceTo(this.camera.position);
     const hit = this.hitMesh(new THREE.Vector2(ndc.x, ndc.y));
-    const distance = world.distanceTo(this.camera.position);
     const isSeen = hit !== null && Math.abs(hit.distance - distance) < 1e-3 * this.radius;
     return { x, y, isSeen };
   }
 
   /** The marker drawn under the pointer (within PICK_RADIUS_PX, not hidden by the mesh),
-   *  nearest the camera; -1 for none. */
+   *  nearest the camera; -1 for none. Only markers near the pointer cost a ray. */
   pick(event) {
-    const r = this.renderer.domElement.getBoundingClientRect();
     let best = -1, bestDistance = Infinity;
     this.markers.forEach((m, i) => {
       if (!m.sphere.visible) return;
-      const s = this.screenOfVertex(m.vertex);
+      const s = this.projected(m.vertex);
       if (Math.hypot(s.x - event.clientX, s.y - event.clientY) > PICK_RADIUS_PX) return;
-      const hit = this.hitMesh(new THREE.Vector2(((s.x - r.left) / r.width) * 2 - 1, 1 - ((s.y - r.top) / r.height) * 2));
+      const hit = this.hitMesh(new THREE.Vector2(s.ndc.x, s.ndc.y));
       const distance = m.sphere.position.distanceTo(this.camera.position);
       if (hit && hit.distance < distance - 2 * m.sphere.scale.x) return; // behind the surface
       if (distance < bestDistance) { best = i; bestDistance = distance; }

@@ -34,6 +34,7 @@ export class LayoutModel {
       if (m === null || typeof m !== "object" || Array.isArray(m)) throw new Error(`layout: markers[${i}] must be an object`);
     });
     this.root = structuredClone(root);
+    this.loadedVertices = this.root.markers.map((m) => m.vertex);
   }
 
   /** A model of layout JSON `text`; throws an Error naming what is wrong. */
@@ -55,6 +56,19 @@ export class LayoutModel {
 
   /** Index of the marker named `name`, or -1. */
   indexOf(name) { return this.root.markers.findIndex((m) => m.name === name); }
+
+  /** Whether marker `index` is on another vertex than the file had. */
+  isMoved(index) { return this.root.markers[index].vertex !== this.loadedVertices[index]; }
+
+  /** The markers' fit distance field, as `facerelay-rig place` writes it
+   *  ("fit_distance_mm", any unit of the schema), or null when no marker has one. */
+  fitDistanceKey() {
+    for (const m of this.root.markers) {
+      const key = Object.keys(m).find((k) => /^fit_distance_(mm|cm|m)$/.test(k) && typeof m[k] === "number");
+      if (key) return key;
+    }
+    return null;
+  }
 
   /** Puts marker `index` on `vertex` (its other fields are kept). */
   moveMarker(index, vertex) {

@@ -15,12 +15,17 @@ export class Panel {
     this.layoutUnits = document.getElementById("layout-units");
     this.meshUnits = document.getElementById("mesh-units");
     this.layoutUnits.addEventListener("change", () => handlers.onUnits(this.layoutUnits.value));
+    this.fitHeader = document.getElementById("fit-header");
     this.rows = [];
   }
 
   /** One row per marker of `model` (a LayoutModel). */
   setLayout(model) {
     this.table.innerHTML = "";
+    // the placement's fit distance per marker (facerelay-rig place), when the file has it
+    this.fitKey = model.fitDistanceKey();
+    this.fitHeader.hidden = this.fitKey === null;
+    if (this.fitKey) this.fitHeader.textContent = `fit ${this.fitKey.replace("fit_distance_", "")}`;
     this.rows = model.markers.map((marker, index) => {
       const row = document.createElement("tr");
       row.dataset.marker = marker.name;
@@ -56,8 +61,12 @@ export class Panel {
       corner.addEventListener("change", () => this.handlers.onMouthCorner(index, corner.value));
       cornerCell.append(corner);
       row.append(cornerCell);
+      const fit = document.createElement("td");
+      fit.className = "fit";
+      fit.hidden = this.fitKey === null;
+      row.append(fit);
       this.table.append(row);
-      return { row, vertex, boxes, corner };
+      return { row, vertex, boxes, corner, fit };
     });
     this.update(model);
   }
@@ -70,6 +79,12 @@ export class Panel {
       if (document.activeElement !== r.vertex) r.vertex.value = String(marker.vertex);
       for (const role of ROLE_LISTS) r.boxes[role].checked = model.hasRole(role, marker.name);
       r.corner.value = model.mouthCorner(marker.name);
+      if (this.fitKey) {
+        const value = marker[this.fitKey];
+        // a moved marker's fit distance is its old vertex's (kept in the file as read)
+        r.fit.textContent = model.isMoved(i) ? "moved" : typeof value === "number" ? value.toFixed(2) : "–";
+        r.fit.title = model.isMoved(i) ? `${this.fitKey} ${value} was measured at vertex ${model.loadedVertices[i]}` : "";
+      }
     });
   }
 

@@ -101,3 +101,16 @@ describe("layout model", () => {
     expect(canonicalUnit("inch")).toBe(null);
   });
 });
+
+describe("placement fit distances", () => {
+  it("finds the field place writes and knows which markers moved", () => {
+    const model = new LayoutModel(small());
+    expect(model.fitDistanceKey()).toBe("fit_distance_mm");
+    expect(LayoutModel.fromText(ict39Text).fitDistanceKey()).toBe(null);
+    model.moveMarker(0, 3);
+    expect(model.isMoved(0)).toBe(true);
+    expect(model.isMoved(1)).toBe(false);
+    model.moveMarker(0, 0);
+    expect(model.isMoved(0)).toBe(false);
+  });
+});
