@@ -85,6 +85,16 @@ TEST_F(RigMeshCli, ExportMeshWritesTheNumberingBuildReads) {
   expect_same_vertices_cm_m(source.mesh.V, back.mesh.V, "OBJ -> GLB");
   ASSERT_TRUE(back.mesh.V.allFinite());
 
+  // --mesh-units names the OBJ's unit: the same vertices, the GLB's metres scaled by it.
+  const fs::path glb_mm = dir_ / "neutral_mesh_mm.glb";
+  const CliRun named = run("export --mesh " + quoted(obj.string()) + " --mesh-units mm --gltf " +
+                           quoted(glb_mm.string()));
+  ASSERT_EQ(named.status, 0) << named.err;
+  EXPECT_NE(named.out.find("mm (--mesh-units) -> m (x 0.001)"), std::string::npos) << named.out;
+  const mesh_io::MeshRead back_mm = mesh_io::read_mesh(glb_mm);
+  ASSERT_EQ(back_mm.mesh.vertex_count(), back.mesh.vertex_count());
+  EXPECT_LT((10.0 * back_mm.mesh.V - back.mesh.V).cwiseAbs().maxCoeff(), 1e-7) << "metres";
+
   // ... and a GLB of another writer, welded at equal positions (or not, --mesh-weld none):
   // the export holds the welded numbering, which its _STREAM_VERTEX then keeps.
   const fs::path foreign = dir_ / "foreign.glb";
