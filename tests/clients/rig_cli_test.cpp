@@ -32,6 +32,7 @@
 #include "core/rig_file.h"
 #include "core/trc.h"
 #include "core/vertex_cache.h"
+#include "rig_cli_run.h"
 #include "test_data.h"
 
 namespace facerelay {
@@ -39,19 +40,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-/// What a run of the executable gave.
-struct CliRun {
-  int status = -1;
-  std::string out;
-  std::string err;
-};
-
-std::string slurp(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
-
-std::string quoted(const std::string& s) { return "'" + s + "'"; }
+using test::CliRun;
+using test::quoted;
+using test::slurp;
 
 class RigCli : public ::testing::Test {
  protected:
@@ -71,16 +62,7 @@ class RigCli : public ::testing::Test {
 
   /// Runs facerelay-rig with `args` (shell words), capturing its output.
   static CliRun run(const std::string& args) {
-    const fs::path out = dir_ / "stdout.txt";
-    const fs::path err = dir_ / "stderr.txt";
-    const std::string command = quoted(FACERELAY_RIG_EXE) + " " + args + " >" +
-                                quoted(out.string()) + " 2>" + quoted(err.string());
-    const int raw = std::system(command.c_str());
-    CliRun r;
-    r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-    r.out = slurp(out);
-    r.err = slurp(err);
-    return r;
+    return test::run_cli(FACERELAY_RIG_EXE, args, dir_);
   }
 
   /// eval on alex_rom_3, actor -> target_a, with the suite's rig or `rig`.
@@ -589,6 +571,11 @@ TEST_F(RigCli, BadArgumentsExitTwoWithUsage) {
         "build --mesh a.glb --layout b.json --out c.rig --mesh-weld seams",
         "export --rig a.rig",
         "export --gltf a.glb",
+        "export --rig a.rig --mesh a.obj --gltf a.glb",
+        "export --rig a.rig --mesh-units m --gltf a.glb",
+        "export --mesh a.obj --mesh-weld seams --gltf a.glb",
+        "layout-check --layout a.json",
+        "layout-check --mesh a.obj",
         "apply --rig a.rig --take t.trc --out x.frvc --rig-units cm"}) {
     const CliRun r = run(args);
     EXPECT_EQ(r.status, 2) << args;
