@@ -6,6 +6,7 @@
 #include <numeric>
 #include <random>
 #include <string>
+#include <unordered_map>
 
 #include "core/errors.h"
 #include "core/mesh_topology.h"
@@ -75,6 +76,50 @@ Retopology retopologize(const PolygonMesh& mesh, const RetopologyOptions& option
   result.source_face = std::move(source);
   result.new_vertex.assign(renumber.begin(), renumber.begin() + input_count);
   return result;
+}
+
+Retopology subdivide_midpoints(const PolygonMesh& mesh) {
+  const Triangulation triangulation = triangulate(mesh);
+  const Triangles& F = triangulation.F;
+  const auto input_count = static_cast<int>(mesh.vertex_count());
+  std::unordered_map<std::uint64_t, int> midpoint;  // edge (low, high) -> its vertex
+  std::vector<Eigen::RowVector3d> added;
+  const auto middle = [&](int a, int b) {
+    const auto low = static_cast<std::uint64_t>(std::min(a, b));
+    const auto high = static_cast<std::uint64_t>(std::max(a, b));
+    const auto [it, is_new] =
+        midpoint.try_emplace(low << 32 | high, input_count + static_cast<int>(added.size()));
+    if (is_new) added.push_back(0.5 * (mesh.V.row(a) + mesh.V.row(b)));
+    return it->second;
+  };
+  Retopology result;
+  for (Eigen::Index t = 0; t < F.rows(); ++t) {
+    const int a = F(t, 0), b = F(t, 1), c = F(t, 2);
+    const int ab = middle(a, b), bc = middle(b, c), ca = middle(c, a);
+    for (const std::array<int, 3>& corners :
+         {std::array<int, 3>{a, ab, ca}, std::array<int, 3>{ab, b, bc},
+          std::array<int, 3>{ca, bc, c}, std::array<int, 3>{ab, bc, ca}}) {
+      result.mesh.add_face(corners);
+      result.source_face.push_back(triangulation.source_face[static_cast<std::size_t>(t)]);
+    }
+  }
+  result.mesh.V.resize(input_count + static_cast<Eigen::Index>(added.size()), 3);
+  result.mesh.V.topRows(input_count) = mesh.V;
+  for (std::size_t i = 0; i < added.size(); ++i)
+    result.mesh.V.row(input_count + static_cast<Eigen::Index>(i)) = added[i];
+  result.new_vertex.resize(static_cast<std::size_t>(input_count));
+  std::iota(result.new_vertex.begin(), result.new_vertex.end(), 0);
+  result.added_vertices = static_cast<int>(added.size());
+  return result;
+}
+
+MeshAttributes carried_parts(const MeshAttributes& attributes, const Retopology& retopology) {
+  MeshAttributes carried;
+  if (attributes.face_parts.empty()) return carried;
+  carried.part_names = attributes.part_names;
+  for (const int f : retopology.source_face)
+    carried.face_parts.push_back(attributes.face_parts[static_cast<std::size_t>(f)]);
+  return carried;
 }
 
 }  // namespace facerelay

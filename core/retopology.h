@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "core/drawable_mesh.h"
 #include "core/mesh.h"
 
 namespace facerelay {
@@ -22,10 +23,10 @@ struct RetopologyOptions {
 };
 
 struct Retopology {
-  PolygonMesh mesh;             ///< triangles only; positions in the input's units
-  std::vector<int> new_vertex;  ///< #V_input: where each input vertex went
+  PolygonMesh mesh;              ///< triangles only; positions in the input's units
+  std::vector<int> new_vertex;   ///< #V_input: where each input vertex went
   std::vector<int> source_face;  ///< #F: the input face each triangle comes from (for its part)
-  int added_vertices = 0;       ///< centroids added (one per split triangle)
+  int added_vertices = 0;        ///< centroids added (one per split triangle)
 };
 
 /// Triangulates `mesh` (triangulate()), splits `options.split_fraction` of its
@@ -33,5 +34,17 @@ struct Retopology {
 /// kept), and renumbers the vertices. Vertices used by no face are kept.
 /// \throw InvalidInputError when split_fraction is outside [0, 1] or not finite.
 Retopology retopologize(const PolygonMesh& mesh, const RetopologyOptions& options = {});
+
+/// The same surface four times as finely: every triangle of triangulate(mesh) split into
+/// four at its edges' midpoints (each edge's midpoint shared by its two triangles, so the
+/// result is as closed, manifold and oriented as the input). The input's vertices keep
+/// their indices (`new_vertex` is the identity); the midpoints follow. The triangles keep
+/// their shapes (no slivers, unlike repeated centroid splits): a dense head from a coarse
+/// one, e.g. the ICT head's 26,719 vertices to 105,180.
+Retopology subdivide_midpoints(const PolygonMesh& mesh);
+
+/// `attributes`' parts carried over to a retopologized mesh through its source_face (UVs
+/// and normals are not carried: empty). Without parts, empty attributes.
+MeshAttributes carried_parts(const MeshAttributes& attributes, const Retopology& retopology);
 
 }  // namespace facerelay

@@ -77,5 +77,39 @@ TEST(Retopology, AFractionOutsideZeroToOneIsRefused) {
   EXPECT_THROW(retopologize(empty, {.split_fraction = -0.1}), InvalidInputError);
 }
 
+TEST(Retopology, MidpointSubdivisionMakesFourTrianglesOfEachWithSharedMidpoints) {
+  MeshAttributes attributes;
+  const PolygonMesh head = read_obj(test::ict_kit() / "generic_neutral_mesh.obj", &attributes);
+  const Retopology fine = subdivide_midpoints(head);
+  const Triangulation coarse = triangulate(head);
+  const auto edges = vertex_adjacency(head).neighbours.size() / 2;  // quads' diagonals too
+  EXPECT_EQ(fine.mesh.face_count(), 4 * static_cast<std::size_t>(coarse.F.rows()));
+  // One midpoint per edge of the triangulation: its edges are the polygons' plus one
+  // diagonal per quad.
+  const std::size_t diagonals = static_cast<std::size_t>(coarse.F.rows()) - head.face_count();
+  EXPECT_EQ(fine.mesh.vertex_count(), head.vertex_count() + edges + diagonals);
+  EXPECT_EQ(euler_characteristic(fine.mesh), euler_characteristic(head));
+  EXPECT_TRUE(is_manifold(fine.mesh));
+  EXPECT_EQ(fine.mesh.V.topRows(head.V.rows()), head.V);
+  // Every added vertex is the midpoint of two input vertices it is joined to.
+  const VertexAdjacency ring = vertex_adjacency(fine.mesh);
+  for (Eigen::Index v = head.V.rows(); v < fine.mesh.V.rows(); v += 997) {
+    std::vector<int> ends;
+    for (const int w : ring.of(static_cast<std::size_t>(v))) {
+      if (w < head.V.rows()) ends.push_back(w);
+    }
+    ASSERT_EQ(ends.size(), 2u) << "vertex " << v;
+    EXPECT_LT((fine.mesh.V.row(v) - 0.5 * (head.V.row(ends[0]) + head.V.row(ends[1]))).norm(),
+              1e-12);
+  }
+  const MeshAttributes parts = carried_parts(attributes, fine);
+  EXPECT_EQ(parts.part_names, attributes.part_names);
+  ASSERT_EQ(parts.face_parts.size(), fine.mesh.face_count());
+  for (std::size_t f = 0; f < fine.mesh.face_count(); f += 1013) {
+    EXPECT_EQ(parts.face_parts[f],
+              attributes.face_parts[static_cast<std::size_t>(fine.source_face[f])]);
+  }
+}
+
 }  // namespace
 }  // namespace facerelay
