@@ -295,6 +295,58 @@ void classify_mouth(const Vertices& V, std::vector<HeadPart>& parts, const std::
   }
 }
 
+/// Step 5: the head's frame from the lip roles, the mouth socket among the pockets and
+/// the inner mouth's parts (classify_mouth). Nothing without lip roles.
+void analyse_mouth(const Vertices& V, const MarkerLayout& layout,
+                   const std::vector<Box>& pocket_box, HeadAnalysis& analysis) {
+  const bool has_lips = !layout.upper_lip.empty() && !layout.lower_lip.empty() &&
+                        layout.marker_index(layout.mouth_corners[0]) >= 0 &&
+                        layout.marker_index(layout.mouth_corners[1]) >= 0;
+  if (has_lips) {
+    const auto position = [&](const std::string& name) -> Eigen::Vector3d {
+      return V.row(layout.markers[static_cast<std::size_t>(layout.marker_index(name))].vertex)
+          .transpose();
+    };
+    const auto mean_position = [&](const std::vector<std::string>& names) {
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      for (const std::string& name : names) sum += position(name);
+      return Eigen::Vector3d(sum / static_cast<double>(names.size()));
+    };
+    const Eigen::Vector3d right_corner = position(layout.mouth_corners[0]);
+    const Eigen::Vector3d left_corner = position(layout.mouth_corners[1]);
+    const Eigen::Vector3d across = right_corner - left_corner;
+    const double mouth_width = across.norm();
+    const Eigen::Vector3d r = across.normalized();
+    Eigen::Vector3d up = mean_position(layout.upper_lip) - mean_position(layout.lower_lip);
+    up -= up.dot(r) * r;
+    if (mouth_width > 0.0 && up.norm() > 0.0) {
+      analysis.up = up.normalized();
+      analysis.forward = analysis.up.cross(r);
+      const Eigen::Vector3d mouth_centre = 0.5 * (right_corner + left_corner);
+      int mouth = -1;
+      double nearest = 0.5 * mouth_width;
+      for (std::size_t k = 0; k < analysis.pockets.size(); ++k) {
+        if (analysis.pockets[k].kind != PocketKind::other) continue;
+        for (const int v : analysis.pockets[k].vertices) {
+          const double d = (V.row(v).transpose() - mouth_centre).norm();
+          if (d < nearest) nearest = d, mouth = static_cast<int>(k);
+        }
+      }
+      if (mouth >= 0) {
+        analysis.pockets[static_cast<std::size_t>(mouth)].kind = PocketKind::mouth;
+        std::vector<int> inner;
+        for (std::size_t p = 1; p < analysis.parts.size(); ++p) {
+          if (analysis.parts[p].kind == PartKind::attached &&
+              pocket_box[static_cast<std::size_t>(mouth)].contains(analysis.parts[p].centre)) {
+            inner.push_back(static_cast<int>(p));
+          }
+        }
+        classify_mouth(V, analysis.parts, inner, mouth_centre, analysis.up);
+      }
+    }
+  }
+}
+
 }  // namespace
 
 int HeadAnalysis::count(PartKind kind) const {
@@ -338,10 +390,12 @@ HeadAnalysis analyse_head(const PolygonMesh& mesh, const MarkerLayout& layout,
   for (std::size_t v = 0; v < n; ++v)
     members[static_cast<std::size_t>(components.component[v])].push_back(static_cast<int>(v));
   HeadAnalysis analysis;
-  analysis.parts.push_back({PartKind::skin, members[static_cast<std::size_t>(skin_component)], {}});
+  analysis.parts.push_back(
+      {PartKind::skin, members[static_cast<std::size_t>(skin_component)], Eigen::Vector3d::Zero()});
   for (int c = 0; c < components.count; ++c) {
     if (c != skin_component)
-      analysis.parts.push_back({PartKind::attached, members[static_cast<std::size_t>(c)], {}});
+      analysis.parts.push_back(
+          {PartKind::attached, members[static_cast<std::size_t>(c)], Eigen::Vector3d::Zero()});
   }
   for (HeadPart& part : analysis.parts) part.centre = mean_of(V, part.vertices);
   const std::vector<int>& skin = analysis.parts[0].vertices;
@@ -409,52 +463,7 @@ HeadAnalysis analyse_head(const PolygonMesh& mesh, const MarkerLayout& layout,
   }
 
   // Step 5: the head's frame, the mouth socket and the inner mouth.
-  const bool has_lips = !layout.upper_lip.empty() && !layout.lower_lip.empty() &&
-                        layout.marker_index(layout.mouth_corners[0]) >= 0 &&
-                        layout.marker_index(layout.mouth_corners[1]) >= 0;
-  if (has_lips) {
-    const auto position = [&](const std::string& name) -> Eigen::Vector3d {
-      return V.row(layout.markers[static_cast<std::size_t>(layout.marker_index(name))].vertex)
-          .transpose();
-    };
-    const auto mean_position = [&](const std::vector<std::string>& names) {
-      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-      for (const std::string& name : names) sum += position(name);
-      return Eigen::Vector3d(sum / static_cast<double>(names.size()));
-    };
-    const Eigen::Vector3d right_corner = position(layout.mouth_corners[0]);
-    const Eigen::Vector3d left_corner = position(layout.mouth_corners[1]);
-    const Eigen::Vector3d across = right_corner - left_corner;
-    const double mouth_width = across.norm();
-    const Eigen::Vector3d r = across.normalized();
-    Eigen::Vector3d up = mean_position(layout.upper_lip) - mean_position(layout.lower_lip);
-    up -= up.dot(r) * r;
-    if (mouth_width > 0.0 && up.norm() > 0.0) {
-      analysis.up = up.normalized();
-      analysis.forward = analysis.up.cross(r);
-      const Eigen::Vector3d mouth_centre = 0.5 * (right_corner + left_corner);
-      int mouth = -1;
-      double nearest = 0.5 * mouth_width;
-      for (std::size_t k = 0; k < analysis.pockets.size(); ++k) {
-        if (analysis.pockets[k].kind != PocketKind::other) continue;
-        for (const int v : analysis.pockets[k].vertices) {
-          const double d = (V.row(v).transpose() - mouth_centre).norm();
-          if (d < nearest) nearest = d, mouth = static_cast<int>(k);
-        }
-      }
-      if (mouth >= 0) {
-        analysis.pockets[static_cast<std::size_t>(mouth)].kind = PocketKind::mouth;
-        std::vector<int> inner;
-        for (std::size_t p = 1; p < analysis.parts.size(); ++p) {
-          if (analysis.parts[p].kind == PartKind::attached &&
-              pocket_box[static_cast<std::size_t>(mouth)].contains(analysis.parts[p].centre)) {
-            inner.push_back(static_cast<int>(p));
-          }
-        }
-        classify_mouth(V, analysis.parts, inner, mouth_centre, analysis.up);
-      }
-    }
-  }
+  analyse_mouth(V, layout, pocket_box, analysis);
 
   // Step 6: the sockets out, the rims made clean.
   std::vector<std::uint8_t> excluded(n, 0);
