@@ -1,4 +1,5 @@
-# Shared by demo.sh, latency.sh, load.sh, eval.sh, live_link_face.sh and viewer_bench.sh
+# Shared by demo.sh, latency.sh, load.sh, eval.sh, live_link_face.sh, viewer_bench.sh and
+# the browser tests
 # (sourced, from the repository's root): the bundled ICT data, the rigs they build, the
 # tools they build, and the daemon they start on loopback.
 # A script that builds elsewhere than build/ sets `build` (FACERELAY_BUILD) first.
@@ -20,6 +21,15 @@ build_tools() {
   else
     cmake --build "$build" --target "$@" -j 2
   fi
+}
+
+# require_browser_page NAME PAGE: exits 1, naming the script NAME, unless the viewer's build
+# holds PAGE (index.html, editor.html) and Debian's Chromium (or FACERELAY_CHROMIUM) is there.
+require_browser_page() {
+  [ -f "clients/viewer/dist/" ] ||
+    { echo "# absolute PATH: PATH made absolute: clients/viewer/dist is not built (scripts/setup.sh runs npm ci and npm run build)" >&2; exit 1; }
+  [ -x "${FACERELAY_CHROMIUM:-/usr/bin/chromium}" ] ||
+    { echo "# absolute PATH: PATH made absolute: no Chromium at ${FACERELAY_CHROMIUM:-/usr/bin/chromium} (scripts/setup.sh installs Debian's chromium)" >&2; exit 1; }
 }
 
 # absolute PATH: PATH made absolute against the current folder (the repository's root),

@@ -21,7 +21,7 @@
 #include "core/obj.h"
 #include "core/retopology.h"
 #include "core/rig_builder.h"
-#include "test_data.h"
+#include "kit_data.h"
 
 namespace facerelay {
 namespace {
@@ -33,52 +33,24 @@ Eigen::MatrixXd built_weights(const PolygonMesh& mesh, const MarkerLayout& layou
       build_weights(mesh, layout, head_rig_build_options(mesh, layout, analysis)).W);
 }
 
-class OtherTopology : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    model_ = std::make_unique<FaceModel>(test::ict_kit());
-    layout_ = std::make_unique<MarkerLayout>(
-        read_marker_layout(test::ict_kit() / "markers" / "ict39.json"));
-    actor_ =
-        std::make_unique<Vertices>(read_obj_vertices(test::ict_kit() / "identities/actor.obj"));
-    target_ = std::make_unique<PolygonMesh>(read_obj(test::ict_kit() / "identities/target_b.obj"));
-    take_ =
-        std::make_unique<Take>(read_live_link_csv(test::data_path("takes/arkit/alex_rom_3.csv")));
-  }
-  static void TearDownTestSuite() {
-    model_.reset();
-    layout_.reset();
-    actor_.reset();
-    target_.reset();
-    take_.reset();
-  }
-  /// The frames scored: the take's wide jaw opening and the expressions around it.
-  static EvaluationOptions frames() {
-    EvaluationOptions options;
-    options.first_frame = 1400;
-    options.frame_count = 500;
-    return options;
-  }
+/// The frames scored: the take's wide jaw opening and the expressions around it.
+EvaluationOptions scored_frames() {
+  EvaluationOptions options;
+  options.first_frame = 1400;
+  options.frame_count = 500;
+  return options;
+}
 
-  static std::unique_ptr<FaceModel> model_;
-  static std::unique_ptr<MarkerLayout> layout_;
-  static std::unique_ptr<Vertices> actor_;
-  static std::unique_ptr<PolygonMesh> target_;
-  static std::unique_ptr<Take> take_;
-};
-std::unique_ptr<FaceModel> OtherTopology::model_;
-std::unique_ptr<MarkerLayout> OtherTopology::layout_;
-std::unique_ptr<Vertices> OtherTopology::actor_;
-std::unique_ptr<PolygonMesh> OtherTopology::target_;
-std::unique_ptr<Take> OtherTopology::take_;
-
-TEST_F(OtherTopology, TrueMarkerVerticesRemapWithinTheIctRigsErrorAtTheSameSurfacePoints) {
-  const Retopology other = retopologize(*target_, {.split_fraction = 0.4, .seed = 5});
-  MarkerLayout moved = *layout_;
+TEST(OtherTopology, TrueMarkerVerticesRemapWithinTheIctRigsErrorAtTheSameSurfacePoints) {
+  const PolygonMesh& target = test::kit_identity("target_b");
+  const MarkerLayout& layout = test::ict39_layout();
+  const Vertices& actor = test::kit_identity("actor").V;
+  const Retopology other = retopologize(target, {.split_fraction = 0.4, .seed = 5});
+  MarkerLayout moved = layout;
   for (LayoutMarker& m : moved.markers)
     m.vertex = other.new_vertex[static_cast<std::size_t>(m.vertex)];
 
-  const Eigen::MatrixXd W_ict = built_weights(*target_, *layout_);
+  const Eigen::MatrixXd W_ict = built_weights(target, layout);
   const Eigen::MatrixXd W_other = built_weights(other.mesh, moved);
   // The other rig's rows at the input vertices, in the ICT numbering (same markers, same
   // order), so both are scored on the same points against the same truth.
@@ -87,8 +59,8 @@ TEST_F(OtherTopology, TrueMarkerVerticesRemapWithinTheIctRigsErrorAtTheSameSurfa
     W_back.row(v) = W_other.row(other.new_vertex[static_cast<std::size_t>(v)]);
 
   const std::vector<LinearMap> maps{{"ict_topology", W_ict}, {"other_topology", W_back}};
-  const std::vector<Accuracy> scored =
-      evaluate_linear_maps(*model_, *layout_, *actor_, target_->V, *take_, maps, frames());
+  const std::vector<Accuracy> scored = evaluate_linear_maps(
+      test::ict_model(), layout, actor, target.V, test::alex_rom_3(), maps, scored_frames());
   for (const Accuracy& a : scored) std::cout << a.to_json() << "\n";
   ASSERT_EQ(scored.size(), 2u);
   ASSERT_GT(scored[0].frames, 400u);
@@ -98,15 +70,14 @@ TEST_F(OtherTopology, TrueMarkerVerticesRemapWithinTheIctRigsErrorAtTheSameSurfa
   EXPECT_LT(scored[1].lip_gap_p95_mm, 1.2 * scored[0].lip_gap_p95_mm);
 
   // The two rigs' outputs at the same points, on the same markers: how far apart.
-  const SynthResult synthesised = synth(*model_, *layout_, *actor_, *take_);
+  const SynthResult synthesised = synth(test::ict_model(), layout, actor, test::alex_rom_3());
   double difference = 0.0, motion = 0.0;
-  Eigen::MatrixXd m(static_cast<Eigen::Index>(layout_->markers.size()), 3);
+  Eigen::MatrixXd m(static_cast<Eigen::Index>(layout.markers.size()), 3);
   for (std::size_t f = 1400; f < 1900; f += 10) {
-    for (std::size_t k = 0; k < layout_->markers.size(); ++k) {
+    for (std::size_t k = 0; k < layout.markers.size(); ++k) {
       const auto key = static_cast<Eigen::Index>(k);
       for (int c = 0; c < 3; ++c) {
-        m(key, c) =
-            synthesised.markers.position(f, k)[c] - (*actor_)(layout_->markers[k].vertex, c);
+        m(key, c) = synthesised.markers.position(f, k)[c] - actor(layout.markers[k].vertex, c);
       }
     }
     if (!m.allFinite()) continue;  // a lost frame

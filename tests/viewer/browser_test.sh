@@ -12,10 +12,7 @@ cd "$(dirname "$0")/../.."
 build=$1
 out=$2
 source scripts/common.sh
-[ -f clients/viewer/dist/index.html ] ||
-  { echo "browser_test: clients/viewer/dist is not built (scripts/setup.sh runs npm ci and npm run build)" >&2; exit 1; }
-[ -x "${FACERELAY_CHROMIUM:-/usr/bin/chromium}" ] ||
-  { echo "browser_test: no Chromium at ${FACERELAY_CHROMIUM:-/usr/bin/chromium} (scripts/setup.sh installs Debian's chromium)" >&2; exit 1; }
+require_browser_page browser_test index.html
 rm -rf "$out"
 mkdir -p "$out"
 rigs=$(absolute "$out")
