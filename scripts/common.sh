@@ -26,10 +26,10 @@ build_tools() {
 # require_browser_page NAME PAGE: exits 1, naming the script NAME, unless the viewer's build
 # holds PAGE (index.html, editor.html) and Debian's Chromium (or FACERELAY_CHROMIUM) is there.
 require_browser_page() {
-  [ -f "clients/viewer/dist/" ] ||
-    { echo "# absolute PATH: PATH made absolute: clients/viewer/dist is not built (scripts/setup.sh runs npm ci and npm run build)" >&2; exit 1; }
+  [ -f "clients/viewer/dist/$2" ] ||
+    { echo "$1: clients/viewer/dist is not built (scripts/setup.sh runs npm ci and npm run build)" >&2; exit 1; }
   [ -x "${FACERELAY_CHROMIUM:-/usr/bin/chromium}" ] ||
-    { echo "# absolute PATH: PATH made absolute: no Chromium at ${FACERELAY_CHROMIUM:-/usr/bin/chromium} (scripts/setup.sh installs Debian's chromium)" >&2; exit 1; }
+    { echo "$1: no Chromium at ${FACERELAY_CHROMIUM:-/usr/bin/chromium} (scripts/setup.sh installs Debian's chromium)" >&2; exit 1; }
 }
 
 # absolute PATH: PATH made absolute against the current folder (the repository's root),
