@@ -93,7 +93,7 @@ struct PoseError {
   }
 };
 
-const char* retarget_suffix(Retarget r) { return r == Retarget::eq6 ? "_eq6" : "_identity"; }
+std::string retarget_suffix(Retarget r) { return std::string("_") + retarget_name(r); }
 
 double ratio(double a, double b) { return b > 0.0 ? a / b : 0.0; }
 
@@ -215,9 +215,7 @@ RigEvaluation score(const ScoringInputs& in, const RigEvaluationOptions& options
   // The scorers: every map, with each retargeting asked for, on the perturbed markers
   // and (compare_clean) on the clean ones. On the runtime path each has a Remapper of
   // the same rig with its own W, calibrated on the actor's exact neutral.
-  std::vector<Retarget> retargets;
-  if (options.retarget != RetargetChoice::identity) retargets.push_back(Retarget::eq6);
-  if (options.retarget != RetargetChoice::eq6) retargets.push_back(Retarget::identity);
+  const std::vector<Retarget> retargets = retargets_of(options.retarget);
   std::vector<std::shared_ptr<const Rig>> map_rigs;
   for (std::size_t i = 0; i < maps.size() && is_runtime; ++i) {
     if (i == 0) {
@@ -246,7 +244,7 @@ RigEvaluation score(const ScoringInputs& in, const RigEvaluationOptions& options
                        : perturbed          ? ScoredMarkers::perturbed
                                             : ScoredMarkers::clean;
         line.accuracy.method = maps[i].method;
-        if (options.retarget == RetargetChoice::both) line.accuracy.method += retarget_suffix(r);
+        if (retargets.size() > 1) line.accuracy.method += retarget_suffix(r);
         if (!perturbed) line.accuracy.method += "_clean";
         Scorer scorer{std::move(line), std::nullopt, AccuracyAccumulator(target_rows, accuracy)};
         if (is_runtime) {
@@ -395,6 +393,22 @@ RigEvaluation score(const ScoringInputs& in, const RigEvaluationOptions& options
 }
 
 }  // namespace
+
+std::vector<Retarget> retargets_of(RetargetChoice choice) {
+  switch (choice) {
+    case RetargetChoice::eq6:
+      return {Retarget::eq6};
+    case RetargetChoice::global_affine:
+      return {Retarget::global_affine};
+    case RetargetChoice::both:
+      return {Retarget::eq6, Retarget::identity};
+    case RetargetChoice::all:
+      return {Retarget::eq6, Retarget::global_affine, Retarget::identity};
+    case RetargetChoice::identity:
+      break;
+  }
+  return {Retarget::identity};
+}
 
 bool perturbs(const SynthOptions& options) {
   return options.noise_mm > 0.0 || options.dropout_rate > 0.0 ||

@@ -68,8 +68,17 @@ Accuracy evaluate_linear_map(const FaceModel& model, const MarkerLayout& layout,
                              const Eigen::MatrixXd& W, const std::string& method,
                              const EvaluationOptions& options = {});
 
-/// Which retargeting evaluate_rig() runs the maps with: one of them, or both in one run.
-enum class RetargetChoice { identity, eq6, both };
+/// Which retargetings evaluate_rig() runs the maps with: one, or several in one run.
+enum class RetargetChoice {
+  identity,
+  eq6,
+  global_affine,
+  both,  ///< eq6 and identity
+  all,   ///< eq6, global and identity
+};
+
+/// The retargetings a choice runs, in the order they are reported.
+std::vector<Retarget> retargets_of(RetargetChoice choice);
 
 /// What evaluate_rig() scores and how.
 struct RigEvaluationOptions {
@@ -80,8 +89,9 @@ struct RigEvaluationOptions {
   /// How the actor's markers are perturbed (noise, head motion, dropouts and their seed;
   /// face_kit.h). Default none: the exact markers.
   SynthOptions perturbation;
-  /// Default identity. Eq. (6) (eq6, or both: every map with and without it, named
-  /// NAME_eq6 and NAME_identity) needs the runtime path.
+  /// Default identity. Any other (eq6, global_affine; both: eq6 and identity; all: eq6,
+  /// global and identity, every map named NAME_eq6, NAME_global, NAME_identity) needs the
+  /// runtime path.
   RetargetChoice retarget = RetargetChoice::identity;
   /// Also score every map on the clean markers, through the same runtime on the same
   /// frames (named NAME_clean). Needs a perturbation. Default false.
@@ -153,8 +163,8 @@ struct PoseErrorSummary {
 struct RigEvaluation {
   /// The maps' names, by map index: "method" (the rig), then the baselines'.
   std::vector<std::string> maps;
-  /// Map by map in order, for each the retargetings (eq6 before identity), for each the
-  /// perturbed markers before the clean ones.
+  /// Map by map in order, for each the retargetings (retargets_of: eq6, global, identity), for each
+  /// the perturbed markers before the clean ones.
   std::vector<ScoredMethod> methods;
   bool is_perturbed = false;   ///< the options perturb the markers
   bool is_runtime = false;     ///< every map ran through its own Remapper

@@ -5,6 +5,7 @@
 #include <limits>
 #include <string>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Geometry>
 
 #include "core/errors.h"
@@ -222,6 +223,26 @@ std::vector<Eigen::Matrix3d> local_frame_retarget(const Vertices& actor_key,
            (f1.c / f.c) * f1.z * f.z.transpose();
   }
   return R;
+}
+
+Eigen::Matrix3d global_affine_retarget(const Vertices& actor_key, const Vertices& target_key) {
+  const std::string who = "global_affine_retarget: ";
+  if (actor_key.rows() != target_key.rows() || actor_key.rows() < 4) {
+    throw InvalidInputError(who + "needs the same key points, at least 4, on both meshes, got " +
+                            std::to_string(actor_key.rows()) + " and " +
+                            std::to_string(target_key.rows()));
+  }
+  if (!actor_key.allFinite() || !target_key.allFinite())
+    throw InvalidInputError(who + "a key point's position is not finite");
+  const Eigen::MatrixXd X = actor_key.rowwise() - actor_key.colwise().mean();
+  const Eigen::MatrixXd T = target_key.rowwise() - target_key.colwise().mean();
+  const Eigen::Matrix3d gram = X.transpose() * X;
+  const Eigen::LDLT<Eigen::Matrix3d> solver(gram);
+  const double floor = 1e-12 * gram.trace();
+  if (solver.info() != Eigen::Success || !(solver.vectorD().minCoeff() > floor)) {
+    throw InvalidInputError(who + "the actor's key points span no volume");
+  }
+  return solver.solve(X.transpose() * T).transpose();
 }
 
 }  // namespace facerelay

@@ -101,4 +101,20 @@ std::vector<Eigen::Matrix3d> local_frame_retarget(const Vertices& actor_key,
                                                   const Triangles& key_triangles,
                                                   const LocalFrameRetargetOptions& options = {});
 
+/// Eq. (6)'s idea with one box for the whole face: the 3×3 linear map A that best takes
+/// the actor's neutral key points to the target's about their centroids (least squares,
+/// A = Tᵀ X (Xᵀ X)⁻¹ with X, T the centred #K by 3 positions), the same for every key
+/// point: `m1 = A m`. It carries the two faces' relative size, proportions and any
+/// rotation between their frames, but not the local differences of their shapes, which
+/// eq. (6)'s per-key-point boxes turn into motions that disagree between neighbouring
+/// key points (the lips' boxes most: they tear the mouth open). On alex_rom_3, target_a
+/// scaled by diag(1.15, 0.9, 1.05), the paper-only rig through the runtime, 1,500
+/// frames: narrow rel RMS identity 0.698, eq. (6) 0.680, global 0.673; lip gap p95 1.05,
+/// 2.25 and 1.21 mm (README, "Retargeting"). A is diag(1.07, 0.87, 1.02) there, not the
+/// scale itself: the actor and target_a differ too, and the kit's expressions move every
+/// identity alike.
+/// \throw InvalidInputError when the row counts differ, there are fewer than 4 key
+///        points, a position is not finite, or the key points span no volume (a plane).
+Eigen::Matrix3d global_affine_retarget(const Vertices& actor_key, const Vertices& target_key);
+
 }  // namespace facerelay

@@ -32,6 +32,25 @@ double rms_radius(const Vertices& V) {
 
 }  // namespace
 
+const char* retarget_name(Retarget retarget) {
+  switch (retarget) {
+    case Retarget::eq6:
+      return "eq6";
+    case Retarget::global_affine:
+      return "global";
+    case Retarget::identity:
+      break;
+  }
+  return "identity";
+}
+
+std::optional<Retarget> parse_retarget(const std::string& name) {
+  for (const Retarget r : {Retarget::identity, Retarget::eq6, Retarget::global_affine}) {
+    if (name == retarget_name(r)) return r;
+  }
+  return std::nullopt;
+}
+
 Remapper::Remapper(std::shared_ptr<const Rig> rig, const RemapperOptions& options)
     : rig_(std::move(rig)), options_(options) {
   if (!rig_) throw InvalidInputError("Remapper: the rig is null");
@@ -84,11 +103,15 @@ void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
   HeadStabilizer stabilizer(n, rig.rigid_markers, options_.rigid_fit);
   GapFiller filler(n, rig.key_triangles, options_.gap_fill);
   std::vector<Eigen::Matrix3d> R(K, Eigen::Matrix3d::Identity());
-  if (options_.retarget == Retarget::eq6) {
+  if (options_.retarget != Retarget::identity) {
     Vertices actor_key(static_cast<Eigen::Index>(K), 3);
     for (std::size_t k = 0; k < K; ++k)
       actor_key.row(static_cast<Eigen::Index>(k)) = n[k].transpose();
-    R = local_frame_retarget(actor_key, rig.key_rest, rig.key_triangles, options_.local_frames);
+    if (options_.retarget == Retarget::eq6) {
+      R = local_frame_retarget(actor_key, rig.key_rest, rig.key_triangles, options_.local_frames);
+    } else {
+      R.assign(K, global_affine_retarget(actor_key, rig.key_rest));
+    }
   }
   const double floor = 1e-9 * rms_radius(rig.key_rest);
 
@@ -107,7 +130,7 @@ void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
         Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
             model.data(), coordinates, coordinates)
             .cast<double>();
-    if (options_.retarget == Retarget::eq6) {
+    if (options_.retarget != Retarget::identity) {
       for (std::size_t k = 0; k < K; ++k) {
         const auto i = static_cast<Eigen::Index>(3 * k);
         actor_model.middleRows(i, 3) = R[k].inverse() * actor_model.middleRows(i, 3);

@@ -10,6 +10,7 @@
 #include <memory>
 #include <optional>
 #include <span>
+#include <string>
 #include <vector>
 
 #include "core/gap_fill.h"
@@ -22,16 +23,23 @@ namespace facerelay {
 
 /// How the actor's key-point motions become the target's (eq. (6) or none).
 enum class Retarget : std::uint8_t {
-  identity,  ///< m1 = m: the target moves by the actor's motion as captured
-  eq6,       ///< m1 = R_k m, eq. (6)'s local bounding boxes (local_frame_retarget)
+  identity,       ///< m1 = m: the target moves by the actor's motion as captured
+  eq6,            ///< m1 = R_k m, eq. (6)'s local bounding boxes (local_frame_retarget)
+  global_affine,  ///< m1 = A m, one box for the whole face (global_affine_retarget)
 };
+
+/// The names the tools use: "identity", "eq6", "global".
+const char* retarget_name(Retarget retarget);
+/// The Retarget of a name of retarget_name(), empty for anything else.
+std::optional<Retarget> parse_retarget(const std::string& name);
 
 /// Options of Remapper.
 struct RemapperOptions {
   /// Default identity. On the ICT data an expression's delta is the same on every
-  /// identity, so R = I is the exact answer there and eq. (6) can only add error; for an
-  /// actor and a target of different proportions eq. (6) scales the motion to the
-  /// target's local key mesh and is switched on here.
+  /// identity, so R = I is the exact answer there and any retargeting can only add error;
+  /// for an actor and a target of different proportions global_affine scales the motion
+  /// to the target's face as a whole, and eq6 (the paper's) to its local key mesh, which
+  /// measured worse on the lips (global_affine_retarget).
   Retarget retarget = Retarget::identity;
   /// Default false: the output is in the rig's own frame with the head motion removed
   /// (the pose is returned in FrameResult for the renderer). True: the output is moved

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -88,11 +89,10 @@ int run_apply(const std::vector<std::string>& args) {
   remapper_options.apply_head_pose = options.has("--apply-head-pose");
   if (options.has("--retarget")) {
     const std::string& r = options.value("--retarget");
-    if (r == "eq6") {
-      remapper_options.retarget = Retarget::eq6;
-    } else if (r != "identity") {
-      throw UsageError("option --retarget takes identity or eq6, got '" + r + "'");
-    }
+    const std::optional<Retarget> parsed = parse_retarget(r);
+    if (!parsed)
+      throw UsageError("option --retarget takes identity, eq6 or global, got '" + r + "'");
+    remapper_options.retarget = *parsed;
   }
   std::string ext = take_path.extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(),
@@ -196,7 +196,7 @@ int run_apply(const std::vector<std::string>& args) {
       "rig's %s)\n",
       take.frame_count(), take.rate_hz, K, units_name(take_units), units_name(rig->units));
   std::printf("  calibrated   on frame %zu; retarget %s; head pose %s\n", neutral_frame,
-              remapper_options.retarget == Retarget::eq6 ? "eq6" : "identity",
+              retarget_name(remapper_options.retarget),
               remapper_options.apply_head_pose ? "applied to the output" : "removed (rig frame)");
   std::printf(
       "  frames       %zu applied, %zu lost (held the previous output); %zu markers filled, %zu "

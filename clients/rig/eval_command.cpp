@@ -40,11 +40,12 @@ std::string report_name(const std::string& baseline) {
 RetargetChoice parse_retarget_choice(const std::string& text) {
   if (text == "identity") return RetargetChoice::identity;
   if (text == "eq6") return RetargetChoice::eq6;
+  if (text == "global") return RetargetChoice::global_affine;
   if (text == "both") return RetargetChoice::both;
-  throw UsageError("option --retarget takes identity, eq6 or both, got '" + text + "'");
+  if (text == "all") return RetargetChoice::all;
+  throw UsageError("option --retarget takes identity, eq6, global, both or all, got '" + text +
+                   "'");
 }
-
-const char* retarget_name(Retarget r) { return r == Retarget::eq6 ? "eq6" : "identity"; }
 
 const char* markers_name(ScoredMarkers m) {
   switch (m) {
@@ -248,9 +249,9 @@ int run_eval(const std::vector<std::string>& args) {
     std::printf("  units        rig and target in %s, the kit's %s converted; figures in mm\n",
                 units_name(rig->units), units_name(evaluation.kit_units));
   }
-  const std::string retarget_text = retarget_choice == RetargetChoice::both  ? "eq6 and identity"
-                                    : retarget_choice == RetargetChoice::eq6 ? "eq6"
-                                                                             : "identity";
+  std::string retarget_text;
+  for (const Retarget r : retargets_of(retarget_choice))
+    retarget_text += (retarget_text.empty() ? "" : ", ") + std::string(retarget_name(r));
   if (result.is_runtime) {
     char head[96] = "none";
     if (synth_options.head_motion == HeadMotion::Synthetic) {
@@ -314,19 +315,20 @@ int run_eval(const std::vector<std::string>& args) {
         line.accuracy.method.c_str(), best.method.c_str(),
         line.accuracy.rel_rms_narrow / best.rel_rms_narrow, line.accuracy.lip_gap_p95_mm);
   }
-  if (retarget_choice == RetargetChoice::both) {
+  if (retargets_of(retarget_choice).size() > 1) {
     for (const ScoredMethod& on : lines) {
-      if (on.retarget != Retarget::eq6) continue;
+      if (on.retarget == Retarget::identity) continue;
       for (const ScoredMethod& off : lines) {
         if (off.retarget != Retarget::identity || off.map != on.map || off.markers != on.markers)
           continue;
         const Accuracy& a = on.accuracy;
         const Accuracy& b = off.accuracy;
         std::printf(
-            "  eq. (6)      %s on / off: narrow %.4f / %.4f, skin %.4f / %.4f, p95 %.3f / %.3f "
+            "  %-12s %s on / off: narrow %.4f / %.4f, skin %.4f / %.4f, p95 %.3f / %.3f "
             "mm, lip gap p95 %.3f / %.3f mm\n",
-            result.maps[on.map].c_str(), a.rel_rms_narrow, b.rel_rms_narrow, a.rel_rms_skin,
-            b.rel_rms_skin, a.p95_mm, b.p95_mm, a.lip_gap_p95_mm, b.lip_gap_p95_mm);
+            retarget_name(on.retarget), result.maps[on.map].c_str(), a.rel_rms_narrow,
+            b.rel_rms_narrow, a.rel_rms_skin, b.rel_rms_skin, a.p95_mm, b.p95_mm, a.lip_gap_p95_mm,
+            b.lip_gap_p95_mm);
       }
     }
   }

@@ -24,11 +24,11 @@ constexpr const char* kUsage = R"(usage:
                         --take TAKE.csv --json OUT.json [--frames N] [--noise-mm S]
                         [--head-motion] [--head-translation-mm T] [--head-rotation-deg D]
                         [--dropout-rate R] [--seed N] [--compare-clean]
-                        [--retarget identity|eq6|both] [--target-scale SX,SY,SZ]
+                        [--retarget identity|eq6|global|both|all] [--target-scale SX,SY,SZ]
                         [--rigid-head-fit] [--curves]
   facerelay-rig apply   --rig R.rig --take T.{c3d,trc} --out X.frvc [--neutral-frame N]
                         [--apply-head-pose] [--obj-every N DIR] [--mesh M.obj]
-                        [--retarget identity|eq6]
+                        [--retarget identity|eq6|global]
   facerelay-rig export  --rig R.rig --gltf OUT.glb
   facerelay-rig export  --mesh M [--mesh-units mm|cm|m] [--mesh-weld position|none]
                         --gltf OUT.glb
@@ -97,7 +97,7 @@ inspect writes, with per-vertex colours: sphere.ply (the parameterized positions
 
 eval scores the rig ("method") and the baselines nearest, rbf and biharmonic on the same
   frames: the take drives the actor (markers) and the target (ground truth). With
-  --noise-mm, --head-motion, --dropout-rate or --retarget eq6|both every method runs
+  --noise-mm, --head-motion, --dropout-rate or --retarget other than identity every method runs
   through the runtime (Remapper: head stabilisation, gap filling), calibrated on the
   actor's neutral. JSON objects carry "retarget" and "markers" (exact, perturbed, clean).
   --frames N                score the first N frames only [all]
@@ -114,8 +114,11 @@ eval scores the rig ("method") and the baselines nearest, rbf and biharmonic on 
                             rig's example shapes directly, v = rest + Σ w Δ (no markers;
                             needs a rig built with --examples), beside the marker path
                             on the same frames; its JSON object has "path": "curves"
-  --retarget both           every method with eq. (6) on and off in one run, named
-                            NAME_eq6 and NAME_identity [identity]
+  --retarget R              eq6: eq. (6)'s local boxes per key point; global: one box for
+                            the whole face (the least-squares linear map from the actor's
+                            neutral key points to the target's); both: eq6 and identity,
+                            all: eq6, global and identity in one run, named NAME_eq6,
+                            NAME_global, NAME_identity [identity]
   --target-scale SX,SY,SZ   the target is --target scaled by A = diag(SX, SY, SZ) about its
                             bounding-box centre, its truth target + A·Σ w Δ; --rig must
                             be built with --scale SX,SY,SZ

@@ -1,6 +1,7 @@
 #include "core/local_frame_retarget.h"
 
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <random>
 #include <vector>
@@ -325,5 +326,38 @@ TEST(LocalFrameRetarget, IctKeyMeshes) {
   }
 }
 
+TEST(GlobalAffineRetarget, RecoversAnyLinearMapBetweenTheFacesAndIgnoresTranslation) {
+  const Vertices actor = dome_key();
+  EXPECT_LT((global_affine_retarget(actor, actor) - Eigen::Matrix3d::Identity()).norm(), 1e-12);
+  const Eigen::Matrix3d rotation =
+      Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  const Eigen::Matrix3d A = rotation * Eigen::Vector3d(1.15, 0.9, 1.05).asDiagonal();
+  const Vertices target = transformed(actor, A, Eigen::Vector3d(4, -2, 7));
+  EXPECT_LT((global_affine_retarget(actor, target) - A).norm(), 1e-10);
+}
+
+TEST(GlobalAffineRetarget, IsTheLeastSquaresFitWhenTheShapesDiffer) {
+  // A target that is a scaled actor plus a bump at one key point: A is the best linear
+  // fit, so its residual is orthogonal to the centred actor (the normal equations).
+  const Vertices actor = dome_key();
+  Vertices target = transformed(actor, 1.2 * Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
+  target(12, 2) += 0.5;
+  const Eigen::Matrix3d A = global_affine_retarget(actor, target);
+  const Eigen::MatrixXd X = actor.rowwise() - actor.colwise().mean();
+  const Eigen::MatrixXd T = target.rowwise() - target.colwise().mean();
+  const Eigen::MatrixXd residual = T - X * A.transpose();
+  EXPECT_LT((X.transpose() * residual).norm(), 1e-10);
+  EXPECT_GT((A - 1.2 * Eigen::Matrix3d::Identity()).norm(), 1e-3);  // the bump shows
+}
+
+TEST(GlobalAffineRetarget, RefusesFlatOrMismatchedKeyPoints) {
+  Vertices flat = dome_key();
+  flat.col(2).setZero();
+  EXPECT_THROW(global_affine_retarget(flat, dome_key()), InvalidInputError);
+  EXPECT_THROW(global_affine_retarget(dome_key(), fan_key()), InvalidInputError);
+  Vertices broken = dome_key();
+  broken(3, 1) = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(global_affine_retarget(broken, dome_key()), InvalidInputError);
+}
 }  // namespace
 }  // namespace facerelay

@@ -133,7 +133,7 @@ TEST_F(RemapperTest, FrameEqualsTheUncompiledSteps) {
 
   Vertices actor_key(static_cast<Eigen::Index>(K), 3);
   for (std::size_t k = 0; k < K; ++k) actor_key.row(Eigen::Index(k)) = neutral_[k].transpose();
-  for (const Retarget retarget : {Retarget::identity, Retarget::eq6}) {
+  for (const Retarget retarget : {Retarget::identity, Retarget::eq6, Retarget::global_affine}) {
     Remapper remapper(rig_, with(retarget, false));
     remapper.calibrate(neutral_);
     std::vector<float> out = output();
@@ -159,6 +159,8 @@ TEST_F(RemapperTest, FrameEqualsTheUncompiledSteps) {
     const std::vector<Eigen::Matrix3d> R =
         retarget == Retarget::eq6
             ? local_frame_retarget(actor_key, rig_->key_rest, rig_->key_triangles)
+        : retarget == Retarget::global_affine
+            ? std::vector<Eigen::Matrix3d>(K, global_affine_retarget(actor_key, rig_->key_rest))
             : std::vector<Eigen::Matrix3d>(K, Eigen::Matrix3d::Identity());
     Eigen::MatrixXd m(Eigen::Index(K), 3);
     for (std::size_t k = 0; k < K; ++k)
@@ -307,7 +309,7 @@ TEST_F(RemapperTest, ActorJawOpenOpensTheTargetsMouth) {
   Vertices truth;
   model_->evaluate_at(target_->V, weights, lips, truth);
 
-  for (const Retarget retarget : {Retarget::identity, Retarget::eq6}) {
+  for (const Retarget retarget : {Retarget::identity, Retarget::eq6, Retarget::global_affine}) {
     Remapper remapper(rig_, with(retarget, false));
     remapper.calibrate(neutral_);
     std::vector<float> out = output();
