@@ -13,6 +13,11 @@ add_library(facerelay_core
   marker_layout.cpp
   mesh_topology.cpp
   retopology.cpp
+  surface_grid.cpp
+  face_landmarks.cpp
+  landmark_alignment.cpp
+  nonrigid_fit.cpp
+  layout_transfer.cpp
   surface_preparation.cpp
   face_model.cpp
   face_kit.cpp
