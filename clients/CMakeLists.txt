@@ -10,10 +10,12 @@ add_subdirectory(replay)
 add_subdirectory(sub)
 add_subdirectory(load)
 add_executable(facerelay-kit kit/facerelay_kit.cpp)
-target_link_libraries(facerelay-kit PRIVATE facerelay::cli facerelay::core facerelay::warnings)
+target_link_libraries(facerelay-kit PRIVATE facerelay::cli facerelay::core facerelay::mesh_io
+  facerelay::warnings)
 target_compile_definitions(facerelay-kit PRIVATE FACERELAY_DATA_DIR="${FACERELAY_DATA_DIR}")
 add_executable(facerelay-rig rig/facerelay_rig.cpp rig/rig_options.cpp rig/build_command.cpp
-  rig/inspect_command.cpp rig/eval_command.cpp rig/apply_command.cpp rig/export_command.cpp)
+  rig/inspect_command.cpp rig/eval_command.cpp rig/apply_command.cpp rig/export_command.cpp
+  rig/place_command.cpp)
 target_link_libraries(facerelay-rig PRIVATE facerelay::cli facerelay::core facerelay::mesh_io
   nlohmann_json::nlohmann_json facerelay::warnings)
 

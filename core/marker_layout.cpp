@@ -1,6 +1,7 @@
 #include "core/marker_layout.h"
 
 #include <climits>
+#include <cmath>
 #include <fstream>
 #include <iterator>
 #include <optional>
@@ -237,14 +238,25 @@ MarkerLayout read_marker_layout(const std::filesystem::path& path) {
   return layout;
 }
 
-void write_marker_layout(const std::filesystem::path& path, const MarkerLayout& layout) {
+void write_marker_layout(const std::filesystem::path& path, const MarkerLayout& layout,
+                         std::span<const double> fit_distance_mm) {
+  if (!fit_distance_mm.empty() && fit_distance_mm.size() != layout.markers.size()) {
+    throw InvalidInputError("write_marker_layout: " + std::to_string(fit_distance_mm.size()) +
+                            " fit distances for " + std::to_string(layout.markers.size()) +
+                            " markers");
+  }
   nlohmann::ordered_json root;
   root["layout"] = layout.name;
   root["topology"] = layout.topology;
   root["units"] = units_name(layout.units);
   root["markers"] = nlohmann::ordered_json::array();
-  for (const auto& marker : layout.markers) {
-    root["markers"].push_back({{"name", marker.name}, {"vertex", marker.vertex}});
+  for (std::size_t i = 0; i < layout.markers.size(); ++i) {
+    const LayoutMarker& marker = layout.markers[i];
+    nlohmann::ordered_json entry = {{"name", marker.name}, {"vertex", marker.vertex}};
+    // Rounded to a micrometre, so that the file reads as the command printed it.
+    if (!fit_distance_mm.empty())
+      entry["fit_distance_mm"] = std::round(fit_distance_mm[i] * 1e3) / 1e3;
+    root["markers"].push_back(entry);
   }
   if (!layout.key_triangles.empty()) root["key_triangles"] = layout.key_triangles;
   root["rigid"] = layout.rigid;

@@ -5,6 +5,7 @@
 #include <array>
 #include <filesystem>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -61,8 +62,12 @@ struct MarkerLayout {
 ///        of size two.
 MarkerLayout read_marker_layout(const std::filesystem::path& path);
 
-/// Writes a layout file (same schema; key_triangles omitted when empty).
+/// Writes a layout file (same schema; key_triangles omitted when empty). With
+/// `fit_distance_mm` (one per marker), each marker also gets a `fit_distance_mm` field
+/// (`facerelay-rig place`), which read_marker_layout ignores.
 /// \throw IoError when the file cannot be written.
-void write_marker_layout(const std::filesystem::path& path, const MarkerLayout& layout);
+/// \throw InvalidInputError when fit_distance_mm is neither empty nor one per marker.
+void write_marker_layout(const std::filesystem::path& path, const MarkerLayout& layout,
+                         std::span<const double> fit_distance_mm = {});
 
 }  // namespace facerelay

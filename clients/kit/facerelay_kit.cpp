@@ -1,6 +1,7 @@
 // facerelay-kit: takes with ground truth. Synthesises the marker take an optical system
 // would have recorded from a Live Link Face take on the ICT model, converts takes
-// between C3D, TRC and Live Link CSV, and prints a take's summary.
+// between C3D, TRC and Live Link CSV, prints a take's summary, and writes a mesh in another
+// topology (retopologize).
 //
 // Exit status: 0 on success, 1 when a file or the model fails, 2 on a usage error.
 
@@ -27,7 +28,9 @@
 #include "core/face_model.h"
 #include "core/live_link_csv.h"
 #include "core/marker_layout.h"
+#include "core/mesh_io/mesh_import.h"
 #include "core/obj.h"
+#include "core/retopology.h"
 #include "core/take.h"
 #include "core/trc.h"
 
@@ -49,6 +52,8 @@ constexpr const char* kUsage = R"(usage:
                       [--dropout-rate R] [--dropout-burst N] [--rate HZ] [--seed N]
   facerelay-kit convert IN OUT     between C3D and TRC marker takes; Live Link CSV to CSV
   facerelay-kit summary FILE       frames, markers or channels, rate, duration, units, gaps
+  facerelay-kit retopologize --mesh IN --out OUT.obj [--split-fraction F] [--seed N]
+                      [--no-shuffle] [--layout L.json --layout-out L2.json]
 
 synth options (defaults in brackets):
   --kit DIR                 the ICT face kit folder [the shipped data/ict-facekit]
@@ -64,6 +69,16 @@ synth options (defaults in brackets):
   --dropout-burst N         mean dropout burst length in frames, at least 1 [5]
   --rate HZ                 output frame rate; the take's own frames when not given
   --seed N                  seed of noise, dropouts and synthetic motion [1]
+
+retopologize writes the same surface in another topology (core/retopology.h, issue 12's
+experiments): IN (any format facerelay-rig build reads, its vertices as the file has
+them, positions unchanged) triangulated, a seeded random F of its triangles split in
+three at their centroids, the vertices renumbered by a seeded permutation (not with
+--no-shuffle). OUT.obj has vertices and triangles only.
+  --split-fraction F        fraction of the triangles split, in [0, 1] [0.4]
+  --seed N                  seed of the split and of the permutation [1]
+  --layout L.json           a layout on IN: written to --layout-out with every marker's
+                            vertex mapped to its new number (the same surface point)
 )";
 
 enum class Format { C3d, Trc, Csv };
@@ -302,6 +317,55 @@ int run_summary(const std::vector<std::string>& args) {
   return 0;
 }
 
+int run_retopologize(const std::vector<std::string>& args) {
+  const Options options = parse_options(
+      args, {"--mesh", "--out", "--split-fraction", "--seed", "--layout", "--layout-out"}, {},
+      {"--no-shuffle"});
+  const fs::path in = options.required("retopologize", "--mesh");
+  const fs::path out = options.required("retopologize", "--out");
+  if (options.has("--layout") != options.has("--layout-out")) {
+    throw UsageError("options --layout and --layout-out go together");
+  }
+  RetopologyOptions r;
+  if (options.has("--split-fraction")) {
+    r.split_fraction = parse_number("--split-fraction", options.value("--split-fraction"));
+    if (!(r.split_fraction >= 0.0 && r.split_fraction <= 1.0)) {
+      throw UsageError("option --split-fraction takes a number in [0, 1]");
+    }
+  }
+  if (options.has("--seed")) r.seed = parse_count("--seed", options.value("--seed"));
+  r.shuffle_vertices = !options.has("--no-shuffle");
+  mesh_io::MeshReadOptions read_options;
+  read_options.weld = mesh_io::MeshWeld::None;  // a layout on IN indexes the file's vertices
+  const mesh_io::MeshRead read = mesh_io::read_mesh(in, read_options);
+  const Retopology other = retopologize(read.mesh, r);
+  if (out.has_parent_path()) fs::create_directories(out.parent_path());
+  write_obj(out, other.mesh);
+  std::printf("retopologize %s -> %s\n", in.string().c_str(), out.string().c_str());
+  std::printf("  in           %zu vertices, %zu faces\n", read.mesh.vertex_count(),
+              read.mesh.face_count());
+  std::printf(
+      "  out          %zu vertices (%d centroids added), %zu triangles; split fraction "
+      "%g, seed %ju, vertices %s\n",
+      other.mesh.vertex_count(), other.added_vertices, other.mesh.face_count(), r.split_fraction,
+      static_cast<std::uintmax_t>(r.seed), r.shuffle_vertices ? "renumbered" : "in order");
+  if (options.has("--layout")) {
+    MarkerLayout layout = read_marker_layout(options.value("--layout"));
+    layout.check(read.mesh.vertex_count());
+    for (LayoutMarker& m : layout.markers) {
+      m.vertex = other.new_vertex[static_cast<std::size_t>(m.vertex)];
+    }
+    layout.topology = "retopologized " + in.filename().string() + " (" +
+                      std::to_string(other.mesh.vertex_count()) + " vertices)";
+    const fs::path layout_out = options.value("--layout-out");
+    if (layout_out.has_parent_path()) fs::create_directories(layout_out.parent_path());
+    write_marker_layout(layout_out, layout);
+    std::printf("  layout       %s -> %s (%zu markers mapped)\n", options.value("--layout").c_str(),
+                layout_out.string().c_str(), layout.markers.size());
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -313,6 +377,7 @@ int main(int argc, char** argv) {
         if (command == "synth") return run_synth(args);
         if (command == "convert") return run_convert(args);
         if (command == "summary") return run_summary(args);
+        if (command == "retopologize") return run_retopologize(args);
         throw UsageError("unknown command '" + command + "'");
       });
 }

@@ -13,5 +13,6 @@ int run_inspect(const std::vector<std::string>& args);  ///< inspect_command.cpp
 int run_eval(const std::vector<std::string>& args);     ///< eval_command.cpp
 int run_apply(const std::vector<std::string>& args);    ///< apply_command.cpp
 int run_export(const std::vector<std::string>& args);   ///< export_command.cpp
+int run_place(const std::vector<std::string>& args);    ///< place_command.cpp
 
 }  // namespace facerelay::rig_tool

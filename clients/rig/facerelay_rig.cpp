@@ -30,6 +30,11 @@ constexpr const char* kUsage = R"(usage:
                         [--apply-head-pose] [--obj-every N DIR] [--mesh M.obj]
                         [--retarget identity|eq6]
   facerelay-rig export  --rig R.rig --gltf OUT.glb
+  facerelay-rig place   --template L.json --mesh M --out OUT.json [--template-mesh T]
+                        [--landmarks LM.json] [--landmark NAME=VERTEX ...]
+                        [--mesh-units mm|cm|m] [--mesh-weld position|none]
+                        [--max-fit-distance-mm D] [--max-landmark-residual-mm D]
+                        [--max-similarity-p90-mm D] [--min-matched-fraction F]
 
 Mesh formats (build --mesh): OBJ through facerelay's own reader (the file's vertex order);
   PLY, glTF/GLB, FBX, Collada, STL and every other format Assimp reads through Assimp.
@@ -121,6 +126,25 @@ export writes the rig's rest mesh as binary glTF 2.0: positions in metres, norma
   back vertex for vertex), and the rig's example shapes as morph targets named in
   the mesh's extras.targetNames.
 
+place transfers the layout L.json (made on the template mesh T, in the layout's unit)
+  onto the head M (any topology, any unit; read as build reads it): T is aligned by a
+  similarity from landmarks (LM.json: named template vertices), found on M automatically
+  (trimmed similarity ICP from 24 axis-aligned starts on M's bounding box) unless at least
+  four are given with --landmark NAME=VERTEX (M's vertex; fewer complete the automatic
+  ones), then T's face is fitted to M's skin (its largest connected part) by non-rigid ICP
+  (Amberg et al. 2007), and each marker lands on M's skin vertex nearest its fitted
+  position. Prints each marker's fit distance (fitted position to that vertex) and writes
+  OUT.json (units: M's; each marker with its fit_distance_mm), or refuses (exit 1,
+  nothing written) a fit not to be trusted:
+  --template-mesh T               [KIT/generic_neutral_mesh.obj, KIT the layout's folder's parent]
+  --landmarks LM.json             [ict_landmarks.json beside the layout]
+  --max-fit-distance-mm D         a marker farther from its vertex [3]
+  --max-landmark-residual-mm D    a landmark farther from the similarity [15]
+  --max-similarity-p90-mm D       the face farther from M after the similarity (90th
+                                  percentile): not a face, or not aligned [12]
+  --min-matched-fraction F        fewer of the face's vertices on M at the end [0.7]
+  a fit that did not converge, or two markers on one vertex, are refused too.
+
 apply calibrates on frame --neutral-frame [0] and writes every frame to an FRVC vertex
   cache (lost frames hold the previous output); --obj-every N DIR also writes every N-th
   frame as DIR/frame_NNNNNN.obj (faces from --mesh, else vertices only). The take's
@@ -140,6 +164,7 @@ int main(int argc, char** argv) {
         if (command == "eval") return facerelay::rig_tool::run_eval(args);
         if (command == "apply") return facerelay::rig_tool::run_apply(args);
         if (command == "export") return facerelay::rig_tool::run_export(args);
+        if (command == "place") return facerelay::rig_tool::run_place(args);
         throw facerelay::cli::UsageError("unknown command '" + command + "'");
       });
 }

@@ -1,0 +1,182 @@
+// facerelay-rig place: a template marker layout placed on a new head of any topology and
+// units (core/layout_transfer.h): the template's mesh aligned by landmarks, fitted by
+// non-rigid ICP, each marker on the head's nearest vertex; refused when not to be trusted.
+
+#include <algorithm>
+#include <climits>
+#include <cstdint>
+#include <cstdio>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "clients/common/command_line.h"
+#include "clients/rig/commands.h"
+#include "clients/rig/rig_options.h"
+#include "core/errors.h"
+#include "core/face_landmarks.h"
+#include "core/layout_transfer.h"
+#include "core/marker_layout.h"
+#include "core/mesh_io/mesh_import.h"
+#include "core/units.h"
+
+namespace facerelay::rig_tool {
+namespace {
+
+/// `--landmark NAME=VERTEX`.
+HeadLandmark parse_landmark(const std::string& text) {
+  const std::size_t eq = text.find('=');
+  if (eq == std::string::npos || eq == 0) {
+    throw UsageError("option --landmark takes NAME=VERTEX, got '" + text + "'");
+  }
+  const std::uint64_t vertex = parse_count("--landmark", text.substr(eq + 1));
+  if (vertex > static_cast<std::uint64_t>(INT32_MAX)) {
+    throw UsageError("option --landmark: vertex " + text.substr(eq + 1) + " is too large");
+  }
+  return {text.substr(0, eq), static_cast<int>(vertex)};
+}
+
+/// A positive number of an option.
+double positive(const Options& options, const std::string& name, double fallback) {
+  if (!options.has(name)) return fallback;
+  const double x = parse_number(name, options.value(name));
+  if (!(x > 0.0)) throw UsageError("option " + name + " needs a positive number");
+  return x;
+}
+
+double percentile(std::vector<double> values, double q) {
+  std::sort(values.begin(), values.end());
+  const double at = q * static_cast<double>(values.size() - 1);
+  const auto lo = static_cast<std::size_t>(at);
+  const std::size_t hi = std::min(lo + 1, values.size() - 1);
+  return values[lo] + (at - static_cast<double>(lo)) * (values[hi] - values[lo]);
+}
+
+}  // namespace
+
+int run_place(const std::vector<std::string>& args) {
+  const Options options = cli::parse_options(
+      args,
+      {"--template", "--template-mesh", "--landmarks", "--mesh", "--out", "--mesh-units",
+       "--mesh-weld", "--max-fit-distance-mm", "--max-landmark-residual-mm",
+       "--max-similarity-p90-mm", "--min-matched-fraction"},
+      {"--landmark"}, {});
+  const fs::path layout_path = options.required("place", "--template");
+  const fs::path mesh_path = options.required("place", "--mesh");
+  const fs::path out_path = options.required("place", "--out");
+  // The template's mesh and landmarks: the kit's, found from the layout file
+  // (KIT/markers/L.json: KIT/generic_neutral_mesh.obj, KIT/markers/ict_landmarks.json).
+  const fs::path template_mesh_path =
+      options.has("--template-mesh")
+          ? fs::path(options.value("--template-mesh"))
+          : layout_path.parent_path().parent_path() / "generic_neutral_mesh.obj";
+  const fs::path landmarks_path = options.has("--landmarks")
+                                      ? fs::path(options.value("--landmarks"))
+                                      : layout_path.parent_path() / "ict_landmarks.json";
+  std::vector<HeadLandmark> given;
+  for (const std::string& text : options.all("--landmark")) given.push_back(parse_landmark(text));
+  TransferLimits limits;
+  limits.max_fit_distance_mm =
+      positive(options, "--max-fit-distance-mm", limits.max_fit_distance_mm);
+  limits.max_landmark_residual_mm =
+      positive(options, "--max-landmark-residual-mm", limits.max_landmark_residual_mm);
+  limits.max_similarity_p90_mm =
+      positive(options, "--max-similarity-p90-mm", limits.max_similarity_p90_mm);
+  limits.min_matched_fraction =
+      positive(options, "--min-matched-fraction", limits.min_matched_fraction);
+  if (limits.min_matched_fraction > 1.0) {
+    throw UsageError("option --min-matched-fraction takes a number in (0, 1]");
+  }
+  mesh_io::MeshReadOptions read_options;
+  if (options.has("--mesh-units")) {
+    const std::optional<Units> parsed = parse_units(options.value("--mesh-units"));
+    if (!parsed) {
+      throw UsageError("option --mesh-units takes mm, cm or m, got '" +
+                       options.value("--mesh-units") + "'");
+    }
+    read_options.units = *parsed;
+  }
+  if (options.has("--mesh-weld")) {
+    const std::optional<mesh_io::MeshWeld> weld =
+        mesh_io::parse_mesh_weld(options.value("--mesh-weld"));
+    if (!weld) {
+      throw UsageError("option --mesh-weld takes position or none, got '" +
+                       options.value("--mesh-weld") + "'");
+    }
+    read_options.weld = *weld;
+  }
+
+  const Clock::time_point start = Clock::now();
+  const MarkerLayout layout = read_marker_layout(layout_path);
+  const FaceLandmarks landmarks = read_face_landmarks(landmarks_path);
+  // The template's vertices as its file has them (the layout indexes them), in the
+  // layout's unit.
+  mesh_io::MeshReadOptions template_options;
+  template_options.units = layout.units;
+  template_options.weld = mesh_io::MeshWeld::None;
+  const mesh_io::MeshRead template_read = mesh_io::read_mesh(template_mesh_path, template_options);
+  if (landmarks.units != layout.units) {
+    throw InvalidInputError("place: the landmarks " + landmarks_path.string() + " are in " +
+                            units_name(landmarks.units) + ", the layout " + layout_path.string() +
+                            " in " + units_name(layout.units) + ": both index the template mesh");
+  }
+  const mesh_io::MeshRead head = mesh_io::read_mesh(mesh_path, read_options);
+  const double read_s = seconds_since(start);
+  const LayoutTransfer t = transfer_layout(template_read.mesh, layout.units, layout, landmarks,
+                                           head.mesh, head.units, given);
+
+  std::printf("place %s on %s -> %s\n", layout_path.string().c_str(), mesh_path.string().c_str(),
+              out_path.string().c_str());
+  std::printf(
+      "  template     %s: %zu vertices in %s; its face (within %.0f mm of a marker or "
+      "landmark) %zu vertices\n",
+      template_mesh_path.string().c_str(), template_read.mesh.vertex_count(),
+      units_name(layout.units), LayoutTransferOptions{}.region_radius_mm, t.face_vertices);
+  std::printf(
+      "  head         %zu vertices, %zu faces, in %s (%s); skin (largest part) %zu "
+      "triangles\n",
+      head.mesh.vertex_count(), head.mesh.face_count(), units_name(head.units),
+      head.units_source.c_str(), t.head_skin_triangles);
+  if (t.is_automatic) {
+    std::printf(
+        "  alignment    automatic: best of 24 axis-aligned starts, trimmed similarity "
+        "ICP, %.2f mm trimmed RMS, %.1f%% matched\n",
+        t.coarse.trimmed_rms_mm, 100.0 * t.coarse.matched_fraction);
+  } else {
+    std::printf("  alignment    from the %zu landmarks given\n", given.size());
+  }
+  std::printf("  similarity   scale %.4f (template mm to head mm); face to head p90 %.2f mm\n",
+              t.similarity.scale, t.similarity_p90_mm);
+  for (const UsedLandmark& l : t.landmarks) {
+    std::printf("  landmark     %-10s %-9s residual %.2f mm\n", l.name.c_str(),
+                l.is_given ? "given" : "automatic", l.residual_mm);
+  }
+  std::printf("  fit          non-rigid ICP: %d steps, %s, %.1f%% of the face matched at the end\n",
+              t.fit.steps, t.fit.is_converged ? "converged" : "not converged",
+              100.0 * t.fit.matched_fraction);
+  std::vector<double> fit_mm;
+  std::printf("  markers      name vertex fit_distance_mm moved_mm\n");
+  for (const PlacedMarker& m : t.markers) {
+    std::printf("    %-12s %8d %7.3f %7.2f\n", m.name.c_str(), m.vertex, m.fit_distance_mm,
+                m.moved_mm);
+    fit_mm.push_back(m.fit_distance_mm);
+  }
+  std::printf("  fit distance p50 %.3f mm, p95 %.3f mm, max %.3f mm\n", percentile(fit_mm, 0.5),
+              percentile(fit_mm, 0.95), percentile(fit_mm, 1.0));
+  std::printf("  time         read %.3f s, alignment %.3f s, fit %.3f s\n", read_s, t.alignment_s,
+              t.fit_s);
+  const std::vector<std::string> refusals = transfer_refusals(t, limits);
+  if (!refusals.empty()) {
+    std::string message = "place: refused, the fit is not to be trusted (nothing written):";
+    for (const std::string& r : refusals) message += "\n  " + r;
+    throw InvalidInputError(message);
+  }
+  if (out_path.has_parent_path()) fs::create_directories(out_path.parent_path());
+  write_marker_layout(out_path, t.layout, fit_mm);
+  std::printf("  wrote        %s (%zu markers, in %s)\n", out_path.string().c_str(),
+              t.layout.markers.size(), units_name(t.layout.units));
+  return 0;
+}
+
+}  // namespace facerelay::rig_tool
