@@ -97,7 +97,7 @@ LayoutTransfer transfer_layout(const PolygonMesh& template_mesh, Units template_
 struct TransferLimits {
   double max_fit_distance_mm = 3.0;        ///< --max-fit-distance-mm
   double max_landmark_residual_mm = 15.0;  ///< --max-landmark-residual-mm
-  double max_similarity_p90_mm = 12.0;     ///< --max-similarity-p90-mm
+  double max_similarity_p90_mm = 8.0;      ///< --max-similarity-p90-mm
   double min_matched_fraction = 0.7;       ///< --min-matched-fraction
 };
 

@@ -141,7 +141,7 @@ place transfers the layout L.json (made on the template mesh T, in the layout's 
   --max-fit-distance-mm D         a marker farther from its vertex [3]
   --max-landmark-residual-mm D    a landmark farther from the similarity [15]
   --max-similarity-p90-mm D       the face farther from M after the similarity (90th
-                                  percentile): not a face, or not aligned [12]
+                                  percentile): not a face, or not aligned [8]
   --min-matched-fraction F        fewer of the face's vertices on M at the end [0.7]
   a fit that did not converge, or two markers on one vertex, are refused too.
 

@@ -28,6 +28,7 @@
 #include "core/marker_layout.h"
 #include "core/obj.h"
 #include "core/ply.h"
+#include "core/retopology.h"
 #include "core/rig.h"
 #include "core/rig_file.h"
 #include "core/trc.h"
@@ -597,6 +598,87 @@ TEST_F(RigCli, BadArgumentsExitTwoWithUsage) {
   EXPECT_EQ(r.status, 1);
   EXPECT_EQ(r.err.rfind("facerelay-rig: ", 0), 0u) << r.err;
   EXPECT_EQ(r.err.find("usage:"), std::string::npos);
+}
+
+/// Runs facerelay-rig with `args` in `dir` (no suite rig needed).
+CliRun run_rig(const fs::path& dir, const std::string& args) {
+  const fs::path out = dir / "stdout.txt";
+  const fs::path err = dir / "stderr.txt";
+  const std::string command = quoted(FACERELAY_RIG_EXE) + " " + args + " >" + quoted(out.string()) +
+                              " 2>" + quoted(err.string());
+  const int raw = std::system(command.c_str());
+  CliRun r;
+  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
+  r.out = slurp(out);
+  r.err = slurp(err);
+  return r;
+}
+
+TEST(RigCliPlace, PlacesIct39OnTheNeutralInAnotherTopologyInMillimetres) {
+  const test::ScratchDir dir("facerelay_rig_place");
+  const PolygonMesh neutral = read_obj(test::ict_kit() / "generic_neutral_mesh.obj");
+  Retopology other = retopologize(neutral, {.split_fraction = 0.4, .seed = 2});
+  other.mesh.V *= 10.0;  // mm
+  const fs::path head = dir.path() / "head_mm.obj";
+  write_obj(head, other.mesh);
+  const fs::path layout = test::ict_kit() / "markers/ict39.json";
+  const fs::path out = dir.path() / "head_layout.json";
+  const CliRun r = run_rig(dir.path(), "place --template " + quoted(layout.string()) + " --mesh " +
+                                           quoted(head.string()) + " --mesh-units mm --out " +
+                                           quoted(out.string()));
+  std::cout << r.out << r.err;
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("fit distance p50"), std::string::npos);
+  const MarkerLayout placed = read_marker_layout(out);
+  const MarkerLayout ict39 = read_marker_layout(layout);
+  EXPECT_EQ(placed.units, Units::Millimetres);
+  EXPECT_EQ(placed.key_triangles, ict39.key_triangles);
+  EXPECT_EQ(placed.rigid, ict39.rigid);
+  ASSERT_EQ(placed.markers.size(), ict39.markers.size());
+  const nlohmann::json j = nlohmann::json::parse(slurp(out));
+  for (std::size_t i = 0; i < placed.markers.size(); ++i) {
+    EXPECT_EQ(placed.markers[i].vertex,
+              other.new_vertex[static_cast<std::size_t>(ict39.markers[i].vertex)])
+        << placed.markers[i].name;
+    EXPECT_LT(j["markers"][i].at("fit_distance_mm").get<double>(), 0.5);
+  }
+  // Not a face: a sphere of a head's size is refused, and nothing is written.
+  PolygonMesh sphere;
+  sphere.V.resize(0, 3);
+  const int n = 40;
+  std::vector<Eigen::RowVector3d> points;
+  for (int i = 0; i <= n; ++i) {
+    for (int k = 0; k < 2 * n; ++k) {
+      const double theta = M_PI * i / n, phi = M_PI * k / n;
+      points.emplace_back(100 * std::sin(theta) * std::cos(phi), 100 * std::cos(theta),
+                          100 * std::sin(theta) * std::sin(phi));
+    }
+  }
+  sphere.V.resize(static_cast<Eigen::Index>(points.size()), 3);
+  for (std::size_t i = 0; i < points.size(); ++i)
+    sphere.V.row(static_cast<Eigen::Index>(i)) = points[i];
+  for (int i = 0; i < n; ++i) {
+    for (int k = 0; k < 2 * n; ++k) {
+      const int a = i * 2 * n + k, b = i * 2 * n + (k + 1) % (2 * n);
+      sphere.add_face(std::vector<int>{a, b, b + 2 * n, a + 2 * n});
+    }
+  }
+  const fs::path ball = dir.path() / "ball.obj";
+  write_obj(ball, sphere);
+  const fs::path refused = dir.path() / "ball_layout.json";
+  const CliRun no = run_rig(dir.path(), "place --template " + quoted(layout.string()) + " --mesh " +
+                                            quoted(ball.string()) + " --mesh-units mm --out " +
+                                            quoted(refused.string()));
+  std::cout << no.err;
+  EXPECT_EQ(no.status, 1);
+  EXPECT_NE(no.err.find("refused"), std::string::npos) << no.err;
+  EXPECT_FALSE(fs::exists(refused));
+  // Usage errors: a landmark without a vertex.
+  EXPECT_EQ(run_rig(dir.path(), "place --template " + quoted(layout.string()) + " --mesh " +
+                                    quoted(head.string()) + " --out " + quoted(refused.string()) +
+                                    " --landmark CHIN")
+                .status,
+            2);
 }
 
 }  // namespace

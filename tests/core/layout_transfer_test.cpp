@@ -7,9 +7,11 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cstdio>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/errors.h"
@@ -68,15 +70,94 @@ std::vector<double> placement_errors_mm(const std::string& what, const LayoutTra
   return errors;
 }
 
-TEST(LayoutTransfer, SameSurfaceOtherTopologyLandsOnTheTrueVertices) {
+TEST(LayoutTransfer, SameSurfaceOtherTopologyAndUnitsLandsOnTheTrueVertices) {
   const Kit& k = kit();
   const Retopology other = retopologize(k.neutral, {.split_fraction = 0.4, .seed = 5});
   const LayoutTransfer t = transfer_layout(k.neutral, Units::Centimetres, k.layout, k.landmarks,
                                            other.mesh, Units::Centimetres, {});
   placement_errors_mm("neutral retopologized", t, other.mesh, k.neutral.V);
   EXPECT_TRUE(transfer_refusals(t).empty());
+  EXPECT_EQ(t.layout.units, Units::Centimetres);
   for (const PlacedMarker& m : t.markers) {
     EXPECT_EQ(m.vertex, other.new_vertex[static_cast<std::size_t>(m.template_vertex)]) << m.name;
+    EXPECT_LT(m.fit_distance_mm, 0.5) << m.name;
+  }
+  // The same head in metres: the same vertices, a layout in metres.
+  PolygonMesh metres = other.mesh;
+  metres.V *= 0.01;
+  const LayoutTransfer tm = transfer_layout(k.neutral, Units::Centimetres, k.layout, k.landmarks,
+                                            metres, Units::Metres, {});
+  EXPECT_EQ(tm.layout.units, Units::Metres);
+  ASSERT_EQ(tm.markers.size(), t.markers.size());
+  for (std::size_t i = 0; i < t.markers.size(); ++i) {
+    EXPECT_EQ(tm.markers[i].vertex, t.markers[i].vertex) << t.markers[i].name;
+    EXPECT_NEAR(tm.markers[i].fit_distance_mm, t.markers[i].fit_distance_mm, 1e-3);
+  }
+}
+
+TEST(LayoutTransfer, GivenLandmarksAloneAlignTheHead) {
+  // All eight landmarks given (the head's true vertices): no automatic search; the head is
+  // turned and moved, which the automatic start would also find, but here it need not.
+  const Kit& k = kit();
+  const Retopology other = retopologize(k.neutral, {.split_fraction = 0.4, .seed = 8});
+  PolygonMesh head = other.mesh;
+  const Eigen::Matrix3d R =
+      Eigen::AngleAxisd(0.5, Eigen::Vector3d(0.3, 1.0, 0.2).normalized()).toRotationMatrix();
+  for (Eigen::Index i = 0; i < head.V.rows(); ++i) {
+    head.V.row(i) = (R * head.V.row(i).transpose()).transpose() + Eigen::RowVector3d(5, -3, 2);
+  }
+  std::vector<HeadLandmark> given;
+  for (const FaceLandmark& l : k.landmarks.points) {
+    given.push_back({l.name, other.new_vertex[static_cast<std::size_t>(l.vertex)]});
+  }
+  const LayoutTransfer t = transfer_layout(k.neutral, Units::Centimetres, k.layout, k.landmarks,
+                                           head, Units::Centimetres, given);
+  EXPECT_FALSE(t.is_automatic);
+  EXPECT_TRUE(transfer_refusals(t).empty());
+  EXPECT_NEAR(t.similarity.scale, 1.0, 1e-9);
+  for (const UsedLandmark& l : t.landmarks) {
+    EXPECT_TRUE(l.is_given);
+    EXPECT_LT(l.residual_mm, 1e-6) << l.name;
+  }
+  for (const PlacedMarker& m : t.markers) {
+    EXPECT_EQ(m.vertex, other.new_vertex[static_cast<std::size_t>(m.template_vertex)]) << m.name;
+  }
+  // A landmark the template does not have, or a vertex the head does not have.
+  EXPECT_THROW(transfer_layout(k.neutral, Units::Centimetres, k.layout, k.landmarks, head,
+                               Units::Centimetres, {{"EAR", 1}}),
+               InvalidInputError);
+  EXPECT_THROW(
+      transfer_layout(k.neutral, Units::Centimetres, k.layout, k.landmarks, head,
+                      Units::Centimetres, {{"CHIN", static_cast<int>(head.vertex_count())}}),
+      InvalidInputError);
+}
+
+/// A closed mesh of triangles as a PolygonMesh, scaled to a head's size (mm).
+PolygonMesh polygon_mesh(const Vertices& V, const Triangles& F, double radius_mm) {
+  PolygonMesh mesh;
+  mesh.V = V * radius_mm;
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    mesh.add_face(std::vector<int>{F(f, 0), F(f, 1), F(f, 2)});
+  return mesh;
+}
+
+TEST(LayoutTransfer, RefusesASphereAndACube) {
+  const Kit& k = kit();
+  const test::SphereMesh sphere = test::subdivided(test::icosahedron(), 5);
+  const test::TriangleMesh cube = test::subdivided_cube(40);
+  for (const auto& [what, mesh] :
+       {std::pair{std::string("sphere"), polygon_mesh(sphere.V, sphere.F, 100.0)},
+        std::pair{std::string("cube"), polygon_mesh(cube.V, cube.F, 90.0)}}) {
+    const LayoutTransfer t = transfer_layout(k.neutral, Units::Centimetres, k.layout, k.landmarks,
+                                             mesh, Units::Millimetres, {});
+    const std::vector<std::string> refusals = transfer_refusals(t);
+    std::printf("%s: similarity p90 %.2f mm, matched %.1f%%\n", what.c_str(), t.similarity_p90_mm,
+                100.0 * t.fit.matched_fraction);
+    for (const std::string& r : refusals) std::printf("  refusal: %s\n", r.c_str());
+    ASSERT_FALSE(refusals.empty()) << what;
+    bool is_named = false;
+    for (const std::string& r : refusals) is_named |= r.find("not a face") != std::string::npos;
+    EXPECT_TRUE(is_named) << what;
   }
 }
 
