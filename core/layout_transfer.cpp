@@ -247,7 +247,12 @@ LayoutTransfer transfer_layout(const PolygonMesh& template_mesh, Units template_
   }
   result.alignment_s = seconds(start);
   const Clock::time_point fit_start = Clock::now();
-  result.fit = nonrigid_fit(aligned, FF, head_grid, landmark_rows, landmark_targets, options.fit);
+  if (result.similarity_p90_mm <= options.max_similarity_p90_mm_to_fit) {
+    result.fit = nonrigid_fit(aligned, FF, head_grid, landmark_rows, landmark_targets, options.fit);
+    result.is_fitted = true;
+  } else {  // not a face, or not aligned: markers from the similarity alone
+    result.fit.V = aligned;
+  }
   result.fit_s = seconds(fit_start);
 
   // Step 3: each marker on the head's skin vertex nearest its fitted position.
@@ -262,8 +267,12 @@ LayoutTransfer transfer_layout(const PolygonMesh& template_mesh, Units template_
     const int row = face_index[static_cast<std::size_t>(m.vertex)];
     const Eigen::Vector3d fitted = result.fit.V.row(row).transpose();
     const int vertex = head_grid.nearest_vertex(fitted, far_mm);
-    PlacedMarker placed{m.name, m.vertex, vertex, (H.row(vertex).transpose() - fitted).norm(),
-                        (fitted - aligned.row(row).transpose()).norm()};
+    PlacedMarker placed{m.name,
+                        m.vertex,
+                        vertex,
+                        (H.row(vertex).transpose() - fitted).norm(),
+                        (fitted - aligned.row(row).transpose()).norm(),
+                        fitted};
     result.markers.push_back(placed);
     result.layout.markers[k].vertex = vertex;
     const auto [it, is_new] = owner.emplace(vertex, m.name);
@@ -305,13 +314,15 @@ std::vector<std::string> transfer_refusals(const LayoutTransfer& t, const Transf
                       fixed(limits.max_similarity_p90_mm) +
                       " mm: not a face, or not aligned (give --landmark NAME=VERTEX)");
   }
-  if (t.fit.matched_fraction < limits.min_matched_fraction) {
+  if (t.is_fitted && t.fit.matched_fraction < limits.min_matched_fraction) {
     reasons.push_back("only " + fixed(100.0 * t.fit.matched_fraction) +
                       "% of the template's face found the head's surface at the end of the fit, "
                       "fewer than " +
                       fixed(100.0 * limits.min_matched_fraction) + "%");
   }
-  if (!t.fit.is_converged) {
+  if (!t.is_fitted) {
+    reasons.push_back("the non-rigid fit was not run (the similarity is too far from the head)");
+  } else if (!t.fit.is_converged) {
     reasons.push_back("the non-rigid fit did not converge (" + std::to_string(t.fit.steps) +
                       " steps)");
   }

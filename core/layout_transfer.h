@@ -33,13 +33,16 @@ struct HeadLandmark {
 
 /// The options of transfer_layout, with their defaults.
 struct LayoutTransferOptions {
-  double region_radius_mm = 20.0;  ///< template face: skin this near a marker or landmark
+  double region_radius_mm = 40.0;  ///< template face: skin this near a marker or landmark
   int coarse_points = 800;         ///< template skin points of the automatic alignment
   /// Landmarks given: with at least this many, no automatic search; fewer are completed
   /// by it (given ones win).
   int min_given_landmarks = 4;
   /// Closest head point to an automatically aligned template landmark: searched this far.
   double landmark_search_mm = 30.0;
+  /// Above this similarity_p90_mm the non-rigid fit is not run (it would wrap the face
+  /// onto whatever the head is): markers are placed from the similarity, and refused.
+  double max_similarity_p90_mm_to_fit = 8.0;
   CoarseAlignmentOptions coarse;
   NonrigidFitOptions fit;
 };
@@ -51,6 +54,7 @@ struct PlacedMarker {
   int vertex = -1;               ///< on the head
   double fit_distance_mm = 0.0;  ///< from its fitted position to that vertex
   double moved_mm = 0.0;         ///< non-rigid motion: fitted minus similarity-aligned
+  Eigen::Vector3d fitted_mm = Eigen::Vector3d::Zero();  ///< its fitted position, head frame
 };
 
 /// One landmark of the similarity.
@@ -73,6 +77,7 @@ struct LayoutTransfer {
   /// the head's skin (capped at 50 mm).
   double similarity_p90_mm = 0.0;
   NonrigidFit fit;                ///< V: the template face fitted (mm)
+  bool is_fitted = false;         ///< the non-rigid fit ran (else fit.V: the similarity's)
   std::size_t face_vertices = 0;  ///< template vertices fitted
   std::size_t head_skin_triangles = 0;
   std::vector<std::string> shared_vertex;  ///< "A and B": markers that landed on one vertex
@@ -105,7 +110,7 @@ struct TransferLimits {
 /// landmarks; empty when it is: a marker's fit distance above the limit, a landmark
 /// farther than the limit from the similarity, the template face far from the head after
 /// the similarity (not a face, or not aligned), too few template vertices matched at the
-/// end, a fit that did not converge, two markers on one vertex.
+/// end, a fit that did not converge or was not run, two markers on one vertex.
 std::vector<std::string> transfer_refusals(const LayoutTransfer& transfer,
                                            const TransferLimits& limits = {});
 

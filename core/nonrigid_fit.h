@@ -25,9 +25,9 @@ namespace facerelay {
 struct NonrigidFitOptions {
   /// alpha, stiff to soft; each value is iterated until the mean vertex motion of a step
   /// is below `convergence_mm` or `max_steps_per_stiffness` is reached.
-  std::vector<double> stiffness = {20.0, 5.0, 2.0, 1.0};
-  int max_steps_per_stiffness = 6;
-  double convergence_mm = 0.05;
+  std::vector<double> stiffness = {50.0, 20.0, 10.0, 5.0, 2.0};
+  int max_steps_per_stiffness = 4;
+  double convergence_mm = 0.1;
   /// beta at the first stiffness, scaled with alpha along the schedule (Amberg's fading
   /// landmark term); 0 for no landmark term.
   double landmark_weight = 1.0;

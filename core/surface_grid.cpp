@@ -60,6 +60,8 @@ SurfaceGrid::SurfaceGrid(const Vertices& V, const Triangles& F) : V_(V), F_(F) {
   double edge_sum = 0.0;
   std::map<std::pair<int, int>, int> edge_uses;
   normals_.resize(static_cast<std::size_t>(F.rows()));
+  corners_.resize(static_cast<std::size_t>(F.rows()));
+  spheres_.resize(static_cast<std::size_t>(F.rows()));
   for (Eigen::Index t = 0; t < F.rows(); ++t) {
     for (int k = 0; k < 3; ++k) {
       const Eigen::Vector3d a = V.row(F(t, k)).transpose();
@@ -73,6 +75,12 @@ SurfaceGrid::SurfaceGrid(const Vertices& V, const Triangles& F) : V_(V), F_(F) {
                                   .transpose()
                                   .cross((V.row(F(t, 2)) - V.row(F(t, 0))).transpose());
     normals_[static_cast<std::size_t>(t)] = n.norm() > 0.0 ? n.normalized() : n;
+    auto& corners = corners_[static_cast<std::size_t>(t)];
+    for (int k = 0; k < 3; ++k) corners[static_cast<std::size_t>(k)] = V.row(F(t, k)).transpose();
+    const Eigen::Vector3d centroid = (corners[0] + corners[1] + corners[2]) / 3.0;
+    const double radius = std::max({(corners[0] - centroid).norm(), (corners[1] - centroid).norm(),
+                                    (corners[2] - centroid).norm()});
+    spheres_[static_cast<std::size_t>(t)] << centroid, radius;
   }
   is_boundary_edge_.resize(static_cast<std::size_t>(F.rows()));
   is_boundary_vertex_.assign(static_cast<std::size_t>(V.rows()), false);
@@ -183,10 +191,12 @@ std::optional<SurfacePoint> SurfaceGrid::closest_point(const Eigen::Vector3d& p,
   std::optional<SurfacePoint> best;
   double best_distance = max_distance;
   search(p, max_distance, [&](int t) {
+    // A triangle whose bounding sphere is farther than the best so far cannot be nearer.
+    const Eigen::Vector4d& sphere = spheres_[static_cast<std::size_t>(t)];
+    if ((p - sphere.head<3>()).norm() - sphere[3] > best_distance) return best_distance;
     int feature = 6;
-    const Eigen::Vector3d q =
-        closest_on_triangle(p, V_.row(F_(t, 0)).transpose(), V_.row(F_(t, 1)).transpose(),
-                            V_.row(F_(t, 2)).transpose(), feature);
+    const auto& corners = corners_[static_cast<std::size_t>(t)];
+    const Eigen::Vector3d q = closest_on_triangle(p, corners[0], corners[1], corners[2], feature);
     const double d = (q - p).norm();
     if (d <= best_distance) {
       best_distance = d;

@@ -50,6 +50,8 @@ class SurfaceGrid {
   std::vector<int> cell_start_;  ///< #cells + 1
   std::vector<int> cell_items_;  ///< triangle rows, cell after cell
   std::vector<Eigen::Vector3d> normals_;
+  std::vector<std::array<Eigen::Vector3d, 3>> corners_;  ///< per triangle, contiguous
+  std::vector<Eigen::Vector4d> spheres_;               ///< per triangle: centroid, bounding radius
   std::vector<std::array<bool, 3>> is_boundary_edge_;  ///< edge k: corners k, k+1
   std::vector<bool> is_boundary_vertex_;               ///< #V: on a boundary edge
 };

@@ -123,8 +123,10 @@ int run_place(const std::vector<std::string>& args) {
   }
   const mesh_io::MeshRead head = mesh_io::read_mesh(mesh_path, read_options);
   const double read_s = seconds_since(start);
+  LayoutTransferOptions transfer_options;
+  transfer_options.max_similarity_p90_mm_to_fit = limits.max_similarity_p90_mm;
   const LayoutTransfer t = transfer_layout(template_read.mesh, layout.units, layout, landmarks,
-                                           head.mesh, head.units, given);
+                                           head.mesh, head.units, given, transfer_options);
 
   std::printf("place %s on %s -> %s\n", layout_path.string().c_str(), mesh_path.string().c_str(),
               out_path.string().c_str());
@@ -152,9 +154,14 @@ int run_place(const std::vector<std::string>& args) {
     std::printf("  landmark     %-10s %-9s residual %.2f mm\n", l.name.c_str(),
                 l.is_given ? "given" : "automatic", l.residual_mm);
   }
-  std::printf("  fit          non-rigid ICP: %d steps, %s, %.1f%% of the face matched at the end\n",
-              t.fit.steps, t.fit.is_converged ? "converged" : "not converged",
-              100.0 * t.fit.matched_fraction);
+  if (t.is_fitted) {
+    std::printf(
+        "  fit          non-rigid ICP: %d steps, %s, %.1f%% of the face matched at the end\n",
+        t.fit.steps, t.fit.is_converged ? "converged" : "not converged",
+        100.0 * t.fit.matched_fraction);
+  } else {
+    std::printf("  fit          not run: the similarity leaves the face too far from the head\n");
+  }
   std::vector<double> fit_mm;
   std::printf("  markers      name vertex fit_distance_mm moved_mm\n");
   for (const PlacedMarker& m : t.markers) {

@@ -9,6 +9,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <array>
 #include <cstdio>
 #include <string>
 #include <utility>
@@ -37,26 +38,36 @@ const Kit& kit() {
   return k;
 }
 
-/// Placement errors (mm) of `t` on `head` (cm) against `truth` (cm, ICT topology) through
-/// `new_vertex`; prints the figures.
+/// p50, p95 and max of `values` (nearest rank).
+std::array<double, 3> figures(std::vector<double> values) {
+  std::sort(values.begin(), values.end());
+  const auto at = [&](double q) {
+    return values[static_cast<std::size_t>(q * static_cast<double>(values.size() - 1) + 0.5)];
+  };
+  return {at(0.5), at(0.95), values.back()};
+}
+
+/// Placement errors (mm) of `t` on `head` (cm) against `truth` (cm, ICT topology): from
+/// each placed vertex to the truth at the template's marker vertex. Prints them, the fit
+/// errors (the fitted position to the same truth, before snapping to a vertex), the five
+/// worst markers and the run's summary.
 std::vector<double> placement_errors_mm(const std::string& what, const LayoutTransfer& t,
                                         const PolygonMesh& head, const Vertices& truth) {
-  std::vector<double> errors;
+  std::vector<double> errors, fit_errors;
   std::vector<std::pair<double, std::string>> worst;
-  for (std::size_t k = 0; k < t.markers.size(); ++k) {
-    const PlacedMarker& m = t.markers[k];
-    const double e = 10.0 * (head.V.row(m.vertex) - truth.row(m.template_vertex)).norm();
+  for (const PlacedMarker& m : t.markers) {
+    const Eigen::Vector3d truth_mm = 10.0 * truth.row(m.template_vertex).transpose();
+    const double e = (10.0 * head.V.row(m.vertex).transpose() - truth_mm).norm();
     errors.push_back(e);
+    fit_errors.push_back((m.fitted_mm - truth_mm).norm());
     worst.emplace_back(e, m.name);
   }
-  std::vector<double> sorted = errors;
-  std::sort(sorted.begin(), sorted.end());
   std::sort(worst.rbegin(), worst.rend());
-  const auto at = [&](double q) {
-    return sorted[static_cast<std::size_t>(q * static_cast<double>(sorted.size() - 1) + 0.5)];
-  };
-  std::printf("%s: placement error p50 %.2f mm, p95 %.2f mm, max %.2f mm; worst", what.c_str(),
-              at(0.5), at(0.95), sorted.back());
+  const std::array<double, 3> placed = figures(errors), fitted = figures(fit_errors);
+  std::printf(
+      "%s: placement error p50 %.2f mm, p95 %.2f mm, max %.2f mm; fitted position "
+      "p50 %.2f mm, p95 %.2f mm, max %.2f mm\n  worst placed:",
+      what.c_str(), placed[0], placed[1], placed[2], fitted[0], fitted[1], fitted[2]);
   for (std::size_t k = 0; k < 5; ++k)
     std::printf(" %s %.2f", worst[k].second.c_str(), worst[k].first);
   std::printf(
@@ -167,16 +178,13 @@ void identity_case(const std::string& name) {
   const Retopology other = retopologize(identity, {.split_fraction = 0.4, .seed = 11});
   const LayoutTransfer t = transfer_layout(k.neutral, Units::Centimetres, k.layout, k.landmarks,
                                            other.mesh, Units::Centimetres, {});
-  const std::vector<double> errors =
-      placement_errors_mm(name + " retopologized", t, other.mesh, identity.V);
+  const std::array<double, 3> placed =
+      figures(placement_errors_mm(name + " retopologized", t, other.mesh, identity.V));
   EXPECT_TRUE(transfer_refusals(t).empty());
-  std::vector<double> sorted = errors;
-  std::sort(sorted.begin(), sorted.end());
-  // Measured (README, "Markers placed for you"): p95 3.8 mm on target_b, 4.2 mm on target_a;
-  // the target is 2 mm. These bounds catch a regression, not the target.
-  EXPECT_LT(sorted[static_cast<std::size_t>(0.95 * static_cast<double>(sorted.size() - 1) + 0.5)],
-            5.0);
-  EXPECT_LT(sorted.back(), 8.0);
+  // Measured (README, "Markers placed for you"): p95 3.75 mm on target_b, 4.18 mm on
+  // target_a; the target is 2 mm. These bounds catch a regression, not the target.
+  EXPECT_LT(placed[1], 4.5);
+  EXPECT_LT(placed[2], 6.0);
 }
 
 TEST(LayoutTransfer, TargetB) { identity_case("target_b"); }
