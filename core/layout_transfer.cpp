@@ -162,11 +162,21 @@ LayoutTransfer transfer_layout(const PolygonMesh& template_mesh, Units template_
   for (Eigen::Index t = 0; t < FF.rows(); ++t) {
     for (int k = 0; k < 3; ++k) in_face_triangle[static_cast<std::size_t>(FF(t, k))] = true;
   }
+  const auto is_fitted_vertex = [&](int v) {
+    return in_face(v) &&
+           in_face_triangle[static_cast<std::size_t>(face_index[static_cast<std::size_t>(v)])];
+  };
   for (const LayoutMarker& m : layout.markers) {
-    if (!in_face(m.vertex) || !in_face_triangle[static_cast<std::size_t>(
-                                  face_index[static_cast<std::size_t>(m.vertex)])]) {
+    if (!is_fitted_vertex(m.vertex)) {
       throw InvalidInputError("transfer_layout: marker " + m.name +
                               " is on no face of the template");
+    }
+  }
+  for (const FaceLandmark& l : landmarks.points) {
+    if (!is_fitted_vertex(l.vertex)) {
+      throw InvalidInputError("transfer_layout: landmark " + l.name + "'s vertex " +
+                              std::to_string(l.vertex) +
+                              " is not on the template's skin (the parts holding a marker)");
     }
   }
   Vertices TF(static_cast<Eigen::Index>(face_vertices.size()), 3);

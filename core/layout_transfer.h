@@ -88,8 +88,9 @@ struct LayoutTransfer {
 /// Places `layout` (made on `template_mesh`, in `template_units`) on `head` (in
 /// `head_units`), with the template's `landmarks` and those `given` on the head.
 /// \throw InvalidInputError when the layout or the landmarks do not fit the template
-///        (check()), a given landmark is unknown or not a head vertex, or a mesh has no
-///        triangles; when fewer than three landmarks are found.
+///        (check(); a marker or landmark on no triangle of the template's skin), a given
+///        landmark is unknown or not a head vertex, or a mesh has no triangles; when fewer
+///        than three landmarks are found.
 /// \throw SolverError from the fit.
 LayoutTransfer transfer_layout(const PolygonMesh& template_mesh, Units template_units,
                                const MarkerLayout& layout, const FaceLandmarks& landmarks,

@@ -3,7 +3,8 @@
 // template's face, already brought onto the head by a similarity, fitted to the head's
 // surface by non-rigid ICP with a stiffness schedule (Amberg, Romdhani, Vetter, "Optimal
 // Step Nonrigid ICP Algorithms for Surface Registration", CVPR 2007). Every template
-// vertex i carries an affine map X_i (4 by 3); each step minimizes (their eq. 12)
+// vertex i carries an affine map X_i (4 by 3); each step minimizes their cost
+// E_d + alpha E_s + beta E_l, with the weights squared here:
 //   E(X) = sum_i w_i |X_i^T v_i - u_i|^2 + alpha^2 |(M kron G) X|^2
 //          + beta^2 sum_l |X_l^T v_l - t_l|^2,
 // v_i = [x_i; 1] the vertex, u_i its closest point on the head, w_i 1 or 0 (pairs

@@ -83,8 +83,9 @@ facerelay_add_test(key_mesh_test core/key_mesh_test.cpp)
 facerelay_add_test(example_correction_test core/example_correction_test.cpp)
 facerelay_add_test(render_test clients/render_test.cpp facerelay::render)
 facerelay_add_test(rig_cli_test clients/rig_cli_test.cpp nlohmann_json::nlohmann_json)
-target_compile_definitions(rig_cli_test PRIVATE FACERELAY_RIG_EXE="$<TARGET_FILE:facerelay-rig>")
-add_dependencies(rig_cli_test facerelay-rig)
+target_compile_definitions(rig_cli_test PRIVATE FACERELAY_RIG_EXE="$<TARGET_FILE:facerelay-rig>"
+  FACERELAY_KIT_EXE="$<TARGET_FILE:facerelay-kit>")
+add_dependencies(rig_cli_test facerelay-rig facerelay-kit)
 facerelay_add_test(client_test clients/client_test.cpp facerelay::client facerelay::server)
 facerelay_add_test(client_control_token_test clients/control_token_test.cpp facerelay::client
   facerelay::server)

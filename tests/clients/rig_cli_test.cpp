@@ -681,5 +681,38 @@ TEST(RigCliPlace, PlacesIct39OnTheNeutralInAnotherTopologyInMillimetres) {
             2);
 }
 
+TEST(RigCliPlace, KitRetopologizeMapsTheLayoutThatPlaceFinds) {
+  // facerelay-kit retopologize --layout maps ict39 through the renumbering; place finds the
+  // same vertices on its own.
+  const test::ScratchDir dir("facerelay_kit_retopologize");
+  const fs::path layout = test::ict_kit() / "markers/ict39.json";
+  const fs::path head = dir.path() / "neutral_retopo.obj";
+  const fs::path mapped = dir.path() / "mapped.json";
+  const std::string command =
+      quoted(FACERELAY_KIT_EXE) + " retopologize --mesh " +
+      quoted((test::ict_kit() / "generic_neutral_mesh.obj").string()) + " --out " +
+      quoted(head.string()) + " --split-fraction 0.4 --seed 9 --layout " + quoted(layout.string()) +
+      " --layout-out " + quoted(mapped.string()) + " >" + quoted((dir.path() / "kit.txt").string());
+  ASSERT_EQ(std::system(command.c_str()), 0);
+  const std::string kit_out = slurp(dir.path() / "kit.txt");
+  EXPECT_NE(kit_out.find("split fraction 0.4, seed 9, vertices renumbered"), std::string::npos)
+      << kit_out;
+  const PolygonMesh retopologized = read_obj(head);
+  EXPECT_GT(retopologized.vertex_count(), 26719u);
+  const MarkerLayout expected = read_marker_layout(mapped);
+  expected.check(retopologized.vertex_count());
+  const fs::path out = dir.path() / "placed.json";
+  const CliRun r =
+      run_rig(dir.path(), "place --template " + quoted(layout.string()) + " --mesh " +
+                              quoted(head.string()) + " --out " + quoted(out.string()));
+  ASSERT_EQ(r.status, 0) << r.err;
+  const MarkerLayout placed = read_marker_layout(out);
+  ASSERT_EQ(placed.markers.size(), expected.markers.size());
+  for (std::size_t i = 0; i < placed.markers.size(); ++i) {
+    EXPECT_EQ(placed.markers[i].name, expected.markers[i].name);
+    EXPECT_EQ(placed.markers[i].vertex, expected.markers[i].vertex) << placed.markers[i].name;
+  }
+}
+
 }  // namespace
 }  // namespace facerelay
