@@ -13,6 +13,9 @@ add_library(facerelay_core
   marker_layout.cpp
   mesh_topology.cpp
   retopology.cpp
+  visibility.cpp
+  head_analysis.cpp
+  head_rig_options.cpp
   surface_grid.cpp
   face_landmarks.cpp
   landmark_alignment.cpp

@@ -30,6 +30,10 @@ constexpr const char* kUsage = R"(usage:
                         [--apply-head-pose] [--obj-every N DIR] [--mesh M.obj]
                         [--retarget identity|eq6]
   facerelay-rig export  --rig R.rig --gltf OUT.glb
+  facerelay-rig export  --mesh M [--mesh-units mm|cm|m] [--mesh-weld position|none]
+                        --gltf OUT.glb
+  facerelay-rig layout-check --layout L.json --mesh M [--mesh-units mm|cm|m]
+                        [--mesh-weld position|none]
   facerelay-rig place   --template L.json --mesh M --out OUT.json [--template-mesh T]
                         [--landmarks LM.json] [--landmark NAME=VERTEX ...]
                         [--mesh-units mm|cm|m] [--mesh-weld position|none]
@@ -55,8 +59,10 @@ Units: a rig carries the unit of its mesh (rig file version 4; older rigs are in
   target in it, converts the face kit's cm and reports millimetres from it.
 
 build options (defaults in brackets):
-  --ict                     the ICT-FaceKit head's options (ict_rig_build_options) [on when
-                            the mesh has the ICT vertex count, 26,719]
+  --ict                     the ICT-FaceKit head's hand-written vertex ranges
+                            (ict_rig_build_options) instead of the head's own analysis
+                            (analyse_head: the skin, mouth and eye sockets, eyeballs, teeth,
+                            gums found from the mesh and the layout's lip roles) [off]
   --band-width-key-edges X  eq. (5)'s d_ext in mean key edge angles [2]
   --smoothing N             eq. (1) smoothing sweeps of the weights [2]
   --no-lip-masks            let upper- and lower-lip key points move both lips
@@ -64,7 +70,7 @@ build options (defaults in brackets):
                             its bounding box (a target of known proportions for eval's
                             --target-scale) [none]
   --jaw-markers A,B         the markers that carry the lower teeth, gums and tongue
-                            [CHIN_C,LL_C with --ict]
+                            [CHIN_C,LL_C where the layout has them]
   --jaw-hinge A,B|none      two markers whose line is parallel to the jaw's hinge, or none:
                             the jaw parts translate with the jaw markers' mean (a layout
                             without jaw-back markers, e.g. animface41) [JAW_R_BACK,JAW_L_BACK]
@@ -125,6 +131,16 @@ export writes the rig's rest mesh as binary glTF 2.0: positions in metres, norma
   attribute _STREAM_VERTEX gives every vertex's stream index, and build reads such a GLB
   back vertex for vertex), and the rig's example shapes as morph targets named in
   the mesh's extras.targetNames.
+  export --mesh M writes mesh file M instead, read as build --mesh reads it (same
+  vertices, same order, same welding): its _STREAM_VERTEX numbering is the one a layout's
+  "vertex" fields index on a rig built from M (the viewer's marker editor opens it).
+  Positions in metres; parts, UVs and normals as M has them; no morph targets.
+
+layout-check reads a layout as build does (read_marker_layout, then checked against M's
+  vertex count and unit: a glTF's stated metres are converted to the layout's unit) and
+  prints "accepted", then one line per marker: "marker NAME VERTEX X Y Z ROLES" (X Y Z in
+  the layout's unit, ROLES rigid upper_lip lower_lip mouth_corner_right
+  mouth_corner_left, or -); exit 1 naming the field when build would refuse it.
 
 place transfers the layout L.json (made on the template mesh T, in the layout's unit)
   onto the head M (any topology, any unit; read as build reads it): T is aligned by a
@@ -164,6 +180,7 @@ int main(int argc, char** argv) {
         if (command == "eval") return facerelay::rig_tool::run_eval(args);
         if (command == "apply") return facerelay::rig_tool::run_apply(args);
         if (command == "export") return facerelay::rig_tool::run_export(args);
+        if (command == "layout-check") return facerelay::rig_tool::run_layout_check(args);
         if (command == "place") return facerelay::rig_tool::run_place(args);
         throw facerelay::cli::UsageError("unknown command '" + command + "'");
       });

@@ -88,24 +88,7 @@ int run_place(const std::vector<std::string>& args) {
   if (limits.min_matched_fraction > 1.0) {
     throw UsageError("option --min-matched-fraction takes a number in (0, 1]");
   }
-  mesh_io::MeshReadOptions read_options;
-  if (options.has("--mesh-units")) {
-    const std::optional<Units> parsed = parse_units(options.value("--mesh-units"));
-    if (!parsed) {
-      throw UsageError("option --mesh-units takes mm, cm or m, got '" +
-                       options.value("--mesh-units") + "'");
-    }
-    read_options.units = *parsed;
-  }
-  if (options.has("--mesh-weld")) {
-    const std::optional<mesh_io::MeshWeld> weld =
-        mesh_io::parse_mesh_weld(options.value("--mesh-weld"));
-    if (!weld) {
-      throw UsageError("option --mesh-weld takes position or none, got '" +
-                       options.value("--mesh-weld") + "'");
-    }
-    read_options.weld = *weld;
-  }
+  const mesh_io::MeshReadOptions read_options = mesh_read_options(options);
 
   const Clock::time_point start = Clock::now();
   const MarkerLayout layout = read_marker_layout(layout_path);

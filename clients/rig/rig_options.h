@@ -14,6 +14,7 @@
 
 #include "clients/common/command_line.h"
 #include "core/marker_layout.h"
+#include "core/mesh_io/mesh_import.h"
 #include "core/rig.h"
 #include "core/rig_builder.h"
 #include "core/units.h"
@@ -31,9 +32,6 @@ using Clock = std::chrono::steady_clock;
 
 /// Seconds from `start` to now.
 double seconds_since(Clock::time_point start);
-
-/// The vertex count of the ICT-FaceKit head, which gets ict_rig_build_options.
-inline constexpr std::size_t kIctVertexCount = 26719;
 
 /// The build options' names, for cli::parse_options.
 inline const std::vector<std::string> kBuildValued = {"--band-width-key-edges", "--smoothing",
@@ -54,10 +52,13 @@ struct BuildChoices {
 /// The build options of `options`. \throw cli::UsageError naming the option.
 BuildChoices build_choices(const Options& options);
 
-/// The build options for a mesh of `vertex_count` vertices in `units`, and a line saying
-/// which.
-RigBuildOptions build_options(const BuildChoices& c, std::size_t vertex_count, Units units,
-                              std::string& description);
+/// The build options for `mesh` and `layout` in `units`: the ICT kit's vertex ranges with
+/// --ict, else the head's own analysis (analyse_head, head_rig_build_options); and lines
+/// saying which, for the report.
+/// \throw InvalidInputError from analyse_head.
+RigBuildOptions build_options(const BuildChoices& c, const PolygonMesh& mesh,
+                              const MarkerLayout& layout, Units units,
+                              std::vector<std::string>& description);
 
 /// Checks that `layout` (read from `path`) was made for a mesh in `units`: a layout holds
 /// vertex indices of one mesh and states that mesh's unit, so a mesh in another unit is
@@ -67,6 +68,11 @@ RigBuildOptions build_options(const BuildChoices& c, std::size_t vertex_count, U
 void check_layout_units(const std::string& command, const MarkerLayout& layout,
                         const std::filesystem::path& path, Units units,
                         const std::string& units_source);
+
+/// The mesh's read options of a command line taking `--mesh`: `--mesh-units mm|cm|m`
+/// (names the unit, wins over the file's) and `--mesh-weld position|none` (build, export
+/// --mesh, layout-check). \throw cli::UsageError naming the option and the bad value.
+mesh_io::MeshReadOptions mesh_read_options(const Options& options);
 
 /// Prints fold count, vertex classes, rows and build time per step.
 void print_build_summary(const BuildResult& r);

@@ -28,11 +28,11 @@
 #include "core/marker_layout.h"
 #include "core/obj.h"
 #include "core/ply.h"
-#include "core/retopology.h"
 #include "core/rig.h"
 #include "core/rig_file.h"
 #include "core/trc.h"
 #include "core/vertex_cache.h"
+#include "rig_cli_run.h"
 #include "test_data.h"
 
 namespace facerelay {
@@ -40,19 +40,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-/// What a run of the executable gave.
-struct CliRun {
-  int status = -1;
-  std::string out;
-  std::string err;
-};
-
-std::string slurp(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
-
-std::string quoted(const std::string& s) { return "'" + s + "'"; }
+using test::CliRun;
+using test::quoted;
+using test::slurp;
 
 class RigCli : public ::testing::Test {
  protected:
@@ -72,16 +62,7 @@ class RigCli : public ::testing::Test {
 
   /// Runs facerelay-rig with `args` (shell words), capturing its output.
   static CliRun run(const std::string& args) {
-    const fs::path out = dir_ / "stdout.txt";
-    const fs::path err = dir_ / "stderr.txt";
-    const std::string command = quoted(FACERELAY_RIG_EXE) + " " + args + " >" +
-                                quoted(out.string()) + " 2>" + quoted(err.string());
-    const int raw = std::system(command.c_str());
-    CliRun r;
-    r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-    r.out = slurp(out);
-    r.err = slurp(err);
-    return r;
+    return test::run_cli(FACERELAY_RIG_EXE, args, dir_);
   }
 
   /// eval on alex_rom_3, actor -> target_a, with the suite's rig or `rig`.
@@ -129,7 +110,10 @@ CliRun RigCli::build_;
 
 TEST_F(RigCli, BuildWritesARigOfTheMesh) {
   ASSERT_EQ(build_.status, 0) << build_.err;
-  EXPECT_NE(build_.out.find("ICT vertex count 26,719"), std::string::npos) << build_.out;
+  // The head analysis, not the kit's vertex ranges: its findings are printed.
+  EXPECT_NE(build_.out.find("the head's parts and sockets, found in"), std::string::npos)
+      << build_.out;
+  EXPECT_NE(build_.out.find("4 parts, 3140 vertices: eyeballs"), std::string::npos) << build_.out;
   EXPECT_NE(build_.out.find(" 0 folded triangles"), std::string::npos) << build_.out;
   EXPECT_NE(build_.out.find("band corner"), std::string::npos);
   EXPECT_NE(build_.out.find("in cm (the default, the ICT kit's); the rig's unit"),
@@ -430,7 +414,8 @@ TEST_F(RigCli, RigInMillimetresCarriesItsUnitThroughEveryCommand) {
   const CliRun b = run(build_mm + quoted(layout_mm.string()));
   ASSERT_EQ(b.status, 0) << b.err;
   EXPECT_NE(b.out.find("in mm (--mesh-units)"), std::string::npos) << b.out;
-  EXPECT_NE(b.out.find("its lengths in mm"), std::string::npos) << b.out;
+  // The analysis works in the mesh's own lengths: nothing of the kit's cm to convert.
+  EXPECT_NE(b.out.find("the head's parts and sockets, found in"), std::string::npos) << b.out;
   const Rig mm = read_rig(rig_mm);
   const Rig cm = read_rig(rig_path_);
   EXPECT_EQ(mm.units, Units::Millimetres);
@@ -534,7 +519,8 @@ TEST_F(RigCli, ExportWritesAGlbThatBuildsTheSameMeshBack) {
                            "m to the layout's)"),
             std::string::npos)
       << built.out;
-  EXPECT_NE(built.out.find("ICT vertex count 26,719"), std::string::npos) << built.out;
+  EXPECT_NE(built.out.find("the head's parts and sockets, found in"), std::string::npos)
+      << built.out;
   const Rig a = read_rig(rig_path_);
   const Rig b = read_rig(back);
   ASSERT_EQ(b.vertex_count, a.vertex_count);
@@ -585,6 +571,11 @@ TEST_F(RigCli, BadArgumentsExitTwoWithUsage) {
         "build --mesh a.glb --layout b.json --out c.rig --mesh-weld seams",
         "export --rig a.rig",
         "export --gltf a.glb",
+        "export --rig a.rig --mesh a.obj --gltf a.glb",
+        "export --rig a.rig --mesh-units m --gltf a.glb",
+        "export --mesh a.obj --mesh-weld seams --gltf a.glb",
+        "layout-check --layout a.json",
+        "layout-check --mesh a.obj",
         "apply --rig a.rig --take t.trc --out x.frvc --rig-units cm"}) {
     const CliRun r = run(args);
     EXPECT_EQ(r.status, 2) << args;
@@ -598,120 +589,6 @@ TEST_F(RigCli, BadArgumentsExitTwoWithUsage) {
   EXPECT_EQ(r.status, 1);
   EXPECT_EQ(r.err.rfind("facerelay-rig: ", 0), 0u) << r.err;
   EXPECT_EQ(r.err.find("usage:"), std::string::npos);
-}
-
-/// Runs facerelay-rig with `args` in `dir` (no suite rig needed).
-CliRun run_rig(const fs::path& dir, const std::string& args) {
-  const fs::path out = dir / "stdout.txt";
-  const fs::path err = dir / "stderr.txt";
-  const std::string command = quoted(FACERELAY_RIG_EXE) + " " + args + " >" + quoted(out.string()) +
-                              " 2>" + quoted(err.string());
-  const int raw = std::system(command.c_str());
-  CliRun r;
-  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-  r.out = slurp(out);
-  r.err = slurp(err);
-  return r;
-}
-
-TEST(RigCliPlace, PlacesIct39OnTheNeutralInAnotherTopologyInMillimetres) {
-  const test::ScratchDir dir("facerelay_rig_place");
-  const PolygonMesh neutral = read_obj(test::ict_kit() / "generic_neutral_mesh.obj");
-  Retopology other = retopologize(neutral, {.split_fraction = 0.4, .seed = 2});
-  other.mesh.V *= 10.0;  // mm
-  const fs::path head = dir.path() / "head_mm.obj";
-  write_obj(head, other.mesh);
-  const fs::path layout = test::ict_kit() / "markers/ict39.json";
-  const fs::path out = dir.path() / "head_layout.json";
-  const CliRun r = run_rig(dir.path(), "place --template " + quoted(layout.string()) + " --mesh " +
-                                           quoted(head.string()) + " --mesh-units mm --out " +
-                                           quoted(out.string()));
-  std::cout << r.out << r.err;
-  ASSERT_EQ(r.status, 0) << r.err;
-  EXPECT_NE(r.out.find("fit distance p50"), std::string::npos);
-  const MarkerLayout placed = read_marker_layout(out);
-  const MarkerLayout ict39 = read_marker_layout(layout);
-  EXPECT_EQ(placed.units, Units::Millimetres);
-  EXPECT_EQ(placed.key_triangles, ict39.key_triangles);
-  EXPECT_EQ(placed.rigid, ict39.rigid);
-  ASSERT_EQ(placed.markers.size(), ict39.markers.size());
-  const nlohmann::json j = nlohmann::json::parse(slurp(out));
-  for (std::size_t i = 0; i < placed.markers.size(); ++i) {
-    EXPECT_EQ(placed.markers[i].vertex,
-              other.new_vertex[static_cast<std::size_t>(ict39.markers[i].vertex)])
-        << placed.markers[i].name;
-    EXPECT_LT(j["markers"][i].at("fit_distance_mm").get<double>(), 0.5);
-  }
-  // Not a face: a sphere of a head's size is refused, and nothing is written.
-  PolygonMesh sphere;
-  sphere.V.resize(0, 3);
-  const int n = 40;
-  std::vector<Eigen::RowVector3d> points;
-  for (int i = 0; i <= n; ++i) {
-    for (int k = 0; k < 2 * n; ++k) {
-      const double theta = M_PI * i / n, phi = M_PI * k / n;
-      points.emplace_back(100 * std::sin(theta) * std::cos(phi), 100 * std::cos(theta),
-                          100 * std::sin(theta) * std::sin(phi));
-    }
-  }
-  sphere.V.resize(static_cast<Eigen::Index>(points.size()), 3);
-  for (std::size_t i = 0; i < points.size(); ++i)
-    sphere.V.row(static_cast<Eigen::Index>(i)) = points[i];
-  for (int i = 0; i < n; ++i) {
-    for (int k = 0; k < 2 * n; ++k) {
-      const int a = i * 2 * n + k, b = i * 2 * n + (k + 1) % (2 * n);
-      sphere.add_face(std::vector<int>{a, b, b + 2 * n, a + 2 * n});
-    }
-  }
-  const fs::path ball = dir.path() / "ball.obj";
-  write_obj(ball, sphere);
-  const fs::path refused = dir.path() / "ball_layout.json";
-  const CliRun no = run_rig(dir.path(), "place --template " + quoted(layout.string()) + " --mesh " +
-                                            quoted(ball.string()) + " --mesh-units mm --out " +
-                                            quoted(refused.string()));
-  std::cout << no.err;
-  EXPECT_EQ(no.status, 1);
-  EXPECT_NE(no.err.find("refused"), std::string::npos) << no.err;
-  EXPECT_FALSE(fs::exists(refused));
-  // Usage errors: a landmark without a vertex.
-  EXPECT_EQ(run_rig(dir.path(), "place --template " + quoted(layout.string()) + " --mesh " +
-                                    quoted(head.string()) + " --out " + quoted(refused.string()) +
-                                    " --landmark CHIN")
-                .status,
-            2);
-}
-
-TEST(RigCliPlace, KitRetopologizeMapsTheLayoutThatPlaceFinds) {
-  // facerelay-kit retopologize --layout maps ict39 through the renumbering; place finds the
-  // same vertices on its own.
-  const test::ScratchDir dir("facerelay_kit_retopologize");
-  const fs::path layout = test::ict_kit() / "markers/ict39.json";
-  const fs::path head = dir.path() / "neutral_retopo.obj";
-  const fs::path mapped = dir.path() / "mapped.json";
-  const std::string command =
-      quoted(FACERELAY_KIT_EXE) + " retopologize --mesh " +
-      quoted((test::ict_kit() / "generic_neutral_mesh.obj").string()) + " --out " +
-      quoted(head.string()) + " --split-fraction 0.4 --seed 9 --layout " + quoted(layout.string()) +
-      " --layout-out " + quoted(mapped.string()) + " >" + quoted((dir.path() / "kit.txt").string());
-  ASSERT_EQ(std::system(command.c_str()), 0);
-  const std::string kit_out = slurp(dir.path() / "kit.txt");
-  EXPECT_NE(kit_out.find("split fraction 0.4, seed 9, vertices renumbered"), std::string::npos)
-      << kit_out;
-  const PolygonMesh retopologized = read_obj(head);
-  EXPECT_GT(retopologized.vertex_count(), 26719u);
-  const MarkerLayout expected = read_marker_layout(mapped);
-  expected.check(retopologized.vertex_count());
-  const fs::path out = dir.path() / "placed.json";
-  const CliRun r =
-      run_rig(dir.path(), "place --template " + quoted(layout.string()) + " --mesh " +
-                              quoted(head.string()) + " --out " + quoted(out.string()));
-  ASSERT_EQ(r.status, 0) << r.err;
-  const MarkerLayout placed = read_marker_layout(out);
-  ASSERT_EQ(placed.markers.size(), expected.markers.size());
-  for (std::size_t i = 0; i < placed.markers.size(); ++i) {
-    EXPECT_EQ(placed.markers[i].name, expected.markers[i].name);
-    EXPECT_EQ(placed.markers[i].vertex, expected.markers[i].vertex) << placed.markers[i].name;
-  }
 }
 
 }  // namespace
