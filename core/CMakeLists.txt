@@ -16,6 +16,11 @@ add_library(facerelay_core
   visibility.cpp
   head_analysis.cpp
   head_rig_options.cpp
+  surface_grid.cpp
+  face_landmarks.cpp
+  landmark_alignment.cpp
+  nonrigid_fit.cpp
+  layout_transfer.cpp
   surface_preparation.cpp
   face_model.cpp
   face_kit.cpp
