@@ -107,10 +107,10 @@ std::vector<Eigen::Matrix3d> local_frame_retarget(const Vertices& actor_key,
 /// point: `m1 = A m`. It carries the two faces' relative size, proportions and any
 /// rotation between their frames, but not the local differences of their shapes, which
 /// eq. (6)'s per-key-point boxes turn into motions that disagree between neighbouring
-/// key points (the lips' boxes most: they tear the mouth open). On alex_rom_3, target_a
-/// scaled by diag(1.15, 0.9, 1.05), the paper-only rig through the runtime, 1,500
-/// frames: narrow rel RMS identity 0.698, eq. (6) 0.680, global 0.673; lip gap p95 1.05,
-/// 2.25 and 1.21 mm (README, "Retargeting"). A is diag(1.07, 0.87, 1.02) there, not the
+/// key points. On alex_rom_3, target_a
+/// scaled by diag(1.15, 0.9, 1.05), the rig with the kit's examples through the runtime:
+/// narrow rel RMS identity 0.245, eq. (6) 0.314, global 0.229; but lip gap p95 2.00, 2.65
+/// and 2.70 mm (README, "Retargeting"). A is diag(1.07, 0.87, 1.02) there, not the
 /// scale itself: the actor and target_a differ too, and the kit's expressions move every
 /// identity alike.
 /// \throw InvalidInputError when the row counts differ, there are fewer than 4 key

@@ -111,7 +111,7 @@ for report in "${reports[@]}"; do
       ;;
     scaled)
       eval_rig target_a_scaled "$kit/identities/target_a.obj" --scale "$scale" "${ict_examples[@]}"
-      run_eval target_a_scaled target_a scaled "$take" --target-scale "$scale" --retarget both
+      run_eval target_a_scaled target_a scaled "$take" --target-scale "$scale" --retarget all
       ;;
     random)
       eval_rig target_a "$kit/identities/target_a.obj" "${ict_examples[@]}"

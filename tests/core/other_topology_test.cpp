@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
 #include <iostream>
 #include <memory>
@@ -13,9 +14,11 @@
 
 #include "core/evaluation.h"
 #include "core/face_kit.h"
+#include "core/face_landmarks.h"
 #include "core/face_model.h"
 #include "core/head_analysis.h"
 #include "core/head_rig_options.h"
+#include "core/layout_transfer.h"
 #include "core/live_link_csv.h"
 #include "core/marker_layout.h"
 #include "core/obj.h"
@@ -91,5 +94,48 @@ TEST(OtherTopology, TrueMarkerVerticesRemapWithinTheIctRigsErrorAtTheSameSurface
   EXPECT_LT(relative, 0.2);
 }
 
+// The whole of issue 12's path: ict39 placed on the other topology by transfer_layout
+// (what `facerelay-rig place` runs: the template mesh fitted to the head), the rig built
+// with the head analysis, and the take remapped; its error against the truth compared
+// with the ICT-topology rig's (true marker vertices) at the same surface points. The
+// physical markers stay where ict39 puts them on the actor: only the target's layout is
+// placed.
+TEST(OtherTopology, PlacedMarkersRemapWithinTheIctRigsErrorAtTheSameSurfacePoints) {
+  const PolygonMesh& target = test::kit_identity("target_b");
+  const MarkerLayout& layout = test::ict39_layout();
+  const Vertices& actor = test::kit_identity("actor").V;
+  const Retopology other = retopologize(target, {.split_fraction = 0.4, .seed = 11});
+  const PolygonMesh neutral = read_obj(test::ict_kit() / "generic_neutral_mesh.obj");
+  const LayoutTransfer placed =
+      transfer_layout(neutral, Units::Centimetres, layout,
+                      read_face_landmarks(test::ict_kit() / "markers" / "ict_landmarks.json"),
+                      other.mesh, Units::Centimetres, {});
+  ASSERT_TRUE(transfer_refusals(placed).empty());
+  // Placement error: the placed vertex against the true one, mm.
+  std::vector<double> placement_mm;
+  for (std::size_t k = 0; k < layout.markers.size(); ++k) {
+    const Eigen::RowVector3d truth = target.V.row(layout.markers[k].vertex);
+    placement_mm.push_back(10.0 *
+                           (other.mesh.V.row(placed.layout.markers[k].vertex) - truth).norm());
+  }
+  std::sort(placement_mm.begin(), placement_mm.end());
+  std::cout << "placement error p50 " << placement_mm[placement_mm.size() / 2] << " mm, p95 "
+            << placement_mm[placement_mm.size() * 95 / 100] << " mm, max " << placement_mm.back()
+            << " mm\n";
+
+  const Eigen::MatrixXd W_ict = built_weights(target, layout);
+  const Eigen::MatrixXd W_other = built_weights(other.mesh, placed.layout);
+  Eigen::MatrixXd W_back(W_ict.rows(), W_ict.cols());
+  for (Eigen::Index v = 0; v < W_back.rows(); ++v)
+    W_back.row(v) = W_other.row(other.new_vertex[static_cast<std::size_t>(v)]);
+  const std::vector<LinearMap> maps{{"ict_topology", W_ict}, {"placed_other_topology", W_back}};
+  const std::vector<Accuracy> scored = evaluate_linear_maps(
+      test::ict_model(), layout, actor, target.V, test::alex_rom_3(), maps, scored_frames());
+  for (const Accuracy& a : scored) std::cout << a.to_json() << "\n";
+  const double ratio = scored[1].rel_rms_skin / scored[0].rel_rms_skin;
+  std::cout << "placed other / ICT topology, skin rel RMS: " << ratio << "\n";
+  EXPECT_LT(ratio, 1.2);  // the issue's target
+  EXPECT_LT(scored[1].lip_gap_p95_mm, 1.2 * scored[0].lip_gap_p95_mm);
+}
 }  // namespace
 }  // namespace facerelay
