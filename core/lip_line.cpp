@@ -31,42 +31,30 @@ void check_vertex(const char* what, std::size_t vertex_count, int v) {
   }
 }
 
-/// An extra edge of the Dijkstra graph that crosses the lip line.
-struct Bridge {
-  int to;
-  double length;
-};
-
-/// Dijkstra from the nearest of `sources` over the mesh edges and the bridges; `crossed[v]` tells
-/// whether the shortest path from the source to v crossed an odd number of bridges.
+/// Dijkstra from the nearest of `sources` over the mesh edges, around `blocked`.
 struct DijkstraResult {
   std::vector<double> dist;
   std::vector<int> parent;
-  std::vector<std::uint8_t> crossed;
 };
 
 DijkstraResult dijkstra(const Vertices& V, const VertexAdjacency& adjacency,
                         std::span<const int> sources, std::span<const std::uint8_t> blocked,
-                        const std::multimap<int, Bridge>& bridges, int stop_at = -1,
-                        std::span<const double> edge_cost = {}) {
+                        int stop_at = -1, std::span<const double> edge_cost = {}) {
   const std::size_t n = adjacency.vertex_count();
-  DijkstraResult r{std::vector<double>(n, kInfinity), std::vector<int>(n, -1),
-                   std::vector<std::uint8_t>(n, 0)};
+  DijkstraResult r{std::vector<double>(n, kInfinity), std::vector<int>(n, -1)};
   using Item = std::pair<double, int>;
   std::priority_queue<Item, std::vector<Item>, std::greater<>> queue;
   for (const int source : sources) {
     r.dist[static_cast<std::size_t>(source)] = 0.0;
     queue.emplace(0.0, source);
   }
-  const auto relax = [&](int from, int to, double length, bool is_bridge) {
+  const auto relax = [&](int from, int to, double length) {
     if (to != stop_at && is_blocked(blocked, to)) return;
     const double d = r.dist[static_cast<std::size_t>(from)] + length;
     auto& best = r.dist[static_cast<std::size_t>(to)];
     if (d < best) {
       best = d;
       r.parent[static_cast<std::size_t>(to)] = from;
-      r.crossed[static_cast<std::size_t>(to)] =
-          r.crossed[static_cast<std::size_t>(from)] ^ (is_bridge ? 1 : 0);
       queue.emplace(d, to);
     }
   };
@@ -78,11 +66,8 @@ DijkstraResult dijkstra(const Vertices& V, const VertexAdjacency& adjacency,
     const auto ring = adjacency.of(static_cast<std::size_t>(v));
     const auto first = static_cast<std::size_t>(adjacency.offsets[static_cast<std::size_t>(v)]);
     for (std::size_t k = 0; k < ring.size(); ++k) {
-      relax(v, ring[k], edge_cost.empty() ? distance(V, v, ring[k]) : edge_cost[first + k], false);
+      relax(v, ring[k], edge_cost.empty() ? distance(V, v, ring[k]) : edge_cost[first + k]);
     }
-    const auto range = bridges.equal_range(v);
-    for (auto it = range.first; it != range.second; ++it)
-      relax(v, it->second.to, it->second.length, true);
   }
   return r;
 }
@@ -134,7 +119,7 @@ std::vector<int> shortest_path(const Vertices& V, const VertexAdjacency& adjacen
                             " adjacency entries");
   }
   const int sources[] = {from};
-  const DijkstraResult r = dijkstra(V, adjacency, sources, blocked, {}, to, edge_cost);
+  const DijkstraResult r = dijkstra(V, adjacency, sources, blocked, to, edge_cost);
   if (r.dist[static_cast<std::size_t>(to)] == kInfinity) return {};
   std::vector<int> path;
   for (int v = to; v != -1; v = r.parent[static_cast<std::size_t>(v)]) path.push_back(v);
@@ -392,55 +377,48 @@ MouthCut cut_stitched_mouth(const Vertices& V, const Triangles& F,
 }
 
 std::vector<LipSide> lip_sides(const Vertices& V, const VertexAdjacency& adjacency,
-                               const LipLine& line, std::span<const int> upper_key_vertices,
-                               std::span<const std::uint8_t> blocked,
+                               const LipLine& line, std::span<const std::uint8_t> blocked,
                                std::vector<std::uint8_t>* reached) {
-  for (const int v : upper_key_vertices) check_vertex("lip_sides", adjacency.vertex_count(), v);
-  std::multimap<int, Bridge> bridges;
-  // A bridge has length zero: the lip line is a line, however far apart an open mouth
-  // holds its lips, so an open mouth and the same mouth stitched give the same paths.
-  const auto is_corner = [&](int v) { return v == line.upper.front() || v == line.upper.back(); };
-  const auto bridge = [&](int a, int b) {
-    if (a == b || is_corner(a) || is_corner(b)) return;
-    bridges.emplace(a, Bridge{b, 0.0});
-    bridges.emplace(b, Bridge{a, 0.0});
-  };
-  // On a cut mouth the nearest vertex of the other arc is the copy.
-  for (const int u : line.upper) bridge(u, nearest_of(V, line.lower, u));
-  for (const int l : line.lower) bridge(l, nearest_of(V, line.upper, l));
+  if (line.upper.size() < 2 || line.lower.size() < 2) {
+    throw InvalidInputError("lip_sides: the lip line's arcs need both corners");
+  }
+  for (const auto* arc : {&line.upper, &line.lower}) {
+    for (const int v : *arc) check_vertex("lip_sides", adjacency.vertex_count(), v);
+  }
   std::vector<std::uint8_t> walled(adjacency.vertex_count(), 0);
   for (std::size_t v = 0; v < blocked.size(); ++v) walled[v] = blocked[v];
   for (const int v : line.extension) walled[static_cast<std::size_t>(v)] = 1;
-  // The corners belong to both lips: a path through a corner would change lips without
-  // crossing the line, so they are walls too.
+  // The corners belong to both lips: a path through a corner would reach one arc from
+  // the other's side, so they are walls too.
   walled[static_cast<std::size_t>(line.upper.front())] = 1;
   walled[static_cast<std::size_t>(line.upper.back())] = 1;
-  const DijkstraResult r = dijkstra(V, adjacency, upper_key_vertices, walled, bridges);
+  const std::vector<int> upper_arc(line.upper.begin() + 1, line.upper.end() - 1);
+  const std::vector<int> lower_arc(line.lower.begin() + 1, line.lower.end() - 1);
+  const DijkstraResult to_upper = dijkstra(V, adjacency, upper_arc, walled);
+  const DijkstraResult to_lower = dijkstra(V, adjacency, lower_arc, walled);
+  const auto is_lower = [&](std::size_t v) { return to_lower.dist[v] < to_upper.dist[v]; };
+  const auto is_reached = [&](std::size_t v) {
+    return std::min(to_lower.dist[v], to_upper.dist[v]) < kInfinity;
+  };
   std::vector<LipSide> sides(adjacency.vertex_count(), LipSide::Upper);
   if (reached) reached->assign(adjacency.vertex_count(), 0);
   for (std::size_t v = 0; v < sides.size(); ++v) {
-    if (r.dist[v] == kInfinity) continue;
+    if (!is_reached(v)) continue;
     if (reached) (*reached)[v] = 1;
-    sides[v] = r.crossed[v] ? LipSide::Lower : LipSide::Upper;
+    sides[v] = is_lower(v) ? LipSide::Lower : LipSide::Upper;
   }
   // A wall vertex takes the side most of its reached neighbours have.
   for (const int v : line.extension) {
     int lower = 0, upper = 0;
     for (const int u : adjacency.of(static_cast<std::size_t>(v))) {
-      if (r.dist[static_cast<std::size_t>(u)] == kInfinity) continue;
-      (r.crossed[static_cast<std::size_t>(u)] ? lower : upper) += 1;
+      const auto w = static_cast<std::size_t>(u);
+      if (walled[w] || !is_reached(w)) continue;
+      (is_lower(w) ? lower : upper) += 1;
     }
     sides[static_cast<std::size_t>(v)] = lower > upper ? LipSide::Lower : LipSide::Upper;
     if (reached && lower + upper > 0) (*reached)[static_cast<std::size_t>(v)] = 1;
   }
-  // The lip line's own vertices are on their arc's lip by definition (near a corner a
-  // path round the corner can be as short as one across the line); corners stay Upper.
-  for (std::size_t i = 1; i + 1 < line.lower.size(); ++i) {
-    sides[static_cast<std::size_t>(line.lower[i])] = LipSide::Lower;
-  }
-  for (std::size_t i = 1; i + 1 < line.upper.size(); ++i) {
-    sides[static_cast<std::size_t>(line.upper[i])] = LipSide::Upper;
-  }
+  // The corners stay Upper.
   return sides;
 }
 

@@ -104,21 +104,26 @@ MouthCut cut_stitched_mouth(const Vertices& V, const Triangles& F,
 
 enum class LipSide : std::uint8_t { Upper = 0, Lower = 1 };
 
-/// The crossing test: Dijkstra from the upper-lip key vertices (several sources: a
-/// vertex takes the path to its nearest upper-lip key point) over the mesh edges plus
-/// bridges joining the two arcs of the lip line (on a cut mouth each vertex to its copy;
-/// on an open mouth each arc vertex to the nearest vertex of the other arc). A vertex
-/// whose shortest path uses a bridge crosses the lip line: it is on the lower lip. The
-/// corners and the line's extensions are walls no path passes (a path through a corner
-/// would change lips without crossing), so the only way from one lip to the other is
-/// across the line. The vertices of the line itself are on their own arc's lip; the
-/// corners are Upper; a wall vertex takes the side most of its neighbours have.
-/// Vertices that cannot be reached (blocked, or another part) are Upper and flagged in
-/// `reached` when given.
+/// Each vertex is on the lip of the arc of the lip line it is nearer to, along the mesh
+/// edges (two Dijkstra runs, from each arc's vertices but the corners). The corners and
+/// the line's extensions are walls no path passes, so the only way from one arc to a
+/// vertex of the other lip is round the walls' far ends: the lips part along the line.
+/// The arc vertices are on their own lip (distance 0); the corners are Upper; a wall
+/// vertex takes the side most of its neighbours have. Vertices that cannot be reached
+/// (blocked, or another part) are Upper and flagged in `reached` when given.
+///
+/// Before, the sides came from paths from the upper-lip markers, a vertex being lower
+/// when its path crossed the line (bridges of length zero between the arcs): where the
+/// mouth hole lies deep behind the lips (the head analysis keeps the front of the mouth
+/// socket, a tube), a path round a corner was shorter than one down the tube and across,
+/// and on the ICT head subdivided to 105,569 vertices no vertex was on the lower lip (its
+/// jawOpen relative error 0.46, against 0.23 now and 0.23 on the coarse head, where the
+/// two rules agree to 1e-4).
 /// \param V #V by 3, \param adjacency over the same #V, \param blocked #V or empty.
+/// \throw InvalidInputError when an arc has fewer than two vertices or a vertex is out of
+///        range.
 std::vector<LipSide> lip_sides(const Vertices& V, const VertexAdjacency& adjacency,
-                               const LipLine& line, std::span<const int> upper_key_vertices,
-                               std::span<const std::uint8_t> blocked = {},
+                               const LipLine& line, std::span<const std::uint8_t> blocked = {},
                                std::vector<std::uint8_t>* reached = nullptr);
 
 }  // namespace facerelay

@@ -488,7 +488,7 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
         surface.V, skin_F,
         {key_vertex[static_cast<std::size_t>(right)], key_vertex[static_cast<std::size_t>(left)]},
         upper_vertices.front());
-    surface_side = lip_sides(surface.V, adjacency, line, upper_vertices, {}, &surface_reached);
+    surface_side = lip_sides(surface.V, adjacency, line, {}, &surface_reached);
     for (Eigen::Index i = 0; i < surface_count; ++i) {
       const auto u = static_cast<std::size_t>(i);
       if (!surface_reached[u] || is_key[u]) continue;

@@ -23,6 +23,7 @@
 
 #include "clients/common/command_line.h"
 #include "core/c3d.h"
+#include "core/drawable_mesh.h"
 #include "core/errors.h"
 #include "core/face_kit.h"
 #include "core/face_model.h"
@@ -53,7 +54,7 @@ constexpr const char* kUsage = R"(usage:
   facerelay-kit convert IN OUT     between C3D and TRC marker takes; Live Link CSV to CSV
   facerelay-kit summary FILE       frames, markers or channels, rate, duration, units, gaps
   facerelay-kit retopologize --mesh IN --out OUT.obj [--split-fraction F] [--seed N]
-                      [--no-shuffle] [--layout L.json --layout-out L2.json]
+                      [--no-shuffle] [--subdivide] [--layout L.json --layout-out L2.json]
 
 synth options (defaults in brackets):
   --kit DIR                 the ICT face kit folder [the shipped data/ict-facekit]
@@ -74,7 +75,10 @@ retopologize writes the same surface in another topology (core/retopology.h, iss
 experiments): IN (any format facerelay-rig build reads, its vertices as the file has
 them, positions unchanged) triangulated, a seeded random F of its triangles split in
 three at their centroids, the vertices renumbered by a seeded permutation (not with
---no-shuffle). OUT.obj has vertices and triangles only.
+--no-shuffle). With --subdivide instead, every triangle is split in four at its edges'
+  midpoints (shapes kept; the input's vertices first, in order): a dense head, e.g. the
+  ICT neutral at 105,569 vertices. OUT.obj has vertices, triangles and IN's parts (as
+  usemtl groups, from its materials).
   --split-fraction F        fraction of the triangles split, in [0, 1] [0.4]
   --seed N                  seed of the split and of the permutation [1]
   --layout L.json           a layout on IN: written to --layout-out with every marker's
@@ -320,8 +324,13 @@ int run_summary(const std::vector<std::string>& args) {
 int run_retopologize(const std::vector<std::string>& args) {
   const Options options = parse_options(
       args, {"--mesh", "--out", "--split-fraction", "--seed", "--layout", "--layout-out"}, {},
-      {"--no-shuffle"});
+      {"--no-shuffle", "--subdivide"});
   const fs::path in = options.required("retopologize", "--mesh");
+  const bool is_subdivided = options.has("--subdivide");
+  if (is_subdivided &&
+      (options.has("--split-fraction") || options.has("--seed") || options.has("--no-shuffle"))) {
+    throw UsageError("option --subdivide takes no --split-fraction, --seed or --no-shuffle");
+  }
   const fs::path out = options.required("retopologize", "--out");
   if (options.has("--layout") != options.has("--layout-out")) {
     throw UsageError("options --layout and --layout-out go together");
@@ -338,17 +347,33 @@ int run_retopologize(const std::vector<std::string>& args) {
   mesh_io::MeshReadOptions read_options;
   read_options.weld = mesh_io::MeshWeld::None;  // a layout on IN indexes the file's vertices
   const mesh_io::MeshRead read = mesh_io::read_mesh(in, read_options);
-  const Retopology other = retopologize(read.mesh, r);
+  const Retopology other =
+      is_subdivided ? subdivide_midpoints(read.mesh) : retopologize(read.mesh, r);
   if (out.has_parent_path()) fs::create_directories(out.parent_path());
-  write_obj(out, other.mesh);
+  const MeshAttributes parts = carried_parts(read.attributes, other);
+  if (parts.face_parts.empty()) {
+    write_obj(out, other.mesh);
+  } else {  // the parts as usemtl groups, so that a file made from OUT keeps its meshes
+    write_obj(out, other.mesh.V, drawable_mesh(other.mesh, parts));
+  }
   std::printf("retopologize %s -> %s\n", in.string().c_str(), out.string().c_str());
   std::printf("  in           %zu vertices, %zu faces\n", read.mesh.vertex_count(),
               read.mesh.face_count());
-  std::printf(
-      "  out          %zu vertices (%d centroids added), %zu triangles; split fraction "
-      "%g, seed %ju, vertices %s\n",
-      other.mesh.vertex_count(), other.added_vertices, other.mesh.face_count(), r.split_fraction,
-      static_cast<std::uintmax_t>(r.seed), r.shuffle_vertices ? "renumbered" : "in order");
+  if (is_subdivided) {
+    std::printf(
+        "  out          %zu vertices (%d edge midpoints added), %zu triangles, %zu parts; input "
+        "vertices in order\n",
+        other.mesh.vertex_count(), other.added_vertices, other.mesh.face_count(),
+        parts.part_names.size());
+  } else {
+    std::printf(
+        "  out          %zu vertices (%d centroids added), %zu triangles, %zu parts; split "
+        "fraction "
+        "%g, seed %ju, vertices %s\n",
+        other.mesh.vertex_count(), other.added_vertices, other.mesh.face_count(),
+        parts.part_names.size(), r.split_fraction, static_cast<std::uintmax_t>(r.seed),
+        r.shuffle_vertices ? "renumbered" : "in order");
+  }
   if (options.has("--layout")) {
     MarkerLayout layout = read_marker_layout(options.value("--layout"));
     layout.check(read.mesh.vertex_count());

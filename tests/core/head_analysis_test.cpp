@@ -203,6 +203,30 @@ TEST_F(IctHeadAnalysis, TheSameHeadInAnotherTopologyFindsTheSamePartsAndBuildsFo
   EXPECT_EQ(built.mask_fallbacks, 0);
 }
 
+// A dense head: the kit's, every triangle split in four (105,569 vertices; the same
+// surface). Its lips must part where the coarse head's do: the mouth hole lies behind the
+// lips at the end of the socket's kept front (a tube), which once made the lip sides
+// fail on it (every vertex upper; see lip_sides).
+TEST_F(IctHeadAnalysis, TheHeadSubdividedToAHundredThousandVerticesBuildsAndItsLipsPart) {
+  const MarkerLayout layout = ict39();
+  const BuildResult coarse =
+      build_weights(*mesh_, layout, head_rig_build_options(*mesh_, layout, *analysis_));
+  const Retopology fine = subdivide_midpoints(*mesh_);
+  ASSERT_GT(fine.mesh.vertex_count(), 100000u);
+  const HeadAnalysis a = analyse_head(fine.mesh, layout);  // input vertices keep their indices
+  const BuildResult dense =
+      build_weights(fine.mesh, layout, head_rig_build_options(fine.mesh, layout, a));
+  EXPECT_EQ(dense.folded, 0);
+  int lower = 0, agree = 0;
+  for (int v = 0; v <= 11247; ++v) {
+    lower += coarse.lip_side[static_cast<std::size_t>(v)] == LipSide::Lower;
+    agree += coarse.lip_side[static_cast<std::size_t>(v)] == LipSide::Lower &&
+             dense.lip_side[static_cast<std::size_t>(v)] == LipSide::Lower;
+  }
+  ASSERT_GT(lower, 1000);  // the chin and the lower lip
+  EXPECT_GT(agree, lower * 95 / 100) << agree << " of " << lower << " lower-lip vertices";
+}
+
 // The analysis's options against the kit's ranges, the same rig otherwise: markers moved
 // by one of the kit's expression shapes, the weights applied, the skin's error relative
 // to the shape's motion (identity retargeting; the shapes do not depend on the identity).

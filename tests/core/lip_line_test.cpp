@@ -127,7 +127,7 @@ TEST(LipLine, CutFollowsTheCreaseOfAFoldedStrip) {
   EXPECT_TRUE(is_edge_manifold(cut.F));
   const auto adj = vertex_adjacency(cut.F, static_cast<std::size_t>(cut.V.rows()));
   const int keys[] = {upper_key};
-  const auto sides = lip_sides(cut.V, adj, cut.line, keys);
+  const auto sides = lip_sides(cut.V, adj, cut.line);
   // Under the arch is the lower lip, above it the upper one.
   for (int x = -2; x <= 2; ++x) {
     for (int y = 0; y <= 1; ++y) {
@@ -183,7 +183,7 @@ TEST(LipLine, CutOpensAStitchedMouthAndClassifiesBothLips) {
   }
   const auto adj = vertex_adjacency(cut.F, static_cast<std::size_t>(cut.V.rows()));
   const int keys[] = {upper_key};
-  const auto sides = lip_sides(cut.V, adj, cut.line, keys);
+  const auto sides = lip_sides(cut.V, adj, cut.line);
   for (int v = 0; v < cut.V.rows(); ++v) {
     const double x = cut.V(v, 0), y = cut.V(v, 1);
     if (std::abs(x) >= 3) continue;  // beyond the corners either side is a shortest path
@@ -259,7 +259,7 @@ TEST_F(IctMouth, OpenMouthClassificationPutsEveryLipVertexOnItsLip) {
   const auto& s = *state_;
   const LipLine line = open_mouth_lip_line(s.V, s.F, s.corners, s.upper_key, s.blocked);
   const auto adj = vertex_adjacency(s.F, static_cast<std::size_t>(s.V.rows()));
-  const auto sides = lip_sides(s.V, adj, line, s.upper_keys, s.blocked);
+  const auto sides = lip_sides(s.V, adj, line, s.blocked);
   const auto side_of = [&](int v) { return sides[static_cast<std::size_t>(v)]; };
   for (const int v : line.upper) {
     if (v != line.upper.front() && v != line.upper.back()) {
@@ -301,7 +301,7 @@ TEST_F(IctMouth, StitchedMouthCutGivesTheSameClassification) {
   const auto& s = *state_;
   const LipLine open = open_mouth_lip_line(s.V, s.F, s.corners, s.upper_key, s.blocked);
   const auto adj = vertex_adjacency(s.F, static_cast<std::size_t>(s.V.rows()));
-  const auto open_sides = lip_sides(s.V, adj, open, s.upper_keys, s.blocked);
+  const auto open_sides = lip_sides(s.V, adj, open, s.blocked);
 
   // The stitched variant: drop the mouth socket, zip the mouth boundary's arcs pairwise
   // (split into halves of equal length), each lower vertex merged into its upper partner.
@@ -332,7 +332,7 @@ TEST_F(IctMouth, StitchedMouthCutGivesTheSameClassification) {
   std::vector<std::uint8_t> cut_blocked(static_cast<std::size_t>(cut.V.rows()), 0);
   std::copy(eye_sockets.begin(), eye_sockets.end(), cut_blocked.begin());
   const auto cut_adj = vertex_adjacency(cut.F, static_cast<std::size_t>(cut.V.rows()));
-  const auto cut_sides = lip_sides(cut.V, cut_adj, cut.line, s.upper_keys, cut_blocked);
+  const auto cut_sides = lip_sides(cut.V, cut_adj, cut.line, cut_blocked);
 
   // Compare where the lips' key points can reach: every face vertex both surfaces keep
   // within a mouth width of the mouth centre and between the corners (beyond them,
