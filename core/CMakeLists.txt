@@ -34,7 +34,8 @@ add_library(facerelay_core
   evaluation.cpp
   rig_builder.cpp
   key_mesh.cpp
-  atomic_file.cpp crc32.cpp drawable_mesh.cpp rig.cpp rig_file.cpp remapper.cpp vertex_cache.cpp
+  atomic_file.cpp crc32.cpp drawable_mesh.cpp rig.cpp rig_file.cpp rig_kernel.cpp remapper.cpp
+  vertex_cache.cpp
   cpu_features.cpp example_correction.cpp example_shapes.cpp curve_drive.cpp
 )
 add_library(facerelay::core ALIAS facerelay_core)

@@ -45,7 +45,7 @@ Remapper::Remapper(std::shared_ptr<const Rig> rig, const RemapperOptions& option
     throw InvalidInputError("Remapper: head_fit_passes " +
                             std::to_string(options_.head_fit_passes) + " (want 0 or more)");
   }
-  kernel_ = CompiledWeights(rig_->W, rig_->rest);
+  kernel_ = RigKernel(rig_);
 }
 
 void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
@@ -149,7 +149,6 @@ void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,
   frame_.assign(K, Eigen::Vector3d::Zero());
   valid_.assign(K, 0);
   motion_.assign(3 * K, 0.0f);
-  correction_z_.assign(rig_->correction.rank, 0.0f);
   captured_.assign(K, Eigen::Vector3d::Zero());
   fit_motion_.setZero(static_cast<Eigen::Index>(3 * K));
   explained_.setZero(static_cast<Eigen::Index>(3 * K));
@@ -261,7 +260,6 @@ FrameResult Remapper::apply_frame(std::span<const std::uint8_t> validity, std::s
     for (int c = 0; c < 3; ++c) motion_[3 * k + static_cast<std::size_t>(c)] = ok ? m1f[c] : 0.0f;
   }
   kernel_.apply(motion_, out);
-  rig.correction.apply(motion_, correction_z_, out);
 
   if (options_.apply_head_pose) {
     // Scalar on purpose: a plain loop the compiler keeps in registers, one vertex at a time.

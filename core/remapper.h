@@ -16,6 +16,7 @@
 #include "core/head_stabilization.h"
 #include "core/local_frame_retarget.h"
 #include "core/rig.h"
+#include "core/rig_kernel.h"
 #include "core/weight_matrix.h"
 
 namespace facerelay {
@@ -123,6 +124,10 @@ class Remapper {
   /// The #K matrices applied to the motions (identity for Retarget::identity); empty
   /// before calibrate.
   const std::vector<Eigen::Matrix3d>& retarget_matrices() const { return R_; }
+  /// The retargeted motions m1 the last apply() gave the RigKernel (3·#K floats, x y z
+  /// per key point, in the rig's unit; empty before calibrate): with the head
+  /// pose, everything the frame's vertices are made of.
+  std::span<const float> last_motions() const { return motion_; }
 
  private:
   FrameResult apply_frame(std::span<const std::uint8_t> validity, std::span<float> out,
@@ -139,7 +144,6 @@ class Remapper {
   std::vector<Eigen::Vector3d> frame_;  ///< #K markers, then in the head frame
   std::vector<std::uint8_t> valid_;     ///< #K
   std::vector<float> motion_;           ///< 3·#K retargeted motions
-  std::vector<float> correction_z_;     ///< the correction's rank: z = Q · m1
   // The expression-aware head fit (empty when the rig has no marker model or it is off).
   Eigen::MatrixXd actor_model_;            ///< Π in the actor's space (calibrate)
   std::vector<Eigen::Vector3d> captured_;  ///< #K markers as captured
@@ -148,7 +152,7 @@ class Remapper {
   Eigen::Vector3d centroid_ = Eigen::Vector3d::Zero();    ///< the actor neutral's centroid
   Eigen::VectorXd fit_motion_;                            ///< 3·#K
   Eigen::VectorXd explained_;                             ///< 3·#K, Π m
-  CompiledWeights kernel_;  ///< the rig's W and rest, compiled in the constructor
+  RigKernel kernel_;  ///< the rig's W, rest and correction, compiled in the constructor
 };
 
 }  // namespace facerelay

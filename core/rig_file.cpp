@@ -482,4 +482,8 @@ Rig read_rig(const std::filesystem::path& path) {
   return decode(bytes, path.string());
 }
 
+Rig read_rig_bytes(std::span<const std::byte> bytes, const std::string& where) {
+  return decode(bytes, where);
+}
+
 }  // namespace facerelay

@@ -33,7 +33,10 @@
 // An older reader refuses a newer version, so no reader drops a correction or takes a
 // rig's unit for centimetres unseen. Readers skip sections with unknown tags.
 
+#include <cstddef>
 #include <filesystem>
+#include <span>
+#include <string>
 
 #include "core/rig.h"
 
@@ -61,5 +64,10 @@ void write_rig(const std::filesystem::path& path, const Rig& rig);
 ///        early"), an EXSH whose counts exceed its bytes or whose #V is not the rig's, or a rig
 ///        that fails Rig::check (a drawable mesh index out of range).
 Rig read_rig(const std::filesystem::path& path);
+
+/// Reads a rig file held in memory (fetched from the daemon by get_rig_file), with the
+/// checks of read_rig; `where` names the bytes in messages ("rig 3 from the daemon").
+/// \throw InvalidInputError as read_rig does.
+Rig read_rig_bytes(std::span<const std::byte> bytes, const std::string& where);
 
 }  // namespace facerelay

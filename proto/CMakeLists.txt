@@ -15,6 +15,7 @@ add_library(facerelay_proto
   wire/vertex_frame_framing.cpp
   wire/length_unit.cpp
   wire/rig_mesh_encoding.cpp
+  wire/drive_encoding.cpp
   wire/live_link_face_packet.cpp
   wire/natnet_packet.cpp
 )

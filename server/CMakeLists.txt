@@ -32,6 +32,7 @@ add_library(facerelay_server
   rig_file_access.cpp
   rig_mailbox.cpp
   rig_mesh_reply.cpp
+  rig_file_reply.cpp
   rig_registry.cpp
   session.cpp
   static_files.cpp

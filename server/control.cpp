@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <exception>
+#include <fstream>
+#include <iterator>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <system_error>
@@ -16,6 +19,7 @@
 #include "server/actor_store.h"
 #include "server/registry_store.h"
 #include "server/rig_file_access.h"
+#include "server/rig_file_reply.h"
 #include "server/rig_mesh_reply.h"
 #include "server/session.h"
 
@@ -80,6 +84,23 @@ class ReplyJoin {
   v1::StatusCode status_ = v1::STATUS_CODE_OK;
 };
 
+/// A rig file's bytes for get_rig_file; null (logged) when it cannot be read.
+std::shared_ptr<const std::string> read_rig_file_bytes(const fs::path& path,
+                                                       const std::string& what) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in.is_open()) {
+    spdlog::error("{}: its rig file cannot be opened again for get_rig_file", what);
+    return nullptr;
+  }
+  auto bytes = std::make_shared<std::string>(std::istreambuf_iterator<char>(in),
+                                             std::istreambuf_iterator<char>());
+  if (in.bad()) {
+    spdlog::error("{}: its rig file cannot be read back for get_rig_file", what);
+    return nullptr;
+  }
+  return bytes;
+}
+
 std::string rig_label(const RigChannel& rig) {
   return "rig " + std::to_string(rig.id()) + " '" + rig.name() + "'";
 }
@@ -112,6 +133,9 @@ void Control::handle(const std::shared_ptr<Session>& session, const v1::Request&
       return calibrate_actor(request.calibrate_actor(), std::move(reply), std::move(done));
     case v1::Request::kGetRigMesh:
       rig_mesh_reply(context_.rigs, request.get_rig_mesh(), reply);
+      break;
+    case v1::Request::kGetRigFile:
+      rig_file_reply(context_.rigs, request.get_rig_file(), reply);
       break;
     case v1::Request::kGetStats:
       *reply.mutable_get_stats() = context_.stats();
@@ -267,6 +291,7 @@ void Control::load_and_commit(std::uint32_t id, const v1::RegisterRigRequest& re
       std::make_shared<RigChannel>(context_.io, id, request.name(), rig_file.filename().string(),
                                    is_upload ? std::string("upload") : request.rig_path(),
                                    std::move(stage), context_.rig_context);
+  rig->set_rig_file_bytes(read_rig_file_bytes(staged->path(), what));
   if (store) {
     try {
       staged->commit(rig_file);
@@ -408,7 +433,8 @@ void Control::subscribe(const std::shared_ptr<Session>& session,
                         const v1::SubscribeRequest& request, v1::Reply& reply) {
   v1::VertexEncoding encoding = request.encoding();
   if (encoding == v1::VERTEX_ENCODING_UNSPECIFIED) encoding = v1::VERTEX_ENCODING_FLOAT32;
-  if (encoding != v1::VERTEX_ENCODING_FLOAT32 && encoding != v1::VERTEX_ENCODING_DELTA_INT16) {
+  if (encoding != v1::VERTEX_ENCODING_FLOAT32 && encoding != v1::VERTEX_ENCODING_DELTA_INT16 &&
+      encoding != v1::VERTEX_ENCODING_DRIVE) {
     return set_status(reply, v1::STATUS_CODE_INVALID_ARGUMENT,
                       "subscribe: unknown encoding " + std::to_string(request.encoding()));
   }
@@ -618,6 +644,7 @@ void Control::restore() {
     auto rig =
         std::make_shared<RigChannel>(context_.io, record.rig_id(), record.name(), record.rig_file(),
                                      record.origin(), std::move(stage), context_.rig_context);
+    rig->set_rig_file_bytes(read_rig_file_bytes(file, what));
     rig->bind(record.source_id());
     rig->set_curve_driven(record.is_curve_driven());
     // A record of a daemon from before calibrations belonged to the actor: its neutral

@@ -73,6 +73,8 @@ class CoreRemapStage final : public RemapStage {
     return {head_pose(r.head_pose), static_cast<std::size_t>(r.filled)};
   }
 
+  std::span<const float> drive_motions() const override { return remapper_.last_motions(); }
+
   bool has_curve_drive() const override { return curves_.has_value(); }
 
   FrameOutput apply_curves(std::span<const float> curves, std::span<float> out_vertices) override {

@@ -85,6 +85,12 @@ class RemapStage {
   /// \pre the sizes of `calibrate`, and out_vertices.size() == 3 × vertex_count()
   virtual FrameOutput apply(std::span<const float> markers, std::span<const std::uint8_t> validity,
                             std::span<float> out_vertices) = 0;
+
+  /// The inputs of the rig's kernel in the last `apply`: the 3 × #M retargeted key-point
+  /// motions m1 (x y z per marker, in units()) the vertices were made of, for
+  /// VERTEX_ENCODING_DRIVE; empty when the stage cannot tell them (no drive encoding).
+  /// Valid until the next apply; called on the strand only.
+  virtual std::span<const float> drive_motions() const { return {}; }
 };
 
 /// Loads and compiles the rig file at `path` (already resolved by the caller).

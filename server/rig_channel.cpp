@@ -7,6 +7,7 @@
 #include <spdlog/spdlog.h>
 #include <boost/asio/post.hpp>
 
+#include "proto/wire/drive_encoding.h"
 #include "proto/wire/vertex_encoding.h"
 #include "proto/wire/vertex_frame_framing.h"
 
@@ -213,15 +214,18 @@ void RigChannel::process(const MarkerSample& sample) {
   }
   std::shared_ptr<const std::string> float32;
   std::shared_ptr<const std::string> delta_int16;
+  std::shared_ptr<const std::string> drive;
   for (const Subscription& subscription : snapshot_) {
     if (subscription.decimation > 1 && sequence_ % subscription.decimation != 0) continue;
     const std::shared_ptr<Subscriber> subscriber = subscription.subscriber.lock();
     if (!subscriber) continue;
     std::shared_ptr<const std::string>& bytes =
-        subscription.encoding == v1::VERTEX_ENCODING_DELTA_INT16 ? delta_int16 : float32;
+        subscription.encoding == v1::VERTEX_ENCODING_DELTA_INT16 ? delta_int16
+        : subscription.encoding == v1::VERTEX_ENCODING_DRIVE     ? drive
+                                                                 : float32;
     if (!bytes) {
       const auto encode_started = std::chrono::steady_clock::now();
-      bytes = encode(sample, output, subscription.encoding);
+      bytes = encode(sample, output, subscription.encoding, is_curve_driven);
       context_.latencies.encode.observe(std::chrono::steady_clock::now() - encode_started);
     }
     subscriber->deliver(id_, bytes);
@@ -231,7 +235,8 @@ void RigChannel::process(const MarkerSample& sample) {
 
 std::shared_ptr<const std::string> RigChannel::encode(const MarkerSample& sample,
                                                       const FrameOutput& output,
-                                                      v1::VertexEncoding encoding) {
+                                                      v1::VertexEncoding encoding,
+                                                      bool is_curve_driven) {
   header_.set_sequence(sequence_);
   header_.set_source_sequence(sample.sequence);
   header_.set_capture_time_ns(sample.capture_time_ns);
@@ -248,7 +253,22 @@ std::shared_ptr<const std::string> RigChannel::encode(const MarkerSample& sample
   translation.set_z(output.head_pose.translation[2]);
   const std::size_t vertex_count = stage_->vertex_count();
   header_.set_scale(0.0f);
+  header_.set_drive(v1::RIG_DRIVE_UNSPECIFIED);
+  header_.set_drive_value_count(0);
   header_.set_publish_time_ns(realtime_ns());
+  const std::span<const float> drive_values =
+      is_curve_driven ? std::span<const float>(sample.curves) : stage_->drive_motions();
+  if (encoding == v1::VERTEX_ENCODING_DRIVE && !drive_values.empty()) {
+    header_.set_encoding(v1::VERTEX_ENCODING_DRIVE);
+    header_.set_drive(is_curve_driven ? v1::RIG_DRIVE_CURVES : v1::RIG_DRIVE_MARKERS);
+    header_.set_drive_value_count(static_cast<std::uint32_t>(drive_values.size()));
+    std::shared_ptr<std::string> bytes = drive_buffers_.acquire();
+    const wire::VertexEnvelopeSlots slots = wire::frame_vertex_envelope(
+        header_, wire::drive_payload_size(drive_values.size()), false, *bytes);
+    wire::encode_drive_values(drive_values, slots.payload);
+    return bytes;
+  }
+  // A stage that cannot tell its kernel's inputs sends its drive subscribers float32.
   if (encoding == v1::VERTEX_ENCODING_DELTA_INT16) {
     std::shared_ptr<std::string> bytes = delta_int16_buffers_.acquire();
     // The scale is known once the payload is encoded: it goes after it.

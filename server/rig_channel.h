@@ -7,8 +7,9 @@
 // vertices once per encoding its subscribers asked for, straight into the final framed
 // wire bytes (proto/wire/vertex_frame_framing.h) of a buffer reused from its pool
 // (frame_buffer_pool.h), and hands the same immutable buffer to every subscriber of that
-// encoding. The subscriber list is snapshotted under a lock and
-// delivered to after releasing it.
+// encoding (VERTEX_ENCODING_DRIVE: the stage's kernel inputs, its key-point motions or
+// the sample's curves, instead of the vertices). The subscriber list is snapshotted under a lock
+// and delivered to after releasing it.
 //
 // Calibration: the rig is calibrated on the neutral of the actor behind its bound source
 // (actor_neutrals.h); `calibrate` runs on the strand, in order with the frames (it goes
@@ -64,7 +65,7 @@ struct RigChannelContext {
 struct Subscription {
   std::weak_ptr<Subscriber> subscriber;
   const Subscriber* identity = nullptr;                       ///< the subscriber, for unsubscribe
-  v1::VertexEncoding encoding = v1::VERTEX_ENCODING_FLOAT32;  ///< FLOAT32 or DELTA_INT16
+  v1::VertexEncoding encoding = v1::VERTEX_ENCODING_FLOAT32;  ///< FLOAT32, DELTA_INT16 or DRIVE
   std::uint32_t decimation = 1;                               ///< every n-th frame, >= 1
 };
 
@@ -82,6 +83,12 @@ class RigChannel : public std::enable_shared_from_this<RigChannel> {
   std::size_t vertex_count() const { return stage_->vertex_count(); }
   Units units() const { return stage_->units(); }
   std::span<const float> rest_positions() const { return stage_->rest_positions(); }
+  /// The rig file's bytes as registered (get_rig_file), null when not kept. Set once,
+  /// before the rig is added to the registry.
+  const std::shared_ptr<const std::string>& rig_file_bytes() const { return rig_file_bytes_; }
+  void set_rig_file_bytes(std::shared_ptr<const std::string> bytes) {
+    rig_file_bytes_ = std::move(bytes);
+  }
   /// The rig's drawable mesh, null when its rig file has none (RemapStage::drawable_mesh).
   const DrawableMesh* drawable_mesh() const { return stage_->drawable_mesh(); }
 
@@ -135,7 +142,7 @@ class RigChannel : public std::enable_shared_from_this<RigChannel> {
   bool apply(const MarkerSample& sample, bool is_curve_driven, FrameOutput& output);
   void gather(const MarkerSample& sample);
   std::shared_ptr<const std::string> encode(const MarkerSample& sample, const FrameOutput& output,
-                                            v1::VertexEncoding encoding);
+                                            v1::VertexEncoding encoding, bool is_curve_driven);
   void remember_apply_time(std::chrono::nanoseconds elapsed);
 
   const std::uint32_t id_;
@@ -143,6 +150,7 @@ class RigChannel : public std::enable_shared_from_this<RigChannel> {
   const std::string rig_file_;
   const std::string origin_;
   const std::unique_ptr<RemapStage> stage_;
+  std::shared_ptr<const std::string> rig_file_bytes_;
   RigChannelContext context_;
   boost::asio::strand<boost::asio::io_context::executor_type> strand_;
 
@@ -164,6 +172,7 @@ class RigChannel : public std::enable_shared_from_this<RigChannel> {
   std::vector<Subscription> snapshot_;
   FrameBufferPool float32_buffers_;
   FrameBufferPool delta_int16_buffers_;
+  FrameBufferPool drive_buffers_;
 
   mutable std::mutex subscribers_mutex_;
   std::vector<Subscription> subscribers_;

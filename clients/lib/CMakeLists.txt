@@ -10,6 +10,7 @@ add_library(facerelay_client
   take_frames.cpp
   live_link_face_sender.cpp
   rig_mesh.cpp
+  drive_applier.cpp
 )
 add_library(facerelay::client ALIAS facerelay_client)
 target_include_directories(facerelay_client PUBLIC ${PROJECT_SOURCE_DIR})

@@ -41,6 +41,8 @@ const char* command_name(const v1::Request& request) {
       return "get_stats";
     case v1::Request::kGetRigMesh:
       return "get_rig_mesh";
+    case v1::Request::kGetRigFile:
+      return "get_rig_file";
     case v1::Request::COMMAND_NOT_SET:
       return "(no command)";
   }
@@ -80,6 +82,8 @@ void decode_vertices(const v1::VertexFrame& frame, std::span<const float> rest,
                             " vertices, and a rest pose of " + std::to_string(rest.size() / 3));
       }
       break;
+    case v1::VERTEX_ENCODING_DRIVE:
+      throw ProtocolError(where + ": a drive frame holds no vertices (apply it with DriveApplier)");
     default:
       throw ProtocolError(where + ": unknown encoding " + std::to_string(frame.encoding()));
   }
@@ -279,6 +283,41 @@ v1::GetStatsResult Client::stats() {
   return request(std::move(r)).get_stats();
 }
 
+std::string Client::get_rig_file(std::uint32_t rig_id, std::uint32_t piece_bytes,
+                                 std::uint64_t max_file_bytes) {
+  const std::string what =
+      "Client::get_rig_file: rig " + std::to_string(rig_id) + " from " + stream_.peer();
+  std::string file;
+  std::uint64_t size = 0;
+  do {
+    v1::Request r;
+    r.mutable_get_rig_file()->set_rig_id(rig_id);
+    r.mutable_get_rig_file()->set_offset(file.size());
+    r.mutable_get_rig_file()->set_max_bytes(piece_bytes);
+    v1::Reply reply = request(std::move(r));
+    const v1::GetRigFileResult& piece = reply.get_rig_file();
+    if (file.empty()) {
+      size = piece.file_size();
+      if (size > max_file_bytes) {
+        throw ProtocolError(what + ": a rig file of " + std::to_string(size) +
+                            " bytes, more than the " + std::to_string(max_file_bytes) +
+                            " this client takes");
+      }
+      file.reserve(static_cast<std::size_t>(size));
+    }
+    if (piece.file_size() != size || piece.offset() != file.size() ||
+        (piece.contents().empty() && file.size() < size) ||
+        piece.contents().size() > size - file.size()) {
+      throw ProtocolError(what + ": a piece of " + std::to_string(piece.contents().size()) +
+                          " bytes at offset " + std::to_string(piece.offset()) + " of a " +
+                          std::to_string(piece.file_size()) + "-byte file, after " +
+                          std::to_string(file.size()) + " of " + std::to_string(size) + " bytes");
+    }
+    file += piece.contents();
+  } while (file.size() < size);
+  return file;
+}
+
 bool Client::receive_frame(ReceivedFrame& out, std::chrono::milliseconds timeout) {
   if (!pending_.empty()) {
     out.message = std::move(pending_.front());
@@ -293,7 +332,11 @@ bool Client::receive_frame(ReceivedFrame& out, std::chrono::milliseconds timeout
     }
     out.message.Swap(envelope_.mutable_vertex_frame());
   }
-  decode_vertices(out.message, rest_pose(out.message.rig_id()), out.positions);
+  if (out.message.encoding() == v1::VERTEX_ENCODING_DRIVE) {
+    out.positions.clear();
+  } else {
+    decode_vertices(out.message, rest_pose(out.message.rig_id()), out.positions);
+  }
   out.decoded_time_ns = realtime_ns();
   return true;
 }

@@ -36,8 +36,10 @@ namespace facerelay::client {
 /// proto/wire/vertex_encoding.h). `positions` is resized to 3 V (its capacity reused).
 /// \param rest #V by 3 rest positions (the `RigRestPose` of the subscription); used by
 ///        delta-int16 only, may be empty for float32.
-/// \throw ProtocolError when the encoding is unknown, the payload is not the size the
-///        encoding and `vertex_count` give, or a delta-int16 frame comes without a rest
+/// A VERTEX_ENCODING_DRIVE frame holds no vertices: DriveApplier (drive_applier.h)
+/// computes them from the rig file.
+/// \throw ProtocolError when the encoding is unknown or drive, the payload is not the size
+///        the encoding and `vertex_count` give, or a delta-int16 frame comes without a rest
 ///        pose of `vertex_count` vertices.
 void decode_vertices(const v1::VertexFrame& frame, std::span<const float> rest,
                      std::vector<float>& positions);
@@ -46,7 +48,8 @@ void decode_vertices(const v1::VertexFrame& frame, std::span<const float> rest,
 struct ReceivedFrame {
   /// The message as received (payload included).
   v1::VertexFrame message;
-  /// decode_vertices of the message: 3 V floats.
+  /// decode_vertices of the message: 3 V floats; empty for a VERTEX_ENCODING_DRIVE
+  /// frame (DriveApplier::apply makes them).
   std::vector<float> positions;
   /// CLOCK_REALTIME, nanoseconds, right after the positions were decoded: with
   /// `message.capture_time_ns()` from a source on the same host, the end-to-end latency.
@@ -146,6 +149,16 @@ class Client {
 
   /// The daemon's counters.
   v1::GetStatsResult stats();
+
+  /// The rig file of `rig_id` as the daemon registered it, fetched in pieces of
+  /// `piece_bytes` (get_rig_file; each piece one reply, which must fit the daemon's
+  /// --max-reply-bytes, 16 MiB by default).
+  /// \throw RequestError (NOT_FOUND for an unknown rig), and as call(); ProtocolError
+  ///        when the daemon's pieces do not add up (a size that changes, a piece at
+  ///        another offset, an empty piece before the end) or the file is larger than
+  ///        `max_file_bytes`.
+  std::string get_rig_file(std::uint32_t rig_id, std::uint32_t piece_bytes = 8u << 20,
+                           std::uint64_t max_file_bytes = std::uint64_t{1} << 30);
 
   /// Waits at most `timeout` for the next vertex frame and decodes it into `out`.
   /// Replies that arrive unasked, and any other envelope, are skipped.

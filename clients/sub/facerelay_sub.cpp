@@ -36,6 +36,7 @@
 
 #include "clients/common/command_line.h"
 #include "clients/lib/client.h"
+#include "clients/lib/drive_applier.h"
 #include "clients/lib/rig_mesh.h"
 #include "core/drawable_mesh.h"
 #include "core/errors.h"
@@ -65,7 +66,9 @@ options (defaults in brackets):
   --connect HOST:PORT     the daemon's TCP port [127.0.0.1:7401]
   --rig NAME|ID           a rig to subscribe to, by name or id; repeatable
   --wait S                wait up to S seconds for the rigs to be registered [0]
-  --encoding E            float32 or int16 (delta-quantized) [float32]
+  --encoding E            float32, int16 (delta-quantized) or drive (the rig's kernel
+                          inputs, applied here to the rig file fetched from the daemon:
+                          the float32 vertices) [float32]
   --decimation N          receive every N-th frame [1]
   --frames-in-flight N    flow control: at most N frames per rig sent and not yet
                           acknowledged, each acknowledged once handled (written); the
@@ -129,7 +132,21 @@ struct RigState {
   /// triangles as faces for PLY; empty for a rig without one (vertices only).
   std::optional<facerelay::DrawableMesh> drawable;
   facerelay::PolygonMesh triangles;
+  /// --encoding drive: the rig's kernel, from its rig file (get_rig_file).
+  std::optional<client::DriveApplier> drive;
 };
+
+/// How facerelay-sub names an encoding (--encoding, its lines and its JSON).
+const char* encoding_label(v1::VertexEncoding encoding) {
+  switch (encoding) {
+    case v1::VERTEX_ENCODING_DELTA_INT16:
+      return "int16";
+    case v1::VERTEX_ENCODING_DRIVE:
+      return "drive";
+    default:
+      return "float32";
+  }
+}
 
 /// The daemon's drawable mesh of `state`'s rig, or nothing (with a note) when the rig's
 /// file predates it or the daemon does not serve meshes.
@@ -189,8 +206,10 @@ int run(const std::vector<std::string>& args) {
     const std::string& e = options.value("--encoding");
     if (e == "int16") {
       encoding = v1::VERTEX_ENCODING_DELTA_INT16;
+    } else if (e == "drive") {
+      encoding = v1::VERTEX_ENCODING_DRIVE;
     } else if (e != "float32") {
-      throw UsageError("option --encoding takes float32 or int16, got '" + e + "'");
+      throw UsageError("option --encoding takes float32, int16 or drive, got '" + e + "'");
     }
   }
   const std::uint64_t decimation =
@@ -280,6 +299,9 @@ int run(const std::vector<std::string>& args) {
   ::sigaction(SIGINT, &action, nullptr);
   ::sigaction(SIGTERM, &action, nullptr);
 
+  if (encoding == v1::VERTEX_ENCODING_DRIVE) {
+    for (auto& [id, state] : rigs) state.drive.emplace(client::fetch_drive_applier(sub, id));
+  }
   std::vector<std::uint32_t> ids;
   for (const auto& [id, state] : rigs) ids.push_back(id);
   sub.subscribe(ids, encoding, static_cast<std::uint32_t>(decimation),
@@ -288,11 +310,11 @@ int run(const std::vector<std::string>& args) {
   for (const auto& [id, state] : rigs)
     std::printf(" rig %u '%s' (%u vertices)", id, state.info.name().c_str(),
                 state.info.vertex_count());
-  std::printf(" on %s, %s, decimation %llu, frames in flight %s\n",
-              client::peer_name(connect).c_str(),
-              encoding == v1::VERTEX_ENCODING_FLOAT32 ? "float32" : "delta-int16",
-              static_cast<unsigned long long>(decimation),
-              frames_in_flight == 0 ? "unlimited" : std::to_string(frames_in_flight).c_str());
+  std::printf(
+      " on %s, %s, decimation %llu, frames in flight %s\n", client::peer_name(connect).c_str(),
+      encoding == v1::VERTEX_ENCODING_DELTA_INT16 ? "delta-int16" : encoding_label(encoding),
+      static_cast<unsigned long long>(decimation),
+      frames_in_flight == 0 ? "unlimited" : std::to_string(frames_in_flight).c_str());
 
   const Clock::time_point start = Clock::now();
   Clock::time_point next_report = start + std::chrono::seconds(1);
@@ -340,6 +362,11 @@ int run(const std::vector<std::string>& args) {
     const auto found = rigs.find(m.rig_id());
     if (found == rigs.end()) continue;
     RigState& s = found->second;
+    if (m.encoding() == v1::VERTEX_ENCODING_DRIVE) {
+      if (!s.drive) throw client::ProtocolError("facerelay-sub: a drive frame of an unfetched rig");
+      s.drive->apply(m, received.positions);
+      received.decoded_time_ns = client::realtime_ns();
+    }
     const Clock::time_point at = Clock::now();
     last_frame_at = at;
     const double latency_us =
@@ -403,7 +430,7 @@ int run(const std::vector<std::string>& args) {
   }
 
   nlohmann::json json;
-  json["encoding"] = encoding == v1::VERTEX_ENCODING_FLOAT32 ? "float32" : "int16";
+  json["encoding"] = encoding_label(encoding);
   json["decimation"] = decimation;
   json["duration_s"] = elapsed_s;
   json["stopped_by"] = stop_reason;

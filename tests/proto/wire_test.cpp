@@ -21,6 +21,7 @@
 #include <gtest/gtest.h>
 
 #include "proto/facerelay.pb.h"
+#include "proto/wire/drive_encoding.h"
 #include "proto/wire/fragmentation.h"
 #include "proto/wire/framing.h"
 #include "proto/wire/marker_packing.h"
@@ -851,6 +852,12 @@ std::vector<v1::Envelope> every_envelope(std::mt19937& rng) {
   request(9).mutable_unsubscribe();
   request(10).mutable_get_stats();
   request(12).mutable_get_rig_mesh()->set_rig_id(1);
+  {
+    v1::GetRigFileRequest& f = *request(13).mutable_get_rig_file();
+    f.set_rig_id(1);
+    f.set_offset(8u << 20);
+    f.set_max_bytes(4u << 20);
+  }
 
   const auto reply = [&](std::uint64_t id) -> v1::Reply& {
     v1::Reply& r = *all.emplace_back().mutable_reply();
@@ -895,6 +902,24 @@ std::vector<v1::Envelope> every_envelope(std::mt19937& rng) {
     v1::MeshPart& part = *mesh.add_parts();
     part.set_name("M_Face");
     part.set_triangle_count(1);
+  }
+  {
+    v1::GetRigFileResult& file = *reply(13).mutable_get_rig_file();
+    file.set_rig_id(1);
+    file.set_file_size(20);
+    file.set_offset(4);
+    file.set_contents(std::string("FRRG\6\0\0\0", 8));
+  }
+  {
+    // A drive frame: 2 key points' motions.
+    v1::VertexFrame& drive = *all.emplace_back().mutable_vertex_frame();
+    drive.set_rig_id(2);
+    drive.set_sequence(9);
+    drive.set_vertex_count(26719);
+    drive.set_encoding(v1::VERTEX_ENCODING_DRIVE);
+    drive.set_drive(v1::RIG_DRIVE_MARKERS);
+    drive.set_drive_value_count(6);
+    drive.set_payload(std::string(24, '\4'));
   }
   {
     v1::Reply& failed = *all.emplace_back().mutable_reply();
@@ -1061,4 +1086,88 @@ TEST(VertexFrameFraming, RefusesAHeaderWithAPayloadOrAScale) {
                std::invalid_argument);
   std::array<std::byte, 3> small{};
   EXPECT_THROW(facerelay::wire::write_scale(small, 1.0f), std::invalid_argument);
+}
+
+// ---------------------------------------------------------------------------------------
+// drive_encoding
+
+namespace {
+
+// A drive frame of `values` framed as the daemon frames it, parsed back as a client does.
+v1::VertexFrame framed_drive_frame(std::span<const float> values, std::uint32_t count) {
+  v1::VertexFrame header;
+  header.set_rig_id(4);
+  header.set_sequence(17);
+  header.set_vertex_count(26719);
+  header.set_encoding(v1::VERTEX_ENCODING_DRIVE);
+  header.set_drive(v1::RIG_DRIVE_MARKERS);
+  header.set_drive_value_count(count);
+  std::string bytes;
+  const wire::VertexEnvelopeSlots slots =
+      wire::frame_vertex_envelope(header, wire::drive_payload_size(values.size()), false, bytes);
+  wire::encode_drive_values(values, slots.payload);
+  google::protobuf::io::ArrayInputStream in(bytes.data(), static_cast<int>(bytes.size()));
+  v1::Envelope envelope;
+  bool clean_eof = false;
+  EXPECT_TRUE(google::protobuf::util::ParseDelimitedFromZeroCopyStream(&envelope, &in, &clean_eof));
+  return envelope.vertex_frame();
+}
+
+}  // namespace
+
+TEST(DriveEncoding, ValuesRoundTripBitForBitThroughTheFramedEnvelope) {
+  // 39 key points' motions with every kind of float bit pattern a motion can have.
+  std::mt19937 rng(21);
+  std::uniform_real_distribution<float> motion(-2.0f, 2.0f);
+  std::vector<float> values(3 * 39);
+  for (float& v : values) v = motion(rng);
+  values[0] = 0.0f;
+  values[1] = -0.0f;
+  values[2] = std::numeric_limits<float>::denorm_min();
+  values[3] = std::numeric_limits<float>::max();
+  const v1::VertexFrame frame =
+      framed_drive_frame(values, static_cast<std::uint32_t>(values.size()));
+  EXPECT_EQ(frame.payload().size(), 4 * values.size());
+  EXPECT_EQ(frame.drive(), v1::RIG_DRIVE_MARKERS);
+  std::vector<float> decoded(values.size());
+  wire::decode_drive_values(frame, decoded);
+  EXPECT_EQ(std::memcmp(decoded.data(), values.data(), 4 * values.size()), 0);
+  // Byte order on the wire: little-endian float32.
+  const auto bits = std::bit_cast<std::uint32_t>(values[4]);
+  for (int b = 0; b < 4; ++b) {
+    EXPECT_EQ(static_cast<std::uint8_t>(frame.payload()[16 + b]),
+              static_cast<std::uint8_t>(bits >> (8 * b)));
+  }
+}
+
+TEST(DriveEncoding, AFrameThatDoesNotFitIsRefusedNamingWhy) {
+  const std::vector<float> values(3 * 39, 0.25f);
+  std::vector<float> decoded(values.size());
+  const auto refusal = [&](const v1::VertexFrame& frame) -> std::string {
+    try {
+      wire::decode_drive_values(frame, decoded);
+    } catch (const std::invalid_argument& e) {
+      return e.what();
+    }
+    return "accepted";
+  };
+  // The count the frame names is not the rig's.
+  EXPECT_NE(refusal(framed_drive_frame(values, 3 * 38)).find("the rig takes 117"),
+            std::string::npos);
+  // The payload is not 4 bytes per named value.
+  v1::VertexFrame short_payload = framed_drive_frame(values, 117);
+  short_payload.mutable_payload()->pop_back();
+  EXPECT_NE(refusal(short_payload).find("a payload of 467 bytes"), std::string::npos);
+  // Not a drive frame, or an unknown drive.
+  v1::VertexFrame float32 = framed_drive_frame(values, 117);
+  float32.set_encoding(v1::VERTEX_ENCODING_FLOAT32);
+  EXPECT_NE(refusal(float32).find("not VERTEX_ENCODING_DRIVE"), std::string::npos);
+  v1::VertexFrame no_drive = framed_drive_frame(values, 117);
+  no_drive.set_drive(v1::RIG_DRIVE_UNSPECIFIED);
+  EXPECT_NE(refusal(no_drive).find("drive 0"), std::string::npos);
+  // The same frame, intact, is accepted.
+  EXPECT_EQ(refusal(framed_drive_frame(values, 117)), "accepted");
+  // The encoder refuses a payload of the wrong size.
+  std::vector<std::byte> payload(4 * values.size() - 4);
+  EXPECT_THROW(wire::encode_drive_values(values, payload), std::invalid_argument);
 }

@@ -13,17 +13,20 @@
 
 #include <array>
 #include <chrono>
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <future>
 #include <iterator>
 #include <memory>
+#include <span>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "clients/lib/client.h"
+#include "clients/lib/drive_applier.h"
 #include "clients/lib/marker_source.h"
 #include "clients/lib/rig_mesh.h"
 #include "clients/lib/take_frames.h"
@@ -253,6 +256,112 @@ TEST(RigMeshDecoding, SizesThatDoNotFitAreProtocolErrors) {
   v1::GetRigMeshResult uncovered = r;
   uncovered.mutable_parts(0)->set_triangle_count(0);
   EXPECT_THROW(client::decode_rig_mesh(uncovered), client::ProtocolError);
+}
+
+// get_rig_file and the client's DriveApplier on its bytes.
+
+TEST_F(RigMeshTest, GetRigFileReturnsTheRegisteredBytesInPieces) {
+  Client control(connect_options("control"));
+  const std::string on_disk = read_text(dir_ / "small.frrg");
+  const std::uint32_t from_path = control.register_rig("small", dir_ / "small.frrg").rig_id();
+  const std::uint32_t uploaded = control.upload_rig("uploaded", dir_ / "old.frrg").rig_id();
+  // Pieces of 7 bytes, so the file comes in many, the last one short.
+  EXPECT_EQ(control.get_rig_file(from_path, 7), on_disk);
+  EXPECT_EQ(control.get_rig_file(from_path), on_disk);
+  EXPECT_EQ(control.get_rig_file(uploaded, 64), read_text(dir_ / "old.frrg"));
+
+  v1::Request past_end;
+  past_end.mutable_get_rig_file()->set_rig_id(from_path);
+  past_end.mutable_get_rig_file()->set_offset(on_disk.size() + 1);
+  EXPECT_EQ(control.call(past_end).status(), v1::STATUS_CODE_INVALID_ARGUMENT);
+  try {
+    control.get_rig_file(99);
+    ADD_FAILURE() << "the rig file of an unknown rig";
+  } catch (const client::RequestError& e) {
+    EXPECT_EQ(e.status(), v1::STATUS_CODE_NOT_FOUND) << e.what();
+  }
+
+  // The applier reads the rig the daemon registered.
+  client::DriveApplier applier = client::fetch_drive_applier(control, from_path);
+  EXPECT_TRUE(applier.rig() == small_rig(true));
+}
+
+TEST_F(RigMeshSmallReplyTest, ARigFilePieceLargerThanMaxReplyBytesIsRefusedASmallerOneServed) {
+  Client control(connect_options("control"));
+  const std::uint32_t id = control.register_rig("small", dir_ / "small.frrg").rig_id();
+  try {
+    control.get_rig_file(id);  // 8 MiB pieces: the whole file in one reply
+    ADD_FAILURE() << "a rig file reply larger than max_reply_bytes";
+  } catch (const client::RequestError& e) {
+    EXPECT_EQ(e.status(), v1::STATUS_CODE_RESOURCE_EXHAUSTED) << e.what();
+    EXPECT_NE(e.server_message().find("larger than max_reply_bytes 200"), std::string::npos);
+  }
+  EXPECT_EQ(server_->bad_input_count(server::BadInput::kReplyTooLarge), 1u);
+  EXPECT_EQ(control.get_rig_file(id, 64), read_text(dir_ / "small.frrg"));
+}
+
+/// A drive frame of the small rig (3 markers, 5 vertices) moving marker a by `a`.
+v1::VertexFrame small_drive_frame(const std::array<float, 3>& a) {
+  v1::VertexFrame frame;
+  frame.set_rig_id(1);
+  frame.set_sequence(1);
+  frame.set_vertex_count(5);
+  frame.set_encoding(v1::VERTEX_ENCODING_DRIVE);
+  frame.set_drive(v1::RIG_DRIVE_MARKERS);
+  frame.set_drive_value_count(9);
+  const std::array<float, 9> motions = {a[0], a[1], a[2], 0.5f, 0.5f, 0.5f, -1.0f, 2.0f, 3.0f};
+  frame.set_payload(wire::float32_bytes(motions));
+  return frame;
+}
+
+TEST(DriveApplierTest, AppliesTheRigsWeightsAndRefusesAFrameThatDoesNotFit) {
+  const fs::path dir = test::scratch_dir("facerelay_drive_applier_test");
+  write_rig(dir / "small.frrg", small_rig(true));
+  const std::string bytes = read_text(dir / "small.frrg");
+  client::DriveApplier applier(std::as_bytes(std::span(bytes.data(), bytes.size())), "small");
+  EXPECT_EQ(applier.marker_count(), 3u);
+  EXPECT_FALSE(applier.has_curve_drive());
+  // Every vertex follows marker a with weight 1: rest + m_a, whatever b and c do.
+  const Rig rig = small_rig(true);
+  std::vector<float> positions;
+  applier.apply(small_drive_frame({0.25f, -0.5f, 2.0f}), positions);
+  ASSERT_EQ(positions.size(), 15u);
+  for (std::size_t v = 0; v < 5; ++v) {
+    EXPECT_EQ(positions[3 * v], rig.rest[3 * v] + 0.25f) << v;
+    EXPECT_EQ(positions[3 * v + 1], rig.rest[3 * v + 1] - 0.5f) << v;
+    EXPECT_EQ(positions[3 * v + 2], rig.rest[3 * v + 2] + 2.0f) << v;
+  }
+
+  const auto refusal = [&](const v1::VertexFrame& frame) -> std::string {
+    try {
+      applier.apply(frame, positions);
+    } catch (const client::ProtocolError& e) {
+      return e.what();
+    }
+    return "applied";
+  };
+  v1::VertexFrame wrong_count = small_drive_frame({0, 0, 0});
+  wrong_count.set_drive_value_count(6);
+  wrong_count.mutable_payload()->resize(24);
+  EXPECT_NE(refusal(wrong_count).find("6 RIG_DRIVE_MARKERS values, the rig takes 9"),
+            std::string::npos)
+      << refusal(wrong_count);
+  v1::VertexFrame short_payload = small_drive_frame({0, 0, 0});
+  short_payload.mutable_payload()->resize(32);
+  EXPECT_NE(refusal(short_payload).find("a payload of 32 bytes"), std::string::npos);
+  v1::VertexFrame other_rig = small_drive_frame({0, 0, 0});
+  other_rig.set_vertex_count(26719);
+  EXPECT_NE(refusal(other_rig).find("26719 vertices"), std::string::npos);
+  v1::VertexFrame curves = small_drive_frame({0, 0, 0});
+  curves.set_drive(v1::RIG_DRIVE_CURVES);
+  EXPECT_NE(refusal(curves).find("no curve drive"), std::string::npos);
+  v1::VertexFrame not_finite = small_drive_frame({std::nanf(""), 0, 0});
+  EXPECT_NE(refusal(not_finite).find("not finite"), std::string::npos);
+  // Not a rig file at all.
+  const std::string garbage = "FRRG but no rig";
+  EXPECT_THROW(
+      client::DriveApplier(std::as_bytes(std::span(garbage.data(), garbage.size())), "garbage"),
+      client::ProtocolError);
 }
 
 /// Runs `argv` with stdout and stderr to `log`, without waiting. -1 when it cannot start.
