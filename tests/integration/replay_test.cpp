@@ -42,6 +42,7 @@
 #include "core/rig_file.h"
 #include "core/take.h"
 #include "core/vertex_cache.h"
+#include "proto/wire/framing.h"
 #include "proto/wire/marker_packing.h"
 #include "test_data.h"
 #include "tests/integration/child_process.h"
@@ -420,6 +421,104 @@ TEST_F(ReplayTest, UdpReplayReachesTwoSubscribersPerRigFrameForFrame) {
 
 TEST_F(ReplayTest, TcpReplayReachesTwoSubscribersPerRigFrameForFrame) {
   replay_to_two_subscribers_per_rig("--tcp", 22);
+}
+
+// The drive stream over a whole take: target_a (the paper's weights) and a rig with the
+// kit's example correction (its correction and example shapes in the rig file: about
+// 20 MB, fetched in pieces), each with one float32 and one drive subscriber. Every drive
+// frame, applied by facerelay-sub with the client library's DriveApplier, is the float32
+// frame bit for bit; no frame is missing.
+TEST_F(ReplayTest, DriveFramesAppliedByTheClientAreTheDaemonsFloat32FramesBitForBit) {
+  const fs::path kit = test::ict_kit();
+  const fs::path corrected = dir_ / "corrected.rig";
+  if (!fs::exists(corrected)) {
+    ASSERT_EQ(
+        run_tool({FACERELAY_RIG_EXE, "build", "--mesh", (kit / "identities/target_b.obj").string(),
+                  "--layout", (kit / "markers/ict39.json").string(), "--out", corrected.string(),
+                  "--examples", (kit / "expressions").string(), "--examples-neutral",
+                  (kit / "generic_neutral_mesh.obj").string()},
+                 dir_, "build_corrected"),
+        0);
+  }
+  const Rig compiled = read_rig(corrected);
+  ASSERT_GT(compiled.correction.rank, 0u) << "the rig has no example correction";
+  register_rigs();
+  control_->register_rig("corrected", corrected);
+
+  std::vector<std::pair<Child*, std::string>> subs;
+  for (const std::string rig : {"target_a", "corrected"}) {
+    for (const std::string encoding : {"float32", "drive"}) {
+      const std::string name = "drive_test_" + rig + "_" + encoding;
+      RigData data = rigs_[0];
+      data.name = rig;
+      subs.emplace_back(&start_sub(data, encoding, name), name);
+    }
+  }
+  std::vector<std::pair<v1::VertexEncoding, std::unique_ptr<client::Client>>> size_probes;
+  const std::optional<v1::RigInfo> info = control_->find_rig("corrected");
+  ASSERT_TRUE(info);
+  for (const v1::VertexEncoding encoding :
+       {v1::VERTEX_ENCODING_FLOAT32, v1::VERTEX_ENCODING_DELTA_INT16, v1::VERTEX_ENCODING_DRIVE}) {
+    size_probes.emplace_back(encoding, std::make_unique<client::Client>(connect_options(
+                                           "sizes " + v1::VertexEncoding_Name(encoding))));
+    size_probes.back().second->subscribe(std::array{info->rig_id()}, encoding);
+  }
+  Child& replay = spawn(
+      replay_args("--udp", 25, {"--register", "corrected=" + corrected.string(), "--speed", "0.5"}),
+      "replay_drive");
+  ASSERT_EQ(replay.wait_for(60s), std::optional<int>(0)) << replay.describe();
+  // target_a against the offline reference, both encodings bit for bit.
+  check_sub(*subs[0].first, rigs_[0], subs[0].second, false);
+  check_sub(*subs[1].first, rigs_[0], subs[1].second, false);
+  for (std::size_t i = 2; i < 4; ++i) {
+    ASSERT_EQ(subs[i].first->wait_for(30s), std::optional<int>(0)) << subs[i].first->describe();
+    const nlohmann::json j = nlohmann::json::parse(slurp(dir_ / (subs[i].second + ".json")));
+    const nlohmann::json& r = j.at("rigs")[0];
+    EXPECT_EQ(r.at("frames").get<std::size_t>(), frame_count_) << subs[i].second;
+    EXPECT_EQ(r.at("gaps").get<std::size_t>(), 0u) << subs[i].second;
+    EXPECT_EQ(j.at("server_dropped").get<std::size_t>(), 0u) << subs[i].second;
+  }
+  // Bytes per frame on the wire, each encoding of the corrected full ICT head: the
+  // envelope with its length prefix, the largest seen by a subscriber that reads only
+  // now (the daemon's queue kept its newest frames).
+  for (auto& [encoding, sizes] : size_probes) {
+    client::ReceivedFrame received;
+    std::size_t frames = 0;
+    std::size_t largest = 0;
+    while (sizes->receive_frame(received, 500ms)) {
+      v1::Envelope envelope;
+      *envelope.mutable_vertex_frame() = received.message;
+      const std::size_t size = envelope.ByteSizeLong();
+      largest = std::max(largest, size + wire::varint32_size(static_cast<std::uint32_t>(size)));
+      ++frames;
+    }
+    ASSERT_GT(frames, 0u);
+    EXPECT_EQ(received.message.encoding(), encoding);
+    std::cout << "bytes per frame, " << v1::VertexEncoding_Name(encoding) << ", "
+              << compiled.vertex_count << " vertices, " << compiled.marker_count()
+              << " markers: " << largest << " (" << frames << " frames)\n";
+  }
+  std::cout << "rig file of the corrected rig: " << fs::file_size(corrected) << " bytes\n";
+
+  // Every frame of each rig, drive and float32 subscribers' vertex caches byte for byte.
+  for (std::size_t i = 0; i < 4; i += 2) {
+    const std::string float32 = slurp(dir_ / (subs[i].second + ".frvc"));
+    const std::string drive = slurp(dir_ / (subs[i + 1].second + ".frvc"));
+    const std::size_t frame_bytes = 12 * std::size_t{compiled.vertex_count};
+    ASSERT_EQ(float32.size(), 24 + frame_count_ * frame_bytes) << subs[i].second;
+    ASSERT_EQ(drive.size(), float32.size()) << subs[i + 1].second;
+    std::size_t differing = 0;
+    for (std::size_t f = 0; f < frame_count_; ++f) {
+      if (std::memcmp(drive.data() + 24 + f * frame_bytes, float32.data() + 24 + f * frame_bytes,
+                      frame_bytes) != 0)
+        ++differing;
+    }
+    EXPECT_EQ(differing, 0u) << subs[i + 1].second << ": drive frames not the float32 ones";
+    // Not trivially equal: the take moves the face.
+    EXPECT_NE(float32.compare(24, frame_bytes, float32, 24 + (frame_count_ / 2) * frame_bytes,
+                              frame_bytes),
+              0);
+  }
 }
 
 TEST_F(ReplayTest, AStalledSubscriberLosesTheOthersNothingAndIsCountedWithBoundedMemory) {
