@@ -15,9 +15,13 @@
 #                          loopback TCP for the same bytes [30 s]
 #              idle-demo   the demo's shape: target_a and target_b, 1 connection, 30 Hz,
 #                          float32, head motion, 0.5 mm noise, 2% dropouts [30 s]
-#              all         the four in turn [default: latency]
+#              subscribers one corrected rig (target_a) to --subscribers connections,
+#                          120 Hz, in --encoding [10 s]: how many one node sustains
+#              all         the four above subscribers in turn [default: latency]
 #   --seconds S            measured seconds per run instead of the scenario's
 #   --repeat K             floor/daemon pairs per scenario [3]
+#   --subscribers S        the subscribers scenario's connections [16]
+#   --encoding E           the subscribers scenario's float32, int16 or drive [float32]
 #
 # Environment: FACERELAY_OUT (default out; everything goes to FACERELAY_OUT/load/,
 # relative to the repository's root or absolute), FACERELAY_BUILD (build folder, default
@@ -29,17 +33,21 @@ cd "$(dirname "$0")/.."
 scenario=latency
 seconds=""
 repeat=3
+subscribers=16
+encoding=float32
 while [ $# -gt 0 ]; do
   case "$1" in
     --scenario) scenario="$2"; shift 2 ;;
     --seconds) seconds="$2"; shift 2 ;;
     --repeat) repeat="$2"; shift 2 ;;
-    -h|--help) sed -n '2,26p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --subscribers) subscribers="$2"; shift 2 ;;
+    --encoding) encoding="$2"; shift 2 ;;
+    -h|--help) sed -n '2,30p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "load.sh: unknown argument '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
 case "$scenario" in
-  latency|fanout32|throughput|idle-demo) scenarios=("$scenario") ;;
+  latency|fanout32|throughput|idle-demo|subscribers) scenarios=("$scenario") ;;
   all) scenarios=(latency fanout32 throughput idle-demo) ;;
   *) echo "load.sh: unknown scenario '$scenario' (try --help)" >&2; exit 2 ;;
 esac
@@ -83,6 +91,10 @@ run_scenario() {
       else
         args+=(--rate 120)
       fi ;;
+    subscribers)
+      duration=10
+      args+=(--register "target_a=$out/target_a.rig" --subscribers "$subscribers" --rate 120
+        --encoding "$encoding") ;;
     idle-demo)
       duration=30
       args+=(--register "target_a=$out/target_a.rig" --register "target_b=$out/target_b.rig"

@@ -72,7 +72,9 @@ facerelay::Take load_take(const LoadOptions& options) {
 }
 
 const char* encoding_name(v1::VertexEncoding e) {
-  return e == v1::VERTEX_ENCODING_DELTA_INT16 ? "delta-int16" : "float32";
+  return e == v1::VERTEX_ENCODING_DELTA_INT16 ? "delta-int16"
+         : e == v1::VERTEX_ENCODING_DRIVE     ? "drive"
+                                              : "float32";
 }
 
 std::vector<LatencySummary> summaries(const RunTally& run) {

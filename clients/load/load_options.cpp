@@ -68,7 +68,8 @@ load:
   --rate HZ               marker frames per second per source [120]
   --as-fast-as-possible   no pacing: throughput through the daemon against raw TCP
   --window N              as fast as possible: frames in flight per source [4]
-  --encoding E            float32 or int16 (delta-quantized) [float32]
+  --encoding E            float32, int16 (delta-quantized) or drive (the kernel's
+                          inputs, received and not applied) [float32]
   --duration S            measured seconds per run [10]
   --warmup S              seconds streamed before each run counts [1]
   --repeat K              K floor runs and K daemon runs, interleaved [1]
@@ -145,8 +146,10 @@ LoadOptions parse_load_options(const std::vector<std::string>& args) {
     const std::string& e = options.value("--encoding");
     if (e == "int16") {
       out.encoding = v1::VERTEX_ENCODING_DELTA_INT16;
+    } else if (e == "drive") {
+      out.encoding = v1::VERTEX_ENCODING_DRIVE;
     } else if (e != "float32") {
-      throw UsageError("option --encoding takes float32 or int16, got '" + e + "'");
+      throw UsageError("option --encoding takes float32, int16 or drive, got '" + e + "'");
     }
   }
   if (options.has("--duration")) {

@@ -63,7 +63,9 @@ struct LoadOptions {
   /// As fast as possible: marker frames a source may have sent beyond the newest one
   /// every subscriber received of every rig it drives. `--window N`, default 4.
   std::size_t window = 4;
-  /// The subscriptions' encoding. `--encoding float32|int16`, default float32.
+  /// The subscriptions' encoding. `--encoding float32|int16|drive`, default float32. The
+  /// tool's subscribers receive drive frames without applying them: the apply is each
+  /// client's cost, not the daemon's, and would share this machine's cores with it.
   v1::VertexEncoding encoding = v1::VERTEX_ENCODING_FLOAT32;
   /// Measured seconds of each run. `--duration S`, default 10.
   double duration_s = 10.0;
