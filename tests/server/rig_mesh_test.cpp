@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -35,6 +36,7 @@
 #include "core/rig.h"
 #include "core/rig_file.h"
 #include "core/take.h"
+#include "proto/wire/live_link_face_packet.h"
 #include "proto/wire/rig_mesh_encoding.h"
 #include "server/bad_input.h"
 #include "server/core_remap_stage.h"
@@ -362,6 +364,51 @@ TEST(DriveApplierTest, AppliesTheRigsWeightsAndRefusesAFrameThatDoesNotFit) {
   EXPECT_THROW(
       client::DriveApplier(std::as_bytes(std::span(garbage.data(), garbage.size())), "garbage"),
       client::ProtocolError);
+}
+
+TEST(DriveApplierTest, AppliesCurvesToTheRigsExampleShapes) {
+  const fs::path dir = test::scratch_dir("facerelay_drive_applier_curves_test");
+  // One example, eyeBlink_L (driven by the curve EyeBlinkLeft), moving every vertex by
+  // (0.25, -0.5, 1) times its index: dyadic values, so rest + w Δ is exact in float.
+  Rig rig = small_rig(true);
+  ExampleShapes shapes;
+  shapes.names = {"eyeBlink_L"};
+  shapes.deltas.resize(15, 1);
+  for (Eigen::Index v = 0; v < 5; ++v) {
+    shapes.deltas(3 * v, 0) = 0.25f * static_cast<float>(v);
+    shapes.deltas(3 * v + 1, 0) = -0.5f * static_cast<float>(v);
+    shapes.deltas(3 * v + 2, 0) = 1.0f * static_cast<float>(v);
+  }
+  rig.shapes = shapes;
+  write_rig(dir / "shapes.frrg", rig);
+  const std::string bytes = read_text(dir / "shapes.frrg");
+  client::DriveApplier applier(std::as_bytes(std::span(bytes.data(), bytes.size())), "shapes");
+  EXPECT_TRUE(applier.has_curve_drive());
+
+  std::vector<float> curves(wire::kLiveLinkFaceCurveCount, 0.0f);
+  const auto& names = wire::live_link_face_curve_names();
+  const auto blink = std::find(names.begin(), names.end(), "EyeBlinkLeft") - names.begin();
+  curves[static_cast<std::size_t>(blink)] = 0.5f;
+  // Another curve, which drives no example of this rig.
+  curves[static_cast<std::size_t>(std::find(names.begin(), names.end(), "JawOpen") -
+                                  names.begin())] = 0.75f;
+  v1::VertexFrame frame;
+  frame.set_rig_id(1);
+  frame.set_vertex_count(5);
+  frame.set_encoding(v1::VERTEX_ENCODING_DRIVE);
+  frame.set_drive(v1::RIG_DRIVE_CURVES);
+  frame.set_drive_value_count(static_cast<std::uint32_t>(curves.size()));
+  frame.set_payload(wire::float32_bytes(curves));
+  std::vector<float> positions;
+  applier.apply(frame, positions);
+  ASSERT_EQ(positions.size(), 15u);
+  for (std::size_t i = 0; i < 15; ++i) {
+    EXPECT_EQ(positions[i], rig.rest[i] + 0.5f * shapes.deltas(static_cast<Eigen::Index>(i), 0))
+        << i;
+  }
+  // 9 values are a marker frame's count, not the curves'.
+  frame.set_drive_value_count(9);
+  EXPECT_THROW(applier.apply(frame, positions), client::ProtocolError);
 }
 
 /// Runs `argv` with stdout and stderr to `log`, without waiting. -1 when it cannot start.
