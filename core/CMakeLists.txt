@@ -14,6 +14,7 @@ add_library(facerelay_core
   mesh_topology.cpp
   retopology.cpp
   visibility.cpp
+  edge_distance.cpp
   head_analysis.cpp
   head_rig_options.cpp
   surface_grid.cpp

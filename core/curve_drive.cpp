@@ -119,4 +119,16 @@ Eigen::Isometry3d CurveDrive::head_pose(std::span<const float> curves) const {
   return facerelay::head_pose(yaw, pitch, roll, pivot_);
 }
 
+std::optional<CurveDrive> curve_drive_of(std::span<const float> rest,
+                                         const std::optional<ExampleShapes>& shapes,
+                                         std::span<const std::string_view> curve_names) {
+  if (!shapes) return std::nullopt;
+  const std::vector<std::string> names(curve_names.begin(), curve_names.end());
+  try {
+    return CurveDrive(rest, *shapes, names);
+  } catch (const InvalidInputError&) {
+    return std::nullopt;  // no example is driven by a curve
+  }
+}
+
 }  // namespace facerelay

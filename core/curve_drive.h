@@ -14,6 +14,7 @@
 #include <optional>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <Eigen/Core>
@@ -79,5 +80,13 @@ class CurveDrive {
   int yaw_ = -1, pitch_ = -1, roll_ = -1;
   Eigen::Vector3d pivot_ = Eigen::Vector3d::Zero();
 };
+
+/// The curve drive of a rig's rest and example shapes on `curve_names` (e.g.
+/// wire::live_link_face_curve_names()), as the daemon and the drive stream's clients make
+/// it; none when there are no `shapes`, or no curve drives any example, or the shapes do not fit
+/// the rest.
+std::optional<CurveDrive> curve_drive_of(std::span<const float> rest,
+                                         const std::optional<ExampleShapes>& shapes,
+                                         std::span<const std::string_view> curve_names);
 
 }  // namespace facerelay

@@ -6,13 +6,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <functional>
 #include <limits>
-#include <queue>
 #include <string>
 #include <unordered_map>
 #include <utility>
 
+#include "core/edge_distance.h"
 #include "core/errors.h"
 #include "core/mesh_topology.h"
 
@@ -69,33 +68,6 @@ bool is_ball(const Vertices& V, const std::vector<int>& vertices, double toleran
   const double rms = std::sqrt(sum / static_cast<double>(n));
   const Box box = box_of(V, vertices);
   return rms <= tolerance * r && ((box.hi - box.lo).array() >= r).all();
-}
-
-/// Each member vertex's distance along the member edges from the nearest seed (Dijkstra);
-/// infinity where no seed is reached.
-std::vector<double> distance_from(const Vertices& V, const VertexAdjacency& adjacency,
-                                  const std::vector<std::uint8_t>& member,
-                                  const std::vector<std::uint8_t>& seed) {
-  std::vector<double> distance(member.size(), std::numeric_limits<double>::infinity());
-  using Entry = std::pair<double, int>;
-  std::priority_queue<Entry, std::vector<Entry>, std::greater<>> queue;
-  for (std::size_t v = 0; v < member.size(); ++v) {
-    if (member[v] && seed[v]) distance[v] = 0.0, queue.emplace(0.0, static_cast<int>(v));
-  }
-  while (!queue.empty()) {
-    const auto [d, v] = queue.top();
-    queue.pop();
-    if (d > distance[static_cast<std::size_t>(v)]) continue;
-    for (const int w : adjacency.of(static_cast<std::size_t>(v))) {
-      if (!member[static_cast<std::size_t>(w)]) continue;
-      const double next = d + (V.row(v) - V.row(w)).norm();
-      if (next < distance[static_cast<std::size_t>(w)]) {
-        distance[static_cast<std::size_t>(w)] = next;
-        queue.emplace(next, w);
-      }
-    }
-  }
-  return distance;
 }
 
 /// The connected groups of member vertices (along adjacency), each ascending.
@@ -438,7 +410,12 @@ HeadAnalysis analyse_head(const PolygonMesh& mesh, const MarkerLayout& layout,
 
   // Step 3: pockets, deeper than the threshold below the outer skin.
   const VertexAdjacency adjacency = vertex_adjacency(mesh);
-  const std::vector<double> depth = distance_from(V, adjacency, on_skin, well_seen);
+  std::vector<int> outer_skin;
+  for (const int v : skin) {
+    if (well_seen[static_cast<std::size_t>(v)]) outer_skin.push_back(v);
+  }
+  const std::vector<double> depth =
+      nearest_source_along_edges(V, adjacency, outer_skin, on_skin).distance;
   const double diagonal = box_of(V, skin).diagonal();
   const double threshold = options.pocket_depth * diagonal;
   std::vector<std::uint8_t> deep(n, 0);

@@ -12,6 +12,7 @@
 #include <string>
 #include <utility>
 
+#include "core/edge_distance.h"
 #include "core/errors.h"
 #include "core/mesh_topology.h"
 #include "core/spherical_barycentric.h"
@@ -595,34 +596,12 @@ BuildResult build_weights(const PolygonMesh& target, const MarkerLayout& layout,
   const RowMatrix jaw =
       jaw_vertices.empty() ? RowMatrix() : jaw_rows(target.V, layout, options.jaw, jaw_vertices);
   // PartFollow::connected_skin: every off-skin vertex's nearest skin vertex along the
-  // mesh's edges (multi-source Dijkstra from the skin), −1 where no path reaches.
+  // mesh's edges, −1 where no path reaches.
   std::vector<int> connected_source(static_cast<std::size_t>(input_count), -1);
   if (std::any_of(options.parts.begin(), options.parts.end(),
                   [](const PartRule& rule) { return rule.follow == PartFollow::connected_skin; })) {
-    const VertexAdjacency edges = vertex_adjacency(target);
-    std::vector<double> distance(static_cast<std::size_t>(input_count),
-                                 std::numeric_limits<double>::infinity());
-    using Entry = std::pair<double, int>;
-    std::priority_queue<Entry, std::vector<Entry>, std::greater<>> queue;
-    for (const int c : skin_inputs) {
-      distance[static_cast<std::size_t>(c)] = 0.0;
-      connected_source[static_cast<std::size_t>(c)] = c;
-      queue.emplace(0.0, c);
-    }
-    while (!queue.empty()) {
-      const auto [d, a] = queue.top();
-      queue.pop();
-      if (d > distance[static_cast<std::size_t>(a)]) continue;
-      for (const int b : edges.of(static_cast<std::size_t>(a))) {
-        const auto ub = static_cast<std::size_t>(b);
-        const double next = d + (target.V.row(a) - target.V.row(b)).norm();
-        if (next < distance[ub]) {
-          distance[ub] = next;
-          connected_source[ub] = connected_source[static_cast<std::size_t>(a)];
-          queue.emplace(next, b);
-        }
-      }
-    }
+    connected_source =
+        nearest_source_along_edges(target.V, vertex_adjacency(target), skin_inputs).source;
   }
   std::vector<Eigen::Triplet<double>> entries;
   const auto add_row = [&](Eigen::Index v, Eigen::Index s) {

@@ -25,26 +25,13 @@ HeadPose head_pose(const RigidTransform& pose) {
   return out;
 }
 
-/// The rig's curve drive on the Live Link Face curves, or none when it has no example
-/// shapes or none of them is named like an ARKit blendshape.
-std::optional<CurveDrive> curve_drive_of(const Rig& rig) {
-  if (!rig.shapes) return std::nullopt;
-  std::vector<std::string> names;
-  for (const std::string_view name : wire::live_link_face_curve_names()) names.emplace_back(name);
-  try {
-    return CurveDrive(rig.rest, *rig.shapes, names);
-  } catch (const InvalidInputError&) {
-    return std::nullopt;  // no example is driven by a curve
-  }
-}
-
 class CoreRemapStage final : public RemapStage {
  public:
   CoreRemapStage(std::shared_ptr<const Rig> rig, const RemapperOptions& options)
       : rig_(rig),
         remapper_(rig, options),
         neutral_(rig->marker_count()),
-        curves_(curve_drive_of(*rig)) {}
+        curves_(curve_drive_of(rig->rest, rig->shapes, wire::live_link_face_curve_names())) {}
 
   std::size_t vertex_count() const override { return rig_->vertex_count; }
   std::span<const float> rest_positions() const override { return rig_->rest; }

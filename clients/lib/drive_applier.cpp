@@ -13,18 +13,6 @@ namespace facerelay::client {
 
 namespace {
 
-/// The rig's curve drive on the Live Link Face curves, as the daemon makes it, or none.
-std::optional<CurveDrive> curve_drive_of(const Rig& rig) {
-  if (!rig.shapes) return std::nullopt;
-  std::vector<std::string> names;
-  for (const std::string_view name : wire::live_link_face_curve_names()) names.emplace_back(name);
-  try {
-    return CurveDrive(rig.rest, *rig.shapes, names);
-  } catch (const InvalidInputError&) {
-    return std::nullopt;  // no example is driven by a curve
-  }
-}
-
 std::shared_ptr<const Rig> read(std::span<const std::byte> rig_file, const std::string& where) {
   try {
     return std::make_shared<const Rig>(read_rig_bytes(rig_file, where));
@@ -40,7 +28,7 @@ DriveApplier::DriveApplier(std::span<const std::byte> rig_file, const std::strin
 
 bool DriveApplier::has_curve_drive() {
   if (!curves_made_) {
-    curves_ = curve_drive_of(*rig_);
+    curves_ = curve_drive_of(rig_->rest, rig_->shapes, wire::live_link_face_curve_names());
     curves_made_ = true;
   }
   return curves_.has_value();

@@ -36,6 +36,15 @@ Eigen::MatrixXd built_weights(const PolygonMesh& mesh, const MarkerLayout& layou
       build_weights(mesh, layout, head_rig_build_options(mesh, layout, analysis)).W);
 }
 
+/// The rows of a rig on `other` (a retopologized target) at the input's vertices, in the
+/// input's numbering: the same surface points as the input's own rig.
+Eigen::MatrixXd rows_at_input_vertices(const Eigen::MatrixXd& W, const Retopology& other) {
+  Eigen::MatrixXd back(static_cast<Eigen::Index>(other.new_vertex.size()), W.cols());
+  for (Eigen::Index v = 0; v < back.rows(); ++v)
+    back.row(v) = W.row(other.new_vertex[static_cast<std::size_t>(v)]);
+  return back;
+}
+
 /// The frames scored: the take's wide jaw opening and the expressions around it.
 EvaluationOptions scored_frames() {
   EvaluationOptions options;
@@ -57,9 +66,7 @@ TEST(OtherTopology, TrueMarkerVerticesRemapWithinTheIctRigsErrorAtTheSameSurface
   const Eigen::MatrixXd W_other = built_weights(other.mesh, moved);
   // The other rig's rows at the input vertices, in the ICT numbering (same markers, same
   // order), so both are scored on the same points against the same truth.
-  Eigen::MatrixXd W_back(W_ict.rows(), W_ict.cols());
-  for (Eigen::Index v = 0; v < W_back.rows(); ++v)
-    W_back.row(v) = W_other.row(other.new_vertex[static_cast<std::size_t>(v)]);
+  const Eigen::MatrixXd W_back = rows_at_input_vertices(W_other, other);
 
   const std::vector<LinearMap> maps{{"ict_topology", W_ict}, {"other_topology", W_back}};
   const std::vector<Accuracy> scored = evaluate_linear_maps(
@@ -125,9 +132,7 @@ TEST(OtherTopology, PlacedMarkersRemapWithinTheIctRigsErrorAtTheSameSurfacePoint
 
   const Eigen::MatrixXd W_ict = built_weights(target, layout);
   const Eigen::MatrixXd W_other = built_weights(other.mesh, placed.layout);
-  Eigen::MatrixXd W_back(W_ict.rows(), W_ict.cols());
-  for (Eigen::Index v = 0; v < W_back.rows(); ++v)
-    W_back.row(v) = W_other.row(other.new_vertex[static_cast<std::size_t>(v)]);
+  const Eigen::MatrixXd W_back = rows_at_input_vertices(W_other, other);
   const std::vector<LinearMap> maps{{"ict_topology", W_ict}, {"placed_other_topology", W_back}};
   const std::vector<Accuracy> scored = evaluate_linear_maps(
       test::ict_model(), layout, actor, target.V, test::alex_rom_3(), maps, scored_frames());
