@@ -134,7 +134,11 @@ struct RigState {
   std::uint64_t out_of_order = 0;  ///< a sequence at or below the previous one
   std::optional<std::uint64_t> last_sequence;
   std::vector<double> latencies_us;  ///< every frame's
-  std::size_t window_start = 0;      ///< first latency of the current report window
+  /// Every frame's latency split at the daemon's `publish_time_ns`: capture to publish
+  /// (the source's send, ingest, apply and encode) and publish to decoded (the daemon's
+  /// queue and write, the network, this process's read and decode).
+  std::vector<double> to_publish_us, from_publish_us;
+  std::size_t window_start = 0;  ///< first latency of the current report window
   std::uint64_t window_missing = 0;
   Clock::time_point first_at, last_at;
   std::unique_ptr<facerelay::VertexCacheWriter> frvc;  ///< --frvc: in place at the end
@@ -403,6 +407,12 @@ int run(const std::vector<std::string>& args) {
                                  static_cast<double>(m.capture_time_ns())) /
                                 1e3;
       s.latencies_us.push_back(latency_us);
+      s.to_publish_us.push_back(
+          (static_cast<double>(m.publish_time_ns()) - static_cast<double>(m.capture_time_ns())) /
+          1e3);
+      s.from_publish_us.push_back((static_cast<double>(received.decoded_time_ns) -
+                                   static_cast<double>(m.publish_time_ns())) /
+                                  1e3);
       if (s.frames == 0) s.first_at = at;
       s.last_at = at;
       if (s.last_sequence) {
@@ -485,6 +495,13 @@ int run(const std::vector<std::string>& args) {
           id, s.info.name().c_str(), static_cast<unsigned long long>(s.frames),
           static_cast<unsigned long long>(s.gaps), static_cast<unsigned long long>(s.missing),
           static_cast<unsigned long long>(s.out_of_order), fps, p.p50, p.p99, p.p999);
+      const Percentiles to_publish = percentiles(s.to_publish_us);
+      const Percentiles from_publish = percentiles(s.from_publish_us);
+      std::printf(
+          "facerelay-sub: rig %u '%s': capture to publish p50 %.0f us p99 %.0f us p99.9 %.0f us, "
+          "publish to decoded p50 %.0f us p99 %.0f us p99.9 %.0f us\n",
+          id, s.info.name().c_str(), to_publish.p50, to_publish.p99, to_publish.p999,
+          from_publish.p50, from_publish.p99, from_publish.p999);
       nlohmann::json r;
       r["rig_id"] = id;
       r["name"] = s.info.name();
@@ -497,6 +514,11 @@ int run(const std::vector<std::string>& args) {
       r["p99_us"] = p.p99;
       r["p999_us"] = p.p999;
       r["fps"] = fps;
+      r["capture_to_publish"] = {
+          {"p50_us", to_publish.p50}, {"p99_us", to_publish.p99}, {"p999_us", to_publish.p999}};
+      r["publish_to_decoded"] = {{"p50_us", from_publish.p50},
+                                 {"p99_us", from_publish.p99},
+                                 {"p999_us", from_publish.p999}};
       if (s.frvc) {
         s.frvc->close(fps);
         r["frvc"] = s.frvc->path().string();

@@ -307,6 +307,18 @@ class ReplayTest : public ::testing::Test {
     std::cout << name << ": " << r.at("frames") << " frames, " << r.at("fps")
               << " frames/s, latency p50 " << r.at("p50_us") << " us p99 " << r.at("p99_us")
               << " us p99.9 " << r.at("p999_us") << " us\n";
+    // The latency split at the daemon's publish time: both parts positive on one clock, and
+    // as each frame's parts are at most its whole, each part's quantile is at most the whole's.
+    for (const char* part : {"capture_to_publish", "publish_to_decoded"}) {
+      for (const char* q : {"p50_us", "p99_us", "p999_us"}) {
+        const double value = r.at(part).at(q).get<double>();
+        EXPECT_GT(value, 0.0) << name << " " << part << " " << q;
+        EXPECT_LE(value, r.at(q).get<double>()) << name << " " << part << " " << q;
+      }
+    }
+    std::cout << name << ": capture to publish p50 " << r.at("capture_to_publish").at("p50_us")
+              << " us, publish to decoded p50 " << r.at("publish_to_decoded").at("p50_us")
+              << " us\n";
 
     const fs::path received = dir_ / (name + ".frvc");
     const VertexCacheHeader got = read_vertex_cache_header(received);
