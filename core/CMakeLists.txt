@@ -40,7 +40,7 @@ add_library(facerelay_core
   evaluation.cpp
   rig_builder.cpp
   key_mesh.cpp
-  atomic_file.cpp crc32.cpp drawable_mesh.cpp rig.cpp rig_file.cpp rig_kernel.cpp remapper.cpp
+  atomic_file.cpp crc32.cpp drawable_mesh.cpp rig.cpp rig_file.cpp rig_kernel.cpp compiled_rig.cpp remapper.cpp
   vertex_cache.cpp
   cpu_features.cpp example_correction.cpp example_correction_cv.cpp example_shapes.cpp
   curve_drive.cpp one_euro_filter.cpp signal_lag.cpp filter_effect.cpp

@@ -51,20 +51,46 @@ std::optional<Retarget> parse_retarget(const std::string& name) {
   return std::nullopt;
 }
 
-Remapper::Remapper(std::shared_ptr<const Rig> rig, const RemapperOptions& options)
-    : rig_(std::move(rig)), options_(options) {
-  if (!rig_) throw InvalidInputError("Remapper: the rig is null");
-  rig_->check("Remapper: rig '" + rig_->name + "'");
-  if (rig_->rigid_markers.size() < 3) {
-    throw InvalidInputError("Remapper: rig '" + rig_->name + "' has " +
-                            std::to_string(rig_->rigid_markers.size()) +
+namespace {
+
+/// What a Remapper needs of its rig, checked before anything is compiled.
+void check_rig(const std::shared_ptr<const Rig>& rig) {
+  if (!rig) throw InvalidInputError("Remapper: the rig is null");
+  rig->check("Remapper: rig '" + rig->name + "'");
+  if (rig->rigid_markers.size() < 3) {
+    throw InvalidInputError("Remapper: rig '" + rig->name + "' has " +
+                            std::to_string(rig->rigid_markers.size()) +
                             " rigid markers, at least 3 are needed for the head pose");
   }
+}
+
+std::shared_ptr<const CompiledRig> checked_and_compiled(std::shared_ptr<const Rig> rig) {
+  check_rig(rig);
+  return std::make_shared<const CompiledRig>(std::move(rig));
+}
+
+std::shared_ptr<const CompiledRig> checked(std::shared_ptr<const CompiledRig> compiled) {
+  if (!compiled) throw InvalidInputError("Remapper: the compiled rig is null");
+  check_rig(compiled->shared_rig());
+  return compiled;
+}
+
+}  // namespace
+
+Remapper::Remapper(std::shared_ptr<const Rig> rig, const RemapperOptions& options)
+    : Remapper(checked_and_compiled(std::move(rig)), options, RigChecked{}) {}
+
+Remapper::Remapper(std::shared_ptr<const CompiledRig> compiled, const RemapperOptions& options)
+    : Remapper(checked(std::move(compiled)), options, RigChecked{}) {}
+
+Remapper::Remapper(std::shared_ptr<const CompiledRig> compiled, const RemapperOptions& options,
+                   RigChecked)
+    : rig_(compiled->shared_rig()), options_(options) {
   if (options_.head_fit_passes < 0) {
     throw InvalidInputError("Remapper: head_fit_passes " +
                             std::to_string(options_.head_fit_passes) + " (want 0 or more)");
   }
-  kernel_ = RigKernel(rig_);
+  kernel_ = RigKernel(std::move(compiled));
 }
 
 void Remapper::calibrate(std::span<const Eigen::Vector3d> neutral,

@@ -94,6 +94,11 @@ class Remapper {
   /// \throw InvalidInputError when rig is null or fails Rig::check, or the rig has fewer
   ///        than three rigid markers.
   explicit Remapper(std::shared_ptr<const Rig> rig, const RemapperOptions& options = {});
+  /// The same on a compiled rig shared with other Remappers (each keeps its own
+  /// calibration and scratch; the rig's data and compiled weights are read-only).
+  /// \throw InvalidInputError as above, or when `compiled` is null.
+  explicit Remapper(std::shared_ptr<const CompiledRig> compiled,
+                    const RemapperOptions& options = {});
 
   /// Calibrates for an actor from a neutral frame: the actor's neutral n, the
   /// HeadStabilizer on the rig's rigid markers, the GapFiller on the key mesh, and
@@ -138,6 +143,8 @@ class Remapper {
   std::span<const float> last_motions() const { return motion_; }
 
  private:
+  struct RigChecked {};  ///< the rig passed check_rig
+  Remapper(std::shared_ptr<const CompiledRig> compiled, const RemapperOptions& options, RigChecked);
   FrameResult apply_frame(std::span<const std::uint8_t> validity, std::span<float> out,
                           const char* function);
 

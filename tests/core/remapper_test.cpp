@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "allocation_counter.h"
+#include "core/compiled_rig.h"
 #include "core/errors.h"
 #include "core/example_correction.h"
 #include "core/face_model.h"
@@ -270,7 +271,7 @@ TEST_F(RemapperTest, WrongSizesAreRejected) {
   std::vector<std::uint8_t> validity(3, 1);
   EXPECT_THROW(remapper.apply(std::span<const Eigen::Vector3d>(neutral_), validity, out),
                InvalidInputError);
-  EXPECT_THROW(Remapper(nullptr), InvalidInputError);
+  EXPECT_THROW(Remapper(std::shared_ptr<const Rig>()), InvalidInputError);
 }
 
 TEST_F(RemapperTest, RecalibrationAndMissingNeutralMarkers) {
@@ -555,6 +556,37 @@ TEST_F(RemapperTest, CorrectionIsAddedAfterTheWeights) {
   rig->correction.apply(motion, z, want);
   EXPECT_GT(max_difference(want, without), 0.1);  // the correction moves the face
   EXPECT_LT(max_difference(with, want), 1e-4);
+}
+
+// Two Remappers on one CompiledRig (the daemon's rig registered twice), calibrated for
+// two actors: each gives the bytes of a Remapper with a rig of its own, and neither's
+// calibration reaches the other.
+TEST_F(RemapperTest, RemappersSharingACompiledRigKeepTheirOwnCalibration) {
+  const std::shared_ptr<const Rig> rig = corrected_rig(*rig_, *model_);
+  const auto compiled = std::make_shared<const CompiledRig>(rig);
+  Remapper first(compiled), second(compiled), alone_first(rig), alone_second(rig);
+  EXPECT_EQ(&first.rig(), rig.get());
+  Markers other_actor;  // a wider face: not a rigid motion of the first actor's
+  for (const Eigen::Vector3d& x : neutral_) other_actor.push_back(1.05 * x);
+  first.calibrate(neutral_);
+  alone_first.calibrate(neutral_);
+  second.calibrate(other_actor);
+  alone_second.calibrate(other_actor);
+
+  const ExpressionFrame expression = brow_and_jaw(*model_, *actor_, target_->V, vertices_);
+  const auto frame = std::span<const Eigen::Vector3d>(expression.markers);
+  std::vector<float> a = output(), b = output(), alone_a = output(), alone_b = output();
+  first.apply(frame, {}, a);
+  alone_first.apply(frame, {}, alone_a);
+  second.apply(frame, {}, b);
+  alone_second.apply(frame, {}, alone_b);
+  EXPECT_TRUE(a == alone_a);
+  EXPECT_TRUE(b == alone_b);
+  EXPECT_GT(max_difference(a, b), 0.1);  // another actor's neutral: another frame
+  EXPECT_GT(max_difference(a, rig->rest), 0.1);
+
+  EXPECT_THROW(Remapper(std::shared_ptr<const CompiledRig>()), InvalidInputError);
+  EXPECT_THROW(CompiledRig(std::shared_ptr<const Rig>()), InvalidInputError);
 }
 
 }  // namespace
