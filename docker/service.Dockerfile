@@ -14,12 +14,13 @@ RUN bash scripts/setup.sh facerelayd facerelay-rig facerelay-replay facerelay-su
 # Runtime: the shared libraries the four binaries link (ldd, mapped to their Debian
 # packages with dpkg -S; each pulls its own dependencies): Assimp, Boost.Program_options,
 # fmt, Protobuf, spdlog, tinyobjloader, zlib, libstdc++ and libgcc (libc6 is in the base),
-# and libnats (the C NATS client: facerelayd --nats, when the build found libnats-dev).
+# libnats (the C NATS client: facerelayd --nats, when the build found libnats-dev) and
+# Nettle (the SHA-256 that tells rig files apart).
 FROM debian:12-slim
 RUN apt-get update \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
       libassimp5 libboost-program-options1.74.0 libfmt9 libprotobuf32 libspdlog1.10 \
-      libtinyobjloader2rc10 zlib1g libstdc++6 libgcc-s1 libnats3.4 \
+      libtinyobjloader2rc10 zlib1g libstdc++6 libgcc-s1 libnats3.4 libnettle8 \
  && rm -rf /var/lib/apt/lists/*
 # A user of its own (uid 10001, the StatefulSet's runAsUser and fsGroup) owns the state.
 RUN useradd --system --uid 10001 --user-group --home-dir /var/lib/facerelay \

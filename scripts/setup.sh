@@ -19,7 +19,7 @@ packages=(
   build-essential cmake ninja-build pkg-config git python3-yaml
   libeigen3-dev libboost-all-dev libprotobuf-dev protobuf-compiler libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev libtinyobjloader-dev nlohmann-json3-dev libpng-dev
-  libassimp-dev
+  libassimp-dev nettle-dev
   chromium
   nats-server libnats-dev
 )

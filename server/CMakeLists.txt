@@ -35,6 +35,7 @@ add_library(facerelay_server
   rig_file_reply.cpp
   rig_registry.cpp
   session.cpp
+  shared_rigs.cpp
   static_files.cpp
   tcp_session.cpp
   upload_prefix.cpp
@@ -45,11 +46,15 @@ add_library(facerelay::server ALIAS facerelay_server)
 if(FACERELAY_HAS_NATS)
   target_sources(facerelay_server PRIVATE nats_bus.cpp nats_connection.cpp nats_publisher.cpp)
 endif()
+# Nettle (Debian's nettle-dev) for the SHA-256 that tells rig files apart (shared_rigs).
+find_path(NETTLE_INCLUDE_DIR nettle/sha2.h REQUIRED)
+find_library(NETTLE_LIBRARY nettle REQUIRED)
 target_include_directories(facerelay_server PUBLIC ${PROJECT_SOURCE_DIR})
+target_include_directories(facerelay_server PRIVATE ${NETTLE_INCLUDE_DIR})
 target_link_libraries(facerelay_server
   PUBLIC facerelay::core facerelay::proto Boost::headers Boost::program_options spdlog::spdlog Threads::Threads
     facerelay::nats
-  PRIVATE nlohmann_json::nlohmann_json facerelay::warnings)
+  PRIVATE nlohmann_json::nlohmann_json facerelay::warnings ${NETTLE_LIBRARY})
 
 add_executable(facerelayd main.cpp)
 target_link_libraries(facerelayd PRIVATE facerelay::server facerelay::warnings)

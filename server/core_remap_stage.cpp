@@ -6,10 +6,9 @@
 #include <string>
 #include <vector>
 
-#include "core/curve_drive.h"
 #include "core/errors.h"
 #include "core/rig_file.h"
-#include "proto/wire/live_link_face_packet.h"
+#include "server/shared_rigs.h"
 
 namespace facerelay::server {
 
@@ -27,11 +26,11 @@ HeadPose head_pose(const RigidTransform& pose) {
 
 class CoreRemapStage final : public RemapStage {
  public:
-  CoreRemapStage(std::shared_ptr<const Rig> rig, const RemapperOptions& options)
-      : rig_(rig),
-        remapper_(rig, options),
-        neutral_(rig->marker_count()),
-        curves_(curve_drive_of(rig->rest, rig->shapes, wire::live_link_face_curve_names())) {}
+  CoreRemapStage(std::shared_ptr<const SharedRig> shared, const RemapperOptions& options)
+      : shared_(std::move(shared)),
+        rig_(shared_->compiled->shared_rig()),
+        remapper_(shared_->compiled, options),
+        neutral_(rig_->marker_count()) {}
 
   std::size_t vertex_count() const override { return rig_->vertex_count; }
   std::span<const float> rest_positions() const override { return rig_->rest; }
@@ -62,17 +61,17 @@ class CoreRemapStage final : public RemapStage {
 
   std::span<const float> drive_motions() const override { return remapper_.last_motions(); }
 
-  bool has_curve_drive() const override { return curves_.has_value(); }
+  bool has_curve_drive() const override { return shared_->curves.has_value(); }
 
   FrameOutput apply_curves(std::span<const float> curves, std::span<float> out_vertices) override {
-    if (!curves_) return RemapStage::apply_curves(curves, out_vertices);
+    if (!shared_->curves) return RemapStage::apply_curves(curves, out_vertices);
     try {
-      if (!curves_->frame(curves, weights_, out_vertices))
+      if (!shared_->curves->frame(curves, weights_, out_vertices))
         throw std::invalid_argument("apply_curves: a curve is not finite");
     } catch (const InvalidInputError& e) {
       throw std::invalid_argument(e.what());
     }
-    const Eigen::Isometry3d pose = curves_->head_pose(curves);
+    const Eigen::Isometry3d pose = shared_->curves->head_pose(curves);
     RigidTransform transform;
     transform.R = pose.linear();
     transform.t = pose.translation();
@@ -80,24 +79,33 @@ class CoreRemapStage final : public RemapStage {
   }
 
  private:
+  std::shared_ptr<const SharedRig> shared_;  ///< read-only, shared by the stages of the file
   std::shared_ptr<const Rig> rig_;
   Remapper remapper_;
   std::vector<Eigen::Vector3d> neutral_;  ///< calibration scratch, #K
-  std::optional<CurveDrive> curves_;      ///< none: the rig cannot be driven by curves
   Eigen::VectorXf weights_;               ///< apply_curves' scratch, #examples
 };
 
 }  // namespace
 
 std::unique_ptr<RemapStage> load_core_remap_stage(const std::filesystem::path& path,
+                                                  SharedRigs& rigs,
                                                   const RemapperOptions& options) {
-  auto rig = std::make_shared<const Rig>(read_rig(path));
-  return std::make_unique<CoreRemapStage>(std::move(rig), options);
+  return std::make_unique<CoreRemapStage>(rigs.load(path), options);
 }
 
-RemapStageFactory core_remap_stage_factory(const RemapperOptions& options) {
-  return
-      [options](const std::filesystem::path& path) { return load_core_remap_stage(path, options); };
+std::unique_ptr<RemapStage> load_core_remap_stage(const std::filesystem::path& path,
+                                                  const RemapperOptions& options) {
+  SharedRigs rigs;
+  return load_core_remap_stage(path, rigs, options);
+}
+
+RemapStageFactory core_remap_stage_factory(const RemapperOptions& options,
+                                           std::shared_ptr<SharedRigs> rigs) {
+  if (!rigs) rigs = std::make_shared<SharedRigs>();
+  return [options, rigs](const std::filesystem::path& path) {
+    return load_core_remap_stage(path, *rigs, options);
+  };
 }
 
 }  // namespace facerelay::server

@@ -2,11 +2,11 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
 #include <filesystem>
 #include <memory>
 #include <stdexcept>
 #include <string>
-#include <unistd.h>
 #include <vector>
 
 #include "core/marker_layout.h"
@@ -112,6 +112,70 @@ TEST_F(CoreRemapStage, AMissingRigFileNamesThePath) {
   } catch (const std::exception& e) {
     EXPECT_NE(std::string(e.what()).find("missing.rig"), std::string::npos) << e.what();
   }
+}
+
+TEST(Sha256, TheStandardsTestVectors) {
+  const auto hex = [](const SharedRigs::Digest& d) {
+    std::string out;
+    for (const std::uint8_t byte : d) {
+      out += "0123456789abcdef"[byte >> 4];
+      out += "0123456789abcdef"[byte & 15];
+    }
+    return out;
+  };
+  // FIPS 180-2, appendix B.1 and B.2 (coreutils' sha256sum prints the same).
+  EXPECT_EQ(hex(sha256("abc")), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  EXPECT_EQ(hex(sha256("abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq")),
+            "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
+}
+
+// The same rig file at two paths (a character registered for two actors) is read and
+// compiled once; each stage keeps its own calibration, and gives the frames of a stage
+// with a rig of its own. Another file is another rig; a rig no stage uses is let go.
+TEST_F(CoreRemapStage, StagesOfTheSameBytesShareTheRigAndKeepTheirOwnCalibration) {
+  fs::copy_file(*dir_ / "target_a.rig", *dir_ / "copy.rig", fs::copy_options::overwrite_existing);
+  Rig renamed = *rig_;
+  renamed.name = "another";
+  write_rig(*dir_ / "another.rig", renamed);
+
+  SharedRigs rigs;
+  auto first = load_core_remap_stage(*dir_ / "target_a.rig", rigs);
+  auto second = load_core_remap_stage(*dir_ / "copy.rig", rigs);
+  EXPECT_EQ(rigs.size(), 1u);
+  EXPECT_EQ(rigs.reused(), 1u);
+  EXPECT_EQ(first->rest_positions().data(), second->rest_positions().data());  // one copy
+  auto third = load_core_remap_stage(*dir_ / "another.rig", rigs);
+  EXPECT_EQ(rigs.size(), 2u);
+  EXPECT_NE(third->rest_positions().data(), first->rest_positions().data());
+
+  const std::vector<std::uint8_t> valid(39, 1);
+  std::vector<float> wider = *neutral_;  // another actor: not the first one moved
+  for (float& x : wider) x *= 1.05f;
+  first->calibrate(*neutral_, valid);
+  second->calibrate(wider, valid);
+  std::vector<float> frame = *neutral_;
+  for (const char* n : {"CHIN_C", "MENTOLAB", "LL_C", "LL_L", "LL_R"}) {
+    frame[3 * static_cast<std::size_t>(layout_->marker_index(n)) + 1] -= 1.0f;
+  }
+  std::vector<float> a(3 * 26719), b(3 * 26719), alone_a(3 * 26719), alone_b(3 * 26719);
+  first->apply(frame, valid, a);
+  second->apply(frame, valid, b);
+  const auto alone_first = load_core_remap_stage(*dir_ / "target_a.rig");
+  const auto alone_second = load_core_remap_stage(*dir_ / "copy.rig");
+  alone_first->calibrate(*neutral_, valid);
+  alone_second->calibrate(wider, valid);
+  alone_first->apply(frame, valid, alone_a);
+  alone_second->apply(frame, valid, alone_b);
+  EXPECT_EQ(a, alone_a);
+  EXPECT_EQ(b, alone_b);
+  EXPECT_NE(a, b);
+
+  first.reset();
+  second.reset();
+  EXPECT_EQ(rigs.size(), 1u);  // only another.rig is in use
+  auto again = load_core_remap_stage(*dir_ / "copy.rig", rigs);
+  EXPECT_EQ(rigs.reused(), 1u);  // read again: nothing held it
+  EXPECT_EQ(rigs.size(), 2u);
 }
 
 }  // namespace
