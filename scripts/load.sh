@@ -30,7 +30,9 @@
 #
 # Environment: FACERELAY_OUT (default out; everything goes to FACERELAY_OUT/load/,
 # relative to the repository's root or absolute), FACERELAY_BUILD (build folder, default
-# build; configured and built with scripts/setup.sh when it is build). Prints the commit
+# build; configured and built with scripts/setup.sh when it is build),
+# FACERELAY_DAEMON_ARGS (more facerelayd flags, split at spaces, e.g. "--worker-threads 4").
+# Prints the commit
 # measured; Ctrl-C stops the tool (which prints what it measured), then the daemon.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -128,6 +130,8 @@ run_scenario() {
   local dir="$out/$name"
   mkdir -p "$dir"
   local daemon_args=(--rig-directory "$out")  # rig files are read from there only
+  # shellcheck disable=SC2206  # words on purpose: several flags
+  [ -z "${FACERELAY_DAEMON_ARGS:-}" ] || daemon_args+=(${FACERELAY_DAEMON_ARGS})
   if [ "$name" = nats ]; then
     start_nats_server "$dir"
     args+=(--nats "$nats_url")
