@@ -386,7 +386,7 @@ void stream_and_check(Client& control, client::MarkerSource& source, const Take&
   EXPECT_EQ(calibrated.valid_marker_count(), take.marker_count());
 
   Client subscriber(
-      ConnectOptions{control.options().host, control.options().port, "subscriber", 5s, 0});
+      ConnectOptions{control.options().host, control.options().port, "subscriber", 5s, 0, {}});
   subscriber.subscribe(std::array{rig_id}, encoding);
   if (encoding == v1::VERTEX_ENCODING_DELTA_INT16) {
     ASSERT_EQ(subscriber.rest_pose(rig_id).size(), 3 * kVertexCount);

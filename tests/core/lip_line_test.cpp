@@ -126,7 +126,6 @@ TEST(LipLine, CutFollowsTheCreaseOfAFoldedStrip) {
     EXPECT_EQ(cut.line.upper[i], g.at(seam[i][0], seam[i][1]));
   EXPECT_TRUE(is_edge_manifold(cut.F));
   const auto adj = vertex_adjacency(cut.F, static_cast<std::size_t>(cut.V.rows()));
-  const int keys[] = {upper_key};
   const auto sides = lip_sides(cut.V, adj, cut.line);
   // Under the arch is the lower lip, above it the upper one.
   for (int x = -2; x <= 2; ++x) {
@@ -182,7 +181,6 @@ TEST(LipLine, CutOpensAStitchedMouthAndClassifiesBothLips) {
     }
   }
   const auto adj = vertex_adjacency(cut.F, static_cast<std::size_t>(cut.V.rows()));
-  const int keys[] = {upper_key};
   const auto sides = lip_sides(cut.V, adj, cut.line);
   for (int v = 0; v < cut.V.rows(); ++v) {
     const double x = cut.V(v, 0), y = cut.V(v, 1);

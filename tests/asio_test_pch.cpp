@@ -1,0 +1,1 @@
+// Compiles tests/asio_test_pch.h once for the tests that reuse it.
