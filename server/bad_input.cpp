@@ -102,6 +102,8 @@ std::string_view bad_input_name(BadInput reason) {
       return "nats_backlog";
     case BadInput::kNatsPublishFailed:
       return "nats_publish_failed";
+    case BadInput::kRemoteSourceDropped:
+      return "remote_source_dropped";
     case BadInput::kCount:
       break;
   }

@@ -69,6 +69,8 @@ enum class BadInput : std::size_t {
   // The NATS bus (nats_bus.h): messages of the daemon not published.
   kNatsBacklog,        ///< a message that would pass nats_max_pending_bytes waiting: dropped
   kNatsPublishFailed,  ///< not connected, over the server's max_payload, or libnats refused it
+  // A cluster node (--nats-node, remote_source.h): marker frames of other nodes' sources.
+  kRemoteSourceDropped,  ///< a remote source's message libnats dropped: this node fell behind
   kCount
 };
 

@@ -86,6 +86,11 @@ std::string_view NatsMessage::data() const {
              : std::string_view(natsMsg_GetData(message_.get()), static_cast<std::size_t>(length));
 }
 
+std::string_view NatsMessage::subject() const {
+  const char* subject = message_ ? natsMsg_GetSubject(message_.get()) : nullptr;
+  return subject == nullptr ? std::string_view() : std::string_view(subject);
+}
+
 std::string_view NatsMessage::reply_subject() const {
   const char* reply = message_ ? natsMsg_GetReply(message_.get()) : nullptr;
   return reply == nullptr ? std::string_view() : std::string_view(reply);
@@ -102,7 +107,7 @@ void NatsConnection::Subscription::Free::operator()(natsSubscription* subscripti
 }
 
 NatsConnection::NatsConnection(const std::string& url, const std::string& client_name,
-                               std::size_t reconnect_buffer_bytes) {
+                               std::size_t reconnect_buffer_bytes, bool no_echo) {
   natsOptions* raw = nullptr;
   if (natsOptions_Create(&raw) != NATS_OK) throw IoError("NATS: no options object");
   const std::unique_ptr<natsOptions, FreeOptions> options(raw);
@@ -117,6 +122,7 @@ NatsConnection::NatsConnection(const std::string& url, const std::string& client
   if (status == NATS_OK) status = natsOptions_SetReconnectedCB(raw, on_reconnected, nullptr);
   if (status == NATS_OK) status = natsOptions_SetClosedCB(raw, on_closed, nullptr);
   if (status == NATS_OK) status = natsOptions_SetErrorHandler(raw, on_error, nullptr);
+  if (status == NATS_OK && no_echo) status = natsOptions_SetNoEcho(raw, true);
   if (status != NATS_OK) {
     throw IoError("NATS URL '" + redacted(url) + "' cannot be used: " + reason(status));
   }
@@ -160,9 +166,13 @@ std::string NatsConnection::publish(const std::string& subject, std::string_view
 }
 
 NatsConnection::Subscription NatsConnection::subscribe(const std::string& subject,
-                                                       int max_pending_messages) {
+                                                       int max_pending_messages,
+                                                       const std::string& queue_group) {
   natsSubscription* raw = nullptr;
-  natsStatus status = natsConnection_SubscribeSync(&raw, connection_.get(), subject.c_str());
+  natsStatus status = queue_group.empty()
+                          ? natsConnection_SubscribeSync(&raw, connection_.get(), subject.c_str())
+                          : natsConnection_QueueSubscribeSync(&raw, connection_.get(),
+                                                              subject.c_str(), queue_group.c_str());
   if (status != NATS_OK) {
     throw IoError("NATS: cannot subscribe to " + subject + ": " + reason(status));
   }

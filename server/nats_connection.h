@@ -25,6 +25,8 @@ class NatsMessage {
   NatsMessage() = default;
   explicit NatsMessage(__natsMsg* message);
   std::string_view data() const;
+  /// The subject it was published on.
+  std::string_view subject() const;
   /// The subject to answer on, empty for none.
   std::string_view reply_subject() const;
   explicit operator bool() const { return message_ != nullptr; }
@@ -42,8 +44,10 @@ class NatsConnection {
   /// `client_name` on the server. The write buffer during a reconnection holds at most
   /// `reconnect_buffer_bytes`.
   /// \throw facerelay::IoError naming the URL and libnats's reason when no server answers.
+  /// With `no_echo` the server does not deliver this connection's own publishes back to
+  /// its subscriptions (a cluster node subscribes to the marker subjects it publishes on).
   NatsConnection(const std::string& url, const std::string& client_name,
-                 std::size_t reconnect_buffer_bytes);
+                 std::size_t reconnect_buffer_bytes, bool no_echo = false);
   ~NatsConnection();
   NatsConnection(const NatsConnection&) = delete;
   NatsConnection& operator=(const NatsConnection&) = delete;
@@ -76,9 +80,15 @@ class NatsConnection {
     std::unique_ptr<__natsSubscription, Free> subscription_;
   };
 
-  /// Subscribes to `subject`; at most `max_pending_messages` wait in libnats.
+  /// Subscribes to `subject`; at most `max_pending_messages` wait in libnats. With a
+  /// `queue_group`, each message goes to one member of the group only.
   /// \throw facerelay::IoError with libnats's reason.
-  Subscription subscribe(const std::string& subject, int max_pending_messages);
+  Subscription subscribe(const std::string& subject, int max_pending_messages,
+                         const std::string& queue_group = {});
+
+  /// libnats's connection, for JetStream (nats_kv.h) and asynchronous subscriptions
+  /// (remote_source.h); owned by this.
+  __natsConnection* native() const { return connection_.get(); }
 
  private:
   struct Close {

@@ -76,6 +76,9 @@ endif()
 if(FACERELAY_HAS_NATS)
   facerelay_add_test(server_nats_bus_test server/nats_bus_test.cpp facerelay::server
     facerelay::client)
+  # The cluster's leases, shared state and remote sources (server/cluster_*.h), in the
+  # same executable.
+  target_sources(server_nats_bus_test PRIVATE server/cluster_test.cpp)
   target_compile_definitions(server_nats_bus_test PRIVATE
     FACERELAY_NATS_SERVER="${FACERELAY_NATS_SERVER_PATH}")
 endif()

@@ -38,7 +38,10 @@ class NatsServer {
   /// it did not start within 10 s (error() says why).
   /// `port` 0 lets the server pick one (-p -1); another port restarts a stopped server on
   /// the same address.
-  NatsServer(const std::filesystem::path& dir, const std::string& config = {}, int port = 0)
+  /// `jetstream`: with JetStream (-js), its storage in `dir`/jetstream (the cluster's
+  /// key-value buckets, README "Several nodes").
+  NatsServer(const std::filesystem::path& dir, const std::string& config = {}, int port = 0,
+             bool jetstream = false)
       : dir_(dir) {
     std::filesystem::create_directories(dir_);
     const std::string port_flag = port == 0 ? "-1" : std::to_string(port);
@@ -51,6 +54,7 @@ class NatsServer {
                                      dir_.string(),
                                      "-l",
                                      (dir_ / "nats-server.log").string()};
+    if (jetstream) argv.insert(argv.end(), {"-js", "-sd", (dir_ / "jetstream").string()});
     if (!config.empty()) {
       const std::filesystem::path file = dir_ / "nats-server.conf";
       std::ofstream(file) << config << "\n";
