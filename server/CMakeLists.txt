@@ -10,6 +10,7 @@ add_library(facerelay_server
   bad_input.cpp
   control.cpp
   control_access.cpp
+  control_cluster.cpp
   core_remap_stage.cpp
   daemon.cpp
   frame_buffer_pool.cpp
@@ -44,7 +45,7 @@ add_library(facerelay_server
 add_library(facerelay::server ALIAS facerelay_server)
 if(FACERELAY_HAS_NATS)
   target_sources(facerelay_server PRIVATE nats_bus.cpp nats_connection.cpp nats_publisher.cpp
-    nats_kv.cpp cluster_lease.cpp cluster_registry.cpp remote_source.cpp)
+    nats_kv.cpp cluster_lease.cpp cluster_registry.cpp cluster_node.cpp remote_source.cpp)
 endif()
 target_include_directories(facerelay_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(facerelay_server

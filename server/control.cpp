@@ -205,7 +205,9 @@ void Control::register_rig(const v1::RegisterRigRequest& request, v1::Reply repl
                                                       "' exists (id " + std::to_string(other) +
                                                       ")");
   }
-  const std::uint32_t id = context_.rigs.reserve_id();  // a failed registration's id is not reused
+  // A failed registration's id is not reused; in a cluster the id comes from the cluster,
+  // on the writer's thread (0 until then).
+  const std::uint32_t id = context_.writer.cluster() ? 0 : context_.rigs.reserve_id();
   context_.writer.run(
       [this, id, request, reply = std::move(reply), done = std::move(done)]() mutable {
         load_and_commit(id, request, std::move(reply), done);
@@ -222,6 +224,15 @@ void Control::load_and_commit(std::uint32_t id, const v1::RegisterRigRequest& re
     set_status(reply, status, std::move(message));
     done(std::move(reply));
   };
+  ClusterState* const cluster = context_.writer.cluster();
+  if (id == 0) {
+    try {
+      id = cluster->allocate_rig_id();
+    } catch (const std::exception& e) {
+      spdlog::error("{}: no rig id from the cluster: {}", what, e.what());
+      return refuse(v1::STATUS_CODE_INTERNAL, what + ": no rig id from the cluster: " + e.what());
+    }
+  }
   // Error texts for the client: the daemon's folders named by role, not by path.
   const auto for_client = [this](std::string text) {
     text = redacted(std::move(text), context_.state_directory, "state directory");
@@ -305,6 +316,14 @@ void Control::load_and_commit(std::uint32_t id, const v1::RegisterRigRequest& re
     context_.writer.save_next_rig_id(id + 1);
   }
   staged.reset();
+  if (cluster) {
+    std::string error;
+    const v1::StatusCode status = cluster->add_rig(*rig, record_of(*rig), error);
+    if (status != v1::STATUS_CODE_OK) {
+      discard();
+      return refuse(status, what + ": " + error);
+    }
+  }
   if (const std::uint32_t other = context_.rigs.add(rig); other != 0) {  // registered meanwhile
     discard();
     return refuse(v1::STATUS_CODE_ALREADY_EXISTS, "register_rig: a rig named '" + request.name() +
@@ -614,6 +633,12 @@ void Control::calibrate_actor(const v1::CalibrateActorRequest& request, v1::Repl
 void Control::restore() {
   const RegistryStore* store = context_.writer.rig_store();
   if (!store) return;
+  if (context_.writer.cluster()) {
+    spdlog::info(
+        "state directory: not read in a cluster (--nats-node): the rigs and actors are the "
+        "cluster's, in its key-value buckets");
+    return;
+  }
   StoredRegistry stored = store->load();
   context_.rigs.ensure_next_id(stored.next_rig_id);
 

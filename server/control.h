@@ -88,6 +88,21 @@ class Control {
   /// do not load are logged and skipped). Call once, before serving.
   void restore();
 
+  // In a cluster (--nats-node, cluster_node.h), on the cluster's thread:
+
+  /// Builds rig `record` from its file's `bytes` (a rig this node now owns), bound and
+  /// calibrated on its actor's neutral as before, its next frame sequence
+  /// `last_sequence + 1`, and adds it. Null with `error` set when it does not load.
+  std::shared_ptr<RigChannel> adopt_rig(const state::v1::RigRecord& record,
+                                        std::shared_ptr<const std::string> bytes,
+                                        std::uint64_t last_sequence, std::string& error);
+  /// Removes rig `rig_id` (this node no longer owns it) and every subscription to it;
+  /// the rig, or null.
+  std::shared_ptr<RigChannel> drop_rig(std::uint32_t rig_id);
+  /// An actor's neutral written by another node: kept, and every rig bound to its source
+  /// recalibrated.
+  void apply_actor(const state::v1::ActorRecord& record);
+
  private:
   void register_rig(const v1::RegisterRigRequest& request, v1::Reply reply, Done done);
   void unregister_rig(const v1::UnregisterRigRequest& request, v1::Reply reply, Done done);

@@ -24,7 +24,9 @@
 #include "proto/wire/live_link_face_packet.h"
 #include "server/metrics.h"
 #ifdef FACERELAY_HAS_NATS
+#include "server/cluster_node.h"
 #include "server/nats_bus.h"
+#include "server/remote_source.h"
 #endif
 #include "server/session.h"
 #include "server/tcp_session.h"
@@ -178,7 +180,7 @@ Server::Server(ServerOptions options, RemapStageFactory factory, RigFileCheck ri
             rigs_.dispatch(sample);
             markers_.forward(sample);
 #ifdef FACERELAY_HAS_NATS
-            if (nats_) nats_->publish_markers(sample);
+            if (nats_ && !sample->is_remote) nats_->publish_markers(sample);
 #endif
           },
           IngestOptions{&neutrals_, options_.marker_range_factor, options_.max_marker_coordinate_m,
@@ -245,10 +247,11 @@ Server::Server(ServerOptions options, RemapStageFactory factory, RigFileCheck ri
 #ifdef FACERELAY_HAS_NATS
     nats_ = std::make_shared<NatsBus>(
         NatsBusOptions{options_.nats, std::string(kServerName), options_.nats_max_pending_bytes,
-                       options_.nats_encodings},
+                       options_.nats_encodings, options_.nats_node},
         control_, bad_input_);
     rigs_.set_on_added(
         [bus = nats_.get()](const std::shared_ptr<RigChannel>& rig) { bus->add_rig(rig); });
+    if (!options_.nats_node.empty()) start_cluster();
 #else
     throw OptionsError("nats " + options_.nats +
                        ": this facerelayd was built without NATS (install libnats-dev and "
@@ -290,6 +293,33 @@ Server::Server(ServerOptions options, RemapStageFactory factory, RigFileCheck ri
       options_.bind_address, metrics_port_, has_viewer ? "served" : "not installed",
       options_.worker_threads);
 }
+
+#ifdef FACERELAY_HAS_NATS
+void Server::start_cluster() {
+  remote_ = std::make_shared<RemoteSources>(
+      nats_->connection(),
+      RemoteSourceSinks{[this](const v1::StreamDescription& d) { ingest_.description(d); },
+                        [this](const v1::MarkerFrame& f) { ingest_.frame(f, {}, true); }},
+      bad_input_);
+  ClusterHost host;
+  host.adopt = [this](const state::v1::RigRecord& record, std::shared_ptr<const std::string> bytes,
+                      std::uint64_t last_sequence, std::string& error) {
+    return control_.adopt_rig(record, std::move(bytes), last_sequence, error);
+  };
+  host.drop = [this](std::uint32_t rig_id) { return control_.drop_rig(rig_id); };
+  host.find = [this](std::uint32_t rig_id) { return rigs_.find(rig_id); };
+  host.actor = [this](const state::v1::ActorRecord& record) { control_.apply_actor(record); };
+  host.has_neutral = [this](std::uint32_t source_id) {
+    return neutrals_.find(source_id) != nullptr;
+  };
+  cluster_ = std::make_shared<ClusterNode>(
+      nats_->connection(), ClusterNodeOptions{options_.nats_node, options_.nats_lease},
+      std::move(host), remote_.get());
+  writer_.set_cluster(cluster_.get());
+  nats_->set_cluster_list_rigs(
+      [cluster = cluster_.get()](v1::Reply& reply) { cluster->list_rigs(reply); });
+}
+#endif
 
 Server::~Server() { writer_.stop(); }
 
@@ -510,6 +540,7 @@ std::string Server::metrics_text() const {
   if (natnet_) natnet_->add_metrics(m);
 #ifdef FACERELAY_HAS_NATS
   if (nats_) nats_->add_metrics(m);
+  if (cluster_) cluster_->add_metrics(m);
 #endif
 
   m.family("facerelay_drops_total", "counter",

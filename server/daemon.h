@@ -16,6 +16,8 @@
 //                   their own, off the frame path
 //   nats_bus.h      with --nats: marker and rig frames published on NATS, control
 //                   requests that change nothing served there
+//   cluster_node.h  with --nats-node: the rigs owned under leases, the shared state,
+//                   takeovers; remote_source.h the frames of other nodes' sources
 //
 // The per-frame path reads ingest -> rig_channel -> session (and ingest ->
 // marker_forwarder -> session for forwarded marker frames).
@@ -74,6 +76,8 @@ namespace facerelay::server {
 
 class Session;
 class NatsBus;
+class RemoteSources;
+class ClusterNode;
 
 /// The daemon. Construct it (binds every socket), call `run()` on one thread (it runs
 /// the io_context on `worker_threads` threads and returns once stopped), call `stop()`
@@ -155,6 +159,8 @@ class Server {
   void do_receive();
   void do_await_signal();
   std::vector<std::shared_ptr<Session>> live_sessions() const;
+  // With nats_node: the remote sources and the cluster node, wired to control_.
+  void start_cluster();
 
   ServerOptions options_;
   std::chrono::steady_clock::time_point start_time_;
@@ -206,6 +212,10 @@ class Server {
   // before any frame; destroyed first (its control thread calls control_). Shared, so that
   // a build without libnats never needs its definition.
   std::shared_ptr<NatsBus> nats_;
+  // With `nats_node` (cluster_node.h, remote_source.h): after nats_, whose connection they
+  // use, so destroyed before it; the cluster node releases its rigs as it goes.
+  std::shared_ptr<RemoteSources> remote_;
+  std::shared_ptr<ClusterNode> cluster_;
 };
 
 }  // namespace facerelay::server

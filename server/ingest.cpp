@@ -249,12 +249,13 @@ CheckedFrame Ingest::check(const v1::MarkerFrame& frame) const {
   return result;
 }
 
-void Ingest::frame(const v1::MarkerFrame& frame, std::span<const float> curves) {
+void Ingest::frame(const v1::MarkerFrame& frame, std::span<const float> curves, bool is_remote) {
   std::lock_guard lock(mutex_);
   CheckedFrame result = checked(frame);
   if (!result.sample) return bad_input_.report(result.reason, result.error);
   MarkerSample& sample = *result.sample;
   sample.curves.assign(curves.begin(), curves.end());
+  sample.is_remote = is_remote;
   Source& source = sources_[frame.source_id()];
   const std::size_t non_finite = drop_non_finite(sample);
   const std::size_t implausible = drop_implausible(sample);
@@ -286,7 +287,7 @@ void Ingest::frame(const v1::MarkerFrame& frame, std::span<const float> curves) 
                                                         std::to_string(frame.sequence()) +
                                                         " is older than one already applied");
   }
-  if (options_.marker_filter) {
+  if (options_.marker_filter && !is_remote) {  // a remote frame was filtered where it came in
     if (!source.filter) {
       source.filter.emplace(sample.validity.size(), *sample.description->units,
                             *options_.marker_filter);

@@ -85,7 +85,11 @@ class Ingest {
   /// A frame (from UDP or a TCP session): checked, sequenced, handed to the sink.
   /// \param curves the frame's blendshape curves (MarkerSample::curves): given by the Live
   ///        Link Face listener only, whose curves come from its own decoder
-  void frame(const v1::MarkerFrame& frame, std::span<const float> curves = {});
+  /// \param is_remote a frame another node ingested, from NATS (remote_source.h): checked
+  ///        like any, not filtered again (it was where it came in), marked so that it is
+  ///        not published again (MarkerSample::is_remote)
+  void frame(const v1::MarkerFrame& frame, std::span<const float> curves = {},
+             bool is_remote = false);
 
   /// Checks a frame given by a client (a calibration neutral) against the description of
   /// `frame.source_id()`, without counting or sequencing it.

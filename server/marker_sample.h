@@ -41,6 +41,9 @@ struct MarkerSample {
   /// only, and only for a frame with a face: empty for every other frame.
   std::vector<float> curves;
   std::chrono::steady_clock::time_point ingest_time;
+  /// Ingested by another node of the cluster and received over NATS (remote_source.h):
+  /// not published on NATS again.
+  bool is_remote = false;
 
   /// Valid markers.
   std::uint32_t valid_count() const {

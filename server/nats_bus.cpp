@@ -64,11 +64,20 @@ NatsBus::NatsBus(NatsBusOptions options, Control& control, BadInputCounters& bad
     : options_(std::move(options)),
       control_(control),
       bad_input_(bad_input),
-      connection_(options_.url, options_.client_name, options_.max_pending_bytes),
+      connection_(
+          options_.url,
+          options_.node.empty() ? options_.client_name : options_.client_name + " " + options_.node,
+          options_.max_pending_bytes, !options_.node.empty()),
       publisher_(connection_, options_.max_pending_bytes, bad_input_),
-      control_subscription_(
-          connection_.subscribe(std::string(wire::kNatsControlSubject), kMaxPendingRequests)),
-      control_thread_([this] { serve_control(); }) {
+      control_subscription_(connection_.subscribe(
+          std::string(wire::kNatsControlSubject), kMaxPendingRequests,
+          options_.node.empty() ? std::string() : std::string(wire::kNatsControlQueueGroup))),
+      control_thread_([this] { serve_control(control_subscription_, !options_.node.empty()); }) {
+  if (!options_.node.empty()) {
+    node_subscription_.emplace(
+        connection_.subscribe(wire::nats_node_control_subject(options_.node), kMaxPendingRequests));
+    node_control_thread_ = std::thread([this] { serve_control(*node_subscription_, false); });
+  }
   std::string encodings;
   for (const v1::VertexEncoding e : options_.encodings)
     encodings += (encodings.empty() ? "" : ",") + std::string(wire::nats_encoding_token(e));
@@ -81,6 +90,12 @@ NatsBus::NatsBus(NatsBusOptions options, Control& control, BadInputCounters& bad
 NatsBus::~NatsBus() {
   is_stopping_.store(true);
   control_thread_.join();
+  if (node_control_thread_.joinable()) node_control_thread_.join();
+}
+
+void NatsBus::set_cluster_list_rigs(std::function<void(v1::Reply&)> list_rigs) {
+  std::lock_guard lock(cluster_mutex_);
+  cluster_list_rigs_ = std::move(list_rigs);
 }
 
 void NatsBus::add_rig(const std::shared_ptr<RigChannel>& rig) {
@@ -130,9 +145,9 @@ void NatsBus::publish_markers(const std::shared_ptr<const MarkerSample>& sample)
   publisher_.publish(std::move(subject), frame, *frame);
 }
 
-void NatsBus::serve_control() {
+void NatsBus::serve_control(NatsConnection::Subscription& subscription, bool is_cluster_view) {
   while (!is_stopping_.load()) {
-    const NatsMessage message = control_subscription_.next(kControlPoll);
+    const NatsMessage message = subscription.next(kControlPoll);
     if (!message) continue;
     control_requests_.fetch_add(1, std::memory_order_relaxed);
     if (message.reply_subject().empty()) {
@@ -141,7 +156,7 @@ void NatsBus::serve_control() {
                             " without a reply subject (send it as a request)");
       continue;
     }
-    const std::string reply = answer(message.data());
+    const std::string reply = answer(message.data(), is_cluster_view);
     if (reply.empty()) continue;
     const std::string failure = connection_.publish(std::string(message.reply_subject()), reply);
     if (!failure.empty()) {
@@ -152,7 +167,7 @@ void NatsBus::serve_control() {
   }
 }
 
-std::string NatsBus::answer(std::string_view request_bytes) {
+std::string NatsBus::answer(std::string_view request_bytes, bool is_cluster_view) {
   v1::Envelope envelope;
   if (!envelope.ParseFromArray(request_bytes.data(), static_cast<int>(request_bytes.size())) ||
       !envelope.has_request()) {
@@ -176,6 +191,18 @@ std::string NatsBus::answer(std::string_view request_bytes) {
       [[fallthrough]];
     }
     case v1::Request::kListRigs:
+      if (is_cluster_view) {
+        std::function<void(v1::Reply&)> list_rigs;
+        {
+          std::lock_guard lock(cluster_mutex_);
+          list_rigs = cluster_list_rigs_;
+        }
+        if (list_rigs) {
+          list_rigs(reply);
+          break;
+        }
+      }
+      [[fallthrough]];
     case v1::Request::kGetStats:
     case v1::Request::kGetRigMesh:
       control_.handle(nullptr, request, [&reply](v1::Reply r) { reply = std::move(r); });

@@ -19,18 +19,22 @@
 // Nothing here stalls the frame path: publishes go through NatsPublisher's bounded
 // queue and thread; control requests are served on a thread of their own.
 //
-// Beyond one node (not built yet): ownership of a rig by one node at a time would sit
-// beside this object, a lease per rig in a JetStream key-value bucket; `add_rig` would
-// then publish only the rigs this node owns, and the control subject would gain a
-// per-node subject for the requests that change a rig.
+// In a cluster (`node` set, --nats-node; cluster_node.h owns the rigs): the connection is
+// made with no-echo (remote_source.h subscribes to the marker subjects this node
+// publishes on), facerelay.v1.control is served in the queue group "facerelay" (one node
+// answers each request; list_rigs from the cluster's view, `set_cluster_list_rigs`), and
+// facerelay.v1.node.<node>.control answers as a single node does, on a thread of its own.
+// The bus publishes the rigs this node has: the ones it owns.
 
 #include <atomic>
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -52,6 +56,8 @@ struct NatsBusOptions {
   std::string client_name = "facerelayd";
   std::size_t max_pending_bytes = 16u << 20;
   std::vector<v1::VertexEncoding> encodings;
+  /// The cluster node's name (--nats-node); empty: a single node.
+  std::string node;
 };
 
 class NatsBus {
@@ -62,6 +68,13 @@ class NatsBus {
   ~NatsBus();
   NatsBus(const NatsBus&) = delete;
   NatsBus& operator=(const NatsBus&) = delete;
+
+  /// The connection (the cluster's buckets and remote sources use it too).
+  NatsConnection& connection() { return connection_; }
+
+  /// In a cluster: answers list_rigs on facerelay.v1.control with `list_rigs` (the
+  /// cluster's view). Set before requests come (right after construction).
+  void set_cluster_list_rigs(std::function<void(v1::Reply&)> list_rigs);
 
   /// Publishes `rig`'s frames from now on. Thread-safe.
   void add_rig(const std::shared_ptr<RigChannel>& rig);
@@ -74,8 +87,8 @@ class NatsBus {
 
  private:
   class RigFrames;
-  void serve_control();
-  std::string answer(std::string_view request_bytes);
+  void serve_control(NatsConnection::Subscription& subscription, bool is_cluster_view);
+  std::string answer(std::string_view request_bytes, bool is_cluster_view);
 
   const NatsBusOptions options_;
   Control& control_;
@@ -95,9 +108,14 @@ class NatsBus {
   std::mutex sources_mutex_;
   std::map<std::uint32_t, SourceState> sources_;
 
+  std::mutex cluster_mutex_;
+  std::function<void(v1::Reply&)> cluster_list_rigs_;  // under cluster_mutex_
+
   NatsConnection::Subscription control_subscription_;
+  std::optional<NatsConnection::Subscription> node_subscription_;  // in a cluster
   std::atomic<bool> is_stopping_{false};
   std::thread control_thread_;  // last: started once the rest is built
+  std::thread node_control_thread_;
 };
 
 }  // namespace facerelay::server

@@ -249,6 +249,19 @@ const std::vector<Field>& fields() {
            start = comma + 1;
          }
        }},
+      {"nats_node", "cluster node name, [A-Za-z0-9_-] (empty: a single node; needs nats)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         if (v.size() > 64 ||
+             v.find_first_not_of(
+                 "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-") !=
+                 std::string::npos)
+           throw OptionsError(where + ": '" + v + "' is not 1 to 64 of [A-Za-z0-9_-]");
+         o.nats_node = v;
+       }},
+      {"nats_lease_ms", "ms a rig's lease and a node's heartbeat last in a cluster (1500)",
+       [](const std::string& v, const std::string& where, ServerOptions& o) {
+         o.nats_lease = std::chrono::milliseconds(parse_unsigned(v, 300, 60000, where));
+       }},
       {"log_level", "trace, debug, info, warning, error, critical or off (default info)",
        [](const std::string& v, const std::string& where, ServerOptions& o) {
          static const char* const levels[] = {"trace", "debug",    "info", "warning",
@@ -341,6 +354,9 @@ CommandLine parse_command_line(const std::vector<std::string>& args) {
 }
 
 void check_options(const ServerOptions& options) {
+  if (!options.nats_node.empty() && options.nats.empty()) {
+    throw OptionsError("nats_node (--nats-node) needs nats (--nats URL), a server with JetStream");
+  }
   if (options.live_link_face_port && options.face_kit_directory.empty()) {
     throw OptionsError(
         "live_link_face_port (--live-link-face-port) needs face_kit_directory "

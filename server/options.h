@@ -220,6 +220,15 @@ struct ServerOptions {
   std::vector<v1::VertexEncoding> nats_encodings = {
       v1::VERTEX_ENCODING_FLOAT32, v1::VERTEX_ENCODING_DELTA_INT16, v1::VERTEX_ENCODING_DRIVE};
 
+  /// Cluster mode (cluster_node.h, README "Several nodes"): this node's name, unique in
+  /// the cluster, of [A-Za-z0-9_-] (at most 64). Needs `nats`, and a NATS server with
+  /// JetStream. Key `nats_node`, flag `--nats-node`. Default: empty, a single node.
+  std::string nats_node;
+  /// The lease of a rig and a node's heartbeat, ms: renewed every third of it; a node not
+  /// heard of for this long is gone, and its rigs are taken over. Key `nats_lease_ms`,
+  /// flag `--nats-lease-ms`, in [300, 60000]. Default 1500.
+  std::chrono::milliseconds nats_lease{1500};
+
   /// The defaults above, with `worker_threads` resolved to the hardware's.
   static ServerOptions defaults();
 };

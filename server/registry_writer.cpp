@@ -36,6 +36,9 @@ void RegistryWriter::write(const std::string& what, const std::function<void()>&
 
 void RegistryWriter::save_rig(state::v1::RigRecord record, Done done) {
   run([this, record = std::move(record), done = std::move(done)] {
+    if (cluster_ && removed_.count(record.rig_id()) == 0)
+      write("cluster: rig " + std::to_string(record.rig_id()), [&] { cluster_->save_rig(record); },
+            {});
     if (!rigs_ || removed_.count(record.rig_id()) != 0) {
       if (done) done({});
       return;
@@ -48,6 +51,8 @@ void RegistryWriter::save_rig(state::v1::RigRecord record, Done done) {
 void RegistryWriter::remove_rig(std::uint32_t rig_id, Done done) {
   run([this, rig_id, done = std::move(done)] {
     removed_.insert(rig_id);
+    if (cluster_)
+      write("cluster: rig " + std::to_string(rig_id), [&] { cluster_->remove_rig(rig_id); }, {});
     if (!rigs_) {
       if (done) done({});
       return;
@@ -69,6 +74,9 @@ void RegistryWriter::save_next_rig_id(std::uint32_t next_rig_id) {
 
 void RegistryWriter::save_actor(state::v1::ActorRecord record, Done done) {
   run([this, record = std::move(record), done = std::move(done)] {
+    if (cluster_)
+      write("cluster: actor of source " + std::to_string(record.source_id()),
+            [&] { cluster_->save_actor(record); }, {});
     if (!actors_) {
       if (done) done({});
       return;

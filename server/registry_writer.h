@@ -20,6 +20,7 @@
 
 #include "proto/state.pb.h"
 #include "server/actor_store.h"
+#include "server/cluster_state.h"
 #include "server/registry_store.h"
 
 namespace facerelay::server {
@@ -38,6 +39,10 @@ class RegistryWriter {
   RegistryWriter& operator=(const RegistryWriter&) = delete;
 
   bool is_persistent() const { return rigs_.has_value(); }
+  /// In a cluster (--nats-node): save_rig, remove_rig and save_actor also write to
+  /// `cluster` (which outlives this), on this thread. Set before any write is queued.
+  void set_cluster(ClusterState* cluster) { cluster_ = cluster; }
+  ClusterState* cluster() const { return cluster_; }
   /// The stores, for reading them at start-up (before any write is queued); null
   /// without a state directory.
   const RegistryStore* rig_store() const { return rigs_ ? &*rigs_ : nullptr; }
@@ -64,6 +69,7 @@ class RegistryWriter {
 
   std::optional<RegistryStore> rigs_;
   std::optional<ActorStore> actors_;
+  ClusterState* cluster_ = nullptr;
   boost::asio::thread_pool thread_{1};
   // Only on thread_.
   std::set<std::uint32_t> removed_;

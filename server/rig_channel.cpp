@@ -206,6 +206,7 @@ void RigChannel::process(const MarkerSample& sample) {
   context_.latencies.apply.observe(elapsed);
   remember_apply_time(elapsed);
   ++sequence_;
+  last_sequence_.store(sequence_, std::memory_order_relaxed);
   frames_applied_.fetch_add(1, std::memory_order_relaxed);
 
   {

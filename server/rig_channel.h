@@ -128,6 +128,14 @@ class RigChannel : public std::enable_shared_from_this<RigChannel> {
   void unsubscribe_all();
 
   std::uint64_t frames_applied() const { return frames_applied_.load(std::memory_order_relaxed); }
+  /// The sequence of the newest frame produced (0 before the first). Thread-safe.
+  std::uint64_t last_sequence() const { return last_sequence_.load(std::memory_order_relaxed); }
+  /// Makes the next frame's sequence `sequence + 1`: a rig taken over from another node
+  /// continues from there (cluster_node.h). Only before the rig is added to the registry.
+  void set_last_sequence(std::uint64_t sequence) {
+    sequence_ = sequence;
+    last_sequence_.store(sequence, std::memory_order_relaxed);
+  }
   /// Frames dropped unapplied because the rig was behind (its mailbox full).
   std::uint64_t frames_skipped() const { return frames_skipped_.load(std::memory_order_relaxed); }
   /// frames applied and the apply time p50 / p99 of the last 256 frames. Thread-safe.
@@ -159,6 +167,7 @@ class RigChannel : public std::enable_shared_from_this<RigChannel> {
   std::atomic<std::uint32_t> calibrated_source_{0};  // 0: no neutral
   std::atomic<std::uint64_t> frames_applied_{0};
   std::atomic<std::uint64_t> frames_skipped_{0};
+  std::atomic<std::uint64_t> last_sequence_{0};  // sequence_, for other threads
   RigMailbox mailbox_{RigMailbox::kDefaultMaxFrames};
 
   // Only on strand_.

@@ -32,6 +32,10 @@ std::string nats_markers_subject(std::uint32_t source_id) {
   return "facerelay.v1.source." + std::to_string(source_id) + ".markers";
 }
 
+std::string nats_node_control_subject(std::string_view node) {
+  return "facerelay.v1.node." + nats_subject_token(node) + ".control";
+}
+
 std::string_view nats_encoding_token(v1::VertexEncoding encoding) {
   switch (encoding) {
     case v1::VERTEX_ENCODING_DELTA_INT16:

@@ -8,7 +8,9 @@
 //   facerelay.v1.rig.<rig token>.frames.<encoding>   Envelope{vertex_frame}; encoding
 //                                                    float32, int16 or drive
 //   facerelay.v1.control                             request: Envelope{request},
-//                                                    reply: Envelope{reply}
+//                                                    reply: Envelope{reply}; in a
+//                                                    cluster, queue group "facerelay"
+//   facerelay.v1.node.<node token>.control           the same, one node's own answers
 //
 // A NATS subject token may not hold '.', '*', '>' or white space; a rig's name may hold
 // anything. The rig token is the name with every byte outside [A-Za-z0-9_-] written as
@@ -26,6 +28,12 @@ namespace facerelay::wire {
 
 /// The control subject, request/reply.
 inline constexpr std::string_view kNatsControlSubject = "facerelay.v1.control";
+
+/// The queue group of the cluster's nodes on kNatsControlSubject: one answer per request.
+inline constexpr std::string_view kNatsControlQueueGroup = "facerelay";
+
+/// "facerelay.v1.node.<nats_subject_token(node)>.control".
+std::string nats_node_control_subject(std::string_view node);
 
 /// `name` as one subject token (see above).
 std::string nats_subject_token(std::string_view name);

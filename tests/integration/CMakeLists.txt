@@ -31,11 +31,11 @@ target_compile_definitions(natnet_integration_test PRIVATE
   FACERELAY_SUB_EXE="$<TARGET_FILE:facerelay-sub>")
 add_dependencies(natnet_integration_test facerelayd facerelay-rig facerelay-replay facerelay-sub)
 # NATS end to end (README "NATS"): nats-server started by the test, facerelayd --nats, a
-# TCP replay, subscribers over TCP and NATS; built with libnats only, skipped without
-# nats-server.
+# TCP replay, subscribers over TCP and NATS, and two nodes of a cluster (--nats-node,
+# JetStream); built with libnats only, skipped without nats-server.
 if(FACERELAY_HAS_NATS)
   facerelay_add_test(nats_integration_test nats_test.cpp facerelay::client
-    nlohmann_json::nlohmann_json)
+    nlohmann_json::nlohmann_json facerelay::nats)
   target_compile_definitions(nats_integration_test PRIVATE
     FACERELAYD_EXE="$<TARGET_FILE:facerelayd>"
     FACERELAY_RIG_EXE="$<TARGET_FILE:facerelay-rig>"

@@ -9,18 +9,23 @@
 //
 // Every child is killed in teardown; every wait is bounded; nothing asserts on time.
 
+#include <nats/nats.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
 #include <iostream>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <regex>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -69,7 +74,7 @@ void receive_frames(Receiver& receiver, std::size_t count, Frames& frames) {
 class NatsTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    if (!test::NatsServer::is_installed()) return;
+    if (!test::NatsServer::is_installed() || !take_.empty()) return;  // made once
     dir_ = test::scratch_dir("facerelay_nats_test");
     const fs::path kit = test::ict_kit();
     const fs::path layout = kit / "markers/ict39.json";
@@ -257,6 +262,304 @@ TEST_F(NatsTest, FacerelaySubOverNatsAppliesDriveFramesIntoTheTcpFloat32Frames) 
   EXPECT_TRUE(nats_frvc.compare(24, std::string::npos, tcp_frvc, 24) == 0)
       << "drive frames applied from the rig file fetched over NATS differ from TCP's float32";
   std::cout << "facerelay-sub --nats drive: " << j.at("rigs")[0].dump() << "\n";
+}
+
+// ---------------------------------------------------------------------------------------
+// Several nodes (README "Several nodes"): nats-server with JetStream, two facerelayd
+// nodes, rigs registered on one and spread over both, the take replayed through one.
+
+constexpr int kLeaseMs = 1500;
+constexpr std::size_t kClusterRigs = 4;
+
+/// The holder of a key of facerelay_leases, read with plain libnats (as an operator's
+/// `nats kv get` would): empty while none holds it.
+class LeaseReader {
+ public:
+  explicit LeaseReader(const std::string& url) {
+    EXPECT_EQ(natsConnection_ConnectTo(&connection_, url.c_str()), NATS_OK);
+    EXPECT_EQ(natsConnection_JetStream(&js_, connection_, nullptr), NATS_OK);
+    EXPECT_EQ(js_KeyValue(&kv_, js_, "facerelay_leases"), NATS_OK);
+  }
+  ~LeaseReader() {
+    if (kv_) kvStore_Destroy(kv_);
+    if (js_) jsCtx_Destroy(js_);
+    if (connection_) natsConnection_Destroy(connection_);
+  }
+  std::string holder(std::uint32_t rig_id) {
+    kvEntry* entry = nullptr;
+    if (kv_ == nullptr ||
+        kvStore_Get(&entry, kv_, ("rig." + std::to_string(rig_id)).c_str()) != NATS_OK)
+      return {};
+    std::string value(static_cast<const char*>(kvEntry_Value(entry)),
+                      static_cast<std::size_t>(kvEntry_ValueLen(entry)));
+    kvEntry_Destroy(entry);
+    return value;
+  }
+
+ private:
+  natsConnection* connection_ = nullptr;
+  jsCtx* js_ = nullptr;
+  kvStore* kv_ = nullptr;
+};
+
+/// A frame's bytes without what differs between rigs and nodes (the rig id, the
+/// publish time): what a single daemon computes for that sequence.
+std::string computed_part(v1::VertexFrame frame) {
+  frame.set_rig_id(0);
+  frame.set_publish_time_ns(0);
+  return frame.SerializeAsString();
+}
+
+class NatsClusterTest : public NatsTest {
+ protected:
+  void SetUp() override {
+    if (!test::NatsServer::is_installed()) GTEST_SKIP() << test::NatsServer::missing_reason();
+    ASSERT_TRUE(setup_error_.empty()) << setup_error_;
+    nats_ = std::make_unique<test::NatsServer>(
+        dir_ / ::testing::UnitTest::GetInstance()->current_test_info()->name(), "", 0, true);
+    ASSERT_FALSE(nats_->url().empty()) << nats_->error();
+    a_ = start_node("a", a_port_);
+    b_ = start_node("b", b_port_);
+    ASSERT_TRUE(a_ && b_);
+    tcp_port_ = a_port_;
+    control_ = std::make_unique<client::Client>(connect_options("test-control"));
+    // Registered on node a, bound to the take's source there.
+    for (std::size_t i = 0; i < kClusterRigs; ++i) {
+      const std::string name = "cluster_rig_" + std::to_string(i);
+      ids_.push_back(control_->register_rig(name, rig_file_).rig_id());
+      names_[ids_.back()] = name;
+    }
+    control_->bind_source(kSourceId, ids_);
+    nats_control_ = std::make_unique<client::NatsClient>(
+        client::NatsConnectOptions{.url = nats_->url(), .client_name = "cluster-control"});
+    // Spread: each rig owned by one node, two each.
+    ASSERT_TRUE(eventually(
+        [&] {
+          owners_.clear();
+          for (const v1::RigInfo& rig : nats_control_->list_rigs())
+            if (!rig.owner_node().empty()) owners_[rig.rig_id()] = rig.owner_node();
+          return owners_.size() == kClusterRigs &&
+                 std::count_if(owners_.begin(), owners_.end(),
+                               [](const auto& o) { return o.second == "a"; }) == 2;
+        },
+        20s))
+        << "the rigs did not spread over both nodes\n"
+        << a_->describe() << b_->describe();
+  }
+
+  void TearDown() override {
+    nats_control_.reset();
+    control_.reset();
+    test::stop_daemon_cleanly(a_);
+    test::stop_daemon_cleanly(b_);
+    children_.clear();
+    nats_.reset();
+  }
+
+  std::unique_ptr<Child> start_node(const std::string& node, std::uint16_t& port) {
+    const std::vector<std::string> argv = daemon_command(
+        FACERELAYD_EXE, dir_, "info",
+        {"--nats", nats_->url(), "--nats-node", node, "--nats-lease-ms", std::to_string(kLeaseMs)});
+    auto child = std::make_unique<Child>(argv, dir_ / ("node_" + node + ".out"),
+                                         dir_ / ("node_" + node + ".err"));
+    const auto m = child->await_output(
+        std::regex(R"(facerelayd listening udp=(\d+) tcp=(\d+) metrics=(\d+))"), 10s);
+    EXPECT_TRUE(m) << "node " << node << " printed no listening line\n" << child->describe();
+    if (!m) return nullptr;
+    port = static_cast<std::uint16_t>(std::stoi((*m)[2]));
+    return child;
+  }
+
+  /// The rigs node `port` lists over TCP: its own.
+  std::map<std::uint32_t, v1::RigInfo> rigs_of(std::uint16_t port) {
+    client::ConnectOptions o = connect_options("list");
+    o.port = port;
+    client::Client node(o);
+    std::map<std::uint32_t, v1::RigInfo> rigs;
+    for (const v1::RigInfo& rig : node.list_rigs()) rigs[rig.rig_id()] = rig;
+    return rigs;
+  }
+
+  std::unique_ptr<client::NatsClient> subscriber(std::uint32_t rig_id) {
+    auto sub = std::make_unique<client::NatsClient>(client::NatsConnectOptions{
+        .url = nats_->url(), .client_name = "sub-" + std::to_string(rig_id)});
+    v1::RigInfo rig;
+    rig.set_rig_id(rig_id);
+    rig.set_name(names_.at(rig_id));
+    sub->subscribe(rig, v1::VERTEX_ENCODING_FLOAT32);
+    return sub;
+  }
+
+  std::unique_ptr<Child> a_, b_;
+  std::uint16_t a_port_ = 0, b_port_ = 0;
+  std::unique_ptr<client::NatsClient> nats_control_;
+  std::vector<std::uint32_t> ids_;
+  std::map<std::uint32_t, std::string> names_;
+  std::map<std::uint32_t, std::string> owners_;
+};
+
+TEST_F(NatsClusterTest, RigsSpreadOverTwoNodesAndAReplayThroughOneReachesEveryRigOnNats) {
+  // Ids unique, each rig owned by exactly one node: its own list over TCP.
+  EXPECT_EQ(std::set<std::uint32_t>(ids_.begin(), ids_.end()).size(), kClusterRigs);
+  const auto on_a = rigs_of(a_port_);
+  const auto on_b = rigs_of(b_port_);
+  EXPECT_EQ(on_a.size() + on_b.size(), kClusterRigs);
+  for (const auto& [id, owner] : owners_) {
+    EXPECT_EQ(on_a.count(id), owner == "a" ? 1u : 0u) << id;
+    EXPECT_EQ(on_b.count(id), owner == "b" ? 1u : 0u) << id;
+    const auto& listed = owner == "a" ? on_a : on_b;
+    if (listed.count(id)) {
+      EXPECT_EQ(listed.at(id).name(), names_[id]);
+      EXPECT_EQ(listed.at(id).source_id(), kSourceId);
+    }
+  }
+
+  std::map<std::uint32_t, std::unique_ptr<client::NatsClient>> subs;
+  for (const std::uint32_t id : ids_) subs[id] = subscriber(id);
+  std::map<std::uint32_t, Frames> received;
+  std::vector<std::thread> receivers;
+  for (const std::uint32_t id : ids_) {
+    receivers.emplace_back(
+        [&, id, f = &received[id]] { receive_frames(*subs[id], frame_count_, *f); });
+  }
+  Child& replayed = test::spawn_child(
+      children_, dir_,
+      {FACERELAY_REPLAY_EXE, "--take", take_.string(), "--tcp", tcp_address(), "--source-id",
+       std::to_string(kSourceId), "--calibrate-frame", "0", "--speed", "0.5"},
+      "replay_cluster");
+  EXPECT_EQ(replayed.wait_for(60s), std::optional<int>(0)) << replayed.describe();
+  for (std::thread& t : receivers) t.join();
+
+  // Every frame, on every rig, whichever node owns it; each the frame a rig of node a
+  // (where the source comes in, as a single daemon) computed for that sequence.
+  const std::uint32_t reference = std::find_if(owners_.begin(), owners_.end(), [](const auto& o) {
+                                    return o.second == "a";
+                                  })->first;
+  for (const std::uint32_t id : ids_) {
+    const Frames& frames = received[id];
+    EXPECT_EQ(frames.size(), frame_count_) << "rig " << id << " on node " << owners_[id];
+    std::size_t differing = 0;
+    for (const auto& [sequence, bytes] : received[reference]) {
+      const auto it = frames.find(sequence);
+      ASSERT_NE(it, frames.end()) << "rig " << id << ": sequence " << sequence << " missing";
+      v1::Envelope mine, theirs;
+      ASSERT_TRUE(mine.ParseFromString(it->second) && theirs.ParseFromString(bytes));
+      if (computed_part(mine.vertex_frame()) != computed_part(theirs.vertex_frame())) ++differing;
+    }
+    EXPECT_EQ(differing, 0u) << "rig " << id << " on node " << owners_[id];
+    EXPECT_EQ(subs[id]->frames_dropped(), 0u);
+  }
+  std::cout << "cluster: " << kClusterRigs << " rigs on 2 nodes, " << frame_count_
+            << " frames each over NATS, equal per sequence to node a's\n";
+}
+
+TEST_F(NatsClusterTest, AKilledNodesRigsComeBackOnTheOtherWithTheirIdsAndFramesResumeAfterAGap) {
+  std::vector<std::uint32_t> of_b;
+  for (const auto& [id, owner] : owners_)
+    if (owner == "b") of_b.push_back(id);
+  ASSERT_EQ(of_b.size(), 2u);
+  struct Arrival {
+    std::uint64_t sequence;
+    test::Clock::time_point at;
+  };
+  std::map<std::uint32_t, std::vector<Arrival>> arrivals;
+  std::mutex mutex;
+  std::atomic<bool> stop{false};
+  std::vector<std::thread> receivers;
+  std::map<std::uint32_t, std::unique_ptr<client::NatsClient>> subs;
+  for (const std::uint32_t id : of_b) subs[id] = subscriber(id);
+  for (const std::uint32_t id : of_b) {
+    receivers.emplace_back([&, id] {
+      client::ReceivedFrame frame;
+      while (!stop.load()) {
+        if (!subs[id]->receive_frame(frame, 100ms)) continue;
+        std::lock_guard lock(mutex);
+        arrivals[id].push_back({frame.message.sequence(), test::Clock::now()});
+      }
+    });
+  }
+  const auto count = [&](std::uint32_t id) {
+    std::lock_guard lock(mutex);
+    return arrivals[id].size();
+  };
+  Child& replayed = test::spawn_child(
+      children_, dir_,
+      {FACERELAY_REPLAY_EXE, "--take", take_.string(), "--tcp", tcp_address(), "--source-id",
+       std::to_string(kSourceId), "--calibrate-frame", "0", "--loop"},
+      "replay_takeover");
+  ASSERT_TRUE(eventually([&] { return count(of_b[0]) >= 30 && count(of_b[1]) >= 30; }, 20s))
+      << replayed.describe();
+
+  LeaseReader leases(nats_->url());
+  const auto killed = test::Clock::now();
+  b_->kill();  // SIGKILL: no release, its leases run out
+  test::Clock::time_point expired{}, claimed{};
+  ASSERT_TRUE(eventually(
+      [&] {
+        const std::string holder = leases.holder(of_b[0]);
+        const auto now = test::Clock::now();
+        if (holder != "b" && expired == test::Clock::time_point{}) expired = now;
+        if (holder == "a") claimed = now;
+        return holder == "a";
+      },
+      std::chrono::milliseconds(kLeaseMs) + 2s))
+      << "rig " << of_b[0] << " not owned by node a within the lease + 2 s of the kill\n"
+      << a_->describe();
+  // Frames of both rigs resume, from node a: every frame before the lease ran out came
+  // from node b (node a cannot have owned the rig before), every one after from node a.
+  std::map<std::uint32_t, std::size_t> before;
+  for (const std::uint32_t id : of_b) {
+    std::lock_guard lock(mutex);
+    before[id] =
+        static_cast<std::size_t>(std::count_if(arrivals[id].begin(), arrivals[id].end(),
+                                               [&](const Arrival& a) { return a.at < expired; }));
+  }
+  ASSERT_TRUE(eventually(
+      [&] {
+        return count(of_b[0]) >= before[of_b[0]] + 10 && count(of_b[1]) >= before[of_b[1]] + 10;
+      },
+      10s))
+      << "frames did not resume\n"
+      << a_->describe();
+  replayed.signal(SIGINT);
+  EXPECT_EQ(replayed.wait_for(10s), std::optional<int>(0)) << replayed.describe();
+  stop.store(true);
+  for (std::thread& t : receivers) t.join();
+
+  // Same ids, names, binding and calibration on node a, which owns all now.
+  const auto on_a = rigs_of(a_port_);
+  ASSERT_EQ(on_a.size(), kClusterRigs);
+  for (const std::uint32_t id : ids_) {
+    ASSERT_EQ(on_a.count(id), 1u) << id;
+    EXPECT_EQ(on_a.at(id).name(), names_[id]);
+    EXPECT_EQ(on_a.at(id).source_id(), kSourceId);
+    EXPECT_TRUE(on_a.at(id).is_calibrated()) << id;
+  }
+  for (const v1::RigInfo& rig : nats_control_->list_rigs()) EXPECT_EQ(rig.owner_node(), "a");
+
+  // The sequences: a gap at the takeover, never one again, never from 0.
+  test::Clock::time_point resumed = test::Clock::time_point::max();
+  for (const std::uint32_t id : of_b) {
+    const std::vector<Arrival>& seen = arrivals[id];
+    const std::size_t first_after = before[id];
+    ASSERT_LT(first_after, seen.size());
+    ASSERT_GT(first_after, 0u);
+    const std::uint64_t last_of_b = seen[first_after - 1].sequence;
+    const std::uint64_t first_of_a = seen[first_after].sequence;
+    EXPECT_GT(first_of_a, last_of_b + 1) << "rig " << id << ": no gap at the takeover";
+    for (std::size_t i = 1; i < seen.size(); ++i)
+      EXPECT_GT(seen[i].sequence, seen[i - 1].sequence) << "rig " << id << " at " << i;
+    resumed = std::min(resumed, seen[first_after].at);
+    std::cout << "rig " << id << ": last sequence from node b " << last_of_b
+              << ", first from node a " << first_of_a << "\n";
+  }
+  const auto ms = [](test::Clock::duration d) {
+    return std::chrono::duration_cast<std::chrono::milliseconds>(d).count();
+  };
+  std::cout << "takeover (lease " << kLeaseMs << " ms): lease ran out " << ms(expired - killed)
+            << " ms after the SIGKILL; node a owned the rig " << ms(claimed - expired)
+            << " ms after that; frames resumed " << ms(resumed - killed) << " ms after the kill, "
+            << ms(resumed - expired) << " ms after the lease ran out\n";
 }
 
 // A port nothing listens on: bound to an ephemeral one, then closed.

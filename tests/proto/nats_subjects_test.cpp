@@ -39,6 +39,8 @@ TEST(NatsSubjects, TokensHoldNoSubjectSeparatorAndNoTwoNamesShareOne) {
 TEST(NatsSubjects, SubjectsAreVersionedPerSourceRigAndEncoding) {
   EXPECT_EQ(kNatsControlSubject, "facerelay.v1.control");
   EXPECT_EQ(nats_markers_subject(7), "facerelay.v1.source.7.markers");
+  EXPECT_EQ(nats_node_control_subject("node-a"), "facerelay.v1.node.node-a.control");
+  EXPECT_EQ(nats_node_control_subject("n.1"), "facerelay.v1.node.n~2E1.control");
   EXPECT_EQ(nats_rig_frames_subject("target_a", v1::VERTEX_ENCODING_FLOAT32),
             "facerelay.v1.rig.target_a.frames.float32");
   EXPECT_EQ(nats_rig_frames_subject("target_a", v1::VERTEX_ENCODING_UNSPECIFIED),

@@ -146,6 +146,19 @@ TEST(ServerOptions, NatsIsOffByDefaultAndItsEncodingsAreAList) {
                 facerelay::v1::VERTEX_ENCODING_DRIVE, facerelay::v1::VERTEX_ENCODING_DELTA_INT16}));
   EXPECT_THROW(parse_command_line({"--nats-encodings", "float32,"}), OptionsError);
   EXPECT_THROW(parse_command_line({"--nats-encodings", "float64"}), OptionsError);
+  // Cluster mode: a node name of subject-safe characters, a bounded lease, and NATS.
+  EXPECT_TRUE(defaults.nats_node.empty());
+  EXPECT_EQ(defaults.nats_lease, std::chrono::milliseconds(1500));
+  const ServerOptions node = parse_command_line({"--nats", "nats://127.0.0.1:4222", "--nats-node",
+                                                 "node-a_1", "--nats-lease-ms", "900"})
+                                 .options;
+  EXPECT_EQ(node.nats_node, "node-a_1");
+  EXPECT_EQ(node.nats_lease, std::chrono::milliseconds(900));
+  EXPECT_THROW(parse_command_line({"--nats-node", "a"}), OptionsError);  // without --nats
+  EXPECT_THROW(parse_command_line({"--nats", "nats://x", "--nats-node", "a.b"}), OptionsError);
+  EXPECT_THROW(
+      parse_command_line({"--nats", "nats://x", "--nats-node", "a", "--nats-lease-ms", "100"}),
+      OptionsError);
   EXPECT_THROW(parse_command_line({"--nats-max-pending-bytes", "0"}), OptionsError);
 }
 
