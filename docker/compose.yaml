@@ -7,12 +7,15 @@
 # Every published port is bound to the host's loopback only (the streams are not encrypted:
 # README, Security). tests/docker/deploy_files_test.py parses this file; it is not run there.
 #
-# One node does not yet take over another's rigs (lease-based ownership over NATS is future
-# work, issue 14): each node registers its own rig through its own replay, target_a on node-1
-# and target_b on node-2, and a node does not read marker frames from NATS, so each replay
-# streams the take to its node. With --nats each node publishes its rigs' frames on NATS
-# (README, NATS), but both nodes answer the one control subject (the first reply wins) and
-# number their rigs from 1: subscribe over TCP to the rig's node (README, Deploying).
+# The two nodes are one cluster (--nats-node, README "Several nodes"): the rigs, their
+# files, bindings and the actors' neutrals live in nats's JetStream key-value buckets (the
+# nats-data volume), each rig is owned by one node under a lease, and a node that stops is
+# replaced by the other within the lease (1.5 s) and a round. Each replay registers its rig
+# on its node and streams the take to it; the rigs spread one per node, a node that owns a
+# rig whose source comes in at the other takes the source's marker frames from NATS, and
+# facerelay.v1.control is answered once, from the cluster's view (list_rigs says each
+# rig's owner). Subscribe over NATS (facerelay-sub --nats nats://127.0.0.1:4222 --rig NAME)
+# wherever a rig runs, or over TCP to the node that owns it.
 name: facerelay
 
 # Every facerelay service runs the service image (docker/service.Dockerfile); each names its
@@ -31,6 +34,9 @@ services:
       context: ..
       dockerfile: docker/nats.Dockerfile
     image: facerelay-nats:latest
+    # The image's CMD: --jetstream --store_dir /var/lib/nats, kept on this volume.
+    volumes:
+      - nats-data:/var/lib/nats
     ports:
       - "127.0.0.1:4222:4222"
       - "127.0.0.1:8222:8222"
@@ -56,6 +62,8 @@ services:
     command:
       - --nats
       - nats://nats:4222
+      - --nats-node
+      - node-1
       - --control-token-file
       - /run/facerelay/control_token
     volumes:
@@ -76,6 +84,8 @@ services:
     command:
       - --nats
       - nats://nats:4222
+      - --nats-node
+      - node-2
       - --control-token-file
       - /run/facerelay/control_token
     volumes:
@@ -142,3 +152,4 @@ volumes:
   token:
   state-1:
   state-2:
+  nats-data:

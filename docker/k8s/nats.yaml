@@ -1,6 +1,7 @@
 # nats, the dependency of the nodes: one Debian 12 nats-server (the facerelay-nats image of
 # docker/nats.Dockerfile) as a StatefulSet of one, and the headless Service `nats` the nodes
-# reach it by (nats://nats:4222). Without JetStream it keeps no state, so no volume. A cluster that
+# reach it by (nats://nats:4222). JetStream is on (--jetstream): the facerelayd cluster's
+# key-value buckets (README, Several nodes), on the PersistentVolumeClaim `data`. A cluster that
 # already runs NATS (e.g. from the NATS project's Helm chart) can drop this file and point
 # the StatefulSet's --nats at that server instead.
 apiVersion: apps/v1
@@ -25,11 +26,13 @@ spec:
       securityContext:
         runAsNonRoot: true
         runAsUser: 10002
+        fsGroup: 10002
       containers:
         - name: nats
           image: facerelay-nats:latest
           imagePullPolicy: IfNotPresent
-          args: ["--addr", "0.0.0.0", "--port", "4222", "--http_port", "8222"]
+          args: ["--addr", "0.0.0.0", "--port", "4222", "--http_port", "8222", "--jetstream",
+                 "--store_dir", "/var/lib/nats"]
           ports:
             - name: client
               containerPort: 4222
@@ -48,6 +51,17 @@ spec:
               port: monitor
             periodSeconds: 10
             failureThreshold: 3
+          volumeMounts:
+            - name: data
+              mountPath: /var/lib/nats
+  volumeClaimTemplates:
+    - metadata:
+        name: data
+      spec:
+        accessModes: ["ReadWriteOnce"]
+        resources:
+          requests:
+            storage: 1Gi
 ---
 apiVersion: v1
 kind: Service

@@ -1,7 +1,11 @@
 # The facerelayd nodes: a StatefulSet of two, each with its own state directory on a
 # PersistentVolumeClaim (its registry survives a restart and a reschedule), the config from
 # the ConfigMap facerelayd-config, the control token from the Secret facerelay-control-token
-# (create it first: README, Deploying), and --nats to the `nats` Service (nats.yaml).
+# (create it first: README, Deploying), and --nats to the `nats` Service (nats.yaml). The
+# nodes are one cluster (README, Several nodes): --nats-node is the pod's name
+# (facerelay-0, facerelay-1, from the downward API), the rigs are shared in nats's
+# JetStream and each is owned by one live node under a lease; a pod that dies is replaced
+# by the other within the lease and a round.
 # The probes GET /metrics on the metrics port, as the image's HEALTHCHECK does.
 apiVersion: apps/v1
 kind: StatefulSet
@@ -33,9 +37,16 @@ spec:
           image: facerelay:latest
           imagePullPolicy: IfNotPresent
           # The image's entrypoint: facerelayd --config /etc/facerelay/facerelayd.conf.
+          env:
+            - name: POD_NAME
+              valueFrom:
+                fieldRef:
+                  fieldPath: metadata.name
           args:
             - --nats
             - nats://nats:4222
+            - --nats-node
+            - $(POD_NAME)
             - --control-token-file
             - /run/facerelay/control_token
           ports:

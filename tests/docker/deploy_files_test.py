@@ -280,8 +280,13 @@ def check_compose(checks, repo, known, conf, image, tools):
             dockerfile = os.path.normpath(os.path.join(repo, "docker", build["context"], build["dockerfile"]))
             checks.expect(os.path.isfile(dockerfile), f"compose.yaml: {name}: no {build['dockerfile']}")
             if name == "nats" and os.path.isfile(dockerfile):
-                nats_exposed = {a for _, w, args in dockerfile_instructions(read(dockerfile))
+                instructions = dockerfile_instructions(read(dockerfile))
+                nats_exposed = {a for _, w, args in instructions
                                 if w == "EXPOSE" for a in args.split()}
+                nats_cmd = " ".join(args for _, w, args in instructions if w == "CMD")
+                # The cluster's buckets (--nats-node) need JetStream.
+                checks.expect("--jetstream" in str(service.get("command", "")) + nats_cmd,
+                              "compose.yaml: nats runs without --jetstream")
         for dependency, condition in (service.get("depends_on") or {}).items():
             checks.expect(dependency in services, f"compose.yaml: {name} depends on no service {dependency}")
             if condition.get("condition") == "service_healthy" and dependency in services:
@@ -297,6 +302,7 @@ def check_compose(checks, repo, known, conf, image, tools):
 
     state_volumes = []
     token_paths = set()
+    node_names = []
     for name, service in nodes.items():
         args = [str(a) for a in service.get("command", [])]
         check_flags(checks, known, image["entry_args"] + args, f"compose.yaml: {name}")
@@ -314,12 +320,18 @@ def check_compose(checks, repo, known, conf, image, tools):
             host, port = host_port(nats.split("://", 1)[-1])
             checks.expect(host in services and f"{port}/tcp" in nats_exposed,
                           f"compose.yaml: {name}: --nats {nats} is no nats service port")
+        node_name = flag_value(args, "--nats-node")
+        checks.expect(node_name is not None and nats is not None,
+                      f"compose.yaml: {name}: no --nats-node (the nodes are one cluster)")
+        node_names.append(node_name)
         token = flag_value(args, "--control-token-file")
         if token:
             token_paths.add(token)
             checks.expect(os.path.dirname(token) in mounts, f"compose.yaml: {name}: {token} is on no volume")
     checks.expect(len(set(state_volumes)) == len(state_volumes),
                   f"compose.yaml: the nodes share a state volume: {state_volumes}")
+    checks.expect(len(set(node_names)) == len(node_names),
+                  f"compose.yaml: two nodes share a --nats-node name: {node_names}")
 
     replays = {n: s for n, s in services.items() if "facerelay-replay" in " ".join(s.get("entrypoint") or [])}
     checks.expect(len(replays) >= 1, "compose.yaml: no facerelay-replay")
@@ -458,6 +470,16 @@ def check_manifests(checks, repo, known, conf, conf_text, image):
             host, port = host_port(nats.split("://", 1)[-1])
             checks.expect(host in services and int(port) in [p["port"] for p in services[host]["spec"]["ports"]],
                           f"k8s: --nats {nats} is no Service port")
+        # One cluster: each pod names itself by its own name (the downward API).
+        node_name = flag_value(args, "--nats-node") or ""
+        env = {e["name"]: e for e in container.get("env", [])}
+        variable = node_name[2:-1] if node_name.startswith("$(") and node_name.endswith(")") else None
+        checks.expect(variable in env and ((env[variable].get("valueFrom") or {}).get("fieldRef") or {})
+                      .get("fieldPath") == "metadata.name",
+                      f"k8s: --nats-node {node_name!r} is not the pod's name")
+    nats_args = [str(a) for c in statefulsets["nats"]["spec"]["template"]["spec"]["containers"]
+                 for a in c.get("args", [])] if "nats" in statefulsets else []
+    checks.expect("--jetstream" in nats_args, "k8s: nats runs without --jetstream")
 
 
 def check_daemon_starts(checks, repo, facerelayd):
