@@ -487,7 +487,8 @@ TEST_F(NatsClusterTest, AKilledNodesRigsComeBackOnTheOtherWithTheirIdsAndFramesR
       {FACERELAY_REPLAY_EXE, "--take", take_.string(), "--tcp", tcp_address(), "--source-id",
        std::to_string(kSourceId), "--calibrate-frame", "0", "--loop"},
       "replay_takeover");
-  ASSERT_TRUE(eventually([&] { return count(of_b[0]) >= 30 && count(of_b[1]) >= 30; }, 20s))
+  // A second of frames: node b has recorded a sequence past 0 (every third of a lease).
+  ASSERT_TRUE(eventually([&] { return count(of_b[0]) >= 120 && count(of_b[1]) >= 120; }, 20s))
       << replayed.describe();
 
   LeaseReader leases(nats_->url());
@@ -547,6 +548,10 @@ TEST_F(NatsClusterTest, AKilledNodesRigsComeBackOnTheOtherWithTheirIdsAndFramesR
     const std::uint64_t last_of_b = seen[first_after - 1].sequence;
     const std::uint64_t first_of_a = seen[first_after].sequence;
     EXPECT_GT(first_of_a, last_of_b + 1) << "rig " << id << ": no gap at the takeover";
+    // Node a continues after the sequence node b recorded last (at most its last frame,
+    // past 0) + kTakeoverSequenceGap (server/cluster_node.h, 65536).
+    EXPECT_LE(first_of_a, last_of_b + 65536 + 1) << "rig " << id;
+    EXPECT_GT(first_of_a, 65536u + 1) << "rig " << id << ": node b recorded no sequence";
     for (std::size_t i = 1; i < seen.size(); ++i)
       EXPECT_GT(seen[i].sequence, seen[i - 1].sequence) << "rig " << id << " at " << i;
     resumed = std::min(resumed, seen[first_after].at);
