@@ -302,6 +302,42 @@ class LeaseReader {
   kvStore* kv_ = nullptr;
 };
 
+/// Every reply to one `request` sent on `subject`, gathered for `wait`: how many nodes
+/// answered it, and what.
+std::vector<v1::Reply> replies_to(const std::string& url, const std::string& subject,
+                                  const v1::Request& request, std::chrono::milliseconds wait) {
+  natsConnection* connection = nullptr;
+  natsSubscription* subscription = nullptr;
+  natsInbox* inbox = nullptr;
+  std::vector<v1::Reply> replies;
+  if (natsConnection_ConnectTo(&connection, url.c_str()) == NATS_OK &&
+      natsInbox_Create(&inbox) == NATS_OK &&
+      natsConnection_SubscribeSync(&subscription, connection, inbox) == NATS_OK) {
+    v1::Envelope envelope;
+    *envelope.mutable_request() = request;
+    const std::string bytes = envelope.SerializeAsString();
+    natsConnection_PublishRequest(connection, subject.c_str(), inbox, bytes.data(),
+                                  static_cast<int>(bytes.size()));
+    const auto deadline = test::Clock::now() + wait;
+    for (auto now = test::Clock::now(); now < deadline; now = test::Clock::now()) {
+      natsMsg* message = nullptr;
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - now);
+      if (natsSubscription_NextMsg(&message, subscription,
+                                   std::max<std::int64_t>(left.count(), 1)) != NATS_OK)
+        continue;
+      v1::Envelope reply;
+      if (reply.ParseFromArray(natsMsg_GetData(message), natsMsg_GetDataLength(message)) &&
+          reply.has_reply())
+        replies.push_back(reply.reply());
+      natsMsg_Destroy(message);
+    }
+  }
+  if (subscription) natsSubscription_Destroy(subscription);
+  if (inbox) natsInbox_Destroy(inbox);
+  if (connection) natsConnection_Destroy(connection);
+  return replies;
+}
+
 /// A frame's bytes without what differs between rigs and nodes (the rig id, the
 /// publish time): what a single daemon computes for that sequence.
 std::string computed_part(v1::VertexFrame frame) {
@@ -413,6 +449,26 @@ TEST_F(NatsClusterTest, RigsSpreadOverTwoNodesAndAReplayThroughOneReachesEveryRi
       EXPECT_EQ(listed.at(id).source_id(), kSourceId);
     }
   }
+
+  // facerelay.v1.control is answered once, by either node, from the cluster's view;
+  // facerelay.v1.node.b.control by node b, from its own rigs.
+  v1::Request list;
+  list.set_request_id(1);
+  list.mutable_list_rigs();
+  const std::vector<v1::Reply> cluster_replies =
+      replies_to(nats_->url(), "facerelay.v1.control", list, 500ms);
+  ASSERT_EQ(cluster_replies.size(), 1u) << "facerelay.v1.control answered by more than one node";
+  EXPECT_EQ(cluster_replies[0].list_rigs().rigs_size(), static_cast<int>(kClusterRigs));
+  for (const v1::RigInfo& rig : cluster_replies[0].list_rigs().rigs())
+    EXPECT_EQ(rig.owner_node(), owners_[rig.rig_id()]) << rig.rig_id();
+  const std::vector<v1::Reply> b_replies =
+      replies_to(nats_->url(), "facerelay.v1.node.b.control", list, 500ms);
+  ASSERT_EQ(b_replies.size(), 1u);
+  std::set<std::uint32_t> b_listed;
+  for (const v1::RigInfo& rig : b_replies[0].list_rigs().rigs()) b_listed.insert(rig.rig_id());
+  std::set<std::uint32_t> b_owned;
+  for (const auto& [id, rigs_on_b] : on_b) b_owned.insert(id);
+  EXPECT_EQ(b_listed, b_owned);
 
   std::map<std::uint32_t, std::unique_ptr<client::NatsClient>> subs;
   for (const std::uint32_t id : ids_) subs[id] = subscriber(id);
