@@ -104,6 +104,8 @@ std::string_view bad_input_name(BadInput reason) {
       return "nats_publish_failed";
     case BadInput::kRemoteSourceDropped:
       return "remote_source_dropped";
+    case BadInput::kSourceIdConflict:
+      return "source_id_conflict";
     case BadInput::kCount:
       break;
   }

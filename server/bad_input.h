@@ -71,6 +71,7 @@ enum class BadInput : std::size_t {
   kNatsPublishFailed,  ///< not connected, over the server's max_payload, or libnats refused it
   // A cluster node (--nats-node, remote_source.h): marker frames of other nodes' sources.
   kRemoteSourceDropped,  ///< a remote source's message libnats dropped: this node fell behind
+  kSourceIdConflict,     ///< a source's message from another node while it comes in here too
   kCount
 };
 

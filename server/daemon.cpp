@@ -181,6 +181,7 @@ Server::Server(ServerOptions options, RemapStageFactory factory, RigFileCheck ri
             markers_.forward(sample);
 #ifdef FACERELAY_HAS_NATS
             if (nats_ && !sample->is_remote) nats_->publish_markers(sample);
+            if (remote_ && !sample->is_remote) remote_->note_local(sample->description->source_id);
 #endif
           },
           IngestOptions{&neutrals_, options_.marker_range_factor, options_.max_marker_coordinate_m,

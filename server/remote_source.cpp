@@ -12,6 +12,10 @@ namespace {
 constexpr std::string_view kPrefix = "facerelay.v1.source.";
 constexpr std::string_view kSuffix = ".markers";
 constexpr auto kPoll = std::chrono::milliseconds(100);
+// A source that came in here this recently is this node's.
+constexpr auto kLocalFor = std::chrono::seconds(2);
+// Local sources remembered at most; beyond, the oldest are forgotten.
+constexpr std::size_t kMaxLocalSources = 4096;
 
 }  // namespace
 
@@ -45,6 +49,16 @@ void RemoteSources::set_wanted(std::set<std::uint32_t> source_ids) {
   wanted_ = std::move(source_ids);
 }
 
+void RemoteSources::note_local(std::uint32_t source_id) {
+  const auto now = std::chrono::steady_clock::now();
+  std::lock_guard lock(mutex_);
+  if (local_.size() >= kMaxLocalSources && local_.count(source_id) == 0) {
+    std::erase_if(local_, [&](const auto& entry) { return now - entry.second > kLocalFor; });
+    if (local_.size() >= kMaxLocalSources) local_.clear();
+  }
+  local_[source_id] = now;
+}
+
 std::set<std::uint32_t> RemoteSources::wanted() const {
   std::lock_guard lock(mutex_);
   return wanted_;
@@ -72,6 +86,14 @@ void RemoteSources::handle(const NatsMessage& message) {
   if (!source) return;
   {
     std::lock_guard lock(mutex_);
+    const auto local = local_.find(*source);
+    if (local != local_.end() && std::chrono::steady_clock::now() - local->second < kLocalFor) {
+      bad_input_.report(BadInput::kSourceIdConflict,
+                        "NATS: source " + std::to_string(*source) +
+                            " comes in at this node and at another; its messages from the "
+                            "other are dropped (give each source its own id)");
+      return;
+    }
     if (wanted_.count(*source) == 0) return;
   }
   const std::string_view data = message.data();

@@ -13,10 +13,17 @@
 // ingest). At most `max_pending_messages` wait in libnats: beyond, libnats drops them,
 // counted as remote_source_dropped; a message that is no Envelope{stream_description}
 // or Envelope{marker_frame} counts as malformed_envelope.
+//
+// Source ids are the cluster's: a source must come in at one node. A message of a source
+// that also came in here within the last 2 s (`note_local`, from the daemon's ingest
+// sink) means two nodes ingest one source id: it is dropped, counted as
+// source_id_conflict (the local frames go on).
 
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <set>
@@ -48,6 +55,8 @@ class RemoteSources {
   /// The sources whose frames are handed on from now on. Thread-safe.
   void set_wanted(std::set<std::uint32_t> source_ids);
   std::set<std::uint32_t> wanted() const;
+  /// A frame of `source_id` came in at this node (not from NATS). Thread-safe, short.
+  void note_local(std::uint32_t source_id);
 
   /// Messages handed on since the start.
   std::uint64_t messages() const { return messages_.load(std::memory_order_relaxed); }
@@ -60,7 +69,8 @@ class RemoteSources {
   BadInputCounters& bad_input_;
   NatsConnection::Subscription subscription_;
   mutable std::mutex mutex_;
-  std::set<std::uint32_t> wanted_;  // under mutex_
+  std::set<std::uint32_t> wanted_;                                        // under mutex_
+  std::map<std::uint32_t, std::chrono::steady_clock::time_point> local_;  // under mutex_
   std::atomic<std::uint64_t> messages_{0};
   std::int64_t dropped_seen_ = 0;  // on the thread
   std::atomic<bool> is_stopping_{false};

@@ -3,8 +3,9 @@
 // one node only, renewed, lost at once to a foreign write, run out when not renewed, and
 // released for the next claim; the shared state (server/cluster_registry.h): rig files
 // in pieces below max_payload, rig ids unique across nodes, names unique; the remote
-// sources (server/remote_source.h): only wanted sources handed on, malformed messages
-// and what libnats drops counted. Skipped when nats-server is not installed.
+// sources (server/remote_source.h): only wanted sources handed on, malformed messages,
+// what libnats drops and a source that comes in at two nodes counted. Skipped when nats-server is
+// not installed.
 
 #include <nats/nats.h>
 
@@ -235,6 +236,25 @@ TEST_F(ClusterTest, RemoteSourcesHandOnTheWantedSourcesAndCountWhatIsMalformed) 
   EXPECT_EQ(server::markers_subject_source("facerelay.v1.source.12.markers"), 12u);
   EXPECT_FALSE(server::markers_subject_source("facerelay.v1.source.x.markers"));
   EXPECT_FALSE(server::markers_subject_source("facerelay.v1.rig.a.frames.float32"));
+}
+
+TEST_F(ClusterTest, ASourceThatAlsoComesInHereIsAConflictAndItsRemoteFramesAreDropped) {
+  server::BadInputCounters bad_input;
+  std::atomic<int> handed{0};
+  server::RemoteSources remote(
+      *a_, {[](const v1::StreamDescription&) {}, [&](const v1::MarkerFrame&) { ++handed; }},
+      bad_input);
+  remote.set_wanted({7, 8});
+  remote.note_local(7);  // source 7 comes in at this node too
+  natsConnection_Flush(a_->native());
+  publish(*b_, wire::nats_markers_subject(7), frame_message(7, 1));
+  publish(*b_, wire::nats_markers_subject(8), frame_message(8, 1));
+  publish(*b_, wire::nats_markers_subject(9), frame_message(9, 1));  // not wanted, not local
+  ASSERT_TRUE(eventually([&] {
+    return handed.load() == 1 && bad_input.count(server::BadInput::kSourceIdConflict) == 1;
+  })) << handed.load()
+      << " handed on";
+  EXPECT_EQ(server::bad_input_name(server::BadInput::kSourceIdConflict), "source_id_conflict");
 }
 
 TEST_F(ClusterTest, WhatARemoteSourceCannotTakeFastEnoughIsDroppedAndCounted) {
