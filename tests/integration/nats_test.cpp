@@ -38,6 +38,7 @@
 #include "core/c3d.h"
 #include "core/live_link_csv.h"
 #include "core/take.h"
+#include "proto/state.pb.h"
 #include "tests/integration/child_process.h"
 #include "tests/nats_server.h"
 #include "tests/test_data.h"
@@ -271,25 +272,24 @@ TEST_F(NatsTest, FacerelaySubOverNatsAppliesDriveFramesIntoTheTcpFloat32Frames) 
 constexpr int kLeaseMs = 1500;
 constexpr std::size_t kClusterRigs = 4;
 
-/// The holder of a key of facerelay_leases, read with plain libnats (as an operator's
-/// `nats kv get` would): empty while none holds it.
-class LeaseReader {
+/// A key-value bucket of the cluster read with plain libnats (as an operator's `nats kv
+/// get` would).
+class KvReader {
  public:
-  explicit LeaseReader(const std::string& url) {
+  KvReader(const std::string& url, const std::string& bucket) {
     EXPECT_EQ(natsConnection_ConnectTo(&connection_, url.c_str()), NATS_OK);
     EXPECT_EQ(natsConnection_JetStream(&js_, connection_, nullptr), NATS_OK);
-    EXPECT_EQ(js_KeyValue(&kv_, js_, "facerelay_leases"), NATS_OK);
+    EXPECT_EQ(js_KeyValue(&kv_, js_, bucket.c_str()), NATS_OK) << bucket;
   }
-  ~LeaseReader() {
+  ~KvReader() {
     if (kv_) kvStore_Destroy(kv_);
     if (js_) jsCtx_Destroy(js_);
     if (connection_) natsConnection_Destroy(connection_);
   }
-  std::string holder(std::uint32_t rig_id) {
+  /// The key's value, empty when it has none.
+  std::string value(const std::string& key) {
     kvEntry* entry = nullptr;
-    if (kv_ == nullptr ||
-        kvStore_Get(&entry, kv_, ("rig." + std::to_string(rig_id)).c_str()) != NATS_OK)
-      return {};
+    if (kv_ == nullptr || kvStore_Get(&entry, kv_, key.c_str()) != NATS_OK) return {};
     std::string value(static_cast<const char*>(kvEntry_Value(entry)),
                       static_cast<std::size_t>(kvEntry_ValueLen(entry)));
     kvEntry_Destroy(entry);
@@ -300,6 +300,13 @@ class LeaseReader {
   natsConnection* connection_ = nullptr;
   jsCtx* js_ = nullptr;
   kvStore* kv_ = nullptr;
+};
+
+/// The holder of rig `rig_id`'s lease (facerelay_leases): empty while none holds it.
+class LeaseReader : public KvReader {
+ public:
+  explicit LeaseReader(const std::string& url) : KvReader(url, "facerelay_leases") {}
+  std::string holder(std::uint32_t rig_id) { return value("rig." + std::to_string(rig_id)); }
 };
 
 /// Every reply to one `request` sent on `subject`, gathered for `wait`: how many nodes
@@ -455,12 +462,18 @@ TEST_F(NatsClusterTest, RigsSpreadOverTwoNodesAndAReplayThroughOneReachesEveryRi
   v1::Request list;
   list.set_request_id(1);
   list.mutable_list_rigs();
-  const std::vector<v1::Reply> cluster_replies =
-      replies_to(nats_->url(), "facerelay.v1.control", list, 500ms);
-  ASSERT_EQ(cluster_replies.size(), 1u) << "facerelay.v1.control answered by more than one node";
-  EXPECT_EQ(cluster_replies[0].list_rigs().rigs_size(), static_cast<int>(kClusterRigs));
-  for (const v1::RigInfo& rig : cluster_replies[0].list_rigs().rigs())
-    EXPECT_EQ(rig.owner_node(), owners_[rig.rig_id()]) << rig.rig_id();
+  // (Each node's view is as of its last round: asked until the answer has every owner.)
+  std::vector<v1::Reply> cluster_replies;
+  EXPECT_TRUE(eventually([&] {
+    cluster_replies = replies_to(nats_->url(), "facerelay.v1.control", list, 500ms);
+    EXPECT_EQ(cluster_replies.size(), 1u) << "facerelay.v1.control answered by more than one node";
+    if (cluster_replies.size() != 1 ||
+        cluster_replies[0].list_rigs().rigs_size() != static_cast<int>(kClusterRigs))
+      return false;
+    for (const v1::RigInfo& rig : cluster_replies[0].list_rigs().rigs())
+      if (rig.owner_node() != owners_[rig.rig_id()]) return false;
+    return true;
+  })) << "the cluster's list_rigs does not name each rig's owner";
   const std::vector<v1::Reply> b_replies =
       replies_to(nats_->url(), "facerelay.v1.node.b.control", list, 500ms);
   ASSERT_EQ(b_replies.size(), 1u);
@@ -507,6 +520,32 @@ TEST_F(NatsClusterTest, RigsSpreadOverTwoNodesAndAReplayThroughOneReachesEveryRi
   }
   std::cout << "cluster: " << kClusterRigs << " rigs on 2 nodes, " << frame_count_
             << " frames each over NATS, equal per sequence to node a's\n";
+
+  // A node stopped cleanly releases its rigs as it goes, with their final sequence, and
+  // the other takes them at its next round, continuing right after it: the sequence
+  // recorded since is the last frame's, not one past the takeover gap.
+  LeaseReader leases(nats_->url());
+  const auto stopping = test::Clock::now();
+  test::stop_daemon_cleanly(b_);
+  ASSERT_TRUE(eventually(
+      [&] {
+        for (const auto& [id, owner] : owners_)
+          if (leases.holder(id) != "a") return false;
+        return true;
+      },
+      10s))
+      << a_->describe();
+  KvReader rigs(nats_->url(), "facerelay_rigs");
+  for (const auto& [id, owner] : owners_) {
+    if (owner != "b") continue;
+    state::v1::ClusterRigSequence sequence;
+    ASSERT_TRUE(sequence.ParseFromString(rigs.value("sequence." + std::to_string(id)))) << id;
+    EXPECT_EQ(sequence.sequence(), received[id].rbegin()->first) << "rig " << id;
+  }
+  std::cout << "node b stopped (SIGINT): node a held its rigs "
+            << std::chrono::duration_cast<std::chrono::milliseconds>(test::Clock::now() - stopping)
+                   .count()
+            << " ms after the signal\n";
 }
 
 TEST_F(NatsClusterTest, AKilledNodesRigsComeBackOnTheOtherWithTheirIdsAndFramesResumeAfterAGap) {
