@@ -193,7 +193,7 @@ void ClusterNode::renew() {
   renewed_at_ = std::chrono::steady_clock::now();
   for (const std::uint32_t id : lost) {
     leases_lost_.fetch_add(1, std::memory_order_relaxed);
-    const std::shared_ptr<RigChannel> rig = host_.drop(id);
+    host_.drop(id);
     spdlog::warn("cluster: node '{}' lost the lease of rig {}: dropped here (another node owns it)",
                  options_.node, id);
   }
@@ -207,17 +207,17 @@ void ClusterNode::round() {
   nodes_live_.store(live);
   rigs_total_.store(ids.size());
 
-  std::vector<std::uint32_t> free;
+  std::vector<std::uint32_t> unowned;
   for (const std::uint32_t id : ids) {
     std::optional<KvEntry> lease = registry_.leases().get(ClusterRegistry::rig_key(id));
-    if (!lease || lease->value.empty()) free.push_back(id);
+    if (!lease || lease->value.empty()) unowned.push_back(id);
   }
   const std::size_t share = (ids.size() + live - 1) / live;
   const auto held_count = [this] {
     std::lock_guard lock(leases_mutex_);
     return leases_.held().size();
   };
-  for (const std::uint32_t id : free) {
+  for (const std::uint32_t id : unowned) {
     if (held_count() >= share) break;
     adopt(id);
   }
