@@ -10,6 +10,7 @@ add_library(facerelay_server
   bad_input.cpp
   control.cpp
   control_access.cpp
+  control_cluster.cpp
   core_remap_stage.cpp
   daemon.cpp
   frame_buffer_pool.cpp
@@ -44,7 +45,8 @@ add_library(facerelay_server
 )
 add_library(facerelay::server ALIAS facerelay_server)
 if(FACERELAY_HAS_NATS)
-  target_sources(facerelay_server PRIVATE nats_bus.cpp nats_connection.cpp nats_publisher.cpp)
+  target_sources(facerelay_server PRIVATE nats_bus.cpp nats_connection.cpp nats_publisher.cpp
+    nats_kv.cpp cluster_lease.cpp cluster_registry.cpp cluster_node.cpp remote_source.cpp)
 endif()
 # Nettle (Debian's nettle-dev) for the SHA-256 that tells rig files apart (shared_rigs).
 find_path(NETTLE_INCLUDE_DIR nettle/sha2.h REQUIRED)
