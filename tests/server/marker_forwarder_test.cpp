@@ -153,24 +153,30 @@ TEST_F(MarkerForwardingTest, DescriptionThenAcceptedFramesInOrderOverWebSocketAn
   ASSERT_EQ(tcp.request(marker_subscription(kSourceId)).status(), v1::STATUS_CODE_OK);
   EXPECT_EQ(server_->marker_subscription_count(), 2u);
 
-  send_udp(description());
-  std::vector<v1::MarkerFrame> sent;
-  for (std::uint64_t k = 1; k <= 20; ++k) {
-    sent.push_back(frame(k, k));
-    send_udp(sent.back());
-    ASSERT_TRUE(eventually([&] { return frames_received() == k; }));
-  }
-  v1::MarkerFrame wrong = frame(21, 21);
-  wrong.set_marker_count(3);  // refused by ingest: never forwarded
-  send_udp(wrong);
-  send_udp(description());  // the periodic repeat: not forwarded again
-  send_udp(description(2));
-  sent.push_back(frame(22, 22, 2));
-  send_udp(sent.back());
+  // Each forwarded envelope is read as it comes, from both clients, so that no session
+  // queue (8 frames a share) overflows on a loaded machine while the test is sending.
+  const auto next = [&](int transport) {
+    return transport == 0 ? viewer.receive() : tcp.receive();
+  };
+  const auto expect_frame = [&](const v1::MarkerFrame& sent) {
+    for (int transport = 0; transport < 2; ++transport) {
+      const std::optional<v1::Envelope> got = next(transport);
+      ASSERT_TRUE(got && got->has_marker_frame())
+          << "transport " << transport << " frame " << sent.sequence();
+      EXPECT_EQ(got->marker_frame().sequence(), sent.sequence()) << "transport " << transport;
+      EXPECT_EQ(got->marker_frame().description_revision(), sent.description_revision());
+      EXPECT_EQ(got->marker_frame().positions(), sent.positions());
+      EXPECT_EQ(got->marker_frame().validity(), sent.validity());
+      EXPECT_EQ(got->marker_frame().capture_time_ns(), sent.capture_time_ns());
+    }
+  };
 
+  // A description goes out with the first frame accepted under it.
+  send_udp(description());
+  const v1::MarkerFrame first_frame = frame(1, 1);
+  send_udp(first_frame);
   for (int transport = 0; transport < 2; ++transport) {
-    const auto next = [&]() { return transport == 0 ? viewer.receive() : tcp.receive(); };
-    const std::optional<v1::Envelope> first = next();
+    const std::optional<v1::Envelope> first = next(transport);
     ASSERT_TRUE(first && first->has_stream_description()) << "transport " << transport;
     EXPECT_EQ(first->stream_description().revision(), 1u);
     EXPECT_EQ(first->stream_description().source_name(), "test-source");
@@ -178,21 +184,28 @@ TEST_F(MarkerForwardingTest, DescriptionThenAcceptedFramesInOrderOverWebSocketAn
               static_cast<int>(kSourceMarkers.size()));
     EXPECT_EQ(first->stream_description().unit(), v1::LENGTH_UNIT_CENTIMETER);
     EXPECT_EQ(first->stream_description().frame_rate_hz(), 120.0) << "transport " << transport;
-    for (std::size_t i = 0; i < sent.size(); ++i) {
-      if (sent[i].description_revision() == 2) {
-        const std::optional<v1::Envelope> changed = next();
-        ASSERT_TRUE(changed && changed->has_stream_description()) << "transport " << transport;
-        EXPECT_EQ(changed->stream_description().revision(), 2u);
-      }
-      const std::optional<v1::Envelope> got = next();
-      ASSERT_TRUE(got && got->has_marker_frame()) << "transport " << transport << " frame " << i;
-      EXPECT_EQ(got->marker_frame().sequence(), sent[i].sequence());
-      EXPECT_EQ(got->marker_frame().description_revision(), sent[i].description_revision());
-      EXPECT_EQ(got->marker_frame().positions(), sent[i].positions());
-      EXPECT_EQ(got->marker_frame().validity(), sent[i].validity());
-      EXPECT_EQ(got->marker_frame().capture_time_ns(), sent[i].capture_time_ns());
-    }
   }
+  expect_frame(first_frame);
+  for (std::uint64_t k = 2; k <= 20; ++k) {
+    const v1::MarkerFrame sent = frame(k, k);
+    send_udp(sent);
+    expect_frame(sent);
+  }
+  v1::MarkerFrame wrong = frame(21, 21);
+  wrong.set_marker_count(3);  // refused by ingest: never forwarded
+  send_udp(wrong);
+  send_udp(description());  // the periodic repeat: not forwarded again
+  send_udp(description(2));
+  const v1::MarkerFrame last = frame(22, 22, 2);
+  send_udp(last);
+  // Next on both: the new description, then frame 22 (neither the refused frame nor the
+  // repeated description came between).
+  for (int transport = 0; transport < 2; ++transport) {
+    const std::optional<v1::Envelope> changed = next(transport);
+    ASSERT_TRUE(changed && changed->has_stream_description()) << "transport " << transport;
+    EXPECT_EQ(changed->stream_description().revision(), 2u);
+  }
+  expect_frame(last);
   EXPECT_FALSE(viewer.receive(std::chrono::milliseconds(200))) << "nothing more was accepted";
 }
 
