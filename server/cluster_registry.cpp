@@ -1,11 +1,11 @@
 #include "server/cluster_registry.h"
 
 #include <algorithm>
-#include <cstdio>
 #include <span>
 
 #include "core/crc32.h"
 #include "core/errors.h"
+#include "server/shared_rigs.h"
 
 namespace facerelay::server {
 
@@ -19,15 +19,6 @@ std::uint32_t crc_of(const std::string& bytes) {
   return crc32(std::as_bytes(std::span(bytes.data(), bytes.size())));
 }
 
-std::uint64_t fnv1a64(const std::string& bytes) {
-  std::uint64_t hash = 0xcbf29ce484222325ull;
-  for (const char c : bytes) {
-    hash ^= static_cast<unsigned char>(c);
-    hash *= 0x100000001b3ull;
-  }
-  return hash;
-}
-
 std::string hex(std::string_view bytes) {
   static constexpr char kDigits[] = "0123456789abcdef";
   std::string out;
@@ -39,6 +30,14 @@ std::string hex(std::string_view bytes) {
 }
 
 std::string name_key(const std::string& name) { return "name." + hex(name); }
+
+/// A rig file's key in facerelay_rig_files: the SHA-256 of its bytes, so that no client
+/// can make two files share one (as with a checksum) and get another's rig.
+std::string content_key(const std::string& bytes) {
+  const SharedRigs::Digest digest = sha256(bytes);
+  return "sha256-" +
+         hex(std::string_view(reinterpret_cast<const char*>(digest.data()), digest.size()));
+}
 std::string sequence_key(std::uint32_t rig_id) { return "sequence." + std::to_string(rig_id); }
 
 template <class Message>
@@ -83,12 +82,8 @@ std::uint32_t ClusterRegistry::claim_name(const std::string& name, std::uint32_t
 void ClusterRegistry::release_name(const std::string& name) { rigs_.erase(name_key(name)); }
 
 std::string ClusterRegistry::store_rig_file(const std::string& bytes) {
-  char fnv[17];
-  std::snprintf(fnv, sizeof fnv, "%016llx", static_cast<unsigned long long>(fnv1a64(bytes)));
   const std::uint32_t crc = crc_of(bytes);
-  char crc_text[9];
-  std::snprintf(crc_text, sizeof crc_text, "%08x", crc);
-  const std::string key = "f" + std::to_string(bytes.size()) + "-" + fnv + "-" + crc_text;
+  const std::string key = content_key(bytes);
   if (files_.get(key + ".manifest")) return key;  // stored before
   const std::size_t piece = static_cast<std::size_t>(
       std::max<std::int64_t>(connection_.max_payload() - kPieceOverheadBytes, 1024));
@@ -117,8 +112,11 @@ std::shared_ptr<const std::string> ClusterRegistry::load_rig_file(const std::str
       throw IoError("NATS: rig file " + key + ": piece " + std::to_string(i) + " missing");
     *bytes += piece->value;
   }
-  if (bytes->size() != manifest.size_bytes() || crc_of(*bytes) != manifest.crc32())
-    throw IoError("NATS: rig file " + key + ": its pieces do not make the file (size or CRC)");
+  if (bytes->size() != manifest.size_bytes() || crc_of(*bytes) != manifest.crc32() ||
+      content_key(*bytes) != key) {
+    throw IoError("NATS: rig file " + key +
+                  ": its pieces do not make the file (size, CRC or SHA-256)");
+  }
   return bytes;
 }
 

@@ -13,9 +13,10 @@
 //   facerelay_leases     rig.<id>         the owner node's name (bucket TTL: the lease)
 //
 // nats.c 3.4 has no object store: a rig file is cut into pieces below the server's
-// max_payload, under a content key (its size, FNV-1a 64 and CRC-32: the same bytes are
-// stored once; the CRC is checked when read back). Every call waits on the NATS server:
-// the cluster's thread and the registry writer's thread call them, never the frame path.
+// max_payload, under a content key (`sha256-` and the SHA-256 of its bytes, in hex: the
+// same bytes are stored once; the CRC and the SHA-256 are checked when read back). Every call waits
+// on the NATS server: the cluster's thread and the registry writer's thread call them, never the
+// frame path.
 
 #include <chrono>
 #include <cstdint>

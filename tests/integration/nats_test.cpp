@@ -402,7 +402,11 @@ class NatsClusterTest : public NatsTest {
   std::unique_ptr<Child> start_node(const std::string& node, std::uint16_t& port) {
     const std::vector<std::string> argv = daemon_command(
         FACERELAYD_EXE, dir_, "info",
-        {"--nats", nats_->url(), "--nats-node", node, "--nats-lease-ms", std::to_string(kLeaseMs)});
+        // Only the float32 frames the test compares, and 64 MiB (50 frames of
+        // its 4 rigs) of NATS queue, so that on a machine loaded by other tests
+        // no node drops (nats_backlog) a frame the test counts.
+        {"--nats", nats_->url(), "--nats-node", node, "--nats-lease-ms", std::to_string(kLeaseMs),
+         "--nats-encodings", "float32", "--nats-max-pending-bytes", std::to_string(64u << 20)});
     auto child = std::make_unique<Child>(argv, dir_ / ("node_" + node + ".out"),
                                          dir_ / ("node_" + node + ".err"));
     const auto m = child->await_output(
