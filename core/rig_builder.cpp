@@ -358,12 +358,12 @@ RigBuildOptions ict_rig_build_options(const std::string& chin_marker, Units unit
   RigBuildOptions options;
   for (int v = 11248; v <= 14061; ++v) options.surface.excluded_vertices.push_back(v);
   options.parts = {
-      {11248, 14061, PartFollow::nearest_skin, {}},  // mouth and eye sockets
-      {14062, 17038, PartFollow::jaw_or_still, {}},  // gums and tongue
-      {17039, 19246, PartFollow::still, {}},         // upper teeth
-      {19247, 21450, PartFollow::jaw, {}},           // lower teeth
-      {21451, 24590, PartFollow::still, {}},         // eyeballs
-      {24591, 26718, PartFollow::nearest_skin, {}},  // lacrimal fluid, eye blend, lashes
+      {11248, 14061, PartFollow::nearest_skin, {}, {}},  // mouth and eye sockets
+      {14062, 17038, PartFollow::jaw_or_still, {}, {}},  // gums and tongue
+      {17039, 19246, PartFollow::still, {}, {}},         // upper teeth
+      {19247, 21450, PartFollow::jaw, {}, {}},           // lower teeth
+      {21451, 24590, PartFollow::still, {}, {}},         // eyeballs
+      {24591, 26718, PartFollow::nearest_skin, {}, {}},  // lacrimal fluid, eye blend, lashes
   };
   // The chin and the lower lip's centre: with the hinge they span the jaw's plane of
   // rotation (see JawOptions), and they lag the bone least (0.83 and 0.89 of its motion).

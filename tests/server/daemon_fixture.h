@@ -258,8 +258,10 @@ inline std::string http_exchange(std::uint16_t port, const std::string& request)
 
 inline std::string http_request(std::uint16_t port, const std::string& method,
                                 const std::string& target) {
-  return http_exchange(
-      port, method + " " + target + " HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n");
+  std::string request = method;
+  request.append(" ").append(target).append(
+      " HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n");
+  return http_exchange(port, request);
 }
 
 /// Waits, bounded, until `condition` holds.
