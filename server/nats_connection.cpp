@@ -8,6 +8,7 @@
 #include <spdlog/spdlog.h>
 
 #include "core/errors.h"
+#include "proto/wire/nats_status.h"
 
 namespace facerelay::server {
 
@@ -57,16 +58,7 @@ void on_error(natsConnection*, natsSubscription*, natsStatus status, void*) {
   spdlog::warn("facerelayd: NATS: {}", natsStatus_GetText(status));
 }
 
-// A libnats status as a sentence, with the thread's last error text when it has one.
-std::string reason(natsStatus status) {
-  std::string text = natsStatus_GetText(status);
-  const char* last = nats_GetLastError(nullptr);
-  // The thread's last error repeats the status, with where in libnats it was raised.
-  if (last != nullptr && *last != '\0' &&
-      std::string_view(last).find(text) == std::string_view::npos)
-    text += std::string(": ") + last;
-  return text;
-}
+std::string reason(natsStatus status) { return wire::nats_status_text(status); }
 
 struct FreeOptions {
   void operator()(natsOptions* options) const { natsOptions_Destroy(options); }

@@ -3,19 +3,13 @@
 #include <nats/nats.h>
 
 #include "core/errors.h"
+#include "proto/wire/nats_status.h"
 
 namespace facerelay::server {
 
 namespace {
 
-std::string reason(natsStatus status) {
-  std::string text = natsStatus_GetText(status);
-  const char* last = nats_GetLastError(nullptr);
-  if (last != nullptr && *last != '\0' &&
-      std::string_view(last).find(text) == std::string_view::npos)
-    text += std::string(": ") + last;
-  return text;
-}
+std::string reason(natsStatus status) { return wire::nats_status_text(status); }
 
 struct FreeEntry {
   void operator()(kvEntry* entry) const { kvEntry_Destroy(entry); }

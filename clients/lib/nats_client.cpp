@@ -9,6 +9,7 @@
 #include <utility>
 
 #include "clients/lib/rig_lookup.h"
+#include "proto/wire/nats_status.h"
 #include "proto/wire/nats_subjects.h"
 
 namespace facerelay::client {
@@ -17,15 +18,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-std::string reason(natsStatus status) {
-  std::string text = natsStatus_GetText(status);
-  const char* last = nats_GetLastError(nullptr);
-  // The thread's last error repeats the status, with where in libnats it was raised.
-  if (last != nullptr && *last != '\0' &&
-      std::string_view(last).find(text) == std::string_view::npos)
-    text += std::string(": ") + last;
-  return text;
-}
+std::string reason(natsStatus status) { return wire::nats_status_text(status); }
 
 struct FreeMessage {
   void operator()(natsMsg* message) const { natsMsg_Destroy(message); }

@@ -22,6 +22,7 @@
 #include <string>
 #include <thread>
 #include <vector>
+#include "tests/eventually.h"
 
 extern char** environ;
 
@@ -172,16 +173,6 @@ inline void stop_daemon_cleanly(std::unique_ptr<Child>& daemon) {
                                              << daemon->describe();
   }
   daemon.reset();
-}
-
-template <class Condition>
-bool eventually(Condition condition, std::chrono::milliseconds timeout = std::chrono::seconds(5)) {
-  const Clock::time_point deadline = Clock::now() + timeout;
-  while (Clock::now() < deadline) {
-    if (condition()) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  return condition();
 }
 
 }  // namespace facerelay::test

@@ -29,6 +29,7 @@
 #include "server/nats_connection.h"
 #include "server/nats_kv.h"
 #include "server/remote_source.h"
+#include "tests/eventually.h"
 #include "tests/nats_server.h"
 #include "tests/test_data.h"
 #include "tests/test_files.h"
@@ -42,16 +43,6 @@ using server::NatsConnection;
 using server::NatsKvBucket;
 
 constexpr auto kLease = 600ms;
-
-template <class Condition>
-bool eventually(Condition condition, std::chrono::milliseconds timeout = 10s) {
-  const auto deadline = std::chrono::steady_clock::now() + timeout;
-  while (std::chrono::steady_clock::now() < deadline) {
-    if (condition()) return true;
-    std::this_thread::sleep_for(10ms);
-  }
-  return condition();
-}
 
 class ClusterTest : public ::testing::Test {
  protected:

@@ -36,6 +36,7 @@
 #include "server/daemon.h"
 #include "server/options.h"
 #include "test_data.h"
+#include "tests/eventually.h"
 #include "tests/server/test_remap_stage.h"
 
 namespace facerelay::test {
@@ -264,15 +265,7 @@ inline std::string http_request(std::uint16_t port, const std::string& method,
   return http_exchange(port, request);
 }
 
-/// Waits, bounded, until `condition` holds.
-template <class Condition>
-bool eventually(Condition condition) {
-  for (int i = 0; i < 500; ++i) {
-    if (condition()) return true;
-    std::this_thread::sleep_for(10ms);
-  }
-  return condition();
-}
+using test::eventually;
 
 inline v1::StreamDescription description(std::uint32_t revision = 1) {
   v1::StreamDescription d;

@@ -42,6 +42,7 @@
 #include "server/daemon.h"
 #include "server/options.h"
 #include "test_data.h"
+#include "tests/eventually.h"
 #include "tests/server/test_remap_stage.h"
 
 namespace {
@@ -207,15 +208,7 @@ bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
   return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
 }
 
-// Waits, bounded, until `condition` holds.
-template <class Condition>
-bool eventually(Condition condition) {
-  for (int i = 0; i < 500; ++i) {
-    if (condition()) return true;
-    std::this_thread::sleep_for(10ms);
-  }
-  return condition();
-}
+using facerelay::test::eventually;
 
 class ServerTest : public ::testing::Test {
  protected:

@@ -62,6 +62,7 @@ extern "C" void __ubsan_handle_dynamic_type_cache_miss(void*, void*, void*) __at
 #include "server/options.h"
 #include "server/upload_prefix.h"
 #include "test_data.h"
+#include "tests/eventually.h"
 #include "tests/server/test_remap_stage.h"
 
 namespace {
@@ -81,15 +82,7 @@ constexpr std::uint32_t kSourceId = 7;
 constexpr std::size_t kVertexCount = 20000;
 const std::vector<std::string> kMarkers = {"a", "b", "c", "d", "e"};
 
-template <class Condition>
-bool eventually(Condition condition, std::chrono::milliseconds timeout = 5000ms) {
-  const auto deadline = std::chrono::steady_clock::now() + timeout;
-  while (std::chrono::steady_clock::now() < deadline) {
-    if (condition()) return true;
-    std::this_thread::sleep_for(10ms);
-  }
-  return condition();
-}
+using facerelay::test::eventually;
 
 std::string delimited(const v1::Envelope& envelope) {
   std::string bytes;
